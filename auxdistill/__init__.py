@@ -1,0 +1,1 @@
+"""AuxDistill: the learner and tooling (trainer, evaluation, logging, tables, benchmarks)."""

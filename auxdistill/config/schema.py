@@ -1,0 +1,135 @@
+"""Typed config schemas. Every default lives here exactly once; YAML files in conf/ only state
+what differs from these defaults (Hydra merges them onto the schema, so a typo in a key or a
+wrongly typed value fails at composition with a message naming it)."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import List, Optional
+
+from omegaconf import MISSING
+
+RECEPTACLES = ("open", "fridge", "cabinet")
+SPLITS = ("train", "eval")
+DIFFICULTIES = ("easy", "hard", "all")
+OBS_MODES = ("state", "depth", "rgb", "rgbd")
+SIM_BACKENDS = ("physx_cpu", "physx_cuda")
+METHODS = ("auxdistill", "no_distill", "monolithic", "rl_curriculum")
+
+
+@dataclass
+class RelevanceRule:
+    """Preconditions under which an aux task is relevant to a main-task step (paper table
+    "tab:aux-skills"). A step is relevant when each plan-state field is in the listed values."""
+
+    receptacle: List[str] = field(default_factory=lambda: list(RECEPTACLES))
+    picked: List[bool] = field(default_factory=lambda: [False, True])
+    opened: List[bool] = field(default_factory=lambda: [False, True])
+
+
+@dataclass
+class AuxTaskSpec:
+    name: str = MISSING  # short name used in logs and tables, e.g. "pick"
+    env_id: str = MISSING  # registered ManiSkill env id, e.g. "FetchPick-v0"
+    relevant_when: RelevanceRule = field(default_factory=RelevanceRule)
+
+
+@dataclass
+class TaskConfig:
+    """The main task."""
+
+    name: str = "rearrange"
+    env_id: str = "FetchRearrange-v0"
+    split: str = "train"
+    difficulty: str = "all"
+    # Restrict the episode distribution to these object receptacles (Table 2 uses open + fridge).
+    receptacles: List[str] = field(default_factory=lambda: list(RECEPTACLES))
+    # Width of the task one-hot: the maximum number of tasks, as in the paper.
+    max_tasks: int = 8
+
+
+@dataclass
+class AuxConfig:
+    """The set of auxiliary tasks trained beside the main task and distilled from."""
+
+    name: str = "none"
+    tasks: List[AuxTaskSpec] = field(default_factory=list)
+
+
+@dataclass
+class MethodConfig:
+    name: str = "auxdistill"
+    distill_coef: float = 0.1  # lambda in the paper's Eq. 1
+    train_aux_tasks: bool = True  # False: monolithic RL, every env on the main task
+    # RL Curriculum: fraction of the step budget spent on the aux tasks alone before the main
+    # task is trained alone under a new task id with a restarted lr schedule. 0 disables it.
+    curriculum_aux_fraction: float = 0.0
+
+
+@dataclass
+class PolicyConfig:
+    visual_encoder: str = "resnet_small"  # resnet_small | resnet18 | resnet50 (skipped in state mode)
+    visual_base_width: int = 16
+    visual_feature_dim: int = 256
+    hidden_size: int = 128
+    num_layers: int = 2
+    critic_hidden: int = 128
+    init_log_std: float = -0.5
+
+
+@dataclass
+class PPOConfig:
+    rollout_steps: int = 128
+    epochs: int = 2
+    num_minibatches: int = 2
+    clip: float = 0.2
+    value_coef: float = 0.5
+    entropy_coef: float = 0.001
+    gamma_main: float = 0.999
+    gamma_aux: float = 0.99
+    gae_lambda: float = 0.95
+    lr: float = 3e-4
+    max_grad_norm: float = 0.2
+    normalize_advantage: bool = True
+    clip_value_loss: bool = True
+    popart_beta: float = 3e-4
+
+
+@dataclass
+class SimConfig:
+    backend: str = "physx_cpu"
+    num_workers: int = 2  # CPU worker processes hosting physx_cpu instances
+    device: str = "cpu"  # torch device of the learner
+    force_threshold: Optional[float] = 30000.0  # N, training only (None disables)
+
+
+@dataclass
+class ObsConfig:
+    mode: str = "state"
+    camera_size: int = 64
+
+
+@dataclass
+class ScaleConfig:
+    name: str = "cpu"
+    total_steps: int = 200_000  # env steps over all tasks (aux-task steps count)
+    num_envs: int = 12  # all sub-environments, split evenly over the trained tasks
+    eval_episodes: int = 20
+    eval_every: int = 0  # updates between evaluations; 0 evaluates only at the end
+    checkpoint_every: int = 10  # updates between checkpoints
+
+
+@dataclass
+class TrainConfig:
+    task: TaskConfig = field(default_factory=TaskConfig)
+    aux: AuxConfig = field(default_factory=AuxConfig)
+    method: MethodConfig = field(default_factory=MethodConfig)
+    policy: PolicyConfig = field(default_factory=PolicyConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+    obs: ObsConfig = field(default_factory=ObsConfig)
+    scale: ScaleConfig = field(default_factory=ScaleConfig)
+    seed: int = 0
+    # Grouping keys for results/: the sweep a run belongs to and its variant within the sweep.
+    sweep: str = "default"
+    variant: str = "${method.name}"
+    record_rerun: bool = True

@@ -1,0 +1,33 @@
+"""Registers the schemas in Hydra's ConfigStore so conf/*.yaml extend typed configs."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from hydra.core.config_store import ConfigStore
+
+from auxdistill.config import schema
+
+CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
+SWEEPS_DIR = Path(__file__).resolve().parents[2] / "sweeps"
+
+# group name -> schema of the config objects in that group
+GROUP_SCHEMAS = {
+    "task": schema.TaskConfig,
+    "aux": schema.AuxConfig,
+    "method": schema.MethodConfig,
+    "policy": schema.PolicyConfig,
+    "ppo": schema.PPOConfig,
+    "sim": schema.SimConfig,
+    "obs": schema.ObsConfig,
+    "scale": schema.ScaleConfig,
+}
+
+
+def register_schemas() -> None:
+    cs = ConfigStore.instance()
+    cs.store(name="train_schema", node=schema.TrainConfig)
+    for group, node in GROUP_SCHEMAS.items():
+        cs.store(group=group, name=f"{group}_schema", node=node)
+
+
+register_schemas()

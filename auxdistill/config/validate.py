@@ -1,0 +1,105 @@
+"""One validation step for cross-field rules; afterwards the config is read-only.
+
+Errors are raised as ConfigError with one line naming the bad key and value; entry points print
+that line and exit with status 2 (no traceback)."""
+from __future__ import annotations
+
+from omegaconf import DictConfig, OmegaConf
+
+from auxdistill.config import schema
+
+
+class ConfigError(ValueError):
+    """A config value is invalid. The message is one readable line."""
+
+
+def _check_choice(key: str, value, choices) -> None:
+    if value not in choices:
+        raise ConfigError(f"{key}={value!r} is not one of {', '.join(map(str, choices))}")
+
+
+def trained_task_count(cfg: DictConfig) -> int:
+    """Tasks that get environments at the same time (the main task plus the aux set, or one)."""
+    if not cfg.method.train_aux_tasks:
+        return 1
+    return 1 + len(cfg.aux.tasks)
+
+
+def validate(cfg: DictConfig, known_env_ids: tuple[str, ...] | None = None) -> DictConfig:
+    """Checks cross-field rules and freezes cfg. known_env_ids defaults to the tasks catalog."""
+    if known_env_ids is None:
+        from tasks.catalog import TASK_IDS
+
+        known_env_ids = TASK_IDS
+
+    _check_choice("method.name", cfg.method.name, schema.METHODS)
+    if cfg.method.distill_coef < 0:
+        raise ConfigError(f"method.distill_coef={cfg.method.distill_coef} must be >= 0 (lambda)")
+    if not 0.0 <= cfg.method.curriculum_aux_fraction < 1.0:
+        raise ConfigError(
+            f"method.curriculum_aux_fraction={cfg.method.curriculum_aux_fraction} must be in [0, 1)"
+        )
+    _check_choice("task.env_id", cfg.task.env_id, known_env_ids)
+    _check_choice("task.split", cfg.task.split, schema.SPLITS)
+    _check_choice("task.difficulty", cfg.task.difficulty, schema.DIFFICULTIES)
+    if not cfg.task.receptacles:
+        raise ConfigError("task.receptacles is empty: name at least one of open, fridge, cabinet")
+    for r in cfg.task.receptacles:
+        _check_choice("task.receptacles", r, schema.RECEPTACLES)
+
+    names = [t.name for t in cfg.aux.tasks]
+    if len(set(names)) != len(names):
+        raise ConfigError(f"aux.tasks has duplicate names: {names}")
+    for i, t in enumerate(cfg.aux.tasks):
+        _check_choice(f"aux.tasks[{i}].env_id (aux task {t.name!r})", t.env_id, known_env_ids)
+        if t.env_id == cfg.task.env_id:
+            raise ConfigError(f"aux task {t.name!r} uses the main task's env {t.env_id}")
+        for r in t.relevant_when.receptacle:
+            _check_choice(f"aux.tasks[{i}].relevant_when.receptacle", r, schema.RECEPTACLES)
+    if cfg.method.name in ("auxdistill", "no_distill", "rl_curriculum") and not cfg.aux.tasks:
+        raise ConfigError(f"method={cfg.method.name} needs aux tasks, but aux={cfg.aux.name} is empty")
+    needed_ids = 1 + len(cfg.aux.tasks) + (1 if cfg.method.curriculum_aux_fraction > 0 else 0)
+    if cfg.task.max_tasks < needed_ids:
+        raise ConfigError(
+            f"task.max_tasks={cfg.task.max_tasks} is smaller than the {needed_ids} task ids needed"
+        )
+
+    n_tasks = trained_task_count(cfg)
+    if cfg.scale.num_envs < n_tasks or cfg.scale.num_envs % n_tasks:
+        raise ConfigError(
+            f"scale.num_envs={cfg.scale.num_envs} is not divisible by the {n_tasks} trained tasks"
+        )
+    if cfg.method.curriculum_aux_fraction > 0 and cfg.scale.num_envs % len(cfg.aux.tasks):
+        raise ConfigError(
+            f"scale.num_envs={cfg.scale.num_envs} is not divisible by the "
+            f"{len(cfg.aux.tasks)} aux tasks of the curriculum's first stage"
+        )
+    if cfg.scale.num_envs % cfg.ppo.num_minibatches:
+        raise ConfigError(
+            f"scale.num_envs={cfg.scale.num_envs} is not divisible by "
+            f"ppo.num_minibatches={cfg.ppo.num_minibatches} (minibatches split whole envs)"
+        )
+    for key in ("total_steps", "num_envs"):
+        if getattr(cfg.scale, key) < 1:
+            raise ConfigError(f"scale.{key}={getattr(cfg.scale, key)} must be >= 1")
+    for key in ("rollout_steps", "epochs", "num_minibatches"):
+        if getattr(cfg.ppo, key) < 1:
+            raise ConfigError(f"ppo.{key}={getattr(cfg.ppo, key)} must be >= 1")
+    for key in ("gamma_main", "gamma_aux", "gae_lambda"):
+        if not 0.0 <= getattr(cfg.ppo, key) <= 1.0:
+            raise ConfigError(f"ppo.{key}={getattr(cfg.ppo, key)} must be in [0, 1]")
+    if cfg.ppo.lr <= 0:
+        raise ConfigError(f"ppo.lr={cfg.ppo.lr} must be > 0")
+    _check_choice("obs.mode", cfg.obs.mode, schema.OBS_MODES)
+    if cfg.obs.camera_size < 16:
+        raise ConfigError(f"obs.camera_size={cfg.obs.camera_size} must be >= 16")
+    _check_choice("sim.backend", cfg.sim.backend, schema.SIM_BACKENDS)
+    if cfg.sim.num_workers < 1:
+        raise ConfigError(f"sim.num_workers={cfg.sim.num_workers} must be >= 1")
+    _check_choice("policy.visual_encoder", cfg.policy.visual_encoder,
+                  ("resnet_small", "resnet18", "resnet50"))
+    if cfg.policy.num_layers < 1 or cfg.policy.hidden_size < 1:
+        raise ConfigError("policy.num_layers and policy.hidden_size must be >= 1")
+
+    OmegaConf.set_readonly(cfg, True)
+    return cfg

@@ -1,0 +1,4 @@
+defaults:
+  - aux_schema
+name: none
+tasks: []

@@ -1,0 +1,20 @@
+# The five aux tasks of the main experiment with the paper's relevance table (tab:aux-skills).
+defaults:
+  - aux_schema
+name: rearrange_all
+tasks:
+  - name: pick
+    env_id: FetchPick-v0
+    relevant_when: {receptacle: [open], picked: [false], opened: [true]}
+  - name: place
+    env_id: FetchPlace-v0
+    relevant_when: {picked: [true]}
+  - name: open_fridge
+    env_id: FetchOpenFridge-v0
+    relevant_when: {receptacle: [fridge], picked: [false], opened: [false]}
+  - name: open_cabinet
+    env_id: FetchOpenCabinet-v0
+    relevant_when: {receptacle: [cabinet], picked: [false], opened: [false]}
+  - name: pick_from_fridge
+    env_id: FetchPickFromFridge-v0
+    relevant_when: {receptacle: [fridge], picked: [false], opened: [true]}

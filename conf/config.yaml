@@ -1,0 +1,23 @@
+# Training entry point (auxdistill-train). Each group picks one file; the schema defaults live in
+# auxdistill/config/schema.py and the group files state only what differs from them.
+defaults:
+  - train_schema
+  - task: rearrange
+  - aux: rearrange_all
+  - method: auxdistill
+  - policy: small
+  - ppo: default
+  - sim: cpu
+  - obs: state
+  - scale: cpu
+  - experiment: null
+  - _self_
+
+hydra:
+  run:
+    dir: results/runs/${sweep}/${variant}/seed${seed}/${now:%Y%m%d-%H%M%S}
+  sweep:
+    dir: results/${sweep}
+    subdir: ${variant}/seed${seed}
+  job:
+    chdir: false

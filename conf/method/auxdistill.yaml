@@ -1,0 +1,3 @@
+defaults:
+  - method_schema
+name: auxdistill

@@ -1,0 +1,4 @@
+defaults:
+  - method_schema
+name: no_distill
+distill_coef: 0.0

@@ -1,0 +1,3 @@
+defaults:
+  - obs_schema
+mode: depth

@@ -1,0 +1,2 @@
+defaults:
+  - obs_schema

@@ -1,0 +1,3 @@
+# CPU default: small GroupNorm ResNet (used only with camera observations), 128-unit LSTM.
+defaults:
+  - policy_schema

@@ -1,0 +1,3 @@
+# The paper's PPO settings are the schema defaults.
+defaults:
+  - ppo_schema

@@ -1,0 +1,5 @@
+defaults:
+  - sim_schema
+backend: physx_cuda
+num_workers: 1
+device: cuda

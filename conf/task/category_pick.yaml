@@ -1,0 +1,4 @@
+defaults:
+  - task_schema
+name: category_pick
+env_id: FetchCategoryPick-v0

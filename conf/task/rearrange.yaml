@@ -1,0 +1,4 @@
+defaults:
+  - task_schema
+name: rearrange
+env_id: FetchRearrange-v0

@@ -1,0 +1,12 @@
+"""Names of every environment this package registers (kept import-light for config validation)."""
+
+MAIN_TASK_IDS = ("FetchRearrange-v0", "FetchCategoryPick-v0")
+AUX_TASK_IDS = (
+    "FetchPick-v0",
+    "FetchPlace-v0",
+    "FetchOpenFridge-v0",
+    "FetchOpenCabinet-v0",
+    "FetchPickFromFridge-v0",
+    "FetchCoordinatePick-v0",
+)
+TASK_IDS = MAIN_TASK_IDS + AUX_TASK_IDS
