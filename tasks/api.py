@@ -1,0 +1,60 @@
+"""The batched multi-task environment contract between the world (tasks/) and the learner.
+
+Every env the trainer steps (the CPU worker pool, the GPU batch, the toy test env) follows it.
+Tensors are torch, batch-first over B = num_envs sub-environments, on `device`.
+
+Task ids: the run lists its tasks [main, aux_1, ..., aux_N]; slot b runs task `task_index[b]`
+of that list and shows the one-hot index `onehot_index[b]` (normally equal; the RL Curriculum's
+second stage shows the main task under a fresh id). The one-hot width is `num_tasks_max`.
+
+reset(seed) -> (obs, info); step(action [B, 10] in [-1, 1]) -> (obs, reward, terminated,
+truncated, info). Finished slots reset automatically inside step(): the returned obs is the first
+observation of the new episode and `info["final_obs"]` holds the last observation of the finished
+one (same keys as obs; rows of unfinished slots are unspecified), so truncated episodes can be
+bootstrapped.
+
+obs keys:
+  "state"        float32 [B, S]       paper sensors: ee->object-start (3), ee->goal (3), holding (1),
+                                       ee->rest (3), arm joints (7), base egomotion (3: dx, dy, dyaw)
+  "task_onehot"  float32 [B, K]
+  "depth"        float32 [B, 1, H, W] metres, only in depth / rgbd mode
+  "rgb"          uint8   [B, 3, H, W] only in rgb / rgbd mode
+  "target_onehot" float32 [B, C]      object category (Category Pick only)
+
+info keys (tensors [B]):
+  "success"          bool   the step just taken reached success
+  "plan_receptacle"  long   0 open, 1 fridge, 2 cabinet: where the target object started
+  "plan_picked"      bool   the object has been picked in this episode (sticky)
+  "plan_opened"      bool   the receptacle is open or has been opened once (sticky; True for open)
+  "plan_holding"     bool
+  "plan_stage"       long   current oracle plan stage index
+  The plan_* entries describe the state of the returned obs (after any auto-reset). They are a
+  training signal only and never part of obs.
+  "episode_done"     bool   slot finished an episode in this step
+  "episode_return"   float  return of that episode (valid where episode_done)
+  "episode_length"   long
+  "episode_success"  bool
+"""
+from __future__ import annotations
+
+from typing import Protocol
+
+import torch
+
+RECEPTACLE_IDS = {"open": 0, "fridge": 1, "cabinet": 2}
+ACTION_DIM = 10  # 7 arm joint deltas, base forward velocity, base yaw rate, grip
+
+
+class BatchedTaskEnv(Protocol):
+    num_envs: int
+    num_tasks_max: int
+    task_index: torch.Tensor  # long [B]
+    onehot_index: torch.Tensor  # long [B]
+    obs_shapes: dict  # key -> per-slot shape tuple
+    device: torch.device
+
+    def reset(self, seed: int | None = None) -> tuple[dict, dict]: ...
+
+    def step(self, action: torch.Tensor) -> tuple[dict, torch.Tensor, torch.Tensor, torch.Tensor, dict]: ...
+
+    def close(self) -> None: ...
