@@ -112,7 +112,7 @@ class ObsConfig:
 class ScaleConfig:
     name: str = "cpu"
     total_steps: int = 200_000  # env steps over all tasks (aux-task steps count)
-    num_envs: int = 12  # all sub-environments, split evenly over the trained tasks
+    envs_per_task: int = 2  # M sub-environments for each trained task, M * (N + 1) in all
     eval_episodes: int = 20
     eval_every: int = 0  # updates between evaluations; 0 evaluates only at the end
     checkpoint_every: int = 10  # updates between checkpoints

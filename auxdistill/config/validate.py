@@ -18,11 +18,11 @@ def _check_choice(key: str, value, choices) -> None:
         raise ConfigError(f"{key}={value!r} is not one of {', '.join(map(str, choices))}")
 
 
-def trained_task_count(cfg: DictConfig) -> int:
-    """Tasks that get environments at the same time (the main task plus the aux set, or one)."""
-    if not cfg.method.train_aux_tasks:
-        return 1
-    return 1 + len(cfg.aux.tasks)
+def total_envs(cfg: DictConfig) -> int:
+    """All sub-environments: M per task of the main + aux set, as in the paper. Monolithic RL puts
+    all of them on the main task (same compute); the RL Curriculum's first stage uses M per aux
+    task."""
+    return cfg.scale.envs_per_task * (1 + len(cfg.aux.tasks))
 
 
 def validate(cfg: DictConfig, known_env_ids: tuple[str, ...] | None = None) -> DictConfig:
@@ -64,24 +64,16 @@ def validate(cfg: DictConfig, known_env_ids: tuple[str, ...] | None = None) -> D
             f"task.max_tasks={cfg.task.max_tasks} is smaller than the {needed_ids} task ids needed"
         )
 
-    n_tasks = trained_task_count(cfg)
-    if cfg.scale.num_envs < n_tasks or cfg.scale.num_envs % n_tasks:
+    if cfg.scale.envs_per_task < 1:
+        raise ConfigError(f"scale.envs_per_task={cfg.scale.envs_per_task} must be >= 1")
+    num_envs = total_envs(cfg)
+    if num_envs % cfg.ppo.num_minibatches:
         raise ConfigError(
-            f"scale.num_envs={cfg.scale.num_envs} is not divisible by the {n_tasks} trained tasks"
-        )
-    if cfg.method.curriculum_aux_fraction > 0 and cfg.scale.num_envs % len(cfg.aux.tasks):
-        raise ConfigError(
-            f"scale.num_envs={cfg.scale.num_envs} is not divisible by the "
-            f"{len(cfg.aux.tasks)} aux tasks of the curriculum's first stage"
-        )
-    if cfg.scale.num_envs % cfg.ppo.num_minibatches:
-        raise ConfigError(
-            f"scale.num_envs={cfg.scale.num_envs} is not divisible by "
+            f"{num_envs} envs ({cfg.scale.envs_per_task} per task) are not divisible by "
             f"ppo.num_minibatches={cfg.ppo.num_minibatches} (minibatches split whole envs)"
         )
-    for key in ("total_steps", "num_envs"):
-        if getattr(cfg.scale, key) < 1:
-            raise ConfigError(f"scale.{key}={getattr(cfg.scale, key)} must be >= 1")
+    if cfg.scale.total_steps < 1:
+        raise ConfigError(f"scale.total_steps={cfg.scale.total_steps} must be >= 1")
     for key in ("rollout_steps", "epochs", "num_minibatches"):
         if getattr(cfg.ppo, key) < 1:
             raise ConfigError(f"ppo.{key}={getattr(cfg.ppo, key)} must be >= 1")

@@ -7,7 +7,7 @@ defaults:
 scale:
   name: paper
   total_steps: 475_000_000
-  num_envs: 1152
+  envs_per_task: 192
   eval_episodes: 300
   eval_every: 200
   checkpoint_every: 50

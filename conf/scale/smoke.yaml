@@ -3,7 +3,7 @@
 scale:
   name: smoke
   total_steps: 1536
-  num_envs: 6
+  envs_per_task: 2
   eval_episodes: 2
   eval_every: 1
   checkpoint_every: 1

@@ -1,0 +1,138 @@
+"""Every config file composes and validates; bad values fail with one readable line."""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+from omegaconf.errors import ReadonlyConfigError
+
+from auxdistill.config import ConfigError, validate
+from auxdistill.config.store import CONF_DIR, GROUP_SCHEMAS, SWEEPS_DIR
+
+GROUP_FILES = sorted(
+    (p.parent.name, p.stem)
+    for p in CONF_DIR.glob("*/*.yaml")
+    if p.parent.name in (*GROUP_SCHEMAS, "experiment")
+)
+SWEEP_FILES = sorted(p.stem for p in SWEEPS_DIR.glob("*.yaml"))
+
+
+def compose_train(overrides: list[str]):
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose(config_name="config", overrides=overrides)
+
+
+def test_every_config_group_is_covered():
+    groups = {g for g, _ in GROUP_FILES}
+    assert set(GROUP_SCHEMAS) | {"experiment"} == groups
+
+
+@pytest.mark.parametrize("group,name", GROUP_FILES, ids=[f"{g}={n}" for g, n in GROUP_FILES])
+def test_group_file_composes(group, name):
+    overrides = [f"{group}={name}"]
+    # A few files only make sense with a matching partner (the method needs aux tasks, or the
+    # aux set needs the task it was written for); compose them in that pairing.
+    if group == "aux" and name == "none":
+        overrides.append("method=monolithic")
+    if group == "aux" and name == "coordinate_pick":
+        overrides.append("task=category_pick")
+    if group == "task" and name == "pick":
+        overrides += ["aux=none", "method=monolithic"]
+    if group == "task" and name == "category_pick":
+        overrides.append("aux=coordinate_pick")
+    cfg = compose_train(overrides)
+    validate(cfg)
+    assert OmegaConf.is_readonly(cfg)
+
+
+@pytest.mark.parametrize("name", SWEEP_FILES)
+@pytest.mark.parametrize("scale", ["smoke", "cpu", "paper"])
+def test_sweep_file_composes(name, scale):
+    cfg = compose_train([f"+sweep={name}", f"scale={scale}"])
+    validate(cfg)
+    assert cfg.sweep == name
+
+
+def test_defaults_are_the_paper_hyperparameters():
+    cfg = compose_train([])
+    assert cfg.method.name == "auxdistill" and cfg.method.distill_coef == 0.1
+    assert (cfg.ppo.gamma_main, cfg.ppo.gamma_aux) == (0.999, 0.99)
+    assert (cfg.ppo.value_coef, cfg.ppo.entropy_coef, cfg.ppo.lr) == (0.5, 0.001, 3e-4)
+    assert cfg.ppo.popart_beta == 3e-4 and cfg.ppo.rollout_steps == 128
+    assert [t.name for t in cfg.aux.tasks] == [
+        "pick", "place", "open_fridge", "open_cabinet", "pick_from_fridge"
+    ]
+
+
+def test_scale_sets_budget_and_model_in_one_place():
+    paper = compose_train(["scale=paper"])
+    assert paper.scale.total_steps == 475_000_000
+    assert paper.policy.visual_encoder == "resnet50" and paper.policy.hidden_size == 512
+    assert paper.obs.mode == "depth" and paper.obs.camera_size == 256
+    # A command-line override still beats the scale preset.
+    custom = compose_train(["scale=paper", "policy.hidden_size=64"])
+    assert custom.policy.hidden_size == 64
+
+
+def test_validated_config_is_read_only():
+    cfg = validate(compose_train([]))
+    with pytest.raises(ReadonlyConfigError):
+        cfg.method.distill_coef = 0.5
+
+
+@pytest.mark.parametrize(
+    "overrides,fragment",
+    [
+        (["method.distill_coef=-0.5"], "method.distill_coef=-0.5 must be >= 0"),
+        (["aux.tasks.0.env_id=FetchNope-v0"], "aux.tasks[0].env_id (aux task 'pick')='FetchNope-v0'"),
+        (["scale.envs_per_task=0"], "scale.envs_per_task=0 must be >= 1"),
+        (["experiment=cpu_pick", "scale.envs_per_task=3"],
+         "3 envs (3 per task) are not divisible by ppo.num_minibatches=2"),
+        (["aux=none"], "method=auxdistill needs aux tasks"),
+        (["task.max_tasks=3"], "task.max_tasks=3 is smaller than the 6 task ids needed"),
+        (["method=rl_curriculum", "task.max_tasks=6"], "smaller than the 7 task ids needed"),
+        (["obs.mode=lidar"], "obs.mode='lidar' is not one of state, depth, rgb, rgbd"),
+        (["task.difficulty=medium"], "task.difficulty='medium' is not one of easy, hard, all"),
+        (["ppo.gamma_aux=1.5"], "ppo.gamma_aux=1.5 must be in [0, 1]"),
+        (["task.receptacles=[open,garage]"], "task.receptacles='garage'"),
+    ],
+)
+def test_bad_value_gives_one_readable_error(overrides, fragment):
+    with pytest.raises(ConfigError) as exc:
+        validate(compose_train(overrides))
+    message = str(exc.value)
+    assert fragment in message
+    assert "\n" not in message
+
+
+def run_cli(*overrides: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "auxdistill.train", *overrides],
+        capture_output=True, text=True, timeout=120, cwd=Path(__file__).parents[2],
+    )
+
+
+def test_cli_reports_bad_value_in_one_line_and_exits_2():
+    proc = run_cli("method.distill_coef=-1")
+    assert proc.returncode == 2
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert lines == ["config error: method.distill_coef=-1.0 must be >= 0 (lambda)"]
+    assert "Traceback" not in proc.stderr
+
+
+def test_cli_names_a_misspelled_key():
+    proc = run_cli("ppo.lrr=0.1")
+    assert proc.returncode != 0
+    assert "Key 'lrr' not in 'PPOConfig'" in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_cli_names_an_unknown_group_option():
+    proc = run_cli("method=fancy")
+    assert proc.returncode != 0
+    assert "Could not find 'method/fancy'" in proc.stderr
+    assert "auxdistill" in proc.stderr  # Hydra lists the available options
