@@ -14,6 +14,9 @@ defaults:
   - _self_
 
 hydra:
+  # sweeps/*.yaml as config group `sweep` (+sweep=<name>); served by hydra_plugins/auxdistill_sweeps.
+  searchpath:
+    - auxdistill-sweeps://sweeps
   run:
     dir: results/runs/${sweep}/${variant}/seed${seed}/${now:%Y%m%d-%H%M%S}
   sweep:

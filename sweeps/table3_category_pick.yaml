@@ -1,0 +1,28 @@
+# @package _global_
+# Table 3 (tab:lang_pick): Category Pick (pick the object named by a one-hot over 20 categories)
+# with the coordinate pick task as the only aux task (relevance w = 1). AuxDistill uses
+# lambda = 0.5; No Distillation and RL Curriculum use the same aux task; Monolithic trains
+# Category Pick alone with all envs. 3 seeds each.
+#
+#   auxdistill-train -m +sweep=table3_category_pick                     # scale=cpu (the default)
+#   auxdistill-train -m +sweep=table3_category_pick scale=smoke seed=0  # smoke test
+#   auxdistill-train -m +sweep=table3_category_pick scale=paper obs=rgb scale.total_steps=140_000_000
+#
+# Seeds: 0, 1, 2. Budget: set by `scale`, not here (the paper: 140M steps over both tasks, RGB
+# observations; scale=paper selects depth, hence obs=rgb above). The paper's starting learning
+# rate for this task, 2e-4, is a method setting, so it is set here for every method.
+# Per-method settings (lambda) are the variant files in sweeps/table3_category_pick/.
+defaults:
+  - override /task: category_pick
+  - override /aux: coordinate_pick
+
+sweep: table3_category_pick
+variant: ${method.name}
+ppo:
+  lr: 2.0e-4
+
+hydra:
+  sweeper:
+    params:
+      +sweep/table3_category_pick@_global_: auxdistill,monolithic,no_distill,rl_curriculum
+      seed: 0,1,2
