@@ -24,3 +24,7 @@ hydra:
     subdir: ${variant}/seed${seed}
   job:
     chdir: false
+  # Records a job that raised as failed in its status.json and lists failed jobs after a multirun.
+  callbacks:
+    run_status:
+      _target_: auxdistill.rundir.StatusCallback

@@ -1,0 +1,160 @@
+"""The status file of a run directory (docs/run_directory.md), shared by the trainer (writer) and
+the table/figure scripts (readers).
+
+    status.json = {"status": "running" | "completed" | "failed", "error": str | null, "steps": int}
+
+A job of a multirun must not stop its sweep: Hydra re-raises a failed job's exception when the
+sweeper collects the batch, and the basic launcher then stops. `record_status` therefore records a
+failure in status.json and, in a multirun, returns normally; in a single run it re-raises so the
+command exits non-zero. `StatusCallback` (registered in conf/config.yaml's hydra.callbacks) records
+failures that escaped the trainer and prints a summary of failed jobs at the end of a multirun.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import os
+import sys
+import traceback
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterator, Optional, Union
+
+STATUS_FILE = "status.json"
+RUNNING, COMPLETED, FAILED = "running", "completed", "failed"
+STATUSES = (RUNNING, COMPLETED, FAILED)
+
+log = logging.getLogger(__name__)
+PathLike = Union[str, os.PathLike]
+
+
+def write_json_atomic(path: PathLike, obj: Any) -> None:
+    """Writes obj as JSON next to path, then renames it into place (readers never see half)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_text(json.dumps(obj, indent=1) + "\n", encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def write_status(run_dir: PathLike, status: str, error: Optional[str] = None, steps: int = 0) -> None:
+    if status not in STATUSES:
+        raise ValueError(f"status={status!r} is not one of {', '.join(STATUSES)}")
+    write_json_atomic(
+        Path(run_dir) / STATUS_FILE, {"status": status, "error": error, "steps": int(steps)}
+    )
+
+
+class StatusError(ValueError):
+    """status.json is missing, unreadable or malformed; the message says which."""
+
+
+def read_status(run_dir: PathLike) -> dict:
+    """Returns the validated status dict; raises StatusError with a one-line reason otherwise."""
+    path = Path(run_dir) / STATUS_FILE
+    if not path.is_file():
+        raise StatusError(f"no {STATUS_FILE}")
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise StatusError(f"corrupt {STATUS_FILE} ({type(exc).__name__})") from None
+    if not isinstance(data, dict) or data.get("status") not in STATUSES:
+        raise StatusError(f"malformed {STATUS_FILE} (status={data.get('status') if isinstance(data, dict) else data!r})")
+    data.setdefault("error", None)
+    data.setdefault("steps", 0)
+    return data
+
+
+def _is_multirun() -> bool:
+    try:
+        from hydra.core.hydra_config import HydraConfig
+        from hydra.types import RunMode
+
+        return HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN
+    except Exception:  # outside Hydra
+        return False
+
+
+@dataclass
+class RunStatus:
+    """Handle yielded by record_status; the trainer sets `steps` as it goes."""
+
+    run_dir: Path
+    steps: int = 0
+    failed: bool = False
+    error: Optional[str] = None
+
+    def update(self, steps: int) -> None:
+        """Rewrites status.json as running with the current step count."""
+        self.steps = int(steps)
+        write_status(self.run_dir, RUNNING, steps=self.steps)
+
+
+def format_error(exc: BaseException) -> str:
+    return f"{type(exc).__name__}: {exc}".strip()
+
+
+@contextmanager
+def record_status(run_dir: PathLike, reraise: Optional[bool] = None) -> Iterator[RunStatus]:
+    """Marks the run running, then completed, or failed with the error on an exception.
+
+    reraise=None re-raises only outside a Hydra multirun, so one failing job never stops a sweep
+    while a single run still exits non-zero. The traceback goes to the log (the job's .log file).
+    SystemExit / KeyboardInterrupt are recorded as failed and always propagate.
+    """
+    handle = RunStatus(Path(run_dir))
+    write_status(handle.run_dir, RUNNING)
+    try:
+        yield handle
+    except Exception as exc:  # noqa: BLE001 - recorded, then re-raised or reported
+        handle.failed, handle.error = True, format_error(exc)
+        write_status(handle.run_dir, FAILED, handle.error, handle.steps)
+        if reraise if reraise is not None else not _is_multirun():
+            raise
+        log.error("run failed, recorded in %s:\n%s", handle.run_dir / STATUS_FILE,
+                  "".join(traceback.format_exception(exc)))
+        print(f"run {handle.run_dir} failed: {handle.error}", file=sys.stderr)
+    except BaseException as exc:
+        write_status(handle.run_dir, FAILED, format_error(exc) or type(exc).__name__, handle.steps)
+        raise
+    else:
+        write_status(handle.run_dir, COMPLETED, None, handle.steps)
+
+
+try:  # the callback needs Hydra; the status helpers above do not
+    from hydra.core.utils import JobReturn, JobStatus
+    from hydra.experimental.callback import Callback
+except ImportError:  # pragma: no cover
+    Callback = object  # type: ignore[misc,assignment]
+
+
+class StatusCallback(Callback):  # type: ignore[misc]
+    """Hydra callback: a job that raised is recorded as failed in its run directory (so the table
+    script skips it with a warning), and a multirun ends with one line per failed job."""
+
+    def on_job_end(self, config: Any, job_return: "JobReturn", **kwargs: Any) -> None:
+        if job_return.status != JobStatus.FAILED:
+            return
+        run_dir = Path(config.hydra.runtime.output_dir)
+        error = format_error(job_return._return_value)
+        try:
+            current = read_status(run_dir)
+        except StatusError:
+            current = {"status": None, "steps": 0}
+        if current["status"] != FAILED:
+            write_status(run_dir, FAILED, error, current.get("steps", 0))
+
+    def on_multirun_end(self, config: Any, **kwargs: Any) -> None:
+        sweep_dir = Path(config.hydra.sweep.dir)
+        failed = []
+        for path in sorted(sweep_dir.rglob(STATUS_FILE)):
+            try:
+                status = read_status(path.parent)
+            except StatusError:
+                continue
+            if status["status"] == FAILED:
+                failed.append(f"  {path.parent}: {status['error']}")
+        if failed:
+            print(f"{len(failed)} job(s) of the sweep in {sweep_dir} failed:", file=sys.stderr)
+            print("\n".join(failed), file=sys.stderr)
