@@ -1,0 +1,276 @@
+"""The batched multi-task env (tasks/multitask.py) on CPU, with the deterministic test env of
+tasks/testing.py (horizon 5 / reward scale 1 for variant A, 3 / 2 for variant B) and, for a real
+ManiSkill env, PickCube-v1. GPU checks are marked `gpu` and skip without CUDA."""
+from __future__ import annotations
+
+import gc
+import time
+
+import gymnasium as gym
+import pytest
+import torch
+
+import tasks.testing  # noqa: F401  (registers the test env ids)
+from tasks.multitask import VectorTaskEnv, WorkerError, episode_seed, make_multitask_env
+from tasks.testing import TEST_ENV_B_ID, TEST_ENV_ID
+
+A, Bv = TEST_ENV_ID, TEST_ENV_B_ID
+HORIZON = {A: 5, Bv: 3}
+SCALE = {A: 1.0, Bv: 2.0}
+M = 2
+TASKS = [A, Bv, A]  # main + 2 aux (the same env may appear twice under different task ids)
+
+
+def _gone(procs, timeout=10.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if not any(p.is_alive() for p in procs):
+            return True
+        time.sleep(0.05)
+    return False
+
+
+@pytest.fixture(scope="module")
+def pool():
+    env = make_multitask_env(TASKS, M, num_workers=2, seed=7, num_tasks_max=8)
+    yield env
+    env.close()
+
+
+def _actions(n, a0=0.0, terminate=()):
+    a = torch.zeros(n, 10)
+    a[:, 0] = a0
+    for b in terminate:
+        a[b, 1] = 1.0
+    return a
+
+
+def test_layout_and_ids(pool):
+    assert pool.num_envs == M * len(TASKS)
+    assert pool.task_index.tolist() == [0, 0, 1, 1, 2, 2]
+    assert pool.onehot_index.tolist() == [0, 0, 1, 1, 2, 2]
+    assert pool.obs_shapes == {"state": (4,), "task_onehot": (8,)}
+    obs, info = pool.reset(seed=7)
+    assert obs["state"].dtype == torch.float32 and obs["state"].shape == (6, 4)
+    assert torch.equal(obs["task_onehot"], torch.nn.functional.one_hot(pool.onehot_index, 8).float())
+    assert info["task_index"].tolist() == pool.task_index.tolist()
+    for k in ("plan_receptacle", "plan_picked", "plan_opened", "plan_holding", "plan_stage", "success",
+              "episode_done", "episode_return", "episode_length", "episode_success"):
+        assert info[k].shape == (6,), k
+
+
+def test_slot_tasks_survive_partial_resets(pool):
+    pool.reset(seed=3)
+    gen = torch.Generator().manual_seed(0)
+    dones = torch.zeros(6, dtype=torch.long)
+    for _ in range(17):
+        term = [b for b in range(6) if torch.rand(1, generator=gen).item() < 0.2]
+        obs, r, te, tr, info = pool.step(_actions(6, terminate=term))
+        dones += info["episode_done"].long()
+        assert pool.task_index.tolist() == [0, 0, 1, 1, 2, 2]
+        assert info["task_index"].tolist() == [0, 0, 1, 1, 2, 2]
+        for b in range(6):
+            task = TASKS[b // M]
+            # the env's own parameters show which task the slot's instance runs
+            assert obs["state"][b, 2].item() == SCALE[task]
+            assert obs["state"][b, 3].item() == HORIZON[task]
+            assert obs["task_onehot"][b].argmax().item() == b // M
+            assert info["plan_receptacle"][b].item() == (0 if task == A else 1)
+    # slots finished at different times: resets really were partial
+    assert (dones > 0).all() and len(set(dones.tolist())) > 1
+
+
+def test_auto_reset_and_episode_stats(pool):
+    obs, _ = pool.reset(seed=11)
+    x0 = obs["state"][:, 0].clone()
+    # slot 0 (task A) terminates with success at its 2nd step; the rest run to their horizons.
+    ret = torch.zeros(6, dtype=torch.float64)
+    for t in range(1, 6):
+        term = [0] if t == 2 else []
+        prev = obs
+        obs, r, te, tr, info = pool.step(_actions(6, a0=0.5, terminate=term))
+        for b in range(6):
+            task = TASKS[b // M]
+            step_in_episode = prev["state"][b, 1].item() + 1
+            assert r[b].item() == pytest.approx(SCALE[task] * (step_in_episode + 0.5))
+        done = info["episode_done"]
+        assert torch.equal(done, te | tr)
+        if t == 2:
+            assert te[0] and info["success"][0] and info["episode_success"][0]
+            assert info["episode_return"][0].item() == pytest.approx(1.5 + 2.5)
+            assert info["episode_length"][0].item() == 2
+        if t == 3:  # variant B (slots 2, 3) truncates at its horizon of 3
+            for b in (2, 3):
+                assert tr[b] and not te[b] and not info["episode_success"][b]
+                assert info["episode_return"][b].item() == pytest.approx(2.0 * (1.5 + 2.5 + 3.5))
+                assert info["episode_length"][b].item() == 3
+        if t == 5:
+            for b in (1, 4, 5):  # variant A truncates at 5
+                assert tr[b]
+                assert info["episode_return"][b].item() == pytest.approx(sum(k + 0.5 for k in range(1, 6)))
+                assert info["episode_length"][b].item() == 5
+        for b in torch.nonzero(done).flatten().tolist():
+            # final_obs is the pre-reset obs: the finished episode's x0, one step after `prev`
+            fin = info["final_obs"]["state"][b]
+            assert fin[1].item() == prev["state"][b, 1].item() + 1
+            assert fin[0].item() == prev["state"][b, 0].item()
+            assert torch.equal(info["final_obs"]["task_onehot"][b], obs["task_onehot"][b])
+            # the returned obs starts a new episode, and plan_* describe it
+            assert obs["state"][b, 1].item() == 0.0
+            assert info["plan_stage"][b].item() == 0
+            assert obs["state"][b, 0].item() != fin[0].item()
+        for b in torch.nonzero(~done).flatten().tolist():
+            assert obs["state"][b, 1].item() == prev["state"][b, 1].item() + 1
+            assert info["plan_stage"][b].item() == obs["state"][b, 1].item()
+            assert info["episode_return"][b].item() == 0.0
+        ret += r.double()
+    assert x0[1].item() != obs["state"][1, 0].item()
+
+
+def _rollout(env, seed, steps=12):
+    obs, _ = env.reset(seed=seed)
+    out = [obs["state"].clone()]
+    gen = torch.Generator().manual_seed(1)
+    for _ in range(steps):
+        a = torch.rand(env.num_envs, 10, generator=gen) * 2 - 1
+        obs, r, te, tr, info = env.step(a)
+        out += [obs["state"].clone(), r.clone(), info["final_obs"]["state"][te | tr].clone()]
+    return out
+
+
+def test_determinism_same_seed_any_worker_count(pool):
+    first = _rollout(pool, seed=5)
+    again = _rollout(pool, seed=5)
+    other = make_multitask_env(TASKS, M, num_workers=1, seed=0)
+    try:
+        one_worker = _rollout(other, seed=5)
+        different = _rollout(other, seed=6)
+    finally:
+        other.close()
+    for x, y, z in zip(first, again, one_worker):
+        assert torch.equal(x, y) and torch.equal(x, z)
+    assert not torch.equal(first[0], different[0])
+    # episode k of slot b uses episode_seed(seed, b, k): all slots start differently
+    assert len(set(first[0][:, 0].tolist())) == 6
+    assert episode_seed(5, 0, 0) != episode_seed(5, 1, 0) != episode_seed(5, 0, 1)
+
+
+def test_vector_backend_matches_pool(pool):
+    """The single-batch (GPU-path) wrapper, run here on CPU with the test env hosting every task
+    in its sub-scenes via scene_tasks, gives exactly the pool's rollout."""
+    vec = make_multitask_env(TASKS, M, sim_backend="physx_cuda", seed=0)
+    try:
+        assert isinstance(vec, VectorTaskEnv)
+        assert vec.env.unwrapped.scene_tasks == [TASKS[b // M] for b in range(6)]
+        for x, y in zip(_rollout(pool, seed=9), _rollout(vec, seed=9)):
+            assert torch.equal(x, y)
+    finally:
+        vec.close()
+
+
+def test_bad_input():
+    with pytest.raises(ValueError, match="unknown env ids.*NoSuchTask-v0"):
+        make_multitask_env([A, "NoSuchTask-v0"], 1)
+    with pytest.raises(ValueError, match="envs_per_task"):
+        make_multitask_env([A], 0)
+    with pytest.raises(ValueError, match="empty"):
+        make_multitask_env([], 2)
+    with pytest.raises(ValueError, match="onehot_index"):
+        make_multitask_env([A, Bv], 1, onehot_index=[0, 8], num_tasks_max=8)
+    with pytest.raises(ValueError, match="obs_mode"):
+        make_multitask_env([A], 1, obs_mode="pointcloud")
+
+
+def test_close_and_gc_leave_no_workers():
+    env = make_multitask_env([A, Bv], 1, num_workers=2)
+    procs = env.worker_processes
+    assert all(p.is_alive() for p in procs)
+    env.reset()
+    env.close()
+    env.close()  # idempotent
+    assert _gone(procs)
+    with pytest.raises(RuntimeError, match="closed"):
+        env.step(torch.zeros(2, 10))
+    env = gym.make("FetchMultiTask-v0", tasks=[A], envs_per_task=2, num_workers=2)
+    procs = env.worker_processes
+    env.reset()
+    del env
+    gc.collect()
+    assert _gone(procs)
+
+
+def test_worker_crash_names_worker_and_env():
+    env = make_multitask_env([A, Bv], 1, num_workers=2, env_kwargs={Bv: {"crash_at_step": 2}})
+    procs = env.worker_processes
+    env.reset()
+    env.step(torch.zeros(2, 10))
+    with pytest.raises(WorkerError, match=r"worker 1 .*exit code 3.*slot 1 \(AuxDistillTestEnvB-v0\)"):
+        env.step(torch.zeros(2, 10))
+    assert _gone(procs)
+    with pytest.raises(WorkerError, match="earlier failure"):
+        env.step(torch.zeros(2, 10))
+
+
+def test_worker_exception_is_reported():
+    env = make_multitask_env([A, Bv], 1, num_workers=1, env_kwargs={A: {"raise_at_step": 1}})
+    procs = env.worker_processes
+    env.reset()
+    with pytest.raises(WorkerError, match=r"worker 0 .*slot 0 \(AuxDistillTestEnv-v0\)(.|\n)*injected failure"):
+        env.step(torch.zeros(2, 10))
+    assert _gone(procs)
+
+
+def test_depth_obs_through_shared_memory():
+    env = make_multitask_env([A, Bv], 1, num_workers=2, obs_mode="depth", camera_size=6)
+    try:
+        obs, _ = env.reset(seed=2)
+        assert env.obs_shapes["depth"] == (1, 6, 6)
+        obs, *_, info = env.step(_actions(2, a0=0.0))
+        assert obs["depth"].dtype == torch.float32 and obs["depth"].shape == (2, 1, 6, 6)
+        expect = (obs["state"][:, 0] + obs["state"][:, 1]).view(2, 1, 1, 1).expand(2, 1, 6, 6)
+        assert torch.allclose(obs["depth"], expect)
+    finally:
+        env.close()
+
+
+def test_maniskill_pickcube_pool():
+    env = make_multitask_env(["PickCube-v1"], 2, num_workers=2, seed=0)
+    try:
+        obs, info = env.reset()
+        assert obs["state"].shape == (2, 42)
+        assert info["plan_stage"].tolist() == [0, 0]  # defaults for an env without plan info
+        for _ in range(3):
+            obs, r, te, tr, info = env.step(torch.rand(2, 10) * 2 - 1)
+            assert torch.isfinite(r).all() and torch.isfinite(obs["state"]).all()
+    finally:
+        env.close()
+
+
+@pytest.mark.gpu
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_gpu_pickcube_batch():
+    env = make_multitask_env(["PickCube-v1"], 8, sim_backend="physx_cuda", seed=0)
+    try:
+        obs, info = env.reset()
+        assert obs["state"].is_cuda and obs["state"].shape[0] == 8
+        dones = 0
+        for _ in range(60):
+            obs, r, te, tr, info = env.step(torch.rand(8, 10, device=env.device) * 2 - 1)
+            assert r.is_cuda and torch.isfinite(r).all()
+            dones += int(info["episode_done"].sum())
+        assert dones >= 8  # PickCube-v1 truncates at 50 steps
+        assert (info["episode_length"][info["episode_done"]] > 0).all()
+    finally:
+        env.close()
+
+
+@pytest.mark.gpu
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_gpu_determinism():
+    env = make_multitask_env(["PickCube-v1"], 4, sim_backend="physx_cuda", seed=3)
+    try:
+        outs = [[o.cpu() for o in _rollout(env, seed=3, steps=5)] for _ in range(2)]
+    finally:
+        env.close()
+    for x, y in zip(*outs):
+        assert torch.allclose(x, y)
