@@ -1,18 +1,70 @@
-"""auxdistill-train: composes conf/config.yaml, validates it and (for now) prints it."""
+"""auxdistill-train: the Hydra app over conf/. Composes and validates the config, builds the env
+builders and the Runner (the only place things are instantiated), trains, evaluates, and prints a
+small success table. Also `python -m auxdistill.train`."""
 from __future__ import annotations
+
+import sys
+from pathlib import Path
 
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
 from auxdistill.cli import CONFIG_PATH, report_config_errors
 from auxdistill.config import validate
+from auxdistill.config.schema import TrainConfig
+
+
+def build_runner(cfg: TrainConfig, run_dir: Path, config_dict: dict, **kwargs):
+    """Runner for a validated, typed config, with env builders over auxdistill.envs.make_env."""
+    from auxdistill.envs.factory import make_env
+    from auxdistill.runner import Runner
+
+    def env_builder(layout, seed):
+        return make_env(layout, cfg.task, cfg.obs, cfg.sim, seed, training=True)
+
+    def eval_builder(layout, seed, split, difficulty):
+        return make_env(layout, cfg.task, cfg.obs, cfg.sim, seed, split=split,
+                        difficulty=difficulty, training=False)
+
+    return Runner(task=cfg.task, aux=cfg.aux, method=cfg.method, policy=cfg.policy, ppo=cfg.ppo,
+                  scale=cfg.scale, seed=cfg.seed, run_dir=run_dir, env_builder=env_builder,
+                  eval_builder=eval_builder, config_dict=config_dict,
+                  record_rerun=cfg.record_rerun, **kwargs)
+
+
+def format_table(results: dict) -> str:
+    lines = [f"{'split':<6} {'difficulty':<10} {'success':>8} {'picked':>7} {'opened':>7} "
+             f"{'placed':>7} {'episodes':>8}"]
+    for split, res in results.items():
+        for d, m in res.items():
+            lines.append(f"{split:<6} {d:<10} {m['success']:>8.2f} {m['picked']:>7.2f} "
+                         f"{m['opened']:>7.2f} {m['placed']:>7.2f} {m['episodes']:>8d}")
+    return "\n".join(lines)
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="config")
 @report_config_errors
 def main(cfg: DictConfig) -> None:
+    from hydra.core.hydra_config import HydraConfig
+
+    from auxdistill.algorithm import NonFiniteLossError
+    from auxdistill.checkpoint import CheckpointError
+    from auxdistill.runlog import write_git
+
     validate(cfg)
-    print(OmegaConf.to_yaml(cfg, resolve=True))
+    typed: TrainConfig = OmegaConf.to_object(cfg)
+    run_dir = Path(HydraConfig.get().runtime.output_dir)
+    write_git(run_dir)
+    runner = build_runner(typed, run_dir, OmegaConf.to_container(cfg, resolve=True),
+                          progress_bar=typed.progress_bar, resume=typed.resume)
+    try:
+        results = runner.run()
+    except (NonFiniteLossError, CheckpointError) as exc:
+        print(f"training stopped: {exc}", file=sys.stderr)
+        sys.exit(1)
+    print(f"run directory: {run_dir}")
+    if results:
+        print(format_table(results))
 
 
 if __name__ == "__main__":

@@ -100,6 +100,9 @@ class SimConfig:
     num_workers: int = 2  # CPU worker processes hosting physx_cpu instances
     device: str = "cpu"  # torch device of the learner
     force_threshold: Optional[float] = 30000.0  # N, training only (None disables)
+    # Replace every catalog env id by its toy twin (auxdistill/envs/toy.py): fast tests, smoke
+    # runs without ManiSkill. The real ids still go through validation unchanged.
+    toy_env: bool = False
 
 
 @dataclass
@@ -116,6 +119,8 @@ class ScaleConfig:
     eval_episodes: int = 20
     eval_every: int = 0  # updates between evaluations; 0 evaluates only at the end
     checkpoint_every: int = 10  # updates between checkpoints
+    eval_envs: int = 2  # parallel sub-envs used by evaluation
+    eval_record_episodes: int = 2  # evaluation episodes written to the rerun recording
 
 
 @dataclass
@@ -133,3 +138,21 @@ class TrainConfig:
     sweep: str = "default"
     variant: str = "${method.name}"
     record_rerun: bool = True
+    # "auto": resume from <run dir>/checkpoints/last.pt when it exists; "never"; or a checkpoint
+    # file / run directory to resume from.
+    resume: str = "auto"
+    progress_bar: bool = True
+
+
+@dataclass
+class EvalConfig:
+    """auxdistill-eval checkpoint=... split=... difficulty=... episodes=N"""
+
+    checkpoint: str = MISSING  # a checkpoint file or a run directory (uses checkpoints/last.pt)
+    split: str = "eval"
+    difficulty: str = "all"
+    episodes: int = 20
+    envs: int = 2  # parallel sub-envs
+    seed: int = 12345
+    out: Optional[str] = None  # eval.json path; default: the run directory of the checkpoint
+    toy_env: Optional[bool] = None  # None: as in the training config

@@ -1,0 +1,162 @@
+"""PPO over all tasks plus the AuxDistill distillation term, on one shared recurrent policy.
+
+act() samples actions during rollouts; update() computes GAE returns, updates PopArt, and runs the
+PPO epochs over recurrent minibatches. Loss terms are named; `distill` is always computed when the
+run has aux tasks, lambda > 0 and main-task envs in the batch (with lambda = 0 its value is
+reported as 0 and no teacher pass is run)."""
+from __future__ import annotations
+
+from collections import defaultdict
+from typing import Dict, List, Optional
+
+import torch
+from torch import nn
+
+from auxdistill.config.schema import PPOConfig
+from auxdistill.distill import distill_loss
+from auxdistill.model import ActorCritic
+from auxdistill.ppo import explained_variance, gae, ppo_terms
+from auxdistill.relevance import Relevance
+from auxdistill.storage import Batch, RolloutStorage
+
+
+class NonFiniteLossError(RuntimeError):
+    """A loss term became NaN or inf."""
+
+
+class AuxDistillPPO:
+    def __init__(self, model: ActorCritic, ppo: PPOConfig, distill_coef: float,
+                 relevance: Optional[Relevance], aux_onehot_ids: List[int], seed: int):
+        self.model = model
+        self.cfg = ppo
+        self.distill_coef = float(distill_coef)
+        self.relevance = relevance
+        self.aux_onehot_ids = list(aux_onehot_ids)
+        self.optimizer = torch.optim.Adam(model.parameters(), lr=ppo.lr, eps=1e-5)
+        self.generator = torch.Generator().manual_seed(seed)
+        self.num_updates_done = 0
+
+    # ---- acting ------------------------------------------------------------------------------
+    def set_lr(self, lr: float) -> None:
+        for g in self.optimizer.param_groups:
+            g["lr"] = lr
+
+    @torch.no_grad()
+    def act(self, obs, hidden, starts, onehot_index, deterministic: bool = False):
+        feat, hidden = self.model.forward_seq({k: v[None] for k, v in obs.items()}, hidden, starts[None])
+        feat = feat[0]
+        mean = self.model.action_mean(feat)
+        std = self.model.log_std.exp().expand_as(mean)
+        if deterministic:
+            action = mean
+        else:
+            noise = torch.randn(mean.shape, generator=self.generator).to(mean.device)
+            action = mean + std * noise
+        logp = self.model.distribution(mean).log_prob(action).sum(-1)
+        _, value = self.model.value(feat, obs["task_onehot"], onehot_index)
+        return action, logp, value, hidden
+
+    @torch.no_grad()
+    def value_after(self, obs, hidden, onehot_index, starts=None):
+        """Unnormalised value of obs given the hidden state before it (starts: obs begins an
+        episode; default none does, as for the final observation of a truncated episode)."""
+        if starts is None:
+            starts = torch.zeros_like(onehot_index, dtype=torch.bool)
+        feat, _ = self.model.forward_seq({k: v[None] for k, v in obs.items()}, hidden, starts[None])
+        return self.model.value(feat[0], obs["task_onehot"], onehot_index)[1]
+
+    # ---- learning ----------------------------------------------------------------------------
+    def compute_returns(self, storage: RolloutStorage, gamma: torch.Tensor) -> None:
+        adv, ret = gae(storage.rewards, storage.values, storage.last_values, storage.terminated,
+                       storage.truncated, storage.final_values, gamma, self.cfg.gae_lambda)
+        storage.advantages.copy_(adv)
+        storage.returns.copy_(ret)
+
+    def _distill(self, batch: Batch, mean: torch.Tensor) -> torch.Tensor:
+        m = batch.is_main
+        N = len(self.aux_onehot_ids)
+        if self.relevance is None or N == 0 or self.distill_coef == 0.0 or not bool(m.any()):
+            return torch.zeros((), device=mean.device)
+        T = batch.starts.shape[0]
+        Bm = int(m.sum())
+        # Teacher: the same network, re-unrolled from the stored chunk state under every aux task
+        # id in one batched forward pass (aux-major replication of the main-task columns).
+        obs = {}
+        for k, v in batch.obs.items():
+            vm = v[:, m]
+            obs[k] = vm.unsqueeze(1).expand(T, N, *vm.shape[1:]).reshape(T, N * Bm, *vm.shape[2:])
+        onehot = torch.zeros(N, self.model.num_tasks_max, device=mean.device)
+        onehot[torch.arange(N), torch.tensor(self.aux_onehot_ids)] = 1.0
+        obs["task_onehot"] = onehot[None, :, None, :].expand(T, N, Bm, -1).reshape(T, N * Bm, -1)
+        rep = lambda x: x[:, m].unsqueeze(1).expand(x.shape[0], N, Bm, x.shape[-1]).reshape(  # noqa
+            x.shape[0], N * Bm, x.shape[-1])
+        hidden = (rep(batch.hidden[0]), rep(batch.hidden[1]))
+        starts = batch.starts[:, m].unsqueeze(1).expand(T, N, Bm).reshape(T, N * Bm)
+        with torch.no_grad():
+            tfeat, _ = self.model.forward_seq(obs, hidden, starts)
+            tmean = self.model.action_mean(tfeat).view(T, N, Bm, -1).permute(0, 2, 1, 3)
+        w = self.relevance(batch.plan_receptacle[:, m], batch.plan_picked[:, m], batch.plan_opened[:, m])
+        log_std = self.model.log_std
+        return distill_loss(mean[:, m], log_std.expand_as(mean[:, m]), tmean,
+                            log_std.detach().expand_as(tmean), w)
+
+    def loss(self, batch: Batch):
+        """Named loss terms and diagnostics for one minibatch (no optimizer step)."""
+        c = self.cfg
+        model = self.model
+        feat, _ = model.forward_seq(batch.obs, batch.hidden, batch.starts)
+        mean = model.action_mean(feat)
+        dist = model.distribution(mean)
+        new_logp = dist.log_prob(batch.actions).sum(-1)
+        entropy = dist.entropy().sum(-1)
+        ids = batch.onehot_index.unsqueeze(0).expand_as(batch.starts)
+        vnorm, _ = model.value(feat, batch.obs["task_onehot"], ids)
+        head = model.value_head
+        targets = head.normalize(batch.returns, ids)
+        old_vnorm = head.normalize(batch.values, ids)
+        terms, diag = ppo_terms(new_logp, batch.log_probs, batch.advantages, vnorm, old_vnorm,
+                                targets, entropy, c.clip, c.clip_value_loss)
+        terms["distill"] = self._distill(batch, mean)
+        terms["total"] = (terms["policy"] + c.value_coef * terms["value"]
+                          - c.entropy_coef * terms["entropy"] + self.distill_coef * terms["distill"])
+        return terms, diag
+
+    def update(self, storage: RolloutStorage, onehot_index: torch.Tensor, is_main: torch.Tensor,
+               gamma: torch.Tensor) -> Dict[str, float]:
+        c = self.cfg
+        self.compute_returns(storage, gamma)
+        ids = onehot_index.unsqueeze(0).expand_as(storage.returns)
+        head = self.model.value_head
+        head.update(storage.returns, ids)
+        # Scale-free policy gradient across tasks: advantages in PopArt-normalised units.
+        adv = storage.advantages / head.sigma[ids]
+        if c.normalize_advantage:
+            adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+        storage.advantages.copy_(adv)
+
+        sums: Dict[str, float] = defaultdict(float)
+        n = 0
+        for _ in range(c.epochs):
+            for batch in storage.minibatches(c.num_minibatches, onehot_index, is_main, self.generator):
+                terms, diag = self.loss(batch)
+                for name, val in terms.items():
+                    if not torch.isfinite(val):
+                        raise NonFiniteLossError(
+                            f"loss term {name!r} is {float(val)} at update {self.num_updates_done + 1}")
+                self.optimizer.zero_grad(set_to_none=True)
+                terms["total"].backward()
+                grad_norm = nn.utils.clip_grad_norm_(self.model.parameters(), c.max_grad_norm)
+                if not torch.isfinite(grad_norm):
+                    raise NonFiniteLossError(
+                        f"gradient norm is {float(grad_norm)} at update {self.num_updates_done + 1}")
+                self.optimizer.step()
+                for name, val in terms.items():
+                    sums[name] += float(val.detach())
+                for name, val in diag.items():
+                    sums[name] += val
+                sums["grad_norm"] += float(grad_norm)
+                n += 1
+        self.num_updates_done += 1
+        out = {k: v / n for k, v in sums.items()}
+        out["explained_variance"] = explained_variance(storage.values.flatten(), storage.returns.flatten())
+        return out

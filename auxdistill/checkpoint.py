@@ -1,0 +1,51 @@
+"""Atomic checkpoints (write to a temp file in the same folder, then rename) and loading with a
+clear error for a missing, truncated or foreign file."""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import torch
+
+FORMAT = "auxdistill-checkpoint-v1"
+REQUIRED = ("format", "model", "optimizer", "update", "env_steps", "config")
+
+
+class CheckpointError(RuntimeError):
+    """The checkpoint cannot be used. The message says which file and why."""
+
+
+def save_checkpoint(path: str | Path, payload: dict) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+    torch.save({"format": FORMAT, **payload}, tmp)
+    with open(tmp, "rb") as f:
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    return path
+
+
+def resolve_checkpoint(path: str | Path) -> Path:
+    """A checkpoint file, or a run directory holding checkpoints/last.pt."""
+    p = Path(path)
+    if p.is_dir():
+        p = p / "checkpoints" / "last.pt"
+    if not p.is_file():
+        raise CheckpointError(f"checkpoint {p} does not exist")
+    return p
+
+
+def load_checkpoint(path: str | Path, map_location="cpu") -> dict:
+    p = resolve_checkpoint(path)
+    try:
+        data = torch.load(p, map_location=map_location, weights_only=False)
+    except Exception as exc:  # truncated zip, pickling garbage, ...
+        raise CheckpointError(f"checkpoint {p} is corrupt or unreadable "
+                              f"({type(exc).__name__}: {exc}); not restarting silently") from exc
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise CheckpointError(f"checkpoint {p} is not an {FORMAT} file")
+    missing = [k for k in REQUIRED if k not in data]
+    if missing:
+        raise CheckpointError(f"checkpoint {p} lacks {missing}")
+    return data

@@ -1,0 +1,104 @@
+"""Builds the batched multi-task env for a task layout: the real ManiSkill env through
+tasks.multitask.make_multitask_env, or the toy twin (auxdistill/envs/toy.py) when
+`sim.toy_env` is true. The runner never calls this itself: the entry point passes a builder in."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import List, Sequence
+
+from auxdistill.config.schema import ObsConfig, SimConfig, TaskConfig
+
+
+@dataclass(frozen=True)
+class TaskLayout:
+    """Which task each sub-env runs and which one-hot id it shows.
+
+    task_names/env_ids list the run's tasks [main, aux_1, ..., aux_N]; slots are grouped by task
+    (envs_per_task consecutive slots for each entry of `tasks`), slot b shows onehot[b]."""
+
+    task_names: tuple
+    env_ids: tuple
+    tasks: tuple  # indices into task_names that get envs, in slot order
+    onehot_indices: tuple  # one-hot id per entry of `tasks`
+    envs_per_task: int
+    num_tasks_max: int
+
+    @property
+    def task_index(self) -> List[int]:
+        return [t for t in self.tasks for _ in range(self.envs_per_task)]
+
+    @property
+    def onehot_index(self) -> List[int]:
+        return [o for o in self.onehot_indices for _ in range(self.envs_per_task)]
+
+    @property
+    def num_envs(self) -> int:
+        return len(self.tasks) * self.envs_per_task
+
+
+def make_env(layout: TaskLayout, task: TaskConfig, obs: ObsConfig, sim: SimConfig, seed: int,
+             split: str | None = None, difficulty: str | None = None, training: bool = True,
+             envs_per_task: int | None = None):
+    """The env for `layout` (optionally overriding split / difficulty / envs per task, for eval)."""
+    split = split or task.split
+    difficulty = difficulty or task.difficulty
+    m = envs_per_task or layout.envs_per_task
+    used_env_ids = [layout.env_ids[t] for t in layout.tasks]
+    if sim.toy_env:
+        from auxdistill.envs.toy import ToyTaskEnv
+
+        return ToyTaskEnv(
+            env_ids=list(layout.env_ids),
+            task_index=[t for t in layout.tasks for _ in range(m)],
+            onehot_index=[o for o in layout.onehot_indices for _ in range(m)],
+            num_tasks_max=layout.num_tasks_max,
+            obs_mode=obs.mode,
+            camera_size=obs.camera_size,
+            receptacles=list(task.receptacles),
+            difficulty=difficulty,
+            seed=seed,
+            device=sim.device,
+        )
+    try:
+        from tasks.multitask import make_multitask_env
+    except ImportError as exc:  # the world package is built beside the learner
+        raise RuntimeError(
+            f"tasks.multitask.make_multitask_env is not available ({exc}); "
+            "use sim.toy_env=true for the toy env") from exc
+    return make_multitask_env(
+        env_ids=used_env_ids,
+        envs_per_task=m,
+        onehot_index=list(layout.onehot_indices),
+        num_tasks_max=layout.num_tasks_max,
+        obs_mode=obs.mode,
+        camera_size=obs.camera_size,
+        split=split,
+        difficulty=difficulty,
+        receptacles=list(task.receptacles),
+        sim_backend=sim.backend,
+        num_workers=sim.num_workers,
+        seed=seed,
+        force_threshold=sim.force_threshold if training else None,
+        device=sim.device,
+    )
+
+
+def layouts_for(task_names: Sequence[str], env_ids: Sequence[str], envs_per_task: int,
+                num_tasks_max: int, train_aux_tasks: bool, curriculum: bool) -> List[TaskLayout]:
+    """One layout per training stage over M * (N + 1) envs in all (M = envs_per_task), as the
+    config validation counts them. Plain methods: one stage, M envs for each of main + aux tasks;
+    monolithic (train_aux_tasks false): all envs on the main task (same compute). RL Curriculum:
+    stage 1 M envs per aux task, stage 2 all envs on the main task under the fresh id N + 1."""
+    n = len(task_names)
+    names, ids = tuple(task_names), tuple(env_ids)
+    total = envs_per_task * n
+    if curriculum:
+        aux = tuple(range(1, n))
+        return [
+            TaskLayout(names, ids, aux, aux, envs_per_task, num_tasks_max),
+            TaskLayout(names, ids, (0,), (n,), total, num_tasks_max),
+        ]
+    if not train_aux_tasks:
+        return [TaskLayout(names, ids, (0,), (0,), total, num_tasks_max)]
+    tasks = tuple(range(n))
+    return [TaskLayout(names, ids, tasks, tasks, envs_per_task, num_tasks_max)]

@@ -1,0 +1,170 @@
+"""Evaluation: the deterministic policy on the main task, success and stage-wise progress
+(picked, opened, placed) per split and difficulty, written to eval.json.
+
+CLI: auxdistill-eval checkpoint=<file or run dir> split=train|eval difficulty=easy|hard|all episodes=N
+"""
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+from typing import Dict, List, Optional
+
+import torch
+from omegaconf import OmegaConf
+
+from auxdistill.config.schema import DIFFICULTIES, SPLITS, EvalConfig, TrainConfig
+from auxdistill.model import ActorCritic
+
+MAX_STEPS_PER_EPISODE = 20_000  # guard against an env that never finishes an episode
+
+
+@torch.no_grad()
+def run_episodes(model: ActorCritic, env, episodes: int, seed: int, recorder=None,
+                 record_episodes: int = 0) -> List[Dict]:
+    """Runs the deterministic policy until each slot finished its quota of episodes (quotas split
+    `episodes` over the slots, so short episodes are not over-represented)."""
+    B = env.num_envs
+    device = env.device
+    quota = torch.tensor([episodes // B + (1 if b < episodes % B else 0) for b in range(B)], device=device)
+    done_count = torch.zeros(B, dtype=torch.long, device=device)
+    obs, info = env.reset(seed=seed)
+    onehot = env.onehot_index.to(device)
+    hidden = model.initial_hidden(B, device)
+    starts = torch.ones(B, dtype=torch.bool, device=device)
+    rec = info["plan_receptacle"].clone()
+    picked = info["plan_picked"].clone()
+    opened = info["plan_opened"].clone()
+    out: List[Dict] = []
+    slot0_episode, t = 0, 0
+    for _ in range(MAX_STEPS_PER_EPISODE * max(1, int(quota.max()))):
+        if bool((done_count >= quota).all()):
+            break
+        if recorder is not None and slot0_episode < record_episodes and done_count[0] < quota[0]:
+            recorder.eval_frame(slot0_episode, t, obs, 0)
+        feat, hidden = model.forward_seq({k: v[None] for k, v in obs.items()}, hidden, starts[None])
+        action = model.action_mean(feat[0]).clamp(-1, 1)
+        obs, _, term, trunc, info = env.step(action)
+        t += 1
+        ended = info["episode_done"]
+        succ = info["episode_success"]
+        ep_picked = info.get("episode_picked", picked | succ)
+        ep_opened = info.get("episode_opened", opened | succ)
+        for b in ended.nonzero(as_tuple=True)[0].tolist():
+            if done_count[b] < quota[b]:
+                out.append({
+                    "receptacle": int(rec[b]), "success": bool(succ[b]),
+                    "picked": bool(ep_picked[b] or picked[b] or succ[b]),
+                    "opened": bool(ep_opened[b] or opened[b] or succ[b]),
+                    "placed": bool(succ[b]),
+                    "return": float(info["episode_return"][b]), "length": int(info["episode_length"][b]),
+                })
+            done_count[b] += 1
+            if b == 0:
+                slot0_episode += 1
+                t = 0
+        # plan_* describe the returned obs: the new episode where a slot just reset.
+        rec = torch.where(ended, info["plan_receptacle"], rec)
+        picked = torch.where(ended, info["plan_picked"], picked | info["plan_picked"])
+        opened = torch.where(ended, info["plan_opened"], opened | info["plan_opened"])
+        starts = term | trunc
+    return out
+
+
+def summarize(episodes: List[Dict], difficulty: str) -> Dict[str, Dict]:
+    groups = {"easy": [e for e in episodes if e["receptacle"] == 0],
+              "hard": [e for e in episodes if e["receptacle"] != 0]}
+    if difficulty == "all":
+        groups["all"] = episodes
+    else:
+        groups = {difficulty: groups[difficulty]}
+    res = {}
+    for name, eps in groups.items():
+        if not eps and name != difficulty:
+            continue
+        n = max(1, len(eps))
+        res[name] = {m: sum(e[m] for e in eps) / n for m in ("success", "picked", "opened", "placed")}
+        res[name]["episodes"] = len(eps)
+    return res
+
+
+def write_eval_json(path: Path, step: int, checkpoint: str, split: str, results: Dict) -> dict:
+    """Merges one split's results into eval.json (other splits already there are kept when they
+    belong to the same checkpoint step)."""
+    path = Path(path)
+    data = {"step": int(step), "checkpoint": str(checkpoint), "results": {}}
+    if path.exists():
+        try:
+            old = json.loads(path.read_text())
+            if old.get("step") == step:
+                data["results"] = old.get("results", {})
+        except json.JSONDecodeError:
+            pass
+    data["results"].setdefault(split, {}).update(results)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2))
+    os.replace(tmp, path)
+    return data
+
+
+def main(argv: Optional[List[str]] = None) -> None:
+    from auxdistill.checkpoint import CheckpointError, load_checkpoint, resolve_checkpoint
+    from auxdistill.config import ConfigError
+    from auxdistill.envs.factory import TaskLayout, make_env
+
+    argv = sys.argv[1:] if argv is None else argv
+    try:
+        bad = [a for a in argv if "=" not in a]
+        if bad:
+            raise ConfigError(f"arguments must be key=value, got {bad}")
+        try:
+            ecfg = OmegaConf.merge(OmegaConf.structured(EvalConfig), OmegaConf.from_dotlist(argv))
+            ev: EvalConfig = OmegaConf.to_object(ecfg)
+        except Exception as exc:  # unknown key, wrong type, missing checkpoint=
+            raise ConfigError(str(exc).splitlines()[0]) from exc
+        if ev.split not in SPLITS:
+            raise ConfigError(f"split={ev.split!r} is not one of {', '.join(SPLITS)}")
+        if ev.difficulty not in DIFFICULTIES:
+            raise ConfigError(f"difficulty={ev.difficulty!r} is not one of {', '.join(DIFFICULTIES)}")
+        if ev.episodes < 1 or ev.envs < 1:
+            raise ConfigError("episodes and envs must be >= 1")
+        ckpt_path = resolve_checkpoint(ev.checkpoint)
+        ckpt = load_checkpoint(ckpt_path)
+    except ConfigError as exc:
+        print(f"config error: {exc}", file=sys.stderr)
+        sys.exit(2)
+    except CheckpointError as exc:
+        print(f"checkpoint error: {exc}", file=sys.stderr)
+        sys.exit(2)
+    cfg: TrainConfig = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(TrainConfig),
+                                                           ckpt["config"]))
+    if ev.toy_env is not None:
+        cfg.sim.toy_env = ev.toy_env
+    results = evaluate_checkpoint(ckpt, cfg, ev.split, ev.difficulty, ev.episodes, ev.envs, ev.seed,
+                                  TaskLayout, make_env)
+    out = Path(ev.out) if ev.out else ckpt_path.parent.parent / "eval.json"
+    data = write_eval_json(out, ckpt["env_steps"], str(ckpt_path), ev.split, results)
+    print(json.dumps(data["results"], indent=2))
+    print(f"wrote {out}")
+
+
+def evaluate_checkpoint(ckpt, cfg: TrainConfig, split, difficulty, episodes, envs, seed,
+                        TaskLayout, make_env):
+    layout = TaskLayout((cfg.task.name,), (cfg.task.env_id,), (0,), (ckpt["eval_onehot"],), envs,
+                        cfg.task.max_tasks)
+    env = make_env(layout, cfg.task, cfg.obs, cfg.sim, seed, split=split, difficulty=difficulty,
+                   training=False)
+    try:
+        model = ActorCritic(env.obs_shapes, ckpt["action_dim"], cfg.task.max_tasks, cfg.policy,
+                            cfg.ppo.popart_beta).to(env.device)
+        model.load_state_dict(ckpt["model"])
+        model.eval()
+        eps = run_episodes(model, env, episodes, seed)
+    finally:
+        env.close()
+    return summarize(eps, difficulty)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,167 @@
+"""The policy: GroupNorm ResNet visual encoder (skipped in state mode), 2-layer LSTM over
+[visual features, state sensors, task one-hot], Gaussian actor with a state-independent log-std,
+and a 2-layer critic on [LSTM output, task one-hot] with one PopArt-normalised value per task id."""
+from __future__ import annotations
+
+import math
+from typing import Dict, Tuple
+
+import torch
+from torch import nn
+
+from auxdistill.config.schema import PolicyConfig
+from auxdistill.popart import PopArtHead
+
+VISUAL_KEYS = ("depth", "rgb")
+VECTOR_KEYS = ("state", "task_onehot", "target_onehot")
+Hidden = Tuple[torch.Tensor, torch.Tensor]
+
+
+def _gn(c: int) -> nn.GroupNorm:
+    for g in (16, 8, 4, 2):
+        if c % g == 0:
+            return nn.GroupNorm(g, c)
+    return nn.GroupNorm(1, c)
+
+
+class BasicBlock(nn.Module):
+    expansion = 1
+
+    def __init__(self, cin: int, planes: int, stride: int):
+        super().__init__()
+        self.body = nn.Sequential(
+            nn.Conv2d(cin, planes, 3, stride, 1, bias=False), _gn(planes), nn.ReLU(inplace=True),
+            nn.Conv2d(planes, planes, 3, 1, 1, bias=False), _gn(planes))
+        self.skip = (nn.Identity() if stride == 1 and cin == planes else
+                     nn.Sequential(nn.Conv2d(cin, planes, 1, stride, bias=False), _gn(planes)))
+
+    def forward(self, x):
+        return torch.relu(self.body(x) + self.skip(x))
+
+
+class Bottleneck(nn.Module):
+    expansion = 4
+
+    def __init__(self, cin: int, planes: int, stride: int):
+        super().__init__()
+        out = planes * 4
+        self.body = nn.Sequential(
+            nn.Conv2d(cin, planes, 1, bias=False), _gn(planes), nn.ReLU(inplace=True),
+            nn.Conv2d(planes, planes, 3, stride, 1, bias=False), _gn(planes), nn.ReLU(inplace=True),
+            nn.Conv2d(planes, out, 1, bias=False), _gn(out))
+        self.skip = (nn.Identity() if stride == 1 and cin == out else
+                     nn.Sequential(nn.Conv2d(cin, out, 1, stride, bias=False), _gn(out)))
+
+    def forward(self, x):
+        return torch.relu(self.body(x) + self.skip(x))
+
+
+RESNETS = {  # block, blocks per stage
+    "resnet_small": (BasicBlock, (1, 1, 1)),
+    "resnet18": (BasicBlock, (2, 2, 2, 2)),
+    "resnet50": (Bottleneck, (3, 4, 6, 3)),
+}
+
+
+class ResNetEncoder(nn.Module):
+    def __init__(self, in_channels: int, kind: str, base_width: int, feature_dim: int):
+        super().__init__()
+        if kind not in RESNETS:
+            raise ValueError(f"unknown visual encoder {kind!r}; one of {sorted(RESNETS)}")
+        block, counts = RESNETS[kind]
+        w = base_width
+        layers = [nn.Conv2d(in_channels, w, 3 if kind == "resnet_small" else 7,
+                            2, 1 if kind == "resnet_small" else 3, bias=False), _gn(w),
+                  nn.ReLU(inplace=True)]
+        if kind != "resnet_small":
+            layers.append(nn.MaxPool2d(3, 2, 1))
+        cin = w
+        for i, n in enumerate(counts):
+            planes = w * (2 ** i)
+            for j in range(n):
+                layers.append(block(cin, planes, 2 if (j == 0 and i > 0) else 1))
+                cin = planes * block.expansion
+        layers += [nn.AdaptiveAvgPool2d(1), nn.Flatten(), nn.Linear(cin, feature_dim),
+                   nn.ReLU(inplace=True)]
+        self.net = nn.Sequential(*layers)
+
+    def forward(self, x):
+        return self.net(x)
+
+
+class ActorCritic(nn.Module):
+    def __init__(self, obs_shapes: Dict[str, tuple], action_dim: int, num_tasks_max: int,
+                 cfg: PolicyConfig, popart_beta: float):
+        super().__init__()
+        self.visual_keys = [k for k in VISUAL_KEYS if k in obs_shapes]
+        self.vector_keys = [k for k in VECTOR_KEYS if k in obs_shapes]
+        self.num_tasks_max = num_tasks_max
+        self.hidden_size = cfg.hidden_size
+        self.num_layers = cfg.num_layers
+        in_dim = sum(int(math.prod(obs_shapes[k])) for k in self.vector_keys)
+        if self.visual_keys:
+            channels = sum(obs_shapes[k][0] for k in self.visual_keys)
+            self.encoder = ResNetEncoder(channels, cfg.visual_encoder, cfg.visual_base_width,
+                                         cfg.visual_feature_dim)
+            in_dim += cfg.visual_feature_dim
+        else:
+            self.encoder = None
+        self.lstm = nn.LSTM(in_dim, cfg.hidden_size, cfg.num_layers)
+        self.actor_mean = nn.Linear(cfg.hidden_size, action_dim)
+        self.log_std = nn.Parameter(torch.full((action_dim,), float(cfg.init_log_std)))
+        self.critic_body = nn.Sequential(nn.Linear(cfg.hidden_size + num_tasks_max, cfg.critic_hidden),
+                                         nn.ReLU())
+        self.value_head = PopArtHead(cfg.critic_hidden, num_tasks_max, popart_beta)
+        for m in self.modules():
+            if isinstance(m, nn.Linear):
+                nn.init.orthogonal_(m.weight, math.sqrt(2))
+                nn.init.zeros_(m.bias)
+        nn.init.orthogonal_(self.actor_mean.weight, 0.01)
+        nn.init.orthogonal_(self.value_head.linear.weight, 1.0)
+
+    def initial_hidden(self, batch: int, device=None) -> Hidden:
+        z = torch.zeros(self.num_layers, batch, self.hidden_size, device=device)
+        return z, z.clone()
+
+    def _embed(self, obs: Dict[str, torch.Tensor], lead: int) -> torch.Tensor:
+        """obs tensors shaped [N, ...] (N = T*B flattened) -> LSTM input [N, D]."""
+        parts = [obs[k].reshape(lead, -1).float() for k in self.vector_keys]
+        if self.encoder is not None:
+            imgs = []
+            for k in self.visual_keys:
+                x = obs[k].float()
+                x = x / 255.0 if k == "rgb" else x.clamp(0.0, 10.0) / 10.0
+                imgs.append(x.reshape(lead, *x.shape[-3:]))
+            parts.insert(0, self.encoder(torch.cat(imgs, dim=1)))
+        return torch.cat(parts, dim=-1)
+
+    def forward_seq(self, obs: Dict[str, torch.Tensor], hidden: Hidden, starts: torch.Tensor):
+        """obs [T, B, ...], hidden ([L, B, H] x 2) before step 0, starts [T, B] (obs t begins an
+        episode: the hidden state is zeroed before it). Returns LSTM outputs [T, B, H], hidden."""
+        T, B = starts.shape
+        x = self._embed({k: obs[k] for k in self.vector_keys + self.visual_keys}, T * B).view(T, B, -1)
+        h, c = hidden
+        # Run the LSTM in segments between the time steps at which some slot restarts.
+        cuts = [0] + [t for t in range(1, T) if bool(starts[t].any())] + [T]
+        outs = []
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            keep = (~starts[a]).to(x.dtype).view(1, B, 1)
+            h, c = h * keep, c * keep
+            out, (h, c) = self.lstm(x[a:b], (h, c))
+            outs.append(out)
+        return torch.cat(outs, 0), (h, c)
+
+    def action_mean(self, feat: torch.Tensor) -> torch.Tensor:
+        return self.actor_mean(feat)
+
+    def values_normalized(self, feat: torch.Tensor, onehot: torch.Tensor) -> torch.Tensor:
+        """All K normalised values [..., K]."""
+        return self.value_head(self.critic_body(torch.cat([feat, onehot], dim=-1)))
+
+    def value(self, feat, onehot, task_ids):
+        """(normalised, unnormalised) value of each step's own task id."""
+        vn = self.values_normalized(feat, onehot).gather(-1, task_ids.unsqueeze(-1)).squeeze(-1)
+        return vn, self.value_head.denormalize(vn, task_ids)
+
+    def distribution(self, mean: torch.Tensor) -> torch.distributions.Normal:
+        return torch.distributions.Normal(mean, self.log_std.exp().expand_as(mean))

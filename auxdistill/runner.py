@@ -1,0 +1,339 @@
+"""The training loop: rollouts over the multi-task env, updates, logging, evaluation, checkpoints,
+resume. Methods differ only by config (task layouts per stage, lambda); no method is a code path."""
+from __future__ import annotations
+
+import random
+import time
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Dict, List, Optional
+
+import numpy as np
+import torch
+
+from auxdistill.algorithm import AuxDistillPPO, NonFiniteLossError
+from auxdistill.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from auxdistill.config.schema import (AuxConfig, MethodConfig, PolicyConfig, PPOConfig,
+                                      ScaleConfig, TaskConfig)
+from auxdistill.envs.factory import TaskLayout, layouts_for
+from auxdistill.evaluate import run_episodes, summarize, write_eval_json
+from auxdistill.model import ActorCritic
+from auxdistill.relevance import Relevance
+from auxdistill.rundir import COMPLETED, FAILED, RUNNING, write_status
+from auxdistill.runlog import MetricsLog, Recorder
+from auxdistill.storage import RolloutStorage
+from tasks.api import ACTION_DIM
+
+EnvBuilder = Callable[..., object]  # (layout, seed) -> env ; eval: (layout, seed, split, difficulty)
+
+
+@dataclass
+class Stage:
+    layout: TaskLayout
+    updates: int
+
+
+def plan_stages(layouts: List[TaskLayout], total_steps: int, rollout_steps: int,
+                curriculum_aux_fraction: float) -> List[Stage]:
+    """Update counts per stage. Every env step counts against the budget, aux-task steps included;
+    the RL Curriculum spends curriculum_aux_fraction of it in stage 1."""
+    if len(layouts) == 1:
+        return [Stage(layouts[0], max(1, total_steps // (layouts[0].num_envs * rollout_steps)))]
+    first_steps = curriculum_aux_fraction * total_steps
+    u1 = max(1, int(first_steps // (layouts[0].num_envs * rollout_steps)))
+    u2 = max(1, int((total_steps - first_steps) // (layouts[1].num_envs * rollout_steps)))
+    return [Stage(layouts[0], u1), Stage(layouts[1], u2)]
+
+
+class Runner:
+    def __init__(self, *, task: TaskConfig, aux: AuxConfig, method: MethodConfig,
+                 policy: PolicyConfig, ppo: PPOConfig, scale: ScaleConfig, seed: int,
+                 run_dir: str | Path, env_builder: EnvBuilder, eval_builder: Optional[EnvBuilder] = None,
+                 config_dict: Optional[dict] = None, record_rerun: bool = True,
+                 progress_bar: bool = False, resume: str = "auto",
+                 on_update: Optional[Callable[[int], None]] = None):
+        self.task, self.aux, self.method, self.policy = task, aux, method, policy
+        self.ppo, self.scale, self.seed = ppo, scale, seed
+        self.run_dir = Path(run_dir)
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self.ckpt_path = self.run_dir / "checkpoints" / "last.pt"
+        self.env_builder, self.eval_builder = env_builder, eval_builder
+        self.config_dict = config_dict or {}
+        self.record_rerun, self.progress_bar, self.resume = record_rerun, progress_bar, resume
+        self.on_update = on_update
+        self.task_names = [task.name] + [t.name for t in aux.tasks]
+        env_ids = [task.env_id] + [t.env_id for t in aux.tasks]
+        curriculum = method.curriculum_aux_fraction > 0
+        layouts = layouts_for(self.task_names, env_ids, scale.envs_per_task, task.max_tasks,
+                              method.train_aux_tasks, curriculum)
+        self.stages = plan_stages(layouts, scale.total_steps, ppo.rollout_steps,
+                                  method.curriculum_aux_fraction)
+        last = self.stages[-1].layout
+        self.eval_onehot = last.onehot_indices[last.tasks.index(0)]
+        self.relevance = Relevance([t.relevant_when for t in aux.tasks]) if aux.tasks else None
+        self.aux_onehot_ids = list(range(1, len(aux.tasks) + 1))
+        self.metrics = MetricsLog(self.run_dir)
+        self.windows = {n: {"success": deque(maxlen=20), "return": deque(maxlen=20)}
+                        for n in self.task_names}
+        self.env = None
+        self.model = None
+        self.algo = None
+        self.env_steps = 0
+        self.update = 0
+        self.last_eval: Dict = {}
+
+    # ---- construction ------------------------------------------------------------------------
+    def _stage_of(self, update: int):
+        start = 0
+        for i, st in enumerate(self.stages):
+            if update < start + st.updates:
+                return i, update - start
+            start += st.updates
+        return len(self.stages) - 1, self.stages[-1].updates
+
+    def _open_stage(self, i: int, state: Optional[dict] = None):
+        layout = self.stages[i].layout
+        if self.env is not None:
+            self.env.close()
+        self.env = self.env_builder(layout, self.seed * 1000 + i)
+        env = self.env
+        self.layout = layout
+        dev = env.device
+        self.task_index = torch.as_tensor(layout.task_index, device=dev)
+        self.onehot_index = torch.as_tensor(layout.onehot_index, device=dev)
+        self.is_main = self.task_index == 0
+        self.gamma = torch.where(self.is_main, torch.tensor(self.ppo.gamma_main, device=dev),
+                                 torch.tensor(self.ppo.gamma_aux, device=dev))
+        if state is not None and state.get("env_state") is not None and hasattr(env, "load_state_dict"):
+            env.load_state_dict(state["env_state"])
+            self.obs = {k: v.to(dev) for k, v in state["obs"].items()}
+            self.plan = {k: v.to(dev) for k, v in state["plan"].items()}
+            self.starts = state["starts"].to(dev)
+            self.hidden = tuple(h.to(dev) for h in state["hidden"])
+            fresh = False
+        else:
+            if state is not None:
+                print("note: this env cannot restore its state; resuming from a fresh reset")
+            self.obs, info = env.reset(seed=self.seed * 1000 + i + 7919 * self.update)
+            self.plan = {k: info[k] for k in ("plan_receptacle", "plan_picked", "plan_opened")}
+            self.starts = torch.ones(env.num_envs, dtype=torch.bool, device=dev)
+            self.hidden = None
+            fresh = True
+        if self.model is None:
+            torch.manual_seed(self.seed)
+            self.model = ActorCritic(env.obs_shapes, ACTION_DIM, self.task.max_tasks, self.policy,
+                                     self.ppo.popart_beta).to(dev)
+            self.algo = AuxDistillPPO(self.model, self.ppo, self.method.distill_coef, self.relevance,
+                                      self.aux_onehot_ids, seed=self.seed)
+        if fresh:
+            self.hidden = self.model.initial_hidden(env.num_envs, dev)
+        self.storage = RolloutStorage(self.ppo.rollout_steps, env.num_envs, env.obs_shapes,
+                                      {k: v.dtype for k, v in self.obs.items()}, ACTION_DIM,
+                                      self.policy.num_layers, self.policy.hidden_size, dev)
+        self.stage = i
+
+    # ---- checkpoints ---------------------------------------------------------------------------
+    def _payload(self) -> dict:
+        env_state = self.env.state_dict() if hasattr(self.env, "state_dict") else None
+        head = self.model.value_head
+        return {
+            "model": self.model.state_dict(),
+            "optimizer": self.algo.optimizer.state_dict(),
+            "popart": {"mu": head.mu.clone(), "nu": head.nu.clone(), "count": head.count.clone()},
+            "update": self.update, "env_steps": self.env_steps, "stage": self.stage,
+            "algo_rng": self.algo.generator.get_state(),
+            "torch_rng": torch.get_rng_state(), "numpy_rng": np.random.get_state(),
+            "python_rng": random.getstate(),
+            "runner": {"obs": {k: v.cpu() for k, v in self.obs.items()},
+                       "plan": {k: v.cpu() for k, v in self.plan.items()},
+                       "starts": self.starts.cpu(), "hidden": tuple(h.cpu() for h in self.hidden),
+                       "env_state": env_state},
+            "windows": {n: {k: list(d) for k, d in w.items()} for n, w in self.windows.items()},
+            "algo_updates": self.algo.num_updates_done,
+            "config": self.config_dict, "task_names": self.task_names,
+            "eval_onehot": self.eval_onehot, "action_dim": ACTION_DIM,
+        }
+
+    def save(self) -> Path:
+        return save_checkpoint(self.ckpt_path, self._payload())
+
+    def _restore(self, path: Path) -> None:
+        ck = load_checkpoint(path)
+        if ck.get("task_names") != self.task_names:
+            raise CheckpointError(f"checkpoint {path} was trained on tasks {ck.get('task_names')}, "
+                                  f"this run has {self.task_names}")
+        self.update, self.env_steps = ck["update"], ck["env_steps"]
+        stage, _ = self._stage_of(self.update)
+        self._open_stage(stage, ck["runner"] if ck["stage"] == stage else None)
+        try:
+            self.model.load_state_dict(ck["model"])
+            self.algo.optimizer.load_state_dict(ck["optimizer"])
+        except (RuntimeError, ValueError, KeyError) as exc:
+            raise CheckpointError(f"checkpoint {path} does not fit this model: {exc}") from exc
+        self.algo.generator.set_state(ck["algo_rng"])
+        self.algo.num_updates_done = ck.get("algo_updates", self.update)
+        torch.set_rng_state(ck["torch_rng"])
+        np.random.set_state(ck["numpy_rng"])
+        random.setstate(ck["python_rng"])
+        for n, w in ck.get("windows", {}).items():
+            if n in self.windows:
+                for k, vals in w.items():
+                    self.windows[n][k].extend(vals)
+
+    def _resume_path(self) -> Optional[Path]:
+        if self.resume == "never":
+            return None
+        if self.resume == "auto":
+            return self.ckpt_path if self.ckpt_path.exists() else None
+        p = Path(self.resume)
+        return p / "checkpoints" / "last.pt" if p.is_dir() else p
+
+    # ---- rollout ---------------------------------------------------------------------------------
+    def _rollout(self) -> None:
+        env, algo, st = self.env, self.algo, self.storage
+        st.set_initial_hidden(self.hidden)
+        for t in range(self.ppo.rollout_steps):
+            action, logp, value, hidden = algo.act(self.obs, self.hidden, self.starts, self.onehot_index)
+            st.insert(t, self.obs, self.starts, self.plan, action, logp, value)
+            obs, reward, term, trunc, info = env.step(action.clamp(-1.0, 1.0))
+            final_values = torch.zeros_like(reward)
+            if bool(trunc.any()):
+                fv = algo.value_after(info["final_obs"], hidden, self.onehot_index)
+                final_values = torch.where(trunc, fv, final_values)
+            st.insert_outcome(t, reward, term, trunc, final_values)
+            done = info["episode_done"]
+            if bool(done.any()):
+                for b in done.nonzero(as_tuple=True)[0].tolist():
+                    name = self.task_names[int(self.task_index[b])]
+                    self.windows[name]["success"].append(float(info["episode_success"][b]))
+                    self.windows[name]["return"].append(float(info["episode_return"][b]))
+            self.obs, self.hidden = obs, hidden
+            self.plan = {k: info[k] for k in ("plan_receptacle", "plan_picked", "plan_opened")}
+            self.starts = term | trunc
+        st.last_values.copy_(algo.value_after(self.obs, self.hidden, self.onehot_index, self.starts))
+        self.env_steps += self.ppo.rollout_steps * env.num_envs
+
+    # ---- evaluation ------------------------------------------------------------------------------
+    def evaluate(self, splits=("eval",), record: bool = False) -> Dict:
+        if self.eval_builder is None:
+            return {}
+        main = TaskLayout((self.task.name,), (self.task.env_id,), (0,), (self.eval_onehot,),
+                          self.scale.eval_envs, self.task.max_tasks)
+        results = {}
+        self.model.eval()
+        for split in splits:
+            env = self.eval_builder(main, 10_000 + self.seed, split, self.task.difficulty)
+            try:
+                eps = run_episodes(self.model, env, self.scale.eval_episodes, seed=10_000 + self.seed,
+                                   recorder=self.recorder if record else None,
+                                   record_episodes=self.scale.eval_record_episodes)
+            finally:
+                env.close()
+            res = summarize(eps, self.task.difficulty)
+            write_eval_json(self.run_dir / "eval.json", self.env_steps, str(self.ckpt_path), split, res)
+            results[split] = res
+        self.model.train()
+        self.last_eval = results
+        return results
+
+    # ---- main loop -------------------------------------------------------------------------------
+    def run(self) -> Dict:
+        write_status(self.run_dir, RUNNING, steps=self.env_steps)
+        self.recorder = Recorder(self.run_dir / "recording.rrd" if self.record_rerun else None)
+        bar = None
+        try:
+            resume = self._resume_path()
+            if resume is not None:
+                self._restore(resume)
+                self.metrics.truncate_after(self.update)
+                print(f"resumed from {resume} at update {self.update} ({self.env_steps} steps)")
+            else:
+                self._open_stage(0)
+            total_updates = sum(s.updates for s in self.stages)
+            total_steps = sum(s.updates * s.layout.num_envs for s in self.stages) * self.ppo.rollout_steps
+            if self.progress_bar:
+                from tqdm import tqdm
+
+                bar = tqdm(total=total_steps, initial=self.env_steps, unit="step", dynamic_ncols=True)
+            while self.update < total_updates:
+                stage, k = self._stage_of(self.update)
+                if stage != self.stage:
+                    self._open_stage(stage)
+                frac = 1.0 - k / self.stages[stage].updates
+                self.algo.set_lr(self.ppo.lr * frac)
+                t0 = time.perf_counter()
+                self._rollout()
+                t1 = time.perf_counter()
+                losses = self.algo.update(self.storage, self.onehot_index, self.is_main, self.gamma)
+                t2 = time.perf_counter()
+                self.update += 1
+                row = self._metrics_row(losses, t1 - t0, t2 - t1, self.ppo.lr * frac)
+                if self.scale.eval_every > 0 and self.update % self.scale.eval_every == 0 \
+                        and self.update < total_updates:
+                    for split, res in self.evaluate().items():
+                        for d, m in res.items():
+                            row.update({f"eval/{split}/{d}/{n}": v for n, v in m.items()})
+                self.metrics.write(row)
+                self.recorder.scalars(self.env_steps, {k: v for k, v in row.items() if "/" in k})
+                if self.update % self.scale.checkpoint_every == 0 or self.update == total_updates:
+                    self.save()
+                if bar is not None:
+                    main_succ = row.get(f"train/success/{self.task.name}")
+                    bar.set_postfix(upd=self.update, sps=f"{row['time/steps_per_s']:.0f}",
+                                    succ="-" if main_succ is None else f"{main_succ:.2f}")
+                    bar.update(self.ppo.rollout_steps * self.env.num_envs)
+                if self.on_update is not None:
+                    self.on_update(self.update)
+            if bar is not None:
+                bar.close()
+                bar = None
+            results = self.evaluate(splits=("train", "eval"), record=True)
+            if results:
+                row = {"step": self.env_steps, "update": self.update}
+                for split, res in results.items():
+                    for d, m in res.items():
+                        row.update({f"eval/{split}/{d}/{n}": v for n, v in m.items()})
+                self.metrics.write(row)
+                self.recorder.scalars(self.env_steps, {k: v for k, v in row.items() if "/" in k})
+            write_status(self.run_dir, COMPLETED, steps=self.env_steps)
+            return results
+        except NonFiniteLossError as exc:
+            msg = (f"{exc}; stopped, the last good checkpoint is kept at {self.ckpt_path}"
+                   if self.ckpt_path.exists() else f"{exc}; stopped before any checkpoint")
+            write_status(self.run_dir, FAILED, msg, self.env_steps)
+            raise NonFiniteLossError(msg) from exc
+        except BaseException as exc:
+            write_status(self.run_dir, FAILED, f"{type(exc).__name__}: {exc}", self.env_steps)
+            raise
+        finally:
+            if bar is not None:
+                bar.close()
+            self.recorder.close()
+            if self.env is not None:
+                self.env.close()
+                self.env = None
+
+    def _metrics_row(self, losses: Dict[str, float], t_roll: float, t_upd: float, lr: float) -> Dict:
+        row = {"step": self.env_steps, "update": self.update, "stage": self.stage}
+        for k, v in losses.items():
+            row[f"losses/{k}"] = v
+        head = self.model.value_head
+        for i, name in enumerate(self.task_names):
+            w = self.windows[name]
+            if w["success"]:
+                row[f"train/success/{name}"] = sum(w["success"]) / len(w["success"])
+                row[f"train/return/{name}"] = sum(w["return"]) / len(w["return"])
+        for oid in sorted(set(self.layout.onehot_indices)):
+            t = self.layout.tasks[self.layout.onehot_indices.index(oid)]
+            name = self.task_names[t]
+            mask = self.onehot_index == oid
+            row[f"losses/value_mean/{name}"] = float(self.storage.values[:, mask].mean())
+            row[f"losses/popart_mu/{name}"] = float(head.mu[oid])
+            row[f"losses/popart_sigma/{name}"] = float(head.sigma[oid])
+        steps = self.ppo.rollout_steps * self.env.num_envs
+        row["time/rollout_s"] = t_roll
+        row["time/update_s"] = t_upd
+        row["time/steps_per_s"] = steps / max(1e-9, t_roll + t_upd)
+        row["train/lr"] = lr
+        return row

@@ -1,0 +1,92 @@
+"""Rollout storage with a recurrent minibatch generator over whole-env sequence chunks.
+
+One chunk is one env's full rollout (ppo.rollout_steps steps) with the LSTM state stored at its
+start; minibatches split the envs, so every sequence is re-unrolled from its stored state."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Dict, Iterator
+
+import torch
+
+
+@dataclass
+class Batch:
+    obs: Dict[str, torch.Tensor]  # [T, b, ...]
+    starts: torch.Tensor  # [T, b]
+    hidden: tuple  # ([L, b, H], [L, b, H])
+    actions: torch.Tensor
+    log_probs: torch.Tensor
+    values: torch.Tensor  # unnormalised, from the rollout
+    advantages: torch.Tensor
+    returns: torch.Tensor
+    onehot_index: torch.Tensor  # [b]
+    is_main: torch.Tensor  # [b] bool
+    plan_receptacle: torch.Tensor
+    plan_picked: torch.Tensor
+    plan_opened: torch.Tensor
+
+
+class RolloutStorage:
+    def __init__(self, T: int, B: int, obs_shapes: dict, obs_dtypes: dict, action_dim: int,
+                 num_layers: int, hidden: int, device):
+        self.T, self.B = T, B
+        z = lambda *s, dtype=torch.float32: torch.zeros(*s, dtype=dtype, device=device)  # noqa: E731
+        self.obs = {k: z(T, B, *shape, dtype=obs_dtypes[k]) for k, shape in obs_shapes.items()}
+        self.starts = z(T, B, dtype=torch.bool)
+        self.actions = z(T, B, action_dim)
+        self.log_probs = z(T, B)
+        self.values = z(T, B)
+        self.rewards = z(T, B)
+        self.terminated = z(T, B, dtype=torch.bool)
+        self.truncated = z(T, B, dtype=torch.bool)
+        self.final_values = z(T, B)
+        self.plan_receptacle = z(T, B, dtype=torch.long)
+        self.plan_picked = z(T, B, dtype=torch.bool)
+        self.plan_opened = z(T, B, dtype=torch.bool)
+        self.h0 = z(num_layers, B, hidden)
+        self.c0 = z(num_layers, B, hidden)
+        self.last_values = z(B)
+        self.advantages = z(T, B)
+        self.returns = z(T, B)
+
+    def set_initial_hidden(self, hidden) -> None:
+        self.h0.copy_(hidden[0])
+        self.c0.copy_(hidden[1])
+
+    def insert(self, t: int, obs: dict, starts, plan: dict, actions, log_probs, values) -> None:
+        for k in self.obs:
+            self.obs[k][t].copy_(obs[k])
+        self.starts[t].copy_(starts)
+        self.plan_receptacle[t].copy_(plan["plan_receptacle"])
+        self.plan_picked[t].copy_(plan["plan_picked"])
+        self.plan_opened[t].copy_(plan["plan_opened"])
+        self.actions[t].copy_(actions)
+        self.log_probs[t].copy_(log_probs)
+        self.values[t].copy_(values)
+
+    def insert_outcome(self, t: int, rewards, terminated, truncated, final_values) -> None:
+        self.rewards[t].copy_(rewards)
+        self.terminated[t].copy_(terminated)
+        self.truncated[t].copy_(truncated)
+        self.final_values[t].copy_(final_values)
+
+    def minibatches(self, num_minibatches: int, onehot_index, is_main,
+                    generator: torch.Generator) -> Iterator[Batch]:
+        perm = torch.randperm(self.B, generator=generator).to(self.starts.device)
+        for idx in perm.chunk(num_minibatches):
+            yield Batch(
+                obs={k: v[:, idx] for k, v in self.obs.items()},
+                starts=self.starts[:, idx],
+                hidden=(self.h0[:, idx], self.c0[:, idx]),
+                actions=self.actions[:, idx],
+                log_probs=self.log_probs[:, idx],
+                values=self.values[:, idx],
+                advantages=self.advantages[:, idx],
+                returns=self.returns[:, idx],
+                onehot_index=onehot_index[idx],
+                is_main=is_main[idx],
+                plan_receptacle=self.plan_receptacle[:, idx],
+                plan_picked=self.plan_picked[:, idx],
+                plan_opened=self.plan_opened[:, idx],
+            )
