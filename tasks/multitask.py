@@ -909,8 +909,11 @@ def make_multitask_env(env_ids: list[str], envs_per_task: int, onehot_index: lis
         return CpuPoolTaskEnv(env_ids, int(envs_per_task), onehot_index, num_tasks_max, kwargs,
                               num_workers=num_workers, seed=seed, device=device or "cpu")
     env = VectorTaskEnv(env_ids, int(envs_per_task), onehot_index, num_tasks_max, kwargs, seed=seed)
-    if device is not None and torch.device(device) != env.device:
-        raise ValueError(f"device={device} differs from the GPU env's device {env.device}")
+    if device is not None:
+        want = torch.device(device)
+        if want.type != env.device.type or (want.index is not None and want != env.device):
+            env.close()
+            raise ValueError(f"device={device} differs from the {sim_backend} env's device {env.device}")
     return env
 
 

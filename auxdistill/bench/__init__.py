@@ -1,0 +1,1 @@
+"""Benchmarks (not tests), each runnable with `python -m auxdistill.bench.<name>`."""
