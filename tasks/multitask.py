@@ -677,6 +677,20 @@ class CpuPoolTaskEnv(_BatchedBase):
             self._fail("\n".join(errors))
         return replies
 
+    def _roundtrip(self, msgs: list) -> list:
+        """Send one command to each worker and collect the replies. An interruption half-way
+        (e.g. KeyboardInterrupt) leaves replies in flight, so the pool is closed then."""
+        try:
+            for conn, msg in zip(self._res.conns, msgs):
+                conn.send(msg)
+            return self._gather()
+        except WorkerError:
+            raise
+        except BaseException as exc:
+            self._broken = f"interrupted during a command ({type(exc).__name__})"
+            self.close()
+            raise
+
     def _crash_message(self, w: int) -> str:
         proc = self._res.procs[w]
         slot = -1
@@ -713,12 +727,9 @@ class CpuPoolTaskEnv(_BatchedBase):
     def reset(self, seed: int | None = None, options: dict | None = None):
         self._check()
         seeds = self._reset_seeds(seed)
-        for w, conn in enumerate(self._res.conns):
-            # slot -> (index of the episode being started, its seed); later ones derive from base
-            slots = self._worker_slots[w]
-            conn.send(("reset", self._base_seed, {b: (int(self._episode[b]) - 1, seeds[b]) for b in slots}))
-        self._gather()
-        # the workers count episodes from here on; keep the parent's counters in step
+        msgs = [("reset", self._base_seed, {b: (int(self._episode[b]) - 1, seeds[b]) for b in slots})
+                for slots in self._worker_slots]  # slot -> (index of the episode started, its seed)
+        self._roundtrip(msgs)
         return self._obs_from("obs/"), self._reset_info(self._plan())
 
     def step(self, action):
@@ -727,9 +738,7 @@ class CpuPoolTaskEnv(_BatchedBase):
         if a.shape != (self.num_envs, ACTION_DIM):
             raise ValueError(f"action shape {tuple(a.shape)} != ({self.num_envs}, {ACTION_DIM})")
         self._buf["action"][...] = a.clamp(-1.0, 1.0).numpy()
-        for conn in self._res.conns:
-            conn.send(("step",))
-        self._gather()
+        self._roundtrip([("step",)] * self.num_workers)
         reward = torch.from_numpy(self._buf["reward"].copy()).to(self.device)
         term = torch.from_numpy(self._buf["terminated"].copy()).to(self.device)
         trunc = torch.from_numpy(self._buf["truncated"].copy()).to(self.device)

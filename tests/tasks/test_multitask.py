@@ -11,7 +11,7 @@ import pytest
 import torch
 
 import tasks.testing  # noqa: F401  (registers the test env ids)
-from tasks.multitask import VectorTaskEnv, WorkerError, episode_seed, make_multitask_env
+from tasks.multitask import VectorTaskEnv, WorkerError, _make_kwargs, episode_seed, make_multitask_env
 from tasks.testing import TEST_ENV_B_ID, TEST_ENV_ID
 
 A, Bv = TEST_ENV_ID, TEST_ENV_B_ID
@@ -242,6 +242,32 @@ def test_maniskill_pickcube_pool():
         for _ in range(3):
             obs, r, te, tr, info = env.step(torch.rand(2, 10) * 2 - 1)
             assert torch.isfinite(r).all() and torch.isfinite(obs["state"]).all()
+    finally:
+        env.close()
+
+
+def test_vector_backend_with_maniskill_env_on_cpu():
+    """The GPU-path wrapper around a real ManiSkill env (physx_cpu, one sub-scene): per-slot
+    horizon from the registry, partial reset through env_idx, seeds through reset(seed=[...])."""
+    kw = {"PickCube-v1": _make_kwargs("PickCube-v1", 1, "physx_cpu", "state", 64, "train", "all",
+                                      None, None, {})}
+    env = VectorTaskEnv(["PickCube-v1"], 1, [0], 8, kw, seed=0)
+    try:
+        assert env._horizon.tolist() == [50]
+        runs = []
+        for _ in range(2):
+            obs, _ = env.reset(seed=4)
+            states = [obs["state"].clone()]
+            gen = torch.Generator().manual_seed(0)
+            for t in range(1, 53):
+                obs, r, te, tr, info = env.step(torch.rand(1, 10, generator=gen) * 2 - 1)
+                states.append(obs["state"].clone())
+                if t == 50:
+                    assert info["episode_done"][0] and info["episode_length"][0].item() == 50
+                    assert tr[0]
+            runs.append(states)
+        for x, y in zip(*runs):
+            assert torch.allclose(x, y)
     finally:
         env.close()
 
