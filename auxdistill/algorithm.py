@@ -125,6 +125,10 @@ class AuxDistillPPO:
                gamma: torch.Tensor) -> Dict[str, float]:
         c = self.cfg
         self.compute_returns(storage, gamma)
+        if not bool(torch.isfinite(storage.returns).all()):
+            bad = "rewards" if not bool(torch.isfinite(storage.rewards).all()) else "values"
+            raise NonFiniteLossError(
+                f"value targets are NaN/inf at update {self.num_updates_done + 1} (non-finite {bad})")
         ids = onehot_index.unsqueeze(0).expand_as(storage.returns)
         head = self.model.value_head
         head.update(storage.returns, ids)
@@ -142,7 +146,7 @@ class AuxDistillPPO:
                 for name, val in terms.items():
                     if not torch.isfinite(val):
                         raise NonFiniteLossError(
-                            f"loss term {name!r} is {float(val)} at update {self.num_updates_done + 1}")
+                            f"loss term {name!r} is {float(val.detach())} at update {self.num_updates_done + 1}")
                 self.optimizer.zero_grad(set_to_none=True)
                 terms["total"].backward()
                 grad_norm = nn.utils.clip_grad_norm_(self.model.parameters(), c.max_grad_norm)

@@ -39,8 +39,8 @@ def popart_update(mu, nu, count, weight, bias, targets, task_ids, beta):
     m1 = torch.where(present, s1 / n.clamp(min=1), mu)
     m2 = torch.where(present, s2 / n.clamp(min=1), nu)
     new_count = count + present.to(count.dtype)
-    step = beta / (1.0 - (1.0 - beta) ** new_count.to(mu.dtype).clamp(min=1))
-    step = torch.where(present, step, torch.zeros_like(step))
+    step = beta / (1.0 - (1.0 - beta) ** new_count.double().clamp(min=1))  # float64: beta is tiny
+    step = torch.where(present, step, torch.zeros_like(step)).to(mu.dtype)
     new_mu = (1 - step) * mu + step * m1
     new_nu = (1 - step) * nu + step * m2
     sigma, new_sigma = popart_sigma(mu, nu), popart_sigma(new_mu, new_nu)

@@ -1,0 +1,123 @@
+"""Distillation: value equals torch's KL, gradient reaches only the student, zero when nothing is
+relevant or lambda = 0, and lambda from the config is applied in the update."""
+import copy
+
+import pytest
+import torch
+from torch.distributions import Independent, Normal, kl_divergence
+
+from auxdistill.distill import distill_loss
+from tests.trainer.conftest import make_runner, params, same_params, tiny_cfg
+
+
+def test_equals_torch_kl_divergence_on_random_inputs():
+    torch.manual_seed(0)
+    T, B, N, A = 4, 3, 5, 10
+    sm, sl = torch.randn(T, B, A), torch.randn(T, B, A) * 0.3
+    tm, tl = torch.randn(T, B, N, A), torch.randn(T, B, N, A) * 0.3
+    w = (torch.rand(T, B, N) > 0.5).float()
+    w[0, 0] = 0.0  # at least one step with nothing relevant
+    got = distill_loss(sm, sl, tm, tl, w)
+    p = Independent(Normal(sm.unsqueeze(-2).expand_as(tm), sl.exp().unsqueeze(-2).expand_as(tm)), 1)
+    q = Independent(Normal(tm, tl.exp()), 1)
+    kl = kl_divergence(p, q)  # [T, B, N], summed over the action dims
+    relevant = (w.sum(-1) > 0).float().sum()
+    torch.testing.assert_close(got, (w * kl).sum() / relevant)
+
+
+def test_gradient_reaches_only_the_student():
+    torch.manual_seed(1)
+    sm = torch.randn(6, 10, requires_grad=True)
+    tm = torch.randn(6, 2, 10, requires_grad=True)
+    ls = torch.zeros(10, requires_grad=True)
+    loss = distill_loss(sm, ls.expand(6, 10), tm, ls.expand(6, 2, 10), torch.ones(6, 2))
+    loss.backward()
+    assert sm.grad is not None and sm.grad.abs().sum() > 0
+    assert tm.grad is None
+
+
+def test_zero_when_no_step_is_relevant():
+    sm, tm = torch.randn(5, 10, requires_grad=True), torch.randn(5, 3, 10)
+    loss = distill_loss(sm, torch.zeros(5, 10), tm, torch.zeros(5, 3, 10), torch.zeros(5, 3))
+    assert loss.item() == 0.0
+    loss.backward()
+    assert sm.grad.abs().sum() == 0
+
+
+def _runner_with_rollout(tmp_path, lam):
+    cfg = tiny_cfg([f"method.distill_coef={lam}"])
+    r = make_runner(cfg, tmp_path / f"lam{lam}")
+    r._open_stage(0)
+    r._rollout()
+    r.algo.compute_returns(r.storage, r.gamma)
+    return cfg, r
+
+
+def _first_batch(r):
+    return next(r.storage.minibatches(1, r.onehot_index, r.is_main, torch.Generator().manual_seed(0)))
+
+
+def test_algorithm_teacher_branch_gets_no_gradient(tmp_path):
+    """The distill term's parameter gradient equals that of KL(student || constant teacher)."""
+    _, r = _runner_with_rollout(tmp_path, 0.5)
+    batch = _first_batch(r)
+    model = r.model
+    # Force relevance everywhere so the term is non-trivial.
+    batch.plan_picked[:] = True
+    model.zero_grad()
+    feat, _ = model.forward_seq(batch.obs, batch.hidden, batch.starts)
+    mean = model.action_mean(feat)
+    d = r.algo._distill(batch, mean)
+    assert d.item() > 0
+    d.backward()
+    g_algo = {n: p.grad.clone() for n, p in model.named_parameters() if p.grad is not None}
+
+    # Reference: teacher computed separately, as constants.
+    ref = copy.deepcopy(model)
+    with torch.no_grad():
+        m = batch.is_main
+        tmeans = []
+        for oid in r.aux_onehot_ids:
+            obs = {k: v[:, m].clone() for k, v in batch.obs.items()}
+            obs["task_onehot"].zero_()
+            obs["task_onehot"][..., oid] = 1.0
+            tf, _ = ref.forward_seq(obs, (batch.hidden[0][:, m], batch.hidden[1][:, m]), batch.starts[:, m])
+            tmeans.append(ref.action_mean(tf))
+        tmean = torch.stack(tmeans, dim=-2)
+    ref.zero_grad()
+    feat2, _ = ref.forward_seq(batch.obs, batch.hidden, batch.starts)
+    mean2 = ref.action_mean(feat2)[:, m]
+    w = r.relevance(batch.plan_receptacle[:, m], batch.plan_picked[:, m], batch.plan_opened[:, m])
+    d2 = distill_loss(mean2, ref.log_std.expand_as(mean2), tmean, ref.log_std.detach().expand_as(tmean), w)
+    torch.testing.assert_close(d, d2)
+    d2.backward()
+    for n, p in ref.named_parameters():
+        if p.grad is not None:
+            torch.testing.assert_close(g_algo[n], p.grad, rtol=1e-4, atol=1e-6)
+
+
+@pytest.mark.parametrize("lam", [0.0, 0.37])
+def test_lambda_from_config_is_applied_in_the_loss(tmp_path, lam):
+    cfg, r = _runner_with_rollout(tmp_path, lam)
+    assert r.algo.distill_coef == cfg.method.distill_coef == lam
+    batch = _first_batch(r)
+    batch.plan_picked[:] = True  # place is relevant on every main-task step
+    terms, _ = r.algo.loss(batch)
+    p = cfg.ppo
+    rl = terms["policy"] + p.value_coef * terms["value"] - p.entropy_coef * terms["entropy"]
+    if lam == 0.0:
+        assert terms["distill"].item() == 0.0
+    else:
+        assert terms["distill"].item() > 0
+    torch.testing.assert_close(terms["total"], rl + lam * terms["distill"])
+
+
+def test_lambda_changes_the_update(tmp_path):
+    """Same seed, same data: one update with lambda = 0 and one with lambda = 1 differ."""
+    out = {}
+    for lam in (0.0, 1.0):
+        cfg = tiny_cfg([f"method.distill_coef={lam}", "scale.total_steps=96"])
+        r = make_runner(cfg, tmp_path / f"u{lam}")
+        r.run()
+        out[lam] = params(r.model)
+    assert not same_params(out[0.0], out[1.0])

@@ -1,0 +1,167 @@
+"""Tiny training runs on the toy env (real configs from conf/, toy twins of the tasks)."""
+import json
+
+import pytest
+import torch
+
+from auxdistill.algorithm import NonFiniteLossError
+from auxdistill.checkpoint import CheckpointError, load_checkpoint
+from auxdistill.rundir import read_status
+from tests.trainer.conftest import make_runner, params, same_params, tiny_cfg
+
+STEPS3 = "scale.total_steps=288"  # 3 updates of 12 envs x 8 steps
+
+
+def _run(tmp_path, name, extra=(), **kw):
+    cfg = tiny_cfg([STEPS3, *extra])
+    r = make_runner(cfg, tmp_path / name, **kw)
+    init = None
+
+    def grab(u):
+        pass
+
+    r.on_update = kw.get("on_update", grab)
+    r._open_stage(0)
+    init = params(r.model)
+    r.env.close()
+    r.env, r.model, r.algo = None, None, None
+    r.run()
+    return r, init
+
+
+def test_parameters_change_and_seeds(tmp_path):
+    a, init = _run(tmp_path, "a")
+    b, _ = _run(tmp_path, "b")
+    c, _ = _run(tmp_path, "c", ["seed=1"])
+    pa, pb, pc = params(a.model), params(b.model), params(c.model)
+    assert not same_params(init, pa), "training did not change the parameters"
+    assert same_params(pa, pb), "same seed gave different parameters"
+    assert not same_params(pa, pc), "different seeds gave identical parameters"
+    # PopArt statistics moved for every trained task id.
+    assert (a.model.value_head.count[:6] == 3).all()
+
+
+@pytest.mark.parametrize("method", ["auxdistill", "no_distill", "monolithic", "rl_curriculum"])
+def test_every_method_config_trains(tmp_path, method):
+    cfg = tiny_cfg([f"method={method}", "scale.total_steps=480"])
+    r = make_runner(cfg, tmp_path / method)
+    results = r.run()
+    run = tmp_path / method
+    assert read_status(run)["status"] == "completed"
+    rows = [json.loads(l) for l in (run / "metrics.jsonl").read_text().splitlines()]
+    upd = [row for row in rows if "losses/total" in row]
+    assert len(upd) >= 2 and all(row["losses/total"] == row["losses/total"] for row in upd)
+    ev = json.loads((run / "eval.json").read_text())
+    assert set(ev["results"]) == {"train", "eval"} and "all" in ev["results"]["eval"]
+    assert results["eval"]["all"]["episodes"] == cfg.scale.eval_episodes
+    stages = {row["stage"] for row in upd}
+    if method == "rl_curriculum":
+        assert stages == {0, 1}
+        # Stage 1: aux tasks only; stage 2: the main task under the fresh id N + 1 = 6.
+        assert not any(f"losses/value_mean/{cfg.task.name}" in row for row in upd if row["stage"] == 0)
+        assert r.eval_onehot == 6 and r.model.value_head.count[6] > 0 and r.model.value_head.count[0] == 0
+        # The lr schedule restarts at the stage boundary.
+        lrs = [row["train/lr"] for row in upd]
+        first2 = [row["train/lr"] for row in upd if row["stage"] == 1][0]
+        assert first2 == cfg.ppo.lr and lrs[0] == cfg.ppo.lr
+    else:
+        assert stages == {0}
+    if method == "monolithic":
+        assert all(k.split("/")[-1] == cfg.task.name for k in upd[0] if k.startswith("losses/value_mean/"))
+    if method == "auxdistill":
+        assert any(row["losses/distill"] > 0 for row in upd)
+    else:
+        assert all(row["losses/distill"] == 0 for row in upd)
+
+
+def test_lr_decays_linearly_to_zero(tmp_path):
+    cfg = tiny_cfg(["scale.total_steps=384"])  # 4 updates
+    make_runner(cfg, tmp_path / "lr").run()
+    rows = [json.loads(l) for l in (tmp_path / "lr" / "metrics.jsonl").read_text().splitlines()]
+    lrs = [row["train/lr"] for row in rows if "train/lr" in row]
+    assert lrs == pytest.approx([cfg.ppo.lr * f for f in (1.0, 0.75, 0.5, 0.25)])
+
+
+def test_checkpoint_round_trip(tmp_path):
+    cfg = tiny_cfg([STEPS3])
+    r = make_runner(cfg, tmp_path / "ck")
+    r.run()
+    ck = load_checkpoint(tmp_path / "ck")
+    r2 = make_runner(cfg, tmp_path / "ck2", resume=str(tmp_path / "ck"))
+    r2._restore(tmp_path / "ck" / "checkpoints" / "last.pt")
+    assert same_params(params(r.model), params(r2.model))
+    for k in ("mu", "nu", "count"):
+        assert torch.equal(getattr(r2.model.value_head, k), ck["popart"][k])
+        assert torch.equal(getattr(r2.model.value_head, k), getattr(r.model.value_head, k))
+    assert not torch.equal(ck["popart"]["mu"], torch.zeros_like(ck["popart"]["mu"]))
+    s1, s2 = r.algo.optimizer.state_dict(), r2.algo.optimizer.state_dict()
+    assert s1["param_groups"] == s2["param_groups"]
+    for i, st in s1["state"].items():
+        for k, v in st.items():
+            assert torch.equal(v, s2["state"][i][k])
+    assert r2.update == r.update == 3 and r2.env_steps == r.env_steps
+
+
+class _Crash(Exception):
+    pass
+
+
+@pytest.mark.parametrize("method", ["auxdistill", "rl_curriculum"])
+def test_resume_after_crash_gives_identical_parameters(tmp_path, method):
+    extra = [f"method={method}", "scale.total_steps=480"]
+    ref = make_runner(tiny_cfg(extra), tmp_path / "ref")
+    ref.run()
+
+    def crash(u):
+        if u == 2:
+            raise _Crash()
+
+    run = tmp_path / "crashed"
+    with pytest.raises(_Crash):
+        make_runner(tiny_cfg(extra), run, on_update=crash).run()
+    assert read_status(run)["status"] == "failed"
+    resumed = make_runner(tiny_cfg(extra), run)  # resume=auto picks up checkpoints/last.pt
+    resumed.run()
+    assert resumed.update == ref.update
+    assert same_params(params(ref.model), params(resumed.model))
+    # metrics.jsonl has each update once.
+    rows = [json.loads(l) for l in (run / "metrics.jsonl").read_text().splitlines()]
+    ups = [row["update"] for row in rows if "losses/total" in row]
+    assert ups == sorted(set(ups))
+
+
+def test_nan_loss_stops_with_clear_message_and_keeps_checkpoint(tmp_path):
+    cfg = tiny_cfg([STEPS3])
+    run = tmp_path / "nan"
+    r = make_runner(cfg, run)
+    calls = {"n": 0}
+
+    def poison(u):
+        if u == 1:  # after the first good update and its checkpoint, corrupt the env's rewards
+            orig = r.env.step
+
+            def step(a):
+                obs, rew, te, tr, info = orig(a)
+                return obs, rew * float("nan"), te, tr, info
+
+            r.env.step = step
+
+    r.on_update = poison
+    with pytest.raises(NonFiniteLossError, match="NaN|nan"):
+        r.run()
+    st = read_status(run)
+    assert st["status"] == "failed" and "last good checkpoint" in st["error"]
+    assert load_checkpoint(run)["update"] == 1
+
+
+def test_corrupt_checkpoint_is_a_clear_error(tmp_path):
+    cfg = tiny_cfg([STEPS3])
+    run = tmp_path / "bad"
+    make_runner(cfg, run).run()
+    ck = run / "checkpoints" / "last.pt"
+    ck.write_bytes(ck.read_bytes()[:1000])  # truncated write
+    with pytest.raises(CheckpointError, match="corrupt"):
+        make_runner(cfg, run).run()
+    ck.write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match=str(ck)):
+        load_checkpoint(ck)
