@@ -1,0 +1,5 @@
+import sys
+
+from auxdistill.tables.cli import main
+
+sys.exit(main())
