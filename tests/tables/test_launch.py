@@ -1,0 +1,143 @@
+"""Failure handling through real Hydra multiruns (basic and joblib launchers) of a tiny stand-in
+task that follows the run-directory contract: one failing job does not stop the others, its
+failure is in its status.json, and auxdistill-tables skips it with a warning. Also the status
+helpers and the sweeps ConfigSource on their own."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+from hydra.core.object_type import ObjectType
+
+from auxdistill.rundir import (FAILED, StatusCallback, StatusError, read_status, record_status,
+                               write_status)
+from auxdistill.tables.cli import main as tables_main
+
+APP = '''
+import json, sys
+from pathlib import Path
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from auxdistill.rundir import record_status
+
+@hydra.main(version_base="1.3", config_path="conf", config_name="config")
+def main(cfg):
+    run_dir = Path(HydraConfig.get().runtime.output_dir)
+    with record_status(run_dir, reraise={reraise}) as status:
+        if cfg.method.distill_coef == 0.5:
+            raise RuntimeError("boom at lambda 0.5")
+        status.update(10)
+        cells = {{d: {{"success": cfg.method.distill_coef, "episodes": 2}} for d in ("all", "easy", "hard")}}
+        (run_dir / "eval.json").write_text(json.dumps({{"step": 10, "checkpoint": "", "results": {{"train": cells, "eval": cells}}}}))
+        (run_dir / "metrics.jsonl").write_text(json.dumps({{"step": 10, "train/success/rearrange": 0.1}}) + "\\n")
+
+if __name__ == "__main__":
+    main()
+'''
+
+CONFIG = '''
+sweep: table4_lambda
+variant: lambda${method.distill_coef}
+seed: 0
+task: {name: rearrange}
+method: {distill_coef: 0.1}
+hydra:
+  sweep:
+    dir: results/${sweep}
+    subdir: ${variant}/seed${seed}
+  callbacks:
+    run_status:
+      _target_: auxdistill.rundir.StatusCallback
+'''
+
+
+def _app(tmp_path: Path, reraise: str) -> Path:
+    (tmp_path / "conf").mkdir()
+    (tmp_path / "conf" / "config.yaml").write_text(CONFIG)
+    (tmp_path / "app.py").write_text(APP.format(reraise=reraise))
+    return tmp_path / "app.py"
+
+
+def _multirun(tmp_path, app, *extra):
+    return subprocess.run([sys.executable, str(app), "-m", "method.distill_coef=0.1,0.5,1.0", *extra],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=240)
+
+
+@pytest.mark.parametrize("launcher", [[], ["hydra/launcher=joblib", "hydra.launcher.n_jobs=2"]],
+                         ids=["basic", "joblib"])
+def test_a_failing_job_does_not_stop_the_sweep(tmp_path, launcher, capsys):
+    app = _app(tmp_path, reraise="None")
+    out = _multirun(tmp_path, app, *launcher)
+    assert out.returncode == 0, out.stderr
+    sweep = tmp_path / "results" / "table4_lambda"
+    assert read_status(sweep / "lambda0.1" / "seed0")["status"] == "completed"
+    assert read_status(sweep / "lambda1.0" / "seed0")["status"] == "completed"
+    failed = read_status(sweep / "lambda0.5" / "seed0")
+    assert failed == {"status": FAILED, "error": "RuntimeError: boom at lambda 0.5", "steps": 0}
+    assert "1 job(s) of the sweep" in out.stderr  # the callback's summary at the end
+    # the table script sees the two good jobs and names the failed one
+    tables_main([f"results={tmp_path / 'results'}", "sweep=table4_lambda"])
+    err = capsys.readouterr().err
+    assert f"skipping {sweep / 'lambda0.5' / 'seed0'}: failed (RuntimeError: boom at lambda 0.5)" in err
+    md = (tmp_path / "results" / "tables" / "table4.md").read_text()
+    assert "| λ=0.1 | 10.0 (n=1)" in md and "| λ=1.0 | **100.0** (n=1)" in md and "λ=0.5 |" not in md
+
+
+def test_the_callback_records_a_job_that_raised(tmp_path):
+    """Without record_status (reraise=True) Hydra re-raises after the batch; the failure is still
+    recorded in the run directory by the callback."""
+    app = _app(tmp_path, reraise="True")
+    out = _multirun(tmp_path, app)
+    assert out.returncode != 0
+    assert read_status(tmp_path / "results" / "table4_lambda" / "lambda0.5" / "seed0")["status"] == FAILED
+
+
+def test_record_status(tmp_path):
+    with record_status(tmp_path / "ok", reraise=True) as status:
+        assert read_status(tmp_path / "ok")["status"] == "running"
+        status.update(42)
+    assert read_status(tmp_path / "ok") == {"status": "completed", "error": None, "steps": 42}
+    with pytest.raises(ValueError):
+        with record_status(tmp_path / "bad", reraise=True):
+            raise ValueError("x")
+    assert read_status(tmp_path / "bad")["error"] == "ValueError: x"
+    with record_status(tmp_path / "quiet", reraise=False) as status:  # a multirun job
+        raise KeyError("k")
+    assert status.failed and read_status(tmp_path / "quiet")["status"] == FAILED
+    with pytest.raises(SystemExit):
+        with record_status(tmp_path / "exit", reraise=False):
+            sys.exit(3)
+    assert read_status(tmp_path / "exit")["status"] == FAILED
+
+
+def test_read_status_rejects_bad_files(tmp_path):
+    with pytest.raises(StatusError, match="no status.json"):
+        read_status(tmp_path)
+    (tmp_path / "status.json").write_text("{")
+    with pytest.raises(StatusError, match="corrupt"):
+        read_status(tmp_path)
+    (tmp_path / "status.json").write_text(json.dumps({"status": "done"}))
+    with pytest.raises(StatusError, match="malformed"):
+        read_status(tmp_path)
+    with pytest.raises(ValueError):
+        write_status(tmp_path, "finished")
+
+
+def test_sweeps_source_exposes_only_the_sweep_group():
+    from hydra_plugins.auxdistill_sweeps.sweeps_source import SweepsConfigSource
+
+    src = SweepsConfigSource("test", "auxdistill-sweeps://sweeps")
+    assert src.available()
+    assert src.list("", ObjectType.GROUP) == ["sweep"]
+    configs = src.list("sweep", ObjectType.CONFIG)
+    assert {"table1_methods", "table2_aux_sets", "table3_category_pick", "table4_lambda"} <= set(configs)
+    assert "table3_category_pick" in src.list("sweep", ObjectType.GROUP)  # its variant files
+    assert src.list("sweep/table3_category_pick", ObjectType.CONFIG) == [
+        "auxdistill", "monolithic", "no_distill", "rl_curriculum"]
+    assert src.is_config("sweep/table4_lambda") and not src.is_config("table4_lambda")
+    assert not src.is_group("task") and not src.is_config("sweep/../pyproject")
+    assert src.load_config("sweep/table4_lambda").header["package"] == "_global_"
