@@ -19,9 +19,12 @@ Two backends behind the same interface:
   it was stepping. ``close()`` (also run on garbage collection and at interpreter exit) stops and
   joins every worker.
 * ``physx_cuda`` -> :class:`VectorTaskEnv`: ONE env with ``num_envs = B`` sub-scenes on the GPU,
-  tensors stay on its device. When the task list mixes env ids, the env of the main task is made
-  with ``scene_tasks=[env id of slot b for b in range(B)]`` and must give each sub-scene that
-  task's spawn, reward, success and termination. Truncation at each task's own horizon (the
+  tensors stay on its device. A single task: ``gym.make(env_id, num_envs=B)``. A mix of world
+  tasks: ``gym.make("FetchHome-v0", num_envs=B, task_names=[spec name of slot b])``, the spec
+  name being the ``default_task`` of each env id's class (tasks/envs.py); the world env gives each
+  sub-scene that task's spawn, reward, success and termination. Other envs may instead accept
+  ``scene_tasks=[env id of slot b]`` (class attribute ``accepts_scene_tasks = True``, as the test
+  env does). Truncation at each task's own horizon (the
   ``max_episode_steps`` its id is registered with) is applied here, per slot, because ManiSkill's
   time limit is one number per env. ``VectorTaskEnv`` works with any batched env, so it is tested
   on CPU with the test env of tasks/testing.py.
@@ -45,19 +48,21 @@ What the world env (tasks/, FetchRearrange-v0 and friends) is expected to provid
    class before ``gym.make``; the parent imports the modules in ``REGISTRATION_MODULES``.
 2. Constructor kwargs: ``num_envs``, ``sim_backend``, ``obs_mode`` (one of the contract modes
    "state" / "depth" / "rgb" / "rgbd", passed as is), ``camera_size``, ``split``, ``difficulty``,
-   ``receptacles`` (list or None), ``force_threshold`` (only passed when not None), and on GPU
-   with mixed tasks ``scene_tasks`` (list of env ids, one per sub-scene). Extra ``env_kwargs``
-   are passed through. Envs outside ``tasks.catalog.TASK_IDS`` get the world kwargs only if
-   their class (or entry point) sets ``accepts_world_kwargs = True`` (``accepts_scene_tasks``
-   likewise); stock ManiSkill envs get ``sensor_configs=dict(width=, height=)`` instead.
+   ``receptacles`` (list or None), ``force_threshold`` (always passed; None disables), and on GPU
+   with mixed tasks ``task_names`` (FetchHome-v0, see above). Extra ``env_kwargs`` are passed
+   through. A "world env" is a ``tasks.catalog.TASK_IDS`` id or a class with ``default_task``;
+   other envs get the world kwargs only if their class (or entry point) sets
+   ``accepts_world_kwargs = True``; stock ManiSkill envs get ``sensor_configs=dict(width=,
+   height=)`` for camera modes instead.
 3. Observation adapter, looked up per env in this order (:func:`resolve_obs_adapter`):
    ``env.unwrapped.contract_obs(raw_obs) -> dict`` (a method of the world env); an adapter
    registered with :func:`register_obs_adapter(env_id, fn)`; for catalog ids,
-   ``tasks.observations.to_contract_obs(raw_obs)`` if that module exists; else
+   for world envs, ``tasks.observations.to_contract_obs(raw_obs)`` (until that exists, an interim
+   adapter that drops the trailing task one-hot from the flat state / takes ``extra``); else
    :func:`generic_contract_obs` (flatten state, first camera's depth / rgb). The adapter maps
    the raw batched obs to the contract keys ("state" [n, S], "depth" [n, 1, H, W] float metres,
-   "rgb" [n, 3, H, W] uint8, "target_onehot" [n, C]) with the batch dim first; it must NOT add
-   "task_onehot" (added here, from ``onehot_index``).
+   "rgb" [n, 3, H, W] uint8, "target_onehot" [n, C]) with the batch dim first; a "task_onehot"
+   it returns is dropped (the multi-task env adds its own, from ``onehot_index``).
 4. ``info`` from ``reset`` and ``step`` carries ``success`` and the ``plan_*`` keys of tasks/api.py
    as [num_envs] tensors. Missing keys default to False / 0 (so stock ManiSkill envs work).
 5. Actions: [B, 10] in [-1, 1]. An env with a smaller action space gets the first dims, a larger
@@ -73,6 +78,7 @@ import os
 import tempfile
 import threading
 import traceback
+import warnings
 import weakref
 from multiprocessing.connection import wait as mp_wait
 from typing import Callable
@@ -85,10 +91,12 @@ from tasks.api import ACTION_DIM
 from tasks.catalog import TASK_IDS
 
 MULTITASK_ENV_ID = "FetchMultiTask-v0"
+# The world env that hosts any mix of task specs, one per sub-scene (task_names=[...]).
+WORLD_MIX_ENV_ID = "FetchHome-v0"
 OBS_MODES = ("state", "depth", "rgb", "rgbd")
 SIM_BACKENDS = ("physx_cpu", "physx_cuda")
 # Imported in the parent before checking env ids (the world env registers its ids on import).
-REGISTRATION_MODULES = ("mani_skill.envs", "tasks")
+REGISTRATION_MODULES = ("mani_skill.envs", "tasks", "tasks.envs")
 # info keys copied from the world env, with their dtype and the default where an env lacks them.
 PLAN_KEYS = {
     "success": (np.bool_, False),
@@ -121,6 +129,8 @@ def _import_registrations() -> None:
             importlib.import_module(mod)
         except ImportError:
             pass
+        except Exception as exc:  # a broken world module must not hide the other envs
+            warnings.warn(f"importing {mod} to register its envs failed: {exc!r}")
 
 
 def _entry_object(env_id: str):
@@ -149,11 +159,16 @@ def _env_module(env_id: str) -> str | None:
     return getattr(obj, "__module__", None) if obj is not None else None
 
 
+def _is_world(env_id: str) -> bool:
+    """A world env (tasks/world.py): a catalog id or a class with a default task spec."""
+    return env_id in TASK_IDS or getattr(_entry_object(env_id), "default_task", None) is not None
+
+
 def _flag(env_id: str, name: str) -> bool:
     obj = _entry_object(env_id)
     val = getattr(obj, name, None)
     if val is None:
-        return env_id in TASK_IDS
+        return _is_world(env_id)
     return bool(val)
 
 
@@ -167,9 +182,8 @@ def _make_kwargs(env_id: str, num_envs: int, sim_backend: str, obs_mode: str, ca
     kw = dict(num_envs=num_envs, sim_backend=sim_backend, obs_mode=obs_mode)
     if _flag(env_id, "accepts_world_kwargs"):
         kw.update(camera_size=camera_size, split=split, difficulty=difficulty,
-                  receptacles=None if receptacles is None else list(receptacles))
-        if force_threshold is not None:
-            kw["force_threshold"] = force_threshold
+                  receptacles=None if receptacles is None else list(receptacles),
+                  force_threshold=force_threshold)
     elif obs_mode != "state":
         kw["sensor_configs"] = dict(width=camera_size, height=camera_size)
     common = {k: v for k, v in env_kwargs.items() if not (k in gym.registry and isinstance(v, dict))}
@@ -217,20 +231,45 @@ def generic_contract_obs(raw) -> dict:
     return out
 
 
+def _world_fallback_adapter(env) -> Callable:
+    """Interim adapter for the world env until tasks.observations lands: its "state" obs is
+    ManiSkill's flat [extra.state, extra.task_onehot]; camera modes give a dict."""
+    width = int(getattr(env.unwrapped, "num_tasks_max", 0))
+
+    def adapt(raw):
+        if isinstance(raw, dict):
+            out = generic_contract_obs({k: v for k, v in raw.items() if k != "extra"})
+            out.pop("state", None)
+            for k, v in raw.get("extra", {}).items():
+                if k != "task_onehot":
+                    out[k] = torch.as_tensor(v).float()
+            return out
+        t = torch.as_tensor(raw).float()
+        return {"state": t[:, : t.shape[1] - width] if width else t}
+
+    return adapt
+
+
 def resolve_obs_adapter(env, env_id: str) -> Callable:
-    """The raw-obs -> contract-obs function for one env instance (see module docstring)."""
+    """The raw-obs -> contract-obs function for one env instance (see module docstring).
+    Whatever it returns, "task_onehot" is dropped: the multi-task env adds its own."""
     fn = getattr(env.unwrapped, "contract_obs", None)
-    if callable(fn):
-        return fn
-    if env_id in _OBS_ADAPTERS:
-        return _OBS_ADAPTERS[env_id]
-    if env_id in TASK_IDS:
+    if not callable(fn):
+        fn = _OBS_ADAPTERS.get(env_id)
+    if fn is None and _is_world(env_id):
         try:
-            from tasks.observations import to_contract_obs  # provided by the world env
-            return to_contract_obs
+            from tasks.observations import to_contract_obs as fn  # provided by the world env
         except ImportError:
-            pass
-    return generic_contract_obs
+            fn = _world_fallback_adapter(env)
+    if fn is None:
+        fn = generic_contract_obs
+
+    def adapt(raw):
+        out = dict(fn(raw))
+        out.pop("task_onehot", None)
+        return out
+
+    return adapt
 
 
 def _np(x) -> np.ndarray:
@@ -780,10 +819,15 @@ class VectorTaskEnv(_BatchedBase):
             kw["num_envs"] = B
             slot_ids = [env_ids[i // int(envs_per_task)] for i in range(B)]
             if len(set(env_ids)) > 1:
-                if not _flag(main, "accepts_scene_tasks"):
-                    raise ValueError(f"{main} cannot host other tasks in its sub-scenes (no scene_tasks "
-                                     f"support); the {kw.get('sim_backend')} path needs a world env")
-                kw["scene_tasks"] = slot_ids
+                specs = [getattr(_entry_object(e), "default_task", None) for e in slot_ids]
+                if all(sp is not None for sp in specs) and WORLD_MIX_ENV_ID in gym.registry:
+                    main, kw["task_names"] = WORLD_MIX_ENV_ID, specs  # the world's task-mix env
+                elif _flag(main, "accepts_scene_tasks"):
+                    kw["scene_tasks"] = slot_ids
+                else:
+                    raise ValueError(f"{main} cannot host other tasks in its sub-scenes (neither a world "
+                                     f"env with default_task nor scene_tasks support); the "
+                                     f"{kw.get('sim_backend')} path needs one env for the whole task mix")
             horizons = [_horizon(e) for e in env_ids]
             known = [h for h in horizons if h is not None]
             if known:
