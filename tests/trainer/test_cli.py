@@ -1,0 +1,111 @@
+"""The console entry points as a user runs them: auxdistill-train (Hydra app) and auxdistill-eval,
+including a real SIGKILL mid-training followed by a resume that reaches the same parameters."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from auxdistill.checkpoint import load_checkpoint
+
+REPO = Path(__file__).resolve().parents[2]
+TRAIN = [sys.executable, "-m", "auxdistill.train"]
+EVAL = [sys.executable, "-m", "auxdistill.evaluate"]
+TOY = ["sim.toy_env=true", "scale=smoke", "scale.envs_per_task=2", "ppo.rollout_steps=8",
+       "policy.hidden_size=16", "policy.critic_hidden=16", "progress_bar=false",
+       "scale.eval_episodes=2", "scale.checkpoint_every=1", "scale.eval_every=0"]
+ENV = {**os.environ, "OMP_NUM_THREADS": "1", "HYDRA_FULL_ERROR": "0"}
+
+
+def _train(run_dir, extra=(), **kw):
+    return subprocess.run(TRAIN + TOY + [f"hydra.run.dir={run_dir}", *extra], cwd=REPO, env=ENV,
+                          capture_output=True, text=True, timeout=240, **kw)
+
+
+def test_train_then_eval_cli(tmp_path):
+    run = tmp_path / "run"
+    p = _train(run, ["scale.total_steps=288"])
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert "success" in p.stdout  # the small success table
+    for f in ("status.json", "git.json", "metrics.jsonl", "eval.json", "recording.rrd",
+              ".hydra/config.yaml", "checkpoints/last.pt"):
+        assert (run / f).exists(), f
+    assert json.loads((run / "status.json").read_text())["status"] == "completed"
+    git = json.loads((run / "git.json").read_text())
+    assert set(git) == {"commit", "dirty", "diff"}
+    rows = [json.loads(l) for l in (run / "metrics.jsonl").read_text().splitlines()]
+    keys = set().union(*rows)
+    for prefix in ("train/success/", "train/return/", "losses/", "time/", "eval/"):
+        assert any(k.startswith(prefix) for k in keys), prefix
+    assert (run / "recording.rrd").stat().st_size > 1000
+
+    out = tmp_path / "eval.json"
+    e = subprocess.run(EVAL + [f"checkpoint={run}", "split=train", "difficulty=easy", "episodes=3",
+                               f"out={out}"], cwd=REPO, env=ENV, capture_output=True, text=True,
+                       timeout=120)
+    assert e.returncode == 0, e.stderr[-2000:]
+    data = json.loads(out.read_text())
+    assert data["results"]["train"]["easy"]["episodes"] == 3
+    assert set(data["results"]["train"]["easy"]) == {"success", "picked", "opened", "placed", "episodes"}
+
+
+def test_bad_config_is_one_line_exit_2(tmp_path):
+    p = _train(tmp_path / "x", ["method.distill_coef=-1"])
+    assert p.returncode == 2
+    assert p.stderr.strip().count("\n") == 0 and "distill_coef" in p.stderr
+    e = subprocess.run(EVAL + ["checkpoint=/nonexistent"], cwd=REPO, env=ENV, capture_output=True,
+                       text=True, timeout=60)
+    assert e.returncode == 2 and "does not exist" in e.stderr
+
+
+def test_eval_corrupt_checkpoint_exit_2(tmp_path):
+    bad = tmp_path / "last.pt"
+    bad.write_bytes(b"\x00garbage")
+    e = subprocess.run(EVAL + [f"checkpoint={bad}"], cwd=REPO, env=ENV, capture_output=True,
+                       text=True, timeout=60)
+    assert e.returncode == 2 and "corrupt" in e.stderr
+
+
+def test_sigkill_then_resume_reaches_identical_parameters(tmp_path):
+    steps = ["scale.total_steps=1920"]  # 20 updates of 12 envs x 8 steps
+    ref = tmp_path / "ref"
+    p = _train(ref, steps)
+    assert p.returncode == 0, p.stderr[-2000:]
+
+    run = tmp_path / "killed"
+    proc = subprocess.Popen(TRAIN + TOY + steps + [f"hydra.run.dir={run}"], cwd=REPO, env=ENV,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    ck = run / "checkpoints" / "last.pt"
+    killed_at = None
+    try:
+        deadline = time.monotonic() + 180
+        while time.monotonic() < deadline and proc.poll() is None:
+            if ck.exists():
+                try:
+                    u = load_checkpoint(ck)["update"]
+                except Exception:
+                    u = 0
+                if u >= 3:
+                    proc.send_signal(signal.SIGKILL)
+                    killed_at = u
+                    break
+            time.sleep(0.05)
+    finally:
+        if proc.poll() is None and killed_at is None:
+            proc.kill()
+        proc.wait()
+    if killed_at is None or load_checkpoint(ck)["update"] >= 20:
+        pytest.skip("training finished before it could be killed")
+    assert json.loads((run / "status.json").read_text())["status"] == "running"  # no clean exit
+    p2 = _train(run, steps)  # same command and run dir: resume=auto
+    assert p2.returncode == 0, p2.stderr[-2000:]
+    assert "resumed from" in p2.stdout
+    a, b = load_checkpoint(ref), load_checkpoint(run)
+    assert a["update"] == b["update"] == 20
+    for k in a["model"]:
+        assert torch.equal(a["model"][k], b["model"][k]), k

@@ -1,0 +1,52 @@
+"""The production env path: auxdistill.envs.make_env -> tasks.multitask.make_multitask_env (CPU
+worker pool), exercised with the world's deterministic test envs (tasks/testing.py) because the
+trainer must not depend on ManiSkill scenes for its own tests."""
+import json
+
+import pytest
+
+from auxdistill.config.schema import AuxTaskSpec, TrainConfig
+from tests.trainer.conftest import make_runner, params, same_params
+
+multitask = pytest.importorskip("tasks.multitask")
+testing = pytest.importorskip("tasks.testing")
+
+
+def _cfg(method_overrides=None) -> TrainConfig:
+    cfg = TrainConfig()
+    cfg.task.name, cfg.task.env_id = "main", testing.TEST_ENV_ID
+    cfg.aux.name = "test"
+    cfg.aux.tasks = [AuxTaskSpec(name="aux_b", env_id=testing.TEST_ENV_B_ID)]
+    cfg.sim.num_workers = 1
+    cfg.scale.envs_per_task = 2
+    cfg.scale.total_steps = 48  # 2 updates of 4 envs x 6 steps
+    cfg.scale.eval_episodes = 2
+    cfg.scale.checkpoint_every = 1
+    cfg.ppo.rollout_steps = 6
+    cfg.policy.hidden_size = 8
+    cfg.policy.critic_hidden = 8
+    cfg.record_rerun = False
+    for k, v in (method_overrides or {}).items():
+        setattr(cfg.method, k, v)
+    return cfg
+
+
+def test_runner_trains_on_the_cpu_worker_pool(tmp_path):
+    cfg = _cfg()
+    r = make_runner(cfg, tmp_path / "a")
+    results = r.run()
+    assert r.update == 2 and r.env_steps == 48
+    assert results["eval"]["all"]["episodes"] == 2
+    rows = [json.loads(l) for l in (tmp_path / "a" / "metrics.jsonl").read_text().splitlines()]
+    assert any("train/return/aux_b" in row for row in rows)
+    r2 = make_runner(cfg, tmp_path / "b")
+    r2.run()
+    assert same_params(params(r.model), params(r2.model))  # the pool is deterministic too
+
+
+def test_curriculum_second_stage_uses_a_fresh_onehot_on_the_pool(tmp_path):
+    cfg = _cfg({"name": "rl_curriculum", "distill_coef": 0.0, "curriculum_aux_fraction": 0.4})
+    cfg.scale.total_steps = 96
+    r = make_runner(cfg, tmp_path / "c")
+    r.run()
+    assert r.stage == 1 and r.eval_onehot == 2
