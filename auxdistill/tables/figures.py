@@ -65,6 +65,8 @@ def _plot(ax, spec: TableSpec, by_variant: Dict[str, List[Series]], percent: boo
             ax.fill_between(steps, scale * (mean - std), scale * (mean + std),
                             color=line.get_color(), alpha=0.2, linewidth=0)
         drawn = True
+    low, high = ax.get_ylim()
+    ax.set_ylim(min(low, -1.0), max(high, 5.0))  # all-zero curves stay visible at the bottom
     return drawn
 
 

@@ -1,0 +1,73 @@
+"""End to end: a tiny real multirun of sweeps/table4_lambda (two lambda values, one seed,
+scale=smoke) through the joblib launcher (hydra/launcher=parallel) with the real trainer, then
+auxdistill-tables: a Table 4 with exactly those rows and the learning-curve figures.
+
+The toy-env variant needs only the trainer (sim.toy_env=true replaces the ManiSkill envs by their
+toy twins); it is skipped only while the trainer module auxdistill.runner cannot be imported. The
+ManiSkill variant also needs the world's envs registered and is skipped until they are."""
+from __future__ import annotations
+
+import importlib
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+BIN = Path(sys.executable).parent
+
+
+def _require_trainer():
+    try:
+        importlib.import_module("auxdistill.runner")
+    except ImportError as exc:
+        pytest.skip(f"the trainer (auxdistill.runner) cannot be imported yet: {exc}")
+
+
+def _require_world_envs():
+    import gymnasium as gym
+
+    import tasks.multitask as mt
+
+    mt._import_registrations()
+    missing = [e for e in ("FetchRearrange-v0", "FetchPick-v0", "FetchPlace-v0", "FetchOpenFridge-v0",
+                           "FetchPickFromFridge-v0") if e not in gym.registry]
+    if missing:
+        pytest.skip(f"the world's ManiSkill envs are not registered yet: {missing}")
+
+
+def _sweep_then_tables(tmp_path: Path, *extra: str):
+    cmd = [str(BIN / "auxdistill-train"), "-m", "+sweep=table4_lambda", "scale=smoke", "seed=0",
+           "method.distill_coef=0.05,0.1", "hydra/launcher=parallel", "progress_bar=false",
+           "record_rerun=false", *extra]
+    train = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=900)
+    assert train.returncode == 0, train.stdout[-3000:] + train.stderr[-3000:]
+    sweep_dir = tmp_path / "results" / "table4_lambda"
+    for variant in ("lambda0.05", "lambda0.1"):
+        run_dir = sweep_dir / variant / "seed0"
+        for name in ("status.json", "eval.json", "metrics.jsonl", ".hydra/config.yaml"):
+            assert (run_dir / name).is_file(), f"{run_dir / name} missing"
+    tables = subprocess.run([str(BIN / "auxdistill-tables"), "sweep=table4_lambda"], cwd=tmp_path,
+                            capture_output=True, text=True, timeout=300)
+    assert tables.returncode == 0, tables.stderr
+    assert "warning" not in tables.stderr, tables.stderr
+    md = (tmp_path / "results" / "tables" / "table4.md").read_text()
+    rows = [line for line in md.splitlines() if line.startswith("| λ=")]
+    assert [r.split(" | ")[0] for r in rows] == ["| λ=0.05", "| λ=0.1"]
+    assert all(r.count("(n=1)") == 6 for r in rows), rows
+    assert (tmp_path / "results" / "tables" / "table4.tex").is_file()
+    figure = tmp_path / "results" / "figures" / "table4_lambda_main_success.png"
+    assert figure.is_file() and figure.read_bytes().startswith(b"\x89PNG"), tables.stdout
+
+
+@pytest.mark.slow
+def test_sweep_to_table_with_toy_envs(tmp_path):
+    _require_trainer()
+    _sweep_then_tables(tmp_path, "sim.toy_env=true")
+
+
+@pytest.mark.slow
+def test_sweep_to_table_with_maniskill_envs(tmp_path):
+    _require_trainer()
+    _require_world_envs()
+    _sweep_then_tables(tmp_path)
