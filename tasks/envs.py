@@ -1,0 +1,27 @@
+"""Registers the world's environments with ManiSkill (`import tasks.envs`, then gym.make(...)).
+
+Kept out of tasks/__init__.py so that `tasks.catalog` stays import-light.
+"""
+from __future__ import annotations
+
+from mani_skill.utils.registration import register_env
+
+from tasks.world import FetchHomeEnv
+
+
+@register_env("FetchRearrange-v0", max_episode_steps=1500)
+class FetchRearrangeEnv(FetchHomeEnv):
+    """Main task (paper: Object-Rearrangement). kwargs: split, difficulty, receptacles, camera_size,
+    force_threshold, num_tasks_max, onehot_index, data_dir, plus ManiSkill's standard kwargs."""
+
+    default_task = "rearrange"
+
+    def __init__(self, *args, **kwargs):
+        if "task_names" in kwargs and list(kwargs["task_names"]) != ["rearrange"] * len(kwargs["task_names"]):
+            raise ValueError("FetchRearrange-v0 runs only the 'rearrange' task; use FetchHome-v0 for a task mix")
+        super().__init__(*args, **kwargs)
+
+
+@register_env("FetchHome-v0", max_episode_steps=1500)
+class FetchHomeMixEnv(FetchHomeEnv):
+    """The world with any task mix: task_names=[...] (one per sub-scene, or one for all)."""

@@ -1,0 +1,243 @@
+"""Deterministic rearrangement episode generator with a versioned JSON cache.
+
+Splits use disjoint layout seeds: train = `TRAIN_LAYOUTS` (64 layouts), eval = `EVAL_LAYOUTS`
+(20 unseen layouts). Each split holds easy and hard episodes, balanced as in the paper: easy
+equally over plain / open_cabinet / open_fridge, hard equally over closed_fridge / closed_cabinet,
+easy and hard in equal numbers. Object categories cycle evenly over the 20 categories.
+
+Episode (a dict, JSON-ready):
+  id, layout, difficulty ("easy" | "hard"), kind (one of KINDS), category (index into
+  tasks.objects.CATEGORIES), obj_receptacle (a piece kind), obj_local ([lx, ly] in the piece frame;
+  for the cabinet the drawer frame with the drawer closed), goal_receptacle (plain piece),
+  goal_local, goal_pos ([x, y, z] world, object centre at rest), spawn ([x, y, yaw]),
+  fridge_qpos, drawer_qpos (initial joint positions).
+
+Feasibility is checked geometrically at generation (no simulation needed, so generation takes
+well under a second per thousand episodes): the object's footprint lies inside its receptacle's
+surface with a margin (it rests without falling), the goal lies on a different plain receptacle
+at least 0.8 m from the object, both receptacles have a collision-free approach pose whose straight
+leg starts on the navigable floor, and the robot spawn is on the navigable floor, clear of every
+piece. The cache file `<data_dir>/rearrange_<split>_v<VERSION>.json` carries the generator version
+and a content checksum; a missing, stale or corrupt file is regenerated (and written atomically),
+never half-used.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from tasks import layout as L
+from tasks.objects import CATEGORIES, NUM_CATEGORIES
+
+EPISODES_VERSION = 1
+TRAIN_LAYOUTS = tuple(range(0, 64))
+EVAL_LAYOUTS = tuple(range(1000, 1020))
+SPLITS = ("train", "eval")
+DIFFICULTIES = ("easy", "hard", "all")
+EASY_KINDS = ("plain", "open_cabinet", "open_fridge")
+HARD_KINDS = ("closed_fridge", "closed_cabinet")
+KINDS = EASY_KINDS + HARD_KINDS
+SPLIT_SIZES = {"train": 12000, "eval": 600}
+FRIDGE_OPEN_QPOS = 1.75
+DRAWER_OPEN_QPOS = 0.45
+ROBOT_RADIUS = 0.36
+
+
+class EpisodeFileError(RuntimeError):
+    pass
+
+
+def default_data_dir() -> Path:
+    return Path(os.environ.get("AUXDISTILL_DATA_DIR", "data")) / "episodes"
+
+
+def layout_seeds(split: str) -> tuple:
+    check_split(split)
+    return TRAIN_LAYOUTS if split == "train" else EVAL_LAYOUTS
+
+
+def check_split(split):
+    if split not in SPLITS:
+        raise ValueError(f"unknown split {split!r}: expected one of {SPLITS}")
+
+
+def check_difficulty(difficulty):
+    if difficulty not in DIFFICULTIES:
+        raise ValueError(f"unknown difficulty {difficulty!r}: expected one of {DIFFICULTIES}")
+
+
+# ----------------------------------------------------------------------------------------------
+# geometry helpers
+
+def _circle_hits_piece(xy, r, piece: L.Piece) -> bool:
+    c, s = math.cos(piece.yaw), math.sin(piece.yaw)
+    dx, dy = xy[0] - piece.x, xy[1] - piece.y
+    lx, ly = c * dx + s * dy, -s * dx + c * dy
+    hx, hy = piece.size[0] / 2, piece.size[1] / 2
+    qx, qy = max(abs(lx) - hx, 0.0), max(abs(ly) - hy, 0.0)
+    return qx * qx + qy * qy < r * r
+
+
+def robot_pose_free(lay: L.Layout, xy, r: float = ROBOT_RADIUS) -> bool:
+    if abs(xy[0]) > lay.width / 2 - r or abs(xy[1]) > lay.depth / 2 - r:
+        return False
+    return not any(_circle_hits_piece(xy, r, p) for p in lay.pieces.values())
+
+
+def object_world(lay: L.Layout, receptacle: str, local, category: int, drawer_qpos: float = 0.0):
+    p = lay.pieces[receptacle]
+    lx = local[0] + (drawer_qpos if receptacle == "cabinet" else 0.0)
+    xy = p.to_world(np.array([lx, local[1]]))
+    z = lay.surface_z(receptacle) + CATEGORIES[category].half_height
+    return [float(xy[0]), float(xy[1]), float(z)]
+
+
+def pick_lateral(lay: L.Layout, receptacle: str, local) -> float:
+    """Lateral (piece local y) offset of the robot's approach pose for an object at `local`."""
+    if receptacle == "fridge":
+        return 0.0
+    return float(local[1])
+
+
+def _approach_ok(lay, receptacle, local, extra=0.0) -> bool:
+    pose = L.approach_pose(lay, receptacle, pick_lateral(lay, receptacle, local), extra=extra)
+    pre = L.pre_approach_pose(lay, receptacle, pick_lateral(lay, receptacle, local))
+    return robot_pose_free(lay, pose[:2], 0.33) and L.in_nav_box(lay, pre[:2], -0.06)
+
+
+# ----------------------------------------------------------------------------------------------
+
+def _one_episode(lay: L.Layout, kind: str, category: int, rng: np.random.Generator, ep_id: int):
+    cat = CATEGORIES[category]
+    difficulty = "easy" if kind in EASY_KINDS else "hard"
+    fridge_q, drawer_q = 0.0, 0.0
+    if kind == "plain":
+        rec = str(rng.choice(L.PLAIN_RECEPTACLES))
+    elif kind.endswith("fridge"):
+        rec = "fridge"
+        fridge_q = FRIDGE_OPEN_QPOS if kind.startswith("open") else 0.0
+    else:
+        rec = "cabinet"
+        drawer_q = DRAWER_OPEN_QPOS if kind.startswith("open") else 0.0
+    for _ in range(50):
+        obj_local = L.sample_surface_point(lay, rec, rng, cat.half_extent)
+        goal_rec = str(rng.choice([r for r in L.PLAIN_RECEPTACLES if r != rec]))
+        goal_local = L.sample_surface_point(lay, goal_rec, rng, cat.half_extent)
+        obj_pos = object_world(lay, rec, obj_local, category, drawer_q)
+        goal_pos = object_world(lay, goal_rec, goal_local, category)
+        if np.linalg.norm(np.subtract(obj_pos[:2], goal_pos[:2])) < 0.8:
+            continue
+        if not (_surface_ok(lay, rec, obj_local, cat) and _surface_ok(lay, goal_rec, goal_local, cat)):
+            continue
+        if not (_approach_ok(lay, rec, obj_local) and _approach_ok(lay, goal_rec, goal_local)):
+            continue
+        x0, x1, y0, y1 = lay.nav_box
+        spawn = None
+        for _ in range(50):
+            xy = (float(rng.uniform(x0, x1)), float(rng.uniform(y0, y1)))
+            if robot_pose_free(lay, xy):
+                spawn = [xy[0], xy[1], float(rng.uniform(-math.pi, math.pi))]
+                break
+        if spawn is None:
+            continue
+        return dict(id=ep_id, layout=lay.seed, difficulty=difficulty, kind=kind, category=category,
+                    obj_receptacle=rec, obj_local=[float(v) for v in obj_local], obj_pos=obj_pos,
+                    goal_receptacle=goal_rec, goal_local=[float(v) for v in goal_local],
+                    goal_pos=goal_pos, spawn=spawn, fridge_qpos=fridge_q, drawer_qpos=drawer_q)
+    raise RuntimeError(f"layout {lay.seed}: no feasible {kind} episode found")
+
+
+def _surface_ok(lay, rec, local, cat) -> bool:
+    p = lay.pieces[rec]
+    if rec == "fridge":
+        hx, hy = p.size[0] / 2 - L.FRIDGE_WALL, p.size[1] / 2 - L.FRIDGE_WALL
+        x_front = p.size[0] / 2
+    elif rec == "cabinet":
+        hx, hy = L.DRAWER_DEPTH / 2, p.size[1] / 2 - 0.06
+        x_front = p.size[0] / 2
+        local = (local[0] - (x_front - L.DRAWER_DEPTH / 2 - 0.02), local[1])
+        return abs(local[0]) + cat.half_extent < hx - 0.02 and abs(local[1]) + cat.half_extent < hy
+    else:
+        hx, hy = p.size[0] / 2, p.size[1] / 2
+    return abs(local[0]) + cat.half_extent < hx - 0.02 and abs(local[1]) + cat.half_extent < hy - 0.02
+
+
+def generate(split: str) -> list:
+    """All episodes of a split (deterministic)."""
+    seeds = layout_seeds(split)
+    n = SPLIT_SIZES[split]
+    layouts = [L.make_layout(s) for s in seeds]
+    rng = np.random.default_rng([EPISODES_VERSION, 7, SPLITS.index(split)])
+    plan = []
+    for i in range(n):
+        half = i % 2  # alternate easy / hard
+        j = i // 2
+        kind = EASY_KINDS[j % 3] if half == 0 else HARD_KINDS[j % 2]
+        plan.append(kind)
+    episodes = []
+    for i, kind in enumerate(plan):
+        lay = layouts[i % len(layouts)]
+        category = (i * 7 + i // NUM_CATEGORIES) % NUM_CATEGORIES
+        episodes.append(_one_episode(lay, kind, category, rng, i))
+    return episodes
+
+
+def _checksum(episodes) -> str:
+    return hashlib.sha256(json.dumps(episodes, sort_keys=True).encode()).hexdigest()
+
+
+def cache_path(split: str, data_dir=None) -> Path:
+    d = Path(data_dir) if data_dir is not None else default_data_dir()
+    return d / f"rearrange_{split}_v{EPISODES_VERSION}.json"
+
+
+def read_episode_file(path) -> list:
+    """Episodes of a cache file; EpisodeFileError naming the problem when it is corrupt."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise EpisodeFileError(f"episode file {path} is unreadable or not JSON: {exc}") from exc
+    if not isinstance(data, dict) or data.get("version") != EPISODES_VERSION:
+        raise EpisodeFileError(f"episode file {path} has version {data.get('version') if isinstance(data, dict) else None!r}, expected {EPISODES_VERSION}")
+    eps = data.get("episodes")
+    if not isinstance(eps, list) or data.get("checksum") != _checksum(eps):
+        raise EpisodeFileError(f"episode file {path} fails its checksum (truncated or edited)")
+    return eps
+
+
+def load_episodes(split: str, data_dir=None) -> list:
+    """Episodes of `split`, from the cache, (re)generating it when missing or corrupt."""
+    check_split(split)
+    path = cache_path(split, data_dir)
+    if path.exists():
+        try:
+            return read_episode_file(path)
+        except EpisodeFileError:
+            pass  # regenerate below
+    eps = generate(split)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    with os.fdopen(fd, "w") as f:
+        json.dump(dict(version=EPISODES_VERSION, split=split, checksum=_checksum(eps), episodes=eps), f)
+    os.replace(tmp, path)
+    return eps
+
+
+def filter_episodes(episodes: list, difficulty: str = "all", receptacles=None) -> list:
+    check_difficulty(difficulty)
+    out = [e for e in episodes if difficulty == "all" or e["difficulty"] == difficulty]
+    if receptacles is not None:
+        bad = set(receptacles) - set(L.ALL_RECEPTACLES)
+        if bad:
+            raise ValueError(f"unknown receptacles {sorted(bad)}: expected a subset of {L.ALL_RECEPTACLES}")
+        out = [e for e in out if e["obj_receptacle"] in receptacles]
+    if not out:
+        raise ValueError(f"no episodes left for difficulty={difficulty!r} receptacles={receptacles!r}")
+    return out

@@ -1,0 +1,157 @@
+"""Tasks as data: a TaskSpec says how a sub-scene's episode starts, how it is rewarded, when it succeeds
+or fails, its horizon and its plan stages. FetchHomeEnv (tasks/world.py) evaluates any mix of specs,
+one per sub-scene, with batched tensor ops (`torch.where` over the sub-scenes of each spec).
+
+Reward terms are reusable functions of the env (all batched [B]):
+  distance deltas  `delta(env, name)` = previous - current distance (positive when closing in), for
+                   name in DISTANCES: "ee_obj", "obj_goal", "ee_rest", "ee_handle";
+  indicators       `pick_event` (first grasp of the object), `place_event` (first release within
+                   0.15 m of the goal), `grasp_handle` (holding the receptacle's handle),
+                   `is_open` (receptacle joint past its threshold), `holding`.
+A spec lists the distances it needs in `distances`; the env tracks them (prev/delta) each step.
+
+Adding a task (e.g. the aux tasks of issue 4) = subclass TaskSpec, override what differs
+(`filter_episodes`, `initialize`, `reward`, `success`, `stage`), and add it to TASK_SPECS.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from tasks import episodes as E
+
+PLACE_DIST = 0.15
+REST_DIST = 0.15
+
+
+# ---------------------------------------------------------------------------------------------
+# distances and indicators
+
+def _dist(a, b):
+    return torch.linalg.norm(a - b, dim=1)
+
+
+DISTANCES = {
+    "ee_obj": lambda env: _dist(env.ee_pos, env.obj.pose.p),
+    "obj_goal": lambda env: _dist(env.obj.pose.p, env.goal_pos),
+    "ee_rest": lambda env: _dist(env.ee_pos, env.ee_rest_world()),
+    "ee_handle": lambda env: _dist(env.ee_pos, env.receptacle_handle_pos()),
+}
+
+
+def delta(env, name: str) -> torch.Tensor:
+    return env.dist_delta[name]
+
+
+def pick_event(env) -> torch.Tensor:
+    return env.first_pick
+
+
+def place_event(env) -> torch.Tensor:
+    return env.first_place
+
+
+def holding(env) -> torch.Tensor:
+    return env.holding_obj
+
+
+def grasp_handle(env) -> torch.Tensor:
+    return torch.where(env.receptacle == 1, env.holding_fridge, env.holding_drawer)
+
+
+def is_open(env) -> torch.Tensor:
+    return env.receptacle_open()
+
+
+def object_at_goal(env) -> torch.Tensor:
+    return (_dist(env.obj.pose.p, env.goal_pos) < PLACE_DIST) & ~env.holding_obj & \
+        (torch.linalg.norm(env.obj.linear_velocity, dim=1) < 0.2)
+
+
+def ee_at_rest(env) -> torch.Tensor:
+    return _dist(env.ee_pos, env.ee_rest_world()) < REST_DIST
+
+
+# ---------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class TaskSpec:
+    name: str = "base"
+    horizon: int = 1500
+    stage_names: tuple = ("task",)
+    stage_caps: tuple = (1500,)
+    distances: tuple = ()
+    slack: float = 0.0  # per-step reward added every step
+
+    # --- episodes -------------------------------------------------------------------------
+    def filter_episodes(self, episodes, difficulty, receptacles):
+        return E.filter_episodes(episodes, difficulty, receptacles)
+
+    def initialize(self, env, env_idx, eps) -> None:
+        """Task-specific start state after the common reset (robot, object, receptacles)."""
+
+    # --- distance bookkeeping ---------------------------------------------------------------
+    def reset_distances(self, env, env_idx):
+        for n in self.distances:
+            cur = DISTANCES[n](env)
+            if n not in env.dist_prev:
+                env.dist_prev[n] = cur.clone()
+                env.dist_delta[n] = torch.zeros_like(cur)
+            env.dist_prev[n][env_idx] = cur[env_idx]
+            env.dist_delta[n][env_idx] = 0.0
+
+    def update_distances(self, env):
+        for n in self.distances:
+            cur = DISTANCES[n](env)
+            env.dist_delta[n] = env.dist_prev[n] - cur
+            env.dist_prev[n] = cur
+
+    # --- evaluation -------------------------------------------------------------------------
+    def stage(self, env) -> torch.Tensor:
+        return torch.zeros(env.num_envs, dtype=torch.long, device=env.device)
+
+    def success(self, env) -> torch.Tensor:
+        return torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
+
+    def fail(self, env) -> torch.Tensor:
+        caps = torch.tensor(self.stage_caps, device=env.device)
+        return env.stage_steps >= caps[env.stage.clamp(0, len(self.stage_caps) - 1)]
+
+    def reward(self, env, info) -> torch.Tensor:
+        return torch.zeros(env.num_envs, device=env.device)
+
+
+@dataclass(frozen=True)
+class RearrangeSpec(TaskSpec):
+    """Main task: move the object from its start to the goal (within 0.15 m, released, at rest).
+
+    Stages: 0 open (object in a closed fridge / drawer, not opened yet), 1 pick, 2 place.
+    Reward: 2 * d(ee->object) while not holding and not placed, 2 * d(object->goal) while holding,
+    + 2 on the first pick, + 5 on the first release within 0.15 m of the goal, + 10 on success,
+    + `slack` per step (the reference implementation's +0.005), where d(.) is a distance delta
+    (positive when closing in). Per-stage step caps (600 open, 700 pick, 700 place) end an episode
+    as a failure, as in Habitat; the horizon is 1,500 steps.
+    """
+
+    name: str = "rearrange"
+    horizon: int = 1500
+    stage_names: tuple = ("open", "pick", "place")
+    stage_caps: tuple = (600, 700, 700)
+    distances: tuple = ("ee_obj", "obj_goal")
+    slack: float = 0.005
+
+    def stage(self, env):
+        return torch.where(~env.opened & ~env.picked, 0, torch.where(~env.picked, 1, 2)).long()
+
+    def success(self, env):
+        return object_at_goal(env)
+
+    def reward(self, env, info):
+        hold = holding(env)
+        r = 2.0 * delta(env, "ee_obj") * (~hold & ~env.placed) + 2.0 * delta(env, "obj_goal") * hold
+        r = r + 2.0 * pick_event(env) + 5.0 * place_event(env) + 10.0 * info["success"] + self.slack
+        return r
+
+
+TASK_SPECS = {s.name: s for s in (RearrangeSpec(),)}
