@@ -49,6 +49,7 @@ def main(cfg: DictConfig) -> None:
 
     from auxdistill.algorithm import NonFiniteLossError
     from auxdistill.checkpoint import CheckpointError
+    from auxdistill.rundir import record_status
     from auxdistill.runlog import write_git
 
     validate(cfg)
@@ -57,8 +58,12 @@ def main(cfg: DictConfig) -> None:
     write_git(run_dir)
     runner = build_runner(typed, run_dir, OmegaConf.to_container(cfg, resolve=True),
                           progress_bar=typed.progress_bar, resume=typed.resume)
+    results = None
     try:
-        results = runner.run()
+        # In a multirun a failed job is recorded in its status.json and the sweep goes on.
+        with record_status(run_dir) as status:
+            results = runner.run()
+            status.steps = runner.env_steps
     except (NonFiniteLossError, CheckpointError) as exc:
         print(f"training stopped: {exc}", file=sys.stderr)
         sys.exit(1)

@@ -165,3 +165,12 @@ def test_corrupt_checkpoint_is_a_clear_error(tmp_path):
     ck.write_bytes(b"not a checkpoint")
     with pytest.raises(CheckpointError, match=str(ck)):
         load_checkpoint(ck)
+
+
+@pytest.mark.gpu
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_tiny_run_on_cuda(tmp_path):
+    cfg = tiny_cfg([STEPS3, "sim.device=cuda", "obs=depth", "obs.camera_size=16"])
+    r = make_runner(cfg, tmp_path / "cuda")
+    r.run()
+    assert next(r.model.parameters()).is_cuda and r.update == 3
