@@ -29,6 +29,9 @@ Two backends behind the same interface:
   time limit is one number per env. ``VectorTaskEnv`` works with any batched env, so it is tested
   on CPU with the test env of tasks/testing.py.
 
+Scripts that build the CPU pool need the usual ``if __name__ == "__main__":`` guard ('spawn'
+re-imports the main module in each worker).
+
 Auto-reset (both backends): finished slots (terminated | truncated) are reset inside ``step``;
 the returned obs row is the new episode's first obs, ``info["final_obs"]`` holds the last obs of
 the finished episode (rows of unfinished slots are stale / unspecified). ``success`` is the
@@ -75,6 +78,7 @@ import importlib
 import mmap
 import multiprocessing as mp
 import os
+import sys
 import tempfile
 import threading
 import traceback
@@ -456,7 +460,10 @@ def _worker_main(worker_idx: int, conn, slot_specs: list, modules: list) -> None
         os.environ.setdefault("OMP_NUM_THREADS", "1")
         torch.set_num_threads(1)
         for m in modules:
-            importlib.import_module(m)
+            if m == "*":
+                _import_registrations()
+            else:
+                importlib.import_module(m)
         shapes = []
         for slot, env_id, kw in slot_specs:
             state.update(slot=slot, env_id=env_id)
@@ -466,7 +473,9 @@ def _worker_main(worker_idx: int, conn, slot_specs: list, modules: list) -> None
             adapters.append(adapter)
             space = getattr(env.unwrapped, "single_action_space", None) or env.action_space
             act_dims.append(int(np.prod(space.shape[-1:])))
-            raw, _ = env.reset(seed=0)
+            raw = getattr(env.unwrapped, "_init_raw_obs", None)  # ManiSkill keeps its first obs
+            if raw is None:
+                raw, _ = env.reset(seed=0)
             obs = adapter(raw)
             shapes.append({k: (tuple(_np(v).shape[1:]), _np(v).dtype.str) for k, v in obs.items()})
         conn.send(("ready", shapes))
@@ -561,6 +570,13 @@ def _worker_main(worker_idx: int, conn, slot_specs: list, modules: list) -> None
         conn.close()
     except Exception:
         pass
+    # Everything is released; skip the slow interpreter teardown of torch / SAPIEN (seconds).
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except Exception:
+            pass
+    os._exit(0)
 
 
 def _send_error(conn, worker_idx, state, tb):
@@ -641,10 +657,10 @@ class CpuPoolTaskEnv(_BatchedBase):
         ctx = mp.get_context(start_method)
         try:
             for w, slots in enumerate(self._worker_slots):
-                mods = ["mani_skill.envs"]
+                mods = []  # the modules defining the envs (importing them registers the ids)
                 for b in slots:
-                    m = _env_module(self.slot_env_ids[b])
-                    if m and m not in mods:
+                    m = _env_module(self.slot_env_ids[b]) or "*"  # "*": unknown, import the usual ones
+                    if m not in mods:
                         mods.append(m)
                 specs = [(b, self.slot_env_ids[b], make_kwargs[self.slot_env_ids[b]]) for b in slots]
                 parent, child = ctx.Pipe()

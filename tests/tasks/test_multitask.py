@@ -272,6 +272,25 @@ def test_vector_backend_with_maniskill_env_on_cpu():
         env.close()
 
 
+def test_world_env_in_pool():
+    """The real world env (tasks/envs.py), when it is registered: contract state, plan info."""
+    import tasks.multitask as mt
+
+    mt._import_registrations()
+    if "FetchRearrange-v0" not in gym.registry:
+        pytest.skip("the world env is not registered")
+    env = make_multitask_env(["FetchRearrange-v0"], 1, num_workers=1, seed=0)
+    try:
+        obs, info = env.reset()
+        assert obs["state"].shape == (1, 20) and obs["task_onehot"].shape == (1, 8)
+        for _ in range(3):
+            obs, r, te, tr, info = env.step(torch.zeros(1, 10))
+            assert torch.isfinite(r).all() and torch.isfinite(obs["state"]).all()
+        assert info["plan_receptacle"].item() in (0, 1, 2)
+    finally:
+        env.close()
+
+
 @pytest.mark.gpu
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
 def test_gpu_pickcube_batch():
