@@ -956,6 +956,7 @@ def make_multitask_env(env_ids: list[str], envs_per_task: int, onehot_index: lis
         raise ValueError(f"envs_per_task={envs_per_task!r} must be an integer >= 1")
     if obs_mode not in OBS_MODES:
         raise ValueError(f"obs_mode={obs_mode!r} is not one of {OBS_MODES}")
+    sim_backend = {"cpu": "physx_cpu", "gpu": "physx_cuda", "cuda": "physx_cuda"}.get(sim_backend, sim_backend)
     if sim_backend not in SIM_BACKENDS:
         raise ValueError(f"sim_backend={sim_backend!r} is not one of {SIM_BACKENDS}")
     if int(num_workers) < 1:
