@@ -36,7 +36,10 @@ class Run:
 
     def success(self, split: str, difficulty: str) -> Optional[float]:
         """Success rate in [0, 1] for one cell, or None when the run did not evaluate it."""
-        value = self.results.get(split, {}).get(difficulty, {}).get("success")
+        cell = self.results.get(split, {}).get(difficulty, {})
+        value = cell.get("success")
+        if cell.get("episodes") == 0:  # nothing evaluated in this cell
+            return None
         if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value):
             return None
         return float(value)

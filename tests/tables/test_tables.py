@@ -217,3 +217,12 @@ def test_console_script(results):
                          timeout=120)
     assert out.returncode == 0, out.stderr
     assert "wrote" in out.stdout and (results / "tables" / "table3.md").exists()
+
+
+def test_a_cell_without_episodes_is_missing_not_zero(tmp_path):
+    results = eval_results({"all": 0.5, "easy": 0.5, "hard": 0.0})
+    results["train"]["hard"]["episodes"] = 0
+    make_run(tmp_path, T4, "lambda0.1", 0, results)
+    (run,) = scan(tmp_path).runs
+    assert run.success("train", "hard") is None and run.success("eval", "hard") == 0.0
+    assert run.success("train", "all") == 0.5 and run.success("nope", "all") is None
