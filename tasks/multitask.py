@@ -2,8 +2,9 @@
 
 One object, following the contract of tasks/api.py (``BatchedTaskEnv``), steps all
 B = M * (N + 1) slots together. Slot ``b`` runs task ``task_index[b] = b // M`` of the task list
-(slots are task-major) and keeps that task through every reset; its one-hot index is
-``onehot_index[task_index[b]]`` (default: the task's position), one-hot width ``num_tasks_max``.
+(slots are task-major) and keeps that task through every reset. ``make_multitask_env`` takes one
+one-hot id per task (default: the task's position); the env's ``onehot_index`` attribute is per
+slot (``ids[task_index[b]]``); one-hot width ``num_tasks_max``; ``set_onehot_index`` changes it.
 
 Two backends behind the same interface:
 
@@ -42,12 +43,15 @@ valid where ``episode_done``. ``info["task_index"]`` / ``info["onehot_index"]`` 
 Seeds: the k-th episode of slot b (k = 0 for the episode started by ``reset``) is reset with
 ``episode_seed(seed, b, k)``, so runs are reproducible and independent of the worker count.
 ``reset(seed=s)`` restarts the counters under base seed ``s``; ``reset()`` without a seed
-continues them (first call: the constructor's seed).
+continues them (first call: the constructor's seed). On the single-batch path every reset passes
+the full per-sub-scene seed list (ManiSkill re-seeds its batched episode RNG from it; its torch
+RNG follows sub-scene 0's seed), so it is reproducible but not bit-identical to the CPU pool for
+ManiSkill envs (it is for the test env).
 
 What the world env (tasks/, FetchRearrange-v0 and friends) is expected to provide
 ----------------------------------------------------------------------------------
-1. Registration: its ids are registered in gymnasium (ManiSkill ``register_env``) once ``tasks``
-   (or the module defining the env class) is imported. Workers import the module of the env
+1. Registration: its ids are registered in gymnasium (ManiSkill ``register_env``) once
+   ``tasks.envs`` (or the module defining the env class) is imported. Workers import the module of the env
    class before ``gym.make``; the parent imports the modules in ``REGISTRATION_MODULES``.
 2. Constructor kwargs: ``num_envs``, ``sim_backend``, ``obs_mode`` (one of the contract modes
    "state" / "depth" / "rgb" / "rgbd", passed as is), ``camera_size``, ``split``, ``difficulty``,
@@ -59,8 +63,7 @@ What the world env (tasks/, FetchRearrange-v0 and friends) is expected to provid
    height=)`` for camera modes instead.
 3. Observation adapter, looked up per env in this order (:func:`resolve_obs_adapter`):
    ``env.unwrapped.contract_obs(raw_obs) -> dict`` (a method of the world env); an adapter
-   registered with :func:`register_obs_adapter(env_id, fn)`; for catalog ids,
-   for world envs, ``tasks.observations.to_contract_obs(raw_obs)`` (until that exists, an interim
+   registered with :func:`register_obs_adapter(env_id, fn)`; for world envs, ``tasks.observations.to_contract_obs(raw_obs)`` (until that exists, an interim
    adapter that drops the trailing task one-hot from the flat state / takes ``extra``); else
    :func:`generic_contract_obs` (flatten state, first camera's depth / rgb). The adapter maps
    the raw batched obs to the contract keys ("state" [n, S], "depth" [n, 1, H, W] float metres,
