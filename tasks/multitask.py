@@ -727,8 +727,8 @@ class CpuPoolTaskEnv(_BatchedBase):
                 pending.discard(w)
                 if msg[0] == "error":
                     _, slot, env_id, tb = msg
-                    where = f"slot {slot} ({env_id})" if slot is not None and slot >= 0 else "startup"
-                    errors.append(f"worker {w} (pid {procs[w].pid}) raised while stepping {where}:\n{tb}")
+                    where = f"slot {slot} ({env_id})" if slot is not None and slot >= 0 else "start-up"
+                    errors.append(f"worker {w} (pid {procs[w].pid}) raised in {where}:\n{tb}")
                 else:
                     replies[w] = msg
         if errors:

@@ -220,6 +220,11 @@ def test_worker_exception_is_reported():
     assert _gone(procs)
 
 
+def test_env_construction_error_is_reported():
+    with pytest.raises(WorkerError, match=r"worker 1 .*slot 1 \(AuxDistillTestEnvB-v0\)(.|\n)*unknown test variant"):
+        make_multitask_env([A, Bv], 1, num_workers=2, env_kwargs={Bv: {"variant": "nope"}})
+
+
 def test_depth_obs_through_shared_memory():
     env = make_multitask_env([A, Bv], 1, num_workers=2, obs_mode="depth", camera_size=6)
     try:
