@@ -84,7 +84,6 @@ def test_auto_reset_and_episode_stats(pool):
     obs, _ = pool.reset(seed=11)
     x0 = obs["state"][:, 0].clone()
     # slot 0 (task A) terminates with success at its 2nd step; the rest run to their horizons.
-    ret = torch.zeros(6, dtype=torch.float64)
     for t in range(1, 6):
         term = [0] if t == 2 else []
         prev = obs
@@ -123,7 +122,6 @@ def test_auto_reset_and_episode_stats(pool):
             assert obs["state"][b, 1].item() == prev["state"][b, 1].item() + 1
             assert info["plan_stage"][b].item() == obs["state"][b, 1].item()
             assert info["episode_return"][b].item() == 0.0
-        ret += r.double()
     assert x0[1].item() != obs["state"][1, 0].item()
 
 
