@@ -261,16 +261,21 @@ class RearrangeOracle:
                 done = float(e.fridge_qpos[0]) >= 1.38
                 h = e.fridge_handle_pos()[0].cpu().numpy()
                 hinge = e.fridge_hinge[0].cpu().numpy()
-                r = h[:2] - hinge[:2]
-                s = float(e.fridge_sign[0])
-                tang = s * np.array([-r[1], r[0]]) / max(np.linalg.norm(r), 1e-3)
-                target = h + 0.06 * np.array([tang[0], tang[1], 0.0])
+                sgn = float(e.fridge_sign[0])
+                ee = e.ee_pos[0].cpu().numpy()
+                r = ee[:2] - hinge[:2]
+                rad = max(float(np.linalg.norm(r)), 1e-3)
+                ang = math.atan2(r[1], r[0]) + sgn * 0.12  # a point ahead on the ee's arc
+                target = np.array([hinge[0] + rad * math.cos(ang), hinge[1] + rad * math.sin(ang), h[2]])
                 qf = q.copy()
                 qf[self.ik.arm] = tgt
-                qa, _ = self.ik.solve(qf, target, iters=20)
+                ee = e.ee_pos[0].cpu().numpy()
+                d = target - self.ik.fk(qf).p
+                wp = self.ik.fk(qf).p + d * min(1.0, 0.04 / max(float(np.linalg.norm(d)), 1e-6))
+                qa, _ = self.ik.solve(qf, wp, iters=30, tol=0.003)
                 arm = self._arm_toward(qa, tgt, speed=0.6)
-                dist = float(np.linalg.norm(h[:2] - base[:2]))
-                fwd = -0.2 if dist < 0.8 else 0.0
+                dist = float(np.linalg.norm(ee[:2] - base[:2]))
+                fwd = -0.2 if dist > 0.6 else 0.0
             if done or not held:
                 sub["phase"], sub["t"] = 2, 0
                 self.grip = -1.0

@@ -20,9 +20,10 @@ nothing is held, the ee (gripper_link) attaches to the object if within GRASP_DI
 the fridge or drawer handle if within GRASP_DIST; grip <= 0 releases. A held object follows the ee
 kinematically (its grasp-time pose relative to the ee is kept; velocities zeroed). A held handle
 drives its joint: the ee's motion since the last step is projected onto the handle's direction of
-motion (drawer: its slide axis; door: the tangent of the handle's circle about the hinge) and the
-joint's drive target moves by that amount (limited per step); the grip breaks if the ee gets more
-than HANDLE_BREAK_DIST from the handle.
+motion (drawer: its slide axis, the grip breaks when the ee is more than HANDLE_BREAK_DIST from
+the handle) or the door turns by the change of the ee's bearing about the hinge (the grip breaks when
+the ee's distance from the hinge axis differs from the handle's by more than HANDLE_BREAK_DIST); the
+joint's drive target moves by that amount (limited per step).
 
 Tasks: each sub-scene runs one task spec (tasks/specs.py; `task_names=[...]`, one per sub-scene or
 one for all). The spec samples the episode (from the versioned episode cache, tasks/episodes.py),
@@ -67,6 +68,8 @@ from tasks import layout as L
 from tasks.objects import CATEGORIES
 
 GRASP_DIST = 0.15
+HANDLE_COLLISION_BIT = 28
+GRIPPER_LINKS = ("gripper_link", "l_gripper_finger_link", "r_gripper_finger_link", "wrist_roll_link")
 HANDLE_BREAK_DIST = 0.4
 FRIDGE_OPEN_THRESHOLD = 1.22
 DRAWER_OPEN_THRESHOLD = 0.45
@@ -258,6 +261,12 @@ class FetchHomeEnv(BaseEnv):
             j.set_friction(0.0)
         self.door_link = self.fridge.links_map["door"]
         self.drawer_link = self.cabinet.links_map["drawer"]
+        # the gripper does not collide with the door / drawer: holding a handle is a suction
+        # constraint, and the fingers would otherwise hook the handle and fight the joint drive
+        for link in (self.door_link, self.drawer_link):
+            link.set_collision_group_bit(group=2, bit_idx=HANDLE_COLLISION_BIT, bit=1)
+        for name in GRIPPER_LINKS:
+            self.agent.robot.links_map[name].set_collision_group_bit(group=2, bit_idx=HANDLE_COLLISION_BIT, bit=1)
         self._make_layout_tensors()
 
     def _color(self, rgba):
@@ -358,7 +367,7 @@ class FetchHomeEnv(BaseEnv):
                  ([cx - DD / 2 + 0.01, 0, zb + wh / 2], [0.01, iw, wh / 2]),  # back
                  ([cx, iw - 0.01, zb + wh / 2], [DD / 2, 0.01, wh / 2]),
                  ([cx, -iw + 0.01, zb + wh / 2], [DD / 2, 0.01, wh / 2]),
-                 ([d / 2 - 0.01, 0, zb + 0.05], [0.01, w / 2 - 0.025, 0.09])]  # front panel
+                 ([d / 2 - 0.01, 0, zb + 0.05], [0.01, w / 2 - 0.046, 0.09])]  # front panel
         for c, half in parts:
             dr.add_box_collision(sapien.Pose(c), half, density=200)
             dr.add_box_visual(sapien.Pose(c), half, material=col)
@@ -666,13 +675,16 @@ class FetchHomeEnv(BaseEnv):
             self.holding_drawer &= d_d < HANDLE_BREAK_DIST
             changed = True
         if bool(self.holding_fridge.any()):
-            r = (fh - self.fridge_hinge)[:, :2]
-            rn = torch.linalg.norm(r, dim=1).clamp_min(1e-3)
-            tang = self.fridge_sign[:, None] * torch.stack([-r[:, 1], r[:, 0]], 1) / rn[:, None]
-            step = ((delta[:, :2] * tang).sum(1) / rn).clamp(-MAX_DOOR_STEP, MAX_DOOR_STEP)
+            # the door turns with the ee's bearing about the hinge (radial ee motion does nothing)
+            a = (self.prev_ee - self.fridge_hinge)[:, :2]
+            b = (ee - self.fridge_hinge)[:, :2]
+            cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+            dot = (a * b).sum(1)
+            step = (self.fridge_sign * torch.atan2(cross, dot)).clamp(-MAX_DOOR_STEP, MAX_DOOR_STEP)
             tgt = (self.fridge_target + step).clamp(0.0, L.FRIDGE_OPEN_MAX)
             self.fridge_target = torch.where(self.holding_fridge, tgt, self.fridge_target)
-            self.holding_fridge &= d_f < HANDLE_BREAK_DIST
+            r_handle = torch.linalg.norm((fh - self.fridge_hinge)[:, :2], dim=1)
+            self.holding_fridge &= (torch.linalg.norm(b, dim=1) - r_handle).abs() < HANDLE_BREAK_DIST
             changed = True
         if changed:
             self._apply_joint_targets()
