@@ -59,6 +59,19 @@ def test_layout_and_ids(pool):
         assert info[k].shape == (6,), k
 
 
+def test_custom_onehot_ids(pool):
+    pool.set_onehot_index([7, 1, 2])  # e.g. the RL Curriculum's main task under a fresh id
+    try:
+        obs, *_, info = pool.step(_actions(6))
+        assert obs["task_onehot"].argmax(1).tolist() == [7, 7, 1, 1, 2, 2]
+        assert info["onehot_index"].tolist() == [7, 7, 1, 1, 2, 2]
+        assert pool.task_index.tolist() == [0, 0, 1, 1, 2, 2]
+        with pytest.raises(ValueError, match="onehot_index"):
+            pool.set_onehot_index([8, 1, 2])
+    finally:
+        pool.set_onehot_index([0, 1, 2])
+
+
 def test_slot_tasks_survive_partial_resets(pool):
     pool.reset(seed=3)
     gen = torch.Generator().manual_seed(0)
