@@ -12,11 +12,11 @@
 #   m3_oracle: the plan from the oracle plan state at the episode start: if the object starts in
 #              the closed fridge: open_fridge -> pick_from_fridge -> place; in the closed cabinet:
 #              open_cabinet -> pick -> place; otherwise pick -> place.
-# A skill hands over when its success condition holds or its stage budget (the aux task's
-# horizon) runs out. The sequencing evaluator writes results/table1_methods/{m3,m3_oracle}/
-# seed<k>/eval.json (seed k uses skill seed k) in the run-directory format of
-# docs/run_directory.md, so auxdistill-tables shows them as Table 1 rows. See
-# docs/reproducing.md for its status.
+# A skill hands over when its goal holds in the plan state or its stage budget (the aux task's
+# horizon) runs out. The evaluator (python -m auxdistill.m3) writes
+# results/table1_methods/{m3,m3_oracle}/seed<k>/ (seed k uses skill seed k) in the run-directory
+# format of docs/run_directory.md, so auxdistill-tables shows them as Table 1 rows. See
+# docs/reproducing.md.
 defaults:
   - override /task: rearrange
   - override /aux: none

@@ -12,7 +12,8 @@
 # method gets the same budget (RL Curriculum's split is method.curriculum_aux_fraction).
 #
 # M3 / M3 (Oracle) rows: skills trained by the sweep table1_m3_skills, sequenced at evaluation
-# time (see that file). Skill Transformer and Galactic are cited numbers only
+# time by `python -m auxdistill.m3` (see that file). Skill Transformer and Galactic are cited
+# numbers only
 # (auxdistill-tables with_paper=true).
 defaults:
   - override /task: rearrange

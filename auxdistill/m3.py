@@ -1,0 +1,264 @@
+"""The hierarchical baselines of Table 1: M3 and M3 (Oracle) sequence separately trained skills
+(sweep table1_m3_skills) on the Rearrange episodes of Table 1.
+
+  m3         a fixed plan, never re-planned: pick -> place (the plan of easy episodes);
+  m3_oracle  the plan chosen from the oracle plan state at the episode start: object in the
+             closed fridge: open_fridge -> pick_from_fridge -> place; in the closed cabinet:
+             open_cabinet -> pick -> place; in the open fridge: pick_from_fridge -> place;
+             otherwise pick -> place.
+
+A skill hands over to the next one when its goal holds in the plan state (receptacle opened, object
+picked) or when its stage budget (the aux task's horizon in the paper) runs out; the last skill runs
+until the episode ends. Each skill sees the task one-hot it was trained with. The episodes, the
+per-split/difficulty summary and eval.json are those of auxdistill.evaluate, so the rows are
+comparable with the RL methods' rows. Output: <out>/<planner>/seed<k>/ run directories
+(docs/run_directory.md) that auxdistill-tables shows as Table 1 rows.
+
+  python -m auxdistill.m3 [skills=results/table1_m3_skills] [out=results/table1_methods]
+      [seeds=[0,1,2]] [planners=[m3,m3_oracle]] [episodes=N] [envs=N] [toy_env=true|false]
+"""
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
+
+import torch
+from omegaconf import OmegaConf
+
+from auxdistill.rundir import record_status
+from tasks.api import RECEPTACLE_IDS
+
+SKILLS = ("pick", "place", "open_fridge", "open_cabinet", "pick_from_fridge")
+# steps a skill may run before the plan moves on (the aux tasks' horizons in the paper's appendix)
+STAGE_BUDGET = {"pick": 700, "place": 700, "open_fridge": 600, "open_cabinet": 600,
+                "pick_from_fridge": 700}
+PICK_SKILLS = ("pick", "pick_from_fridge")
+OPEN_SKILLS = ("open_fridge", "open_cabinet")
+FRIDGE, CABINET = RECEPTACLE_IDS["fridge"], RECEPTACLE_IDS["cabinet"]
+
+
+def fixed_plan(receptacle: int, opened: bool) -> Tuple[str, ...]:
+    """M3: the same plan for every episode."""
+    return ("pick", "place")
+
+
+def oracle_plan(receptacle: int, opened: bool) -> Tuple[str, ...]:
+    """M3 (Oracle): the plan from where the object starts and whether that receptacle is open."""
+    if receptacle == FRIDGE:
+        return ("pick_from_fridge", "place") if opened else ("open_fridge", "pick_from_fridge", "place")
+    if receptacle == CABINET:
+        return ("pick", "place") if opened else ("open_cabinet", "pick", "place")
+    return ("pick", "place")
+
+
+PLANNERS: Dict[str, Callable[[int, bool], Tuple[str, ...]]] = {"m3": fixed_plan, "m3_oracle": oracle_plan}
+
+
+class InfoTap:
+    """Passes an env through and keeps the info of the latest reset / step (the plan state of the
+    observation the policy is about to act on)."""
+
+    def __init__(self, env):
+        self.env = env
+        self.last_info: Optional[dict] = None
+
+    def reset(self, seed: Optional[int] = None):
+        obs, info = self.env.reset(seed=seed)
+        self.last_info = info
+        return obs, info
+
+    def step(self, action):
+        out = self.env.step(action)
+        self.last_info = out[-1]
+        return out
+
+    def __getattr__(self, name):
+        return getattr(self.env, name)
+
+
+class SequencedPolicy:
+    """Duck-types the parts of ActorCritic that auxdistill.evaluate.run_episodes uses
+    (initial_hidden, forward_seq, action_mean); forward_seq returns the chosen skills' action
+    means in place of features."""
+
+    def __init__(self, skills: Dict[str, Tuple[torch.nn.Module, int]], plan_of, env: InfoTap,
+                 budgets: Optional[Dict[str, int]] = None):
+        self.skills = skills
+        self.plan_of = plan_of
+        self.env = env
+        self.budgets = dict(STAGE_BUDGET, **(budgets or {}))
+        self.plans: List[Tuple[str, ...]] = []
+        self.stage: List[int] = []
+        self.t_stage: List[int] = []
+        self.history: List[List[str]] = []  # skills used per slot in its current episode (tests)
+
+    def initial_hidden(self, batch: int, device=None):
+        self.plans = [()] * batch
+        self.stage = [0] * batch
+        self.t_stage = [0] * batch
+        self.history = [[] for _ in range(batch)]
+        return {name: model.initial_hidden(batch, device) for name, (model, _) in self.skills.items()}
+
+    def current(self) -> List[str]:
+        return [plan[i] for plan, i in zip(self.plans, self.stage)]
+
+    def _advance(self, starts: torch.Tensor) -> List[bool]:
+        info = self.env.last_info
+        rec, picked, opened = (info["plan_receptacle"].tolist(), info["plan_picked"].tolist(),
+                               info["plan_opened"].tolist())
+        switched = []
+        for b in range(len(self.plans)):
+            if bool(starts[b]) or not self.plans[b]:
+                self.plans[b] = self.plan_of(int(rec[b]), bool(opened[b]))
+                self.stage[b], self.t_stage[b] = 0, 0
+                self.history[b] = [self.plans[b][0]]
+                switched.append(True)
+                continue
+            skill = self.plans[b][self.stage[b]]
+            done = (skill in OPEN_SKILLS and bool(opened[b])) or (skill in PICK_SKILLS and bool(picked[b]))
+            out_of_budget = self.t_stage[b] >= self.budgets[skill]
+            if (done or out_of_budget) and self.stage[b] < len(self.plans[b]) - 1:
+                self.stage[b] += 1
+                self.t_stage[b] = 0
+                self.history[b].append(self.plans[b][self.stage[b]])
+                switched.append(True)
+            else:
+                switched.append(False)
+        return switched
+
+    @torch.no_grad()
+    def forward_seq(self, obs: Dict[str, torch.Tensor], hidden, starts: torch.Tensor):
+        switched = self._advance(starts[0])
+        current = self.current()
+        actions = None
+        new_hidden = {}
+        for name, (model, onehot_id) in self.skills.items():
+            active = torch.tensor([c == name for c in current], device=starts.device)
+            fresh = starts[0] | (active & torch.tensor(switched, device=starts.device))
+            skill_obs = dict(obs)
+            if "task_onehot" in obs:  # the one-hot this skill was trained with
+                onehot = torch.zeros_like(obs["task_onehot"])
+                onehot[..., onehot_id] = 1.0
+                skill_obs["task_onehot"] = onehot
+            feat, new_hidden[name] = model.forward_seq(skill_obs, hidden[name], fresh[None])
+            mean = model.action_mean(feat[0])
+            actions = torch.zeros_like(mean) if actions is None else actions
+            actions[active] = mean[active]
+        for b in range(len(self.t_stage)):
+            self.t_stage[b] += 1
+        return actions[None], new_hidden
+
+    def action_mean(self, selected: torch.Tensor) -> torch.Tensor:
+        return selected
+
+    def eval(self):
+        for model, _ in self.skills.values():
+            model.eval()
+        return self
+
+
+@dataclass
+class M3Config:
+    skills: str = "results/table1_m3_skills"  # sweep directory of the skill runs
+    out: str = "results/table1_methods"  # sweep directory of Table 1
+    seeds: List[int] = field(default_factory=lambda: [0, 1, 2])
+    planners: List[str] = field(default_factory=lambda: ["m3", "m3_oracle"])
+    episodes: Optional[int] = None  # per split; default: the skills' scale.eval_episodes
+    envs: Optional[int] = None  # default: the skills' scale.eval_envs
+    toy_env: Optional[bool] = None  # default: as the skills were trained
+
+
+def load_skills(skills_dir: Path, seed: int, device="cpu"):
+    """{skill: (checkpoint dict, TrainConfig)} of the skill runs of one seed."""
+    from auxdistill.checkpoint import load_checkpoint, resolve_checkpoint
+    from auxdistill.config.schema import TrainConfig
+
+    out = {}
+    for name in SKILLS:
+        path = resolve_checkpoint(skills_dir / name / f"seed{seed}")
+        ckpt = load_checkpoint(path, map_location=device)
+        cfg = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(TrainConfig), ckpt["config"]))
+        out[name] = (ckpt, cfg, path)
+    return out
+
+
+def evaluate_planner(planner: str, skills_dir: Path, run_dir: Path, seed: int, episodes=None,
+                     envs=None, toy_env=None) -> Dict:
+    from auxdistill.config.schema import TaskConfig
+    from auxdistill.envs.factory import TaskLayout, make_env
+    from auxdistill.evaluate import run_episodes, summarize, write_eval_json
+    from auxdistill.model import ActorCritic
+
+    loaded = load_skills(skills_dir, seed)
+    _, ref, _ = loaded["pick"]
+    sim, obs_cfg, scale = ref.sim, ref.obs, ref.scale
+    if toy_env is not None:
+        sim.toy_env = toy_env
+    task = TaskConfig(max_tasks=ref.task.max_tasks)  # Rearrange, easy + hard, as in Table 1
+    episodes = episodes or scale.eval_episodes
+    envs = envs or scale.eval_envs
+    layout = TaskLayout((task.name,), (task.env_id,), (0,), (0,), envs, task.max_tasks)
+    config = {"sweep": "table1_methods", "variant": planner, "seed": seed,
+              "task": {"name": task.name, "env_id": task.env_id}, "aux": {"name": "none", "tasks": []},
+              "method": {"name": planner}, "m3": {"skills": str(skills_dir), "planner": planner,
+                                                  "stage_budget": STAGE_BUDGET}}
+    (run_dir / ".hydra").mkdir(parents=True, exist_ok=True)
+    OmegaConf.save(OmegaConf.create(config), run_dir / ".hydra" / "config.yaml")
+    steps = sum(int(c["env_steps"]) for c, _, _ in loaded.values())
+    checkpoints = ", ".join(str(p) for _, _, p in loaded.values())
+    results = {}
+    for split in ("train", "eval"):
+        env = InfoTap(make_env(layout, task, obs_cfg, sim, 10_000 + seed, split=split,
+                               difficulty=task.difficulty, training=False))
+        try:
+            models = {}
+            for name, (ckpt, cfg, _) in loaded.items():
+                model = ActorCritic(env.obs_shapes, ckpt["action_dim"], cfg.task.max_tasks, cfg.policy,
+                                    cfg.ppo.popart_beta).to(env.device)
+                model.load_state_dict(ckpt["model"])
+                models[name] = (model.eval(), int(ckpt["eval_onehot"]))
+            policy = SequencedPolicy(models, PLANNERS[planner], env)
+            eps = run_episodes(policy, env, episodes, seed=10_000 + seed)
+        finally:
+            env.close()
+        results[split] = summarize(eps, task.difficulty)
+        write_eval_json(run_dir / "eval.json", steps, checkpoints, split, results[split])
+    return results
+
+
+def run(cfg: M3Config) -> int:
+    """Evaluates every (planner, seed); a failure is recorded in that run's status.json and the
+    others go on. Returns the number of failures."""
+    failures = 0
+    for planner in cfg.planners:
+        if planner not in PLANNERS:
+            raise ValueError(f"planner {planner!r} is not one of {', '.join(PLANNERS)}")
+        for seed in cfg.seeds:
+            run_dir = Path(cfg.out) / planner / f"seed{seed}"
+            with record_status(run_dir, reraise=False) as status:
+                results = evaluate_planner(planner, Path(cfg.skills), run_dir, seed, cfg.episodes,
+                                           cfg.envs, cfg.toy_env)
+                print(f"{planner} seed {seed}: " + ", ".join(
+                    f"{s}/{d} {m['success']:.2f}" for s, r in results.items() for d, m in r.items()))
+            failures += status.failed
+    return failures
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if any(a in ("-h", "--help") for a in argv):
+        print(__doc__)
+        return 0
+    try:
+        cfg = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(M3Config),
+                                                  OmegaConf.from_dotlist(argv)))
+    except Exception as exc:  # unknown key or wrong type
+        print(f"config error: {str(exc).splitlines()[0]}", file=sys.stderr)
+        return 2
+    return 1 if run(cfg) else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

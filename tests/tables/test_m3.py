@@ -1,0 +1,148 @@
+"""M3 / M3 (Oracle) sequencing: which skill acts when (plans, hand-over on the plan state or the
+stage budget, a fresh LSTM state for a skill taking over, each skill's own task one-hot), and a
+toy-env evaluation that writes Table 1 rows."""
+from __future__ import annotations
+
+import importlib
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from auxdistill.m3 import InfoTap, SequencedPolicy, fixed_plan, oracle_plan
+from tasks.api import RECEPTACLE_IDS
+
+OPEN, FRIDGE, CABINET = (RECEPTACLE_IDS[k] for k in ("open", "fridge", "cabinet"))
+
+
+class FakeSkill(torch.nn.Module):
+    """Acts with a constant action `code`; records the starts and one-hots it was given."""
+
+    def __init__(self, code: float):
+        super().__init__()
+        self.code = code
+        self.starts, self.onehots = [], []
+
+    def initial_hidden(self, batch, device=None):
+        return torch.zeros(batch)
+
+    def forward_seq(self, obs, hidden, starts):
+        self.starts.append(starts[0].clone())
+        self.onehots.append(obs["task_onehot"][0].argmax(-1).clone())
+        B = starts.shape[1]
+        return torch.full((1, B, 2), self.code), hidden + 1
+
+    def action_mean(self, feat):
+        return feat
+
+
+class FakeEnv:
+    def __init__(self, B):
+        self.last_info = None
+        self.B = B
+
+    def set(self, rec, picked, opened):
+        self.last_info = {"plan_receptacle": torch.tensor(rec), "plan_picked": torch.tensor(picked),
+                          "plan_opened": torch.tensor(opened)}
+
+
+NAMES = ("pick", "place", "open_fridge", "open_cabinet", "pick_from_fridge")
+
+
+def _policy(plan, B, budgets=None):
+    skills = {n: (FakeSkill(float(i)), i + 1) for i, n in enumerate(NAMES)}
+    env = FakeEnv(B)
+    return SequencedPolicy(skills, plan, env, budgets), env, skills
+
+
+def _step(policy, env, hidden, rec, picked, opened, starts):
+    env.set(rec, picked, opened)
+    obs = {"task_onehot": torch.zeros(1, len(rec), 8), "state": torch.zeros(1, len(rec), 3)}
+    act, hidden = policy.forward_seq(obs, hidden, torch.tensor(starts)[None])
+    return [NAMES[int(a)] for a in act[0, :, 0]], hidden
+
+
+def test_plans():
+    assert oracle_plan(FRIDGE, False) == ("open_fridge", "pick_from_fridge", "place")
+    assert oracle_plan(FRIDGE, True) == ("pick_from_fridge", "place")
+    assert oracle_plan(CABINET, False) == ("open_cabinet", "pick", "place")
+    assert oracle_plan(OPEN, False) == ("pick", "place")
+    assert {fixed_plan(r, o) for r in (OPEN, FRIDGE, CABINET) for o in (False, True)} == {("pick", "place")}
+
+
+def test_oracle_sequence_follows_the_plan_state():
+    policy, env, skills = _policy(oracle_plan, 3)
+    h = policy.initial_hidden(3)
+    rec = [FRIDGE, CABINET, OPEN]
+    acting, h = _step(policy, env, h, rec, [False] * 3, [False] * 3, [True] * 3)
+    assert acting == ["open_fridge", "open_cabinet", "pick"]
+    acting, h = _step(policy, env, h, rec, [False, False, False], [True, False, False], [False] * 3)
+    assert acting == ["pick_from_fridge", "open_cabinet", "pick"]  # slot 0: the fridge is open
+    acting, h = _step(policy, env, h, rec, [True, False, True], [True, True, False], [False] * 3)
+    assert acting == ["place", "pick", "place"]
+    # a skill taking over starts from a fresh LSTM state; a continuing one does not
+    assert skills["pick"][0].starts[-1].tolist() == [False, True, False]
+    assert skills["place"][0].starts[-1].tolist() == [True, False, True]
+    # every skill sees the one-hot it was trained with
+    assert all(int(x) == NAMES.index("place") + 1 for x in skills["place"][0].onehots[-1])
+    # a new episode re-plans from its own start state
+    acting, h = _step(policy, env, h, [OPEN, CABINET, FRIDGE], [False] * 3, [False] * 3, [False, False, True])
+    assert acting == ["place", "pick", "open_fridge"]
+
+
+def test_fixed_plan_never_opens_and_moves_on_after_the_budget():
+    policy, env, _ = _policy(fixed_plan, 1, budgets={"pick": 2})
+    h = policy.initial_hidden(1)
+    seen = []
+    for t in range(5):
+        acting, h = _step(policy, env, h, [FRIDGE], [False], [False], [t == 0])
+        seen += acting
+    assert seen == ["pick", "pick", "place", "place", "place"]  # budget 2, then the last skill stays
+
+
+def test_info_tap_keeps_the_latest_info():
+    class Env:
+        num_envs = 2
+
+        def reset(self, seed=None):
+            return {"o": 0}, {"i": "reset"}
+
+        def step(self, a):
+            return {"o": 1}, 0.0, False, False, {"i": "step"}
+
+    tap = InfoTap(Env())
+    tap.reset(seed=0)
+    assert tap.last_info == {"i": "reset"} and tap.num_envs == 2
+    tap.step(None)
+    assert tap.last_info == {"i": "step"}
+
+
+@pytest.mark.slow
+def test_m3_evaluation_writes_table1_rows(tmp_path):
+    try:
+        importlib.import_module("auxdistill.runner")
+    except ImportError as exc:
+        pytest.skip(f"the trainer (auxdistill.runner) cannot be imported yet: {exc}")
+    bin_dir = Path(sys.executable).parent
+    # one tiny toy-env skill run stands in for all five skills (the sequencing is what is tested)
+    train = subprocess.run([str(bin_dir / "auxdistill-train"), "+sweep=table1_m3_skills",
+                            "+sweep/table1_m3_skills@_global_=pick", "scale=smoke", "sim.toy_env=true",
+                            "progress_bar=false", "record_rerun=false", "scale.total_steps=256",
+                            "hydra.run.dir=skills/pick/seed0"],
+                           cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert train.returncode == 0, train.stderr[-3000:]
+    for name in NAMES[1:]:
+        shutil.copytree(tmp_path / "skills" / "pick", tmp_path / "skills" / name)
+    from auxdistill.m3 import M3Config, run
+
+    failures = run(M3Config(skills=str(tmp_path / "skills"), out=str(tmp_path / "results" / "table1_methods"),
+                            seeds=[0, 1], episodes=2, envs=1))
+    assert failures == 2  # seed 1 has no skills: recorded, the others went on
+    from auxdistill.tables.cli import main as tables_main
+
+    assert tables_main([f"results={tmp_path / 'results'}", "sweep=table1_methods"]) == 0
+    md = (tmp_path / "results" / "tables" / "table1.md").read_text()
+    assert "| M3 (Oracle) |" in md and "| M3 |" in md
