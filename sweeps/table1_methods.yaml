@@ -13,8 +13,7 @@
 #
 # M3 / M3 (Oracle) rows: skills trained by the sweep table1_m3_skills, sequenced at evaluation
 # time by `python -m auxdistill.m3` (see that file). Skill Transformer and Galactic are cited
-# numbers only
-# (auxdistill-tables with_paper=true).
+# numbers only (auxdistill-tables with_paper=true).
 defaults:
   - override /task: rearrange
   - override /aux: rearrange_all
