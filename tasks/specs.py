@@ -33,8 +33,8 @@ def _dist(a, b):
 
 
 DISTANCES = {
-    "ee_obj": lambda env: _dist(env.ee_pos, env.obj.pose.p),
-    "obj_goal": lambda env: _dist(env.obj.pose.p, env.goal_pos),
+    "ee_obj": lambda env: _dist(env.ee_pos, env.obj_pos),
+    "obj_goal": lambda env: _dist(env.obj_pos, env.goal_pos),
     "ee_rest": lambda env: _dist(env.ee_pos, env.ee_rest_world()),
     "ee_handle": lambda env: _dist(env.ee_pos, env.receptacle_handle_pos()),
 }
@@ -65,8 +65,8 @@ def is_open(env) -> torch.Tensor:
 
 
 def object_at_goal(env) -> torch.Tensor:
-    return (_dist(env.obj.pose.p, env.goal_pos) < PLACE_DIST) & ~env.holding_obj & \
-        (torch.linalg.norm(env.obj.linear_velocity, dim=1) < 0.2)
+    return (_dist(env.obj_pos, env.goal_pos) < PLACE_DIST) & ~env.holding_obj & \
+        (torch.linalg.norm(env.obj_vel, dim=1) < 0.2)
 
 
 def ee_at_rest(env) -> torch.Tensor:

@@ -82,6 +82,7 @@ BASE_YAW_SCALE = 1.5
 MAX_DRAWER_STEP = 0.05
 MAX_DOOR_STEP = 0.12
 STATE_DIM = 20
+SIM_FREQ, CONTROL_FREQ = 60, 20  # 3 physics substeps per control step
 CAMERA_MODES = ("depth", "rgb", "rgb+depth", "rgbd", "sensor_data")
 OBS_MODES = ("state", "state_dict", "none") + CAMERA_MODES
 
@@ -190,8 +191,8 @@ class FetchHomeEnv(BaseEnv):
         self.camera_size = camera_size
         SuctionFetch.camera_size = camera_size
         self._pending = [None] * num_envs
-        if reconfiguration_freq is None:
-            reconfiguration_freq = 1 if num_envs == 1 else 0
+        if reconfiguration_freq is None:  # CPU: a new layout every 10 episodes (rebuild ~0.2 s)
+            reconfiguration_freq = 10 if num_envs == 1 else 0
         super().__init__(*args, robot_uids=robot_uids, num_envs=num_envs, reconfiguration_freq=reconfiguration_freq,
                          control_mode="suction_ctrl", obs_mode=obs_mode, **kwargs)
         import gymnasium as gym
@@ -203,7 +204,7 @@ class FetchHomeEnv(BaseEnv):
     # ------------------------------------------------------------------------------------------
     @property
     def _default_sim_config(self):
-        return SimConfig(sim_freq=100, control_freq=20, spacing=12,
+        return SimConfig(sim_freq=SIM_FREQ, control_freq=CONTROL_FREQ, spacing=12,
                          gpu_memory_config=GPUMemoryConfig(max_rigid_contact_count=2 ** 21, max_rigid_patch_count=2 ** 19))
 
     @property
@@ -403,6 +404,7 @@ class FetchHomeEnv(BaseEnv):
     def _make_layout_tensors(self):
         dev = self.device
         f_hinge, f_sign, f_handle, c_axis, c_handle, hh = [], [], [], [], [], []
+        f_bear, f_rad, c_closed = [], [], []
         for lay, cat in zip(self.layouts, self.categories):
             p = lay.pieces["fridge"]
             d, w, h = p.size
@@ -410,14 +412,23 @@ class FetchHomeEnv(BaseEnv):
             f_hinge.append([hw[0], hw[1], L.FRIDGE_HANDLE_Z])
             f_sign.append(float(p.hinge_side))
             f_handle.append([L.FRIDGE_DOOR_T + 0.025, -p.hinge_side * (w - 0.07), L.FRIDGE_HANDLE_Z])
+            hp = p.to_world(np.array([d / 2 + 0.003 + L.FRIDGE_DOOR_T + 0.025, p.hinge_side * w / 2 - p.hinge_side * (w - 0.07)]))
+            f_bear.append(math.atan2(hp[1] - hw[1], hp[0] - hw[0]))
+            f_rad.append(float(np.hypot(hp[1] - hw[1], hp[0] - hw[0])))
             c = lay.pieces["cabinet"]
             c_axis.append([math.cos(c.yaw), math.sin(c.yaw), 0.0])
             c_handle.append([c.size[0] / 2 + 0.025, 0.0, L.DRAWER_HANDLE_Z])
+            ch = c.to_world(np.array([c.size[0] / 2 + 0.025, 0.0]))
+            c_closed.append([ch[0], ch[1], L.DRAWER_HANDLE_Z])
             hh.append(CATEGORIES[cat].half_height)
         t = lambda x: torch.tensor(x, dtype=torch.float32, device=dev)  # noqa: E731
         self.fridge_hinge, self.fridge_sign = t(f_hinge), t(f_sign)
         self.fridge_handle_local, self.cabinet_axis, self.drawer_handle_local = t(f_handle), t(c_axis), t(c_handle)
         self.obj_half_height = t(hh)
+        self.fridge_handle_bearing, self.fridge_handle_radius = t(f_bear), t(f_rad)
+        self.drawer_handle_closed = t(c_closed)
+        self.ee_rest_base = t(list(EE_REST_BASE))
+        self._snap = {}
 
     # ------------------------------------------------------------------------------------------
     def _after_reconfigure(self, options):
@@ -426,6 +437,7 @@ class FetchHomeEnv(BaseEnv):
         self.arm_idx = torch.tensor([names.index(n) for n in self.agent.arm_joint_names], device=dev)
         self.task_id = torch.tensor(self._task_of_env, device=dev, dtype=torch.long)
         self.onehot_index = torch.tensor(self._onehot_index_list, device=dev, dtype=torch.long)
+        self._onehot = torch.nn.functional.one_hot(self.onehot_index, self.num_tasks_max).float()
         z = lambda dt=torch.float32: torch.zeros(B, dtype=dt, device=dev)  # noqa: E731
         self.holding_obj, self.holding_fridge, self.holding_drawer = z(torch.bool), z(torch.bool), z(torch.bool)
         self.picked, self.opened, self.placed = z(torch.bool), z(torch.bool), z(torch.bool)
@@ -438,6 +450,8 @@ class FetchHomeEnv(BaseEnv):
         self.obj_start, self.goal_pos = torch.zeros(B, 3, device=dev), torch.zeros(B, 3, device=dev)
         self.base_start = torch.zeros(B, 3, device=dev)
         self.fridge_target, self.drawer_target = z(), z()
+        self._zeros3 = torch.zeros(1, 3)
+        self._snap = {}
         self.dist_prev = {}
         self.dist_delta = {}
         self.current_episodes = [None] * B
@@ -452,6 +466,8 @@ class FetchHomeEnv(BaseEnv):
             if built is None or any(l.seed != e["layout"] for l, e in zip(built, eps)) or \
                     any(c != e["category"] for c, e in zip(self.categories, eps)):
                 options["reconfigure"] = True
+        if seed is not None and self.reconfiguration_freq != 0:
+            options["reconfigure"] = True  # a seeded reset fully determines the episode, layout included
         obs, info = super().reset(seed=seed, options=options)
         info.update(self.get_info())
         return obs, info
@@ -527,7 +543,8 @@ class FetchHomeEnv(BaseEnv):
             self.scene.px.step()
             self.scene._gpu_fetch_all()
         self.agent.controller.reset()
-        self.prev_ee[env_idx] = self.agent.tcp.pose.p[env_idx]
+        self._invalidate()
+        self.prev_ee[env_idx] = self.ee_pos[env_idx]
         self.stage[env_idx] = self._compute_stage()[env_idx]
         for spec in self.unique_specs:
             spec.reset_distances(self, env_idx)
@@ -542,28 +559,60 @@ class FetchHomeEnv(BaseEnv):
         return E.object_world(lay, ep["goal_receptacle"], ep["goal_local"], self.categories[i])
 
     # ------------------------------------------------------------------------------------------
-    # geometry accessors (batched)
+    # geometry accessors (batched). Reads are cached until the state changes (a control step, a
+    # reset, a held object being moved), which keeps the per-step Python cost low on physx_cpu.
+    def _cached(self, key, fn):
+        c = self._snap
+        v = c.get(key)
+        if v is None:
+            v = c[key] = fn()
+        return v
+
+    def _invalidate(self, *keys):
+        if not keys:
+            self._snap = {}
+        for k in keys:
+            self._snap.pop(k, None)
+
     @property
     def ee_pos(self) -> torch.Tensor:
-        return self.agent.tcp.pose.p
+        return self._cached("ee", lambda: self.agent.tcp.pose.p)
+
+    @property
+    def robot_qpos(self) -> torch.Tensor:
+        return self._cached("qpos", lambda: self.agent.robot.get_qpos())
 
     @property
     def base_pose(self) -> torch.Tensor:
-        return self.agent.robot.get_qpos()[:, 0:3]
+        return self.robot_qpos[:, 0:3]
+
+    @property
+    def obj_pos(self) -> torch.Tensor:
+        return self._cached("obj", lambda: self.obj.pose.p)
+
+    @property
+    def obj_vel(self) -> torch.Tensor:
+        return self._cached("objv", lambda: self.obj.linear_velocity)
 
     @property
     def fridge_qpos(self) -> torch.Tensor:
-        return self.fridge.get_qpos()[:, 0]
+        return self._cached("fq", lambda: self.fridge.get_qpos()[:, 0])
 
     @property
     def drawer_qpos(self) -> torch.Tensor:
-        return self.cabinet.get_qpos()[:, 0]
+        return self._cached("dq", lambda: self.cabinet.get_qpos()[:, 0])
 
     def fridge_handle_pos(self) -> torch.Tensor:
-        return (self.door_link.pose * Pose.create_from_pq(self.fridge_handle_local)).p
+        """Analytic: the handle turns about the hinge by the door angle (sign = hinge side)."""
+        def f():
+            ang = self.fridge_handle_bearing + self.fridge_sign * self.fridge_qpos
+            return torch.stack([self.fridge_hinge[:, 0] + self.fridge_handle_radius * torch.cos(ang),
+                                self.fridge_hinge[:, 1] + self.fridge_handle_radius * torch.sin(ang),
+                                self.fridge_hinge[:, 2]], 1)
+        return self._cached("fh", f)
 
     def drawer_handle_pos(self) -> torch.Tensor:
-        return (self.drawer_link.pose * Pose.create_from_pq(self.drawer_handle_local)).p
+        return self._cached("dh", lambda: self.drawer_handle_closed + self.cabinet_axis * self.drawer_qpos[:, None])
 
     def receptacle_handle_pos(self) -> torch.Tensor:
         """Handle of the object's receptacle (fridge or drawer; the drawer for open receptacles)."""
@@ -573,7 +622,7 @@ class FetchHomeEnv(BaseEnv):
         """World position of the ee at its rest configuration for the current base pose."""
         base = self.base_pose
         c, s = torch.cos(base[:, 2]), torch.sin(base[:, 2])
-        r = torch.tensor(EE_REST_BASE, device=self.device)
+        r = self.ee_rest_base
         return torch.stack([base[:, 0] + c * r[0] - s * r[1], base[:, 1] + s * r[0] + c * r[1],
                             torch.full_like(base[:, 0], r[2])], 1)
 
@@ -638,41 +687,41 @@ class FetchHomeEnv(BaseEnv):
             jc.set_drive_target(self.drawer_target[:1])
 
     def _update_grasp(self, grip: torch.Tensor):
-        ee_pose = self.agent.tcp.pose
-        ee = ee_pose.p
+        self._invalidate()
+        ee = self.ee_pos
         want = grip > 0
         anything = self.holding_obj | self.holding_fridge | self.holding_drawer
-        was_obj = self.holding_obj.clone()
-        # release
-        self.holding_obj &= want
-        self.holding_fridge &= want
-        self.holding_drawer &= want
+        was_obj = self.holding_obj
+        self.holding_obj = self.holding_obj & want
+        self.holding_fridge = self.holding_fridge & want
+        self.holding_drawer = self.holding_drawer & want
         self.release_event = was_obj & ~self.holding_obj
-        # attach
         free = want & ~anything
-        obj_pose = self.obj.pose
-        d_obj = torch.linalg.norm(obj_pose.p - ee, dim=1)
-        fh, dh = self.fridge_handle_pos(), self.drawer_handle_pos()
-        d_f, d_d = torch.linalg.norm(fh - ee, dim=1), torch.linalg.norm(dh - ee, dim=1)
-        new_obj = free & (d_obj < GRASP_DIST)
-        new_f = free & ~new_obj & (d_f < GRASP_DIST) & (d_f <= d_d)
-        new_d = free & ~new_obj & ~new_f & (d_d < GRASP_DIST)
-        self.grasp_event = new_obj
-        if bool(new_obj.any()):
-            off = ee_pose.inv() * obj_pose
-            self.hold_offset = Pose.create_from_pq(torch.where(new_obj[:, None], off.p, self.hold_offset.p),
-                                                   torch.where(new_obj[:, None], off.q, self.hold_offset.q))
-        self.holding_obj |= new_obj
-        self.holding_fridge |= new_f
-        self.holding_drawer |= new_d
-        # handle drive
-        delta = ee - self.prev_ee
+        self.grasp_event = torch.zeros_like(want)
+        if bool(free.any()):  # attach
+            d_obj = torch.linalg.norm(self.obj_pos - ee, dim=1)
+            fh, dh = self.fridge_handle_pos(), self.drawer_handle_pos()
+            d_f, d_d = torch.linalg.norm(fh - ee, dim=1), torch.linalg.norm(dh - ee, dim=1)
+            new_obj = free & (d_obj < GRASP_DIST)
+            new_f = free & ~new_obj & (d_f < GRASP_DIST) & (d_f <= d_d)
+            new_d = free & ~new_obj & ~new_f & (d_d < GRASP_DIST)
+            self.grasp_event = new_obj
+            if bool(new_obj.any()):
+                ee_pose = self.agent.tcp.pose
+                off = ee_pose.inv() * self.obj.pose
+                self.hold_offset = Pose.create_from_pq(torch.where(new_obj[:, None], off.p, self.hold_offset.p),
+                                                       torch.where(new_obj[:, None], off.q, self.hold_offset.q))
+            self.holding_obj = self.holding_obj | new_obj
+            self.holding_fridge = self.holding_fridge | new_f
+            self.holding_drawer = self.holding_drawer | new_d
         changed = False
-        if bool(self.holding_drawer.any()):
+        if bool(self.holding_drawer.any()):  # handle drive
+            delta = ee - self.prev_ee
             step = (delta * self.cabinet_axis).sum(1).clamp(-MAX_DRAWER_STEP, MAX_DRAWER_STEP)
             tgt = (self.drawer_target + step).clamp(0.0, L.DRAWER_OPEN_MAX)
             self.drawer_target = torch.where(self.holding_drawer, tgt, self.drawer_target)
-            self.holding_drawer &= d_d < HANDLE_BREAK_DIST
+            d_d = torch.linalg.norm(self.drawer_handle_pos() - ee, dim=1)
+            self.holding_drawer = self.holding_drawer & (d_d < HANDLE_BREAK_DIST)
             changed = True
         if bool(self.holding_fridge.any()):
             # the door turns with the ee's bearing about the hinge (radial ee motion does nothing)
@@ -683,14 +732,13 @@ class FetchHomeEnv(BaseEnv):
             step = (self.fridge_sign * torch.atan2(cross, dot)).clamp(-MAX_DOOR_STEP, MAX_DOOR_STEP)
             tgt = (self.fridge_target + step).clamp(0.0, L.FRIDGE_OPEN_MAX)
             self.fridge_target = torch.where(self.holding_fridge, tgt, self.fridge_target)
-            r_handle = torch.linalg.norm((fh - self.fridge_hinge)[:, :2], dim=1)
-            self.holding_fridge &= (torch.linalg.norm(b, dim=1) - r_handle).abs() < HANDLE_BREAK_DIST
+            self.holding_fridge = self.holding_fridge & \
+                ((torch.linalg.norm(b, dim=1) - self.fridge_handle_radius).abs() < HANDLE_BREAK_DIST)
             changed = True
         if changed:
             self._apply_joint_targets()
-        # kinematic follow of the held object
-        if bool(self.holding_obj.any()):
-            tgt = ee_pose * self.hold_offset
+        if bool(self.holding_obj.any()):  # kinematic follow of the held object
+            tgt = self.agent.tcp.pose * self.hold_offset
             mask = self.holding_obj
 
             def setter(m):
@@ -700,20 +748,22 @@ class FetchHomeEnv(BaseEnv):
                     self.obj.set_angular_velocity(torch.zeros(int(m.sum()), 3, device=self.device))
                 else:
                     self.obj.set_pose(tgt)
-                    self.obj.set_linear_velocity(torch.zeros(1, 3))
-                    self.obj.set_angular_velocity(torch.zeros(1, 3))
+                    self.obj.set_linear_velocity(self._zeros3)
+                    self.obj.set_angular_velocity(self._zeros3)
             self._set_masked(mask, setter)
-        if self.gpu_sim_enabled:
+            self._invalidate("obj", "objv")
+            if self.gpu_sim_enabled:
+                self.scene._gpu_apply_all()
+                self.scene._gpu_fetch_all()
+        if changed and self.gpu_sim_enabled:
             self.scene._gpu_apply_all()
-            self.scene.px.gpu_update_articulation_kinematics()
-            self.scene._gpu_fetch_all()
-        self.prev_ee = self.agent.tcp.pose.p.clone()
+        self.prev_ee = ee
 
     def _update_progress(self):
         self.first_pick = self.grasp_event & ~self.picked
         self.picked |= self.holding_obj
         self.opened |= self.receptacle_open()
-        d_goal = torch.linalg.norm(self.obj.pose.p - self.goal_pos, dim=1)
+        d_goal = torch.linalg.norm(self.obj_pos - self.goal_pos, dim=1)
         self.place_event = self.release_event & (d_goal < GRASP_DIST)
         self.first_place = self.place_event & ~self.placed
         self.placed |= self.place_event
@@ -773,25 +823,22 @@ class FetchHomeEnv(BaseEnv):
         return dict()
 
     def _get_obs_extra(self, info: dict):
-        base = self.base_pose
-        s0 = self.base_start
-        c0, sn0 = torch.cos(s0[:, 2]), torch.sin(s0[:, 2])
-
-        def to_start(v):
-            return torch.stack([c0 * v[:, 0] + sn0 * v[:, 1], -sn0 * v[:, 0] + c0 * v[:, 1], v[:, 2]], 1)
-
+        qpos = self.robot_qpos
+        base, s0 = qpos[:, 0:3], self.base_start
         ee = self.ee_pos
-        c, s = torch.cos(base[:, 2]), torch.sin(base[:, 2])
-        rel = ee - torch.cat([base[:, :2], torch.zeros_like(base[:, :1])], 1)
-        ee_base = torch.stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1], rel[:, 2]], 1)
-        to_rest = torch.tensor(EE_REST_BASE, device=self.device)[None] - ee_base
-        d = base - s0
-        ego = torch.stack([c0 * d[:, 0] + sn0 * d[:, 1], -sn0 * d[:, 0] + c0 * d[:, 1], _wrap(d[:, 2])], 1)
-        arm = self.agent.robot.get_qpos()[:, self.arm_idx]
-        state = torch.cat([to_start(self.obj_start - ee), to_start(self.goal_pos - ee),
-                           self.holding_obj.float()[:, None], to_rest, arm, ego], 1)
-        onehot = torch.nn.functional.one_hot(self.onehot_index, self.num_tasks_max).float()
-        return dict(state=state, task_onehot=onehot)
+        c0, sn0 = torch.cos(s0[:, 2:3]), torch.sin(s0[:, 2:3])
+        c, s = torch.cos(base[:, 2:3]), torch.sin(base[:, 2:3])
+        # vectors to rotate: [ee->obj_start, ee->goal] into the start frame; ee - base into the base frame
+        v = torch.stack([self.obj_start - ee, self.goal_pos - ee], 1)  # [B, 2, 3]
+        vx, vy = v[..., 0], v[..., 1]
+        v_start = torch.stack([c0 * vx + sn0 * vy, -sn0 * vx + c0 * vy, v[..., 2]], 2).reshape(-1, 6)
+        rx, ry = ee[:, 0:1] - base[:, 0:1], ee[:, 1:2] - base[:, 1:2]
+        ee_base = torch.cat([c * rx + s * ry, -s * rx + c * ry, ee[:, 2:3]], 1)
+        dx, dy = base[:, 0:1] - s0[:, 0:1], base[:, 1:2] - s0[:, 1:2]
+        ego = torch.cat([c0 * dx + sn0 * dy, -sn0 * dx + c0 * dy, _wrap(base[:, 2:3] - s0[:, 2:3])], 1)
+        state = torch.cat([v_start, self.holding_obj.float()[:, None], self.ee_rest_base[None] - ee_base,
+                           qpos[:, self.arm_idx], ego], 1)
+        return dict(state=state, task_onehot=self._onehot)
 
 
 # ee (gripper_link) position in the base frame at ARM_REST with TORSO (measured; see tests)
