@@ -4,7 +4,9 @@ the table/figure scripts (readers).
     status.json = {"status": "running" | "completed" | "failed", "error": str | null, "steps": int}
 
 A job of a multirun must not stop its sweep: Hydra re-raises a failed job's exception when the
-sweeper collects the batch, and the basic launcher then stops. `record_status` therefore records a
+sweeper collects a batch (the command exits non-zero and later batches never start), and an
+exception that is not an Exception (SystemExit) ends the basic launcher's loop at once.
+`record_status` therefore records a
 failure in status.json and, in a multirun, returns normally; in a single run it re-raises so the
 command exits non-zero. `StatusCallback` (registered in conf/config.yaml's hydra.callbacks) records
 failures that escaped the trainer and prints a summary of failed jobs at the end of a multirun.
