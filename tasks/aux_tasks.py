@@ -1,0 +1,413 @@
+"""The auxiliary tasks of the paper (appendix "Auxiliary Task Definitions", issue 4), as task specs.
+
+Each task is a `TaskSpec` (tasks/specs.py) added to `TASK_SPECS`, so FetchHome-v0 can host it in
+any sub-scene (`task_names=[...]`), plus its own registered env id:
+
+  id                      spec name          horizon  episodes (from the rearrange split)       spawn
+  FetchPick-v0            pick               700      object on an open surface ("plain")       >= 3 m from the object
+  FetchPlace-v0           place              700      any; object starts held, arm at rest      >= 3 m from the goal
+  FetchOpenFridge-v0      open_fridge        600      object in the closed fridge               anywhere (navigable floor)
+  FetchOpenCabinet-v0     open_cabinet       600      object in the closed drawer               anywhere (navigable floor)
+  FetchPickFromFridge-v0  pick_from_fridge   700      object in the open fridge                 < 2 m from the object
+  FetchCategoryPick-v0 / FetchCoordinatePick-v0: tasks/category_pick.py (specs defined here).
+
+Success (all evaluated every step, tensors [B]):
+  pick, pick_from_fridge, *_pick: holding the object (suction grasp within 0.15 m) and the ee
+      within 0.15 m of its rest position;
+  place: object within 0.15 m of the goal, released, at rest (speed < 0.2 m/s), ee within 0.15 m
+      of rest;
+  open_fridge / open_cabinet: door >= 1.22 rad / drawer >= 0.45 m and the ee within 0.15 m of rest.
+
+Rewards (d(.) = a distance delta, previous - current, positive when closing in):
+  pick:  10 succ + 2 d(ee,obj) [not holding] + 2 d(ee,rest) [holding] + 2 pick_event
+  place: 10 succ + 2 d(obj,goal) [holding] + 2 d(ee,rest) [not holding] + 5 place_event
+  open_fridge:  10 succ + d(ee,handle) [not open] + d(ee,rest) [open] + 5 open_event + 5 grasp_event
+  open_cabinet: 10 succ + d(ee,handle) [not open] + 10 d(ee,rest) [open] + 5 open_event + 5 grasp_event
+
+Episodes: each aux task derives its episodes from the main task's versioned episode cache of the
+same split (so the eval split's layouts stay unseen): the source episodes of the kinds above, with
+the robot spawn re-drawn (deterministically, from the task name and episode id) on the navigable
+floor, clear of every piece, until the task's distance bound holds; an episode whose layout has no
+such spawn is dropped. Aux tasks ignore `difficulty` and `receptacles` (they select main-task
+episodes; each aux task has one fixed distribution), so a run can pass the same kwargs to all.
+
+Where ManiSkill / this world forces a difference from the paper:
+  * Distances for the spawn bounds are straight-line (xy) distances from the robot base to the
+    object (goal), not Habitat's geodesic distances; the rooms here are one open room, so the two
+    are close. Pick / Place's ">= 3 m" is feasible on most, not all, episodes of a layout.
+  * The appendix writes the Place spawn as "without the object in hand", which contradicts its own
+    "spawned with the object in hand" (section "Auxiliary Task Learning") and Habitat's Place
+    skill; we spawn it held (issue 4), placed below the ee at the arm's rest pose (kinematic
+    suction hold; the grip must stay > 0 to keep it).
+  * The appendix's indicator terms I_pick, I_place, I_open, I_grasp are paid once, on the step
+    the event first happens (the world's pick_event / place_event convention). Paid every step,
+    5 I_open would out-pay the success bonus and reward never returning the arm to rest.
+  * Success needs no explicit "stop" action (Habitat's skills end on success; here the episode
+    ends on success through the env's termination).
+  * No per-task failure: episodes end on success or at the horizon (truncation, so they can be
+    bootstrapped); the training-time force threshold of the world still applies.
+  * Habitat's marker for the handle is the handle's centre; the world's `ee_handle` distance is
+    to the analytic handle point of the receptacle's door / drawer.
+"""
+from __future__ import annotations
+
+import math
+import zlib
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import torch
+from mani_skill.utils.registration import register_env
+
+from tasks import episodes as E
+from tasks import layout as L
+from tasks import specs as S
+from tasks.world import FetchHomeEnv
+
+AUX_EPISODES_VERSION = 1
+MAX_SPAWN_TRIES = 256
+
+
+# ---------------------------------------------------------------------------------------------
+# episodes
+
+@lru_cache(maxsize=256)
+def _layout(seed: int) -> L.Layout:
+    return L.make_layout(seed)
+
+
+def free_spawn_mask(lay: L.Layout, xy: np.ndarray, r: float = E.ROBOT_RADIUS) -> np.ndarray:
+    """Vectorised `episodes.robot_pose_free`: [N] bool for robot centres xy [N, 2]."""
+    xy = np.asarray(xy, dtype=np.float64)
+    ok = (np.abs(xy[:, 0]) <= lay.width / 2 - r) & (np.abs(xy[:, 1]) <= lay.depth / 2 - r)
+    for p in lay.pieces.values():
+        c, s = math.cos(p.yaw), math.sin(p.yaw)
+        dx, dy = xy[:, 0] - p.x, xy[:, 1] - p.y
+        lx, ly = c * dx + s * dy, -s * dx + c * dy
+        qx = np.maximum(np.abs(lx) - p.size[0] / 2, 0.0)
+        qy = np.maximum(np.abs(ly) - p.size[1] / 2, 0.0)
+        ok &= qx * qx + qy * qy >= r * r
+    return ok
+
+
+def sample_spawn(lay: L.Layout, ref_xy, min_dist: float, max_dist: float, rng: np.random.Generator):
+    """[x, y, yaw] on the navigable floor with min_dist <= |xy - ref_xy| < max_dist, or None."""
+    x0, x1, y0, y1 = lay.nav_box
+    xy = np.stack([rng.uniform(x0, x1, MAX_SPAWN_TRIES), rng.uniform(y0, y1, MAX_SPAWN_TRIES)], 1)
+    d = np.linalg.norm(xy - np.asarray(ref_xy, dtype=np.float64)[None, :2], axis=1)
+    ok = (d >= min_dist) & (d < max_dist)
+    ok &= free_spawn_mask(lay, xy)
+    idx = np.flatnonzero(ok)
+    if idx.size == 0:
+        return None
+    p = xy[idx[0]]
+    return [float(p[0]), float(p[1]), float(rng.uniform(-math.pi, math.pi))]
+
+
+_DERIVED: dict = {}
+
+
+def derive_episodes(spec: "AuxSpec", episodes: list) -> list:
+    """The episodes of an aux task (see the module docstring), cached per (task, source set)."""
+    key = (spec.name, len(episodes), episodes[0]["id"], episodes[-1]["id"], episodes[0]["layout"],
+           episodes[-1]["layout"])
+    if key in _DERIVED:
+        return _DERIVED[key]
+    task_seed = zlib.crc32(spec.name.encode())
+    out = []
+    for ep in episodes:
+        if spec.kinds is not None and ep["kind"] not in spec.kinds:
+            continue
+        e = dict(ep)
+        e["task"] = spec.name
+        if spec.spawn_ref is not None:
+            rng = np.random.default_rng([AUX_EPISODES_VERSION, task_seed, int(ep["id"])])
+            ref = ep["obj_pos"] if spec.spawn_ref == "obj" else ep["goal_pos"]
+            spawn = sample_spawn(_layout(int(ep["layout"])), ref, spec.spawn_min, spec.spawn_max, rng)
+            if spawn is None:
+                continue
+            e["spawn"] = spawn
+        out.append(e)
+    if not out:
+        raise ValueError(f"aux task {spec.name!r}: no feasible episode in the source set")
+    _DERIVED[key] = out
+    return out
+
+
+def spawn_distance(ep: dict, ref: str = "obj") -> float:
+    """Straight-line xy distance of an episode's robot spawn from its object ('obj') or goal."""
+    p = ep["obj_pos"] if ref == "obj" else ep["goal_pos"]
+    return float(np.hypot(ep["spawn"][0] - p[0], ep["spawn"][1] - p[1]))
+
+
+# ---------------------------------------------------------------------------------------------
+# specs
+
+@dataclass(frozen=True)
+class AuxSpec(S.TaskSpec):
+    """Common part of the aux tasks: derived episodes, no failure (horizon truncation), one-shot
+    event flags tracked per task (open_event, grasp_event)."""
+
+    name: str = "aux"
+    horizon: int = 700
+    stage_names: tuple = ("task",)
+    stage_caps: tuple = (10 ** 9,)
+    kinds: tuple | None = None  # source episode kinds (None: all)
+    spawn_ref: str | None = None  # "obj" | "goal" | None (keep the source spawn)
+    spawn_min: float = 0.0
+    spawn_max: float = math.inf
+
+    def filter_episodes(self, episodes, difficulty, receptacles):
+        E.check_difficulty(difficulty)
+        return derive_episodes(self, episodes)
+
+    def fail(self, env):
+        return torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
+
+    # one-shot events (first open / first handle grasp), kept per task in env.aux_flags[name]
+    def _flags(self, env):
+        flags = getattr(env, "aux_flags", None)
+        if flags is None:
+            flags = env.aux_flags = {}
+        if self.name not in flags or flags[self.name]["opened"].shape[0] != env.num_envs:
+            z = torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
+            flags[self.name] = dict(opened=z.clone(), grasped=z.clone(), open_event=z.clone(),
+                                    grasp_event=z.clone())
+        return flags[self.name]
+
+    def reset_distances(self, env, env_idx):
+        super().reset_distances(env, env_idx)
+        f = self._flags(env)
+        f["opened"][env_idx] = S.is_open(env)[env_idx]
+        f["grasped"][env_idx] = S.grasp_handle(env)[env_idx]
+        f["open_event"][env_idx] = False
+        f["grasp_event"][env_idx] = False
+
+    def update_distances(self, env):
+        super().update_distances(env)
+        f = self._flags(env)
+        op, gr = S.is_open(env), S.grasp_handle(env)
+        f["open_event"] = op & ~f["opened"]
+        f["grasp_event"] = gr & ~f["grasped"]
+        f["opened"] = f["opened"] | op
+        f["grasped"] = f["grasped"] | gr
+
+    def open_event(self, env):
+        return self._flags(env)["open_event"]
+
+    def grasp_event(self, env):
+        return self._flags(env)["grasp_event"]
+
+
+@dataclass(frozen=True)
+class PickSpec(AuxSpec):
+    """Pick: navigate to the object on an open surface, pick it, return the arm to rest."""
+
+    name: str = "pick"
+    horizon: int = 700
+    stage_names: tuple = ("pick", "rest")
+    distances: tuple = ("ee_obj", "ee_rest")
+    kinds: tuple | None = ("plain",)
+    spawn_ref: str | None = "obj"
+    spawn_min: float = 3.0
+
+    def stage(self, env):
+        return env.picked.long()
+
+    def success(self, env):
+        return S.holding(env) & S.ee_at_rest(env)
+
+    def reward(self, env, info):
+        hold = S.holding(env)
+        r = 2.0 * S.delta(env, "ee_obj") * ~hold + 2.0 * S.delta(env, "ee_rest") * hold
+        return r + 2.0 * S.pick_event(env) + 10.0 * info["success"]
+
+
+@dataclass(frozen=True)
+class PickFromFridgeSpec(PickSpec):
+    """Pick from Fridge: Pick with the object on the shelf of an open fridge, spawn < 2 m away."""
+
+    name: str = "pick_from_fridge"
+    kinds: tuple | None = ("open_fridge",)
+    spawn_min: float = 0.0
+    spawn_max: float = 2.0
+
+
+# ee orientation at the arm's rest pose in the base frame (w, x, y, z), measured on physx_cpu
+EE_REST_QUAT_BASE = (-0.52318, -0.45981, 0.50311, -0.51161)
+# where a held object sits relative to the ee at rest, in the base frame (ahead of and below it)
+HELD_OFFSET_BASE = (0.06, 0.0, -0.09)
+
+
+def _quat_mul(a, b):
+    aw, ax, ay, az = a.unbind(-1)
+    bw, bx, by, bz = b.unbind(-1)
+    return torch.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                        aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], -1)
+
+
+@dataclass(frozen=True)
+class PlaceSpec(AuxSpec):
+    """Place: start holding the object (arm at rest), carry it to the goal, release it within 0.15 m,
+    return the arm to rest."""
+
+    name: str = "place"
+    horizon: int = 700
+    stage_names: tuple = ("place", "rest")
+    distances: tuple = ("obj_goal", "ee_rest")
+    kinds: tuple | None = None
+    spawn_ref: str | None = "goal"
+    spawn_min: float = 3.0
+
+    def initialize(self, env, env_idx, eps):
+        """Put the object in the gripper: pose from the analytic ee rest pose (valid on GPU too,
+        where link poses are stale until the next physics step)."""
+        from mani_skill.utils.structs import Pose
+
+        dev = env.device
+        b = len(eps)
+        spawn = torch.tensor([e["spawn"] for e in eps], dtype=torch.float32, device=dev)
+        yaw = spawn[:, 2]
+        c, s = torch.cos(yaw), torch.sin(yaw)
+        r = env.ee_rest_base
+        ee_p = torch.stack([spawn[:, 0] + c * r[0] - s * r[1], spawn[:, 1] + s * r[0] + c * r[1],
+                            torch.full_like(yaw, float(r[2]))], 1)
+        qyaw = torch.stack([torch.cos(yaw / 2), torch.zeros_like(yaw), torch.zeros_like(yaw), torch.sin(yaw / 2)], 1)
+        ee_q = _quat_mul(qyaw, torch.tensor(EE_REST_QUAT_BASE, device=dev).expand(b, 4))
+        o = HELD_OFFSET_BASE
+        obj_p = torch.stack([ee_p[:, 0] + c * o[0] - s * o[1], ee_p[:, 1] + s * o[0] + c * o[1],
+                             ee_p[:, 2] + o[2]], 1)
+        obj_q = qyaw
+        ee_pose, obj_pose = Pose.create_from_pq(ee_p, ee_q), Pose.create_from_pq(obj_p, obj_q)
+        off = ee_pose.inv() * obj_pose
+        mask = torch.zeros(env.num_envs, dtype=torch.bool, device=dev)
+        mask[env_idx] = True
+
+        def setter(m):
+            env.obj.set_pose(obj_pose)
+            env.obj.set_linear_velocity(torch.zeros(b, 3, device=dev))
+            env.obj.set_angular_velocity(torch.zeros(b, 3, device=dev))
+        env._set_masked(mask, setter)
+        hp, hq = env.hold_offset.p.clone(), env.hold_offset.q.clone()
+        hp[env_idx], hq[env_idx] = off.p, off.q
+        env.hold_offset = Pose.create_from_pq(hp, hq)
+        env.holding_obj[env_idx] = True
+        env.picked[env_idx] = True
+        env.obj_start[env_idx] = obj_p
+        env._invalidate()
+
+    def stage(self, env):
+        return (~S.holding(env)).long()
+
+    def success(self, env):
+        return S.object_at_goal(env) & S.ee_at_rest(env)
+
+    def reward(self, env, info):
+        hold = S.holding(env)
+        r = 2.0 * S.delta(env, "obj_goal") * hold + 2.0 * S.delta(env, "ee_rest") * ~hold
+        return r + 5.0 * S.place_event(env) + 10.0 * info["success"]
+
+
+@dataclass(frozen=True)
+class OpenSpec(AuxSpec):
+    """Open-Fridge / Open-Cabinet: navigate to the receptacle, grasp its handle, open it past the
+    threshold, return the arm to rest."""
+
+    name: str = "open_fridge"
+    horizon: int = 600
+    stage_names: tuple = ("open", "rest")
+    distances: tuple = ("ee_handle", "ee_rest")
+    kinds: tuple | None = ("closed_fridge",)
+    rest_weight: float = 1.0
+
+    def stage(self, env):
+        return S.is_open(env).long()
+
+    def success(self, env):
+        return S.is_open(env) & S.ee_at_rest(env)
+
+    def reward(self, env, info):
+        op = S.is_open(env)
+        r = S.delta(env, "ee_handle") * ~op + self.rest_weight * S.delta(env, "ee_rest") * op
+        return r + 5.0 * self.open_event(env) + 5.0 * self.grasp_event(env) + 10.0 * info["success"]
+
+
+@dataclass(frozen=True)
+class CategoryPickSpec(PickSpec):
+    """Category Pick (Table 3): Pick on an open surface, spawn < 2 m from the object, target given
+    as a category one-hot (no coordinate sensor), RGB camera, distractors (tasks/category_pick.py)."""
+
+    name: str = "category_pick"
+    spawn_min: float = 0.0
+    spawn_max: float = 2.0
+    coordinate_sensor: bool = False
+
+
+@dataclass(frozen=True)
+class CoordinatePickSpec(CategoryPickSpec):
+    """Coordinate Pick: Category Pick's auxiliary twin, with the ee->object coordinate sensor."""
+
+    name: str = "coordinate_pick"
+    coordinate_sensor: bool = True
+
+
+AUX_SPECS = {s.name: s for s in (
+    PickSpec(), PlaceSpec(), OpenSpec(),
+    OpenSpec(name="open_cabinet", kinds=("closed_cabinet",), rest_weight=10.0),
+    PickFromFridgeSpec(), CategoryPickSpec(), CoordinatePickSpec())}
+S.TASK_SPECS.update(AUX_SPECS)
+
+
+def aux_spec(name: str) -> AuxSpec:
+    """The aux task spec called `name`; ValueError naming the known ones otherwise."""
+    if name not in AUX_SPECS:
+        raise ValueError(f"unknown aux task {name!r}: expected one of {sorted(AUX_SPECS)}")
+    return AUX_SPECS[name]
+
+
+# ---------------------------------------------------------------------------------------------
+# env ids
+
+class _SingleTaskEnv(FetchHomeEnv):
+    def __init__(self, *args, **kwargs):
+        names = kwargs.get("task_names")
+        if names is not None and any(n != self.default_task for n in names):
+            raise ValueError(f"{type(self).__name__} runs only the {self.default_task!r} task; "
+                             "use FetchHome-v0 for a task mix")
+        super().__init__(*args, **kwargs)
+
+
+@register_env("FetchPick-v0", max_episode_steps=700)
+class FetchPickEnv(_SingleTaskEnv):
+    """Aux task Pick (see tasks/aux_tasks.py)."""
+
+    default_task = "pick"
+
+
+@register_env("FetchPlace-v0", max_episode_steps=700)
+class FetchPlaceEnv(_SingleTaskEnv):
+    """Aux task Place (see tasks/aux_tasks.py)."""
+
+    default_task = "place"
+
+
+@register_env("FetchOpenFridge-v0", max_episode_steps=600)
+class FetchOpenFridgeEnv(_SingleTaskEnv):
+    """Aux task Open-Fridge (see tasks/aux_tasks.py)."""
+
+    default_task = "open_fridge"
+
+
+@register_env("FetchOpenCabinet-v0", max_episode_steps=600)
+class FetchOpenCabinetEnv(_SingleTaskEnv):
+    """Aux task Open-Cabinet (see tasks/aux_tasks.py)."""
+
+    default_task = "open_cabinet"
+
+
+@register_env("FetchPickFromFridge-v0", max_episode_steps=700)
+class FetchPickFromFridgeEnv(_SingleTaskEnv):
+    """Aux task Pick from Fridge (see tasks/aux_tasks.py)."""
+
+    default_task = "pick_from_fridge"
