@@ -369,11 +369,24 @@ class RearrangeOracle:
         return self._pack(arm, 0.0, 0.0)
 
 
+def make_oracle(env):
+    """The oracle of sub-scene 0's task: the class its spec names in `oracle` ("module:Class",
+    e.g. the aux tasks' in tasks/aux_oracle.py), else RearrangeOracle."""
+    import importlib
+
+    u = env.unwrapped if hasattr(env, "unwrapped") else env
+    path = getattr(u.unique_specs[int(u.task_id[0])], "oracle", None)
+    if not path:
+        return RearrangeOracle(env)
+    mod, _, attr = path.partition(":")
+    return getattr(importlib.import_module(mod), attr)(env)
+
+
 def run_episode(env, episode=None, seed=0, max_steps=1500, on_step=None):
     """Run the oracle for one episode; returns dict(success, steps, return, info)."""
     opts = {"episodes": [episode]} if episode is not None else None
     obs, info = env.reset(seed=seed, options=opts)
-    oracle = RearrangeOracle(env)
+    oracle = make_oracle(env)
     ret, steps, success = 0.0, 0, False
     for steps in range(1, max_steps + 1):
         a = oracle.act()
