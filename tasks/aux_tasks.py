@@ -157,6 +157,7 @@ class AuxSpec(S.TaskSpec):
     spawn_ref: str | None = None  # "obj" | "goal" | None (keep the source spawn)
     spawn_min: float = 0.0
     spawn_max: float = math.inf
+    oracle: str = "tasks.aux_oracle:AuxOracle"  # scripted oracle (tasks.oracle.make_oracle)
 
     def filter_episodes(self, episodes, difficulty, receptacles):
         E.check_difficulty(difficulty)

@@ -103,7 +103,7 @@ WORLD_MIX_ENV_ID = "FetchHome-v0"
 OBS_MODES = ("state", "depth", "rgb", "rgbd")
 SIM_BACKENDS = ("physx_cpu", "physx_cuda")
 # Imported in the parent before checking env ids (the world env registers its ids on import).
-REGISTRATION_MODULES = ("mani_skill.envs", "tasks", "tasks.envs")
+REGISTRATION_MODULES = ("mani_skill.envs", "tasks", "tasks.envs", "tasks.aux_tasks")
 # info keys copied from the world env, with their dtype and the default where an env lacks them.
 PLAN_KEYS = {
     "success": (np.bool_, False),

@@ -822,6 +822,11 @@ class FetchHomeEnv(BaseEnv):
     def _get_obs_agent(self):
         return dict()
 
+    def contract_obs(self, raw_obs) -> dict:
+        """The learner's contract keys (tasks/api.py) from a raw observation of this env."""
+        from tasks.observations import to_contract_obs
+        return to_contract_obs(raw_obs)
+
     def _get_obs_extra(self, info: dict):
         qpos = self.robot_qpos
         base, s0 = qpos[:, 0:3], self.base_start

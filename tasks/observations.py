@@ -1,0 +1,65 @@
+"""Map the world's raw ManiSkill observations to the learner's contract keys (tasks/api.py).
+
+`to_contract_obs(raw_obs, num_tasks_max=None) -> dict` accepts any of:
+  - obs_mode "state": a flat tensor [B, 20 + K] (state first, then the task one-hot, K wide);
+  - obs_mode "state_dict" or a camera mode: a dict with "extra" {"state", "task_onehot"} (and for
+    camera modes "sensor_data"["fetch_head"] with "depth" [B, H, W, 1] int16 millimetres or float
+    metres, and/or "rgb" [B, H, W, 3] uint8);
+  - an already converted contract dict (returned as is).
+It returns {"state": float32 [B, 20], "task_onehot": float32 [B, K]} plus "depth" float32
+[B, 1, H, W] in metres and/or "rgb" uint8 [B, 3, H, W] when the camera provides them. Works on
+batched tensors of any device; numpy arrays (e.g. from CPUGymWrapper) are converted to torch.
+The CPU worker pool (tasks/multitask.py) calls it on every observation it forwards.
+"""
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+STATE_DIM = 20
+CAMERA = "fetch_head"
+
+
+def _t(x):
+    if isinstance(x, np.ndarray):
+        x = torch.from_numpy(x)
+    if x.ndim == 1:
+        x = x[None]
+    return x
+
+
+def to_contract_obs(raw_obs, num_tasks_max: int | None = None) -> dict:
+    if isinstance(raw_obs, (torch.Tensor, np.ndarray)):
+        flat = _t(raw_obs).float()
+        if flat.shape[-1] <= STATE_DIM:
+            raise ValueError(f"flat state observation has {flat.shape[-1]} entries; expected {STATE_DIM} + one-hot")
+        if num_tasks_max is not None and flat.shape[-1] != STATE_DIM + num_tasks_max:
+            raise ValueError(f"flat observation has {flat.shape[-1]} entries, expected {STATE_DIM}+{num_tasks_max}")
+        return {"state": flat[:, :STATE_DIM], "task_onehot": flat[:, STATE_DIM:]}
+    if not isinstance(raw_obs, dict):
+        raise TypeError(f"unsupported observation type {type(raw_obs).__name__}")
+    if "task_onehot" in raw_obs and "extra" not in raw_obs:  # already in contract form
+        return raw_obs
+    if "extra" not in raw_obs:
+        raise KeyError("observation dict has no 'extra' entry; is this a FetchHomeEnv observation?")
+    out = {"state": _t(raw_obs["extra"]["state"]).float(), "task_onehot": _t(raw_obs["extra"]["task_onehot"]).float()}
+    cam = raw_obs.get("sensor_data", {}).get(CAMERA)
+    if cam is not None:
+        if "depth" in cam:
+            d = _t(cam["depth"]) if cam["depth"].ndim == 4 else _t(cam["depth"])[None]
+            d = d.float() / 1000.0 if not torch.is_floating_point(d) else d.float()
+            out["depth"] = d.permute(0, 3, 1, 2).contiguous()
+        if "rgb" in cam:
+            r = _t(cam["rgb"]) if cam["rgb"].ndim == 4 else _t(cam["rgb"])[None]
+            out["rgb"] = r[..., :3].to(torch.uint8).permute(0, 3, 1, 2).contiguous()
+    return out
+
+
+def obs_shapes(obs_mode: str, num_tasks_max: int, camera_size: int) -> dict:
+    """Per-slot shapes of the contract observation for an obs_mode (for BatchedTaskEnv.obs_shapes)."""
+    shapes = {"state": (STATE_DIM,), "task_onehot": (num_tasks_max,)}
+    if obs_mode in ("depth", "rgb+depth", "rgbd"):
+        shapes["depth"] = (1, camera_size, camera_size)
+    if obs_mode in ("rgb", "rgb+depth", "rgbd"):
+        shapes["rgb"] = (3, camera_size, camera_size)
+    return shapes

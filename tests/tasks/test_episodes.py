@@ -1,0 +1,82 @@
+"""Episode generator: determinism, split disjointness, balance, feasibility, cache robustness."""
+from __future__ import annotations
+
+import collections
+import json
+
+import numpy as np
+import pytest
+
+from tasks import episodes as E
+from tasks import layout as L
+from tasks.objects import CATEGORIES, NUM_CATEGORIES
+
+
+def test_generator_deterministic():
+    assert E.generate("eval") == E.generate("eval")
+    assert L.make_layout(3).to_dict() == L.make_layout(3).to_dict()
+    assert L.make_layout(3).to_dict() != L.make_layout(4).to_dict()
+
+
+def test_splits_disjoint_and_sized():
+    train, ev = E.load_episodes("train"), E.load_episodes("eval")
+    tl, el = {e["layout"] for e in train}, {e["layout"] for e in ev}
+    assert len(tl) >= 60 and len(el) >= 20
+    assert not tl & el
+    assert 11000 <= len(train) <= 13000
+    # held-out layouts really differ (not just their seeds)
+    sig = lambda s: json.dumps(L.make_layout(s).to_dict()["pieces"], sort_keys=True)  # noqa: E731
+    assert not {sig(s) for s in tl} & {sig(s) for s in el}
+
+
+@pytest.mark.parametrize("split", ["train", "eval"])
+def test_balance(split):
+    eps = E.load_episodes(split)
+    diff = collections.Counter(e["difficulty"] for e in eps)
+    assert diff["easy"] == diff["hard"]
+    kinds = collections.Counter(e["kind"] for e in eps)
+    assert kinds["plain"] == kinds["open_cabinet"] == kinds["open_fridge"]
+    assert kinds["closed_fridge"] == kinds["closed_cabinet"]
+    cats = collections.Counter(e["category"] for e in eps)
+    assert len(cats) == NUM_CATEGORIES and max(cats.values()) - min(cats.values()) <= len(eps) // NUM_CATEGORIES // 5 + 1
+
+
+def test_episode_feasibility_geometry():
+    for e in E.load_episodes("eval"):
+        lay = L.make_layout(e["layout"])
+        assert E.robot_pose_free(lay, e["spawn"][:2]) and L.in_nav_box(lay, e["spawn"][:2])
+        assert e["goal_receptacle"] in L.PLAIN_RECEPTACLES and e["goal_receptacle"] != e["obj_receptacle"]
+        assert np.linalg.norm(np.subtract(e["obj_pos"][:2], e["goal_pos"][:2])) >= 0.8
+        z = lay.surface_z(e["goal_receptacle"]) + CATEGORIES[e["category"]].half_height
+        assert abs(e["goal_pos"][2] - z) < 1e-6
+        assert (e["kind"] in ("closed_fridge", "closed_cabinet")) == (e["difficulty"] == "hard")
+
+
+def test_corrupt_cache_is_regenerated(tmp_path):
+    path = E.cache_path("eval", tmp_path)
+    eps = E.load_episodes("eval", tmp_path)
+    assert path.exists()
+    text = path.read_text()
+    path.write_text(text[: len(text) // 2])  # truncated
+    with pytest.raises(E.EpisodeFileError, match="unreadable or not JSON"):
+        E.read_episode_file(path)
+    assert E.load_episodes("eval", tmp_path) == eps
+    data = json.loads(path.read_text())
+    data["episodes"][0]["spawn"][0] += 1.0  # edited: checksum fails, never half-used
+    path.write_text(json.dumps(data))
+    with pytest.raises(E.EpisodeFileError, match="checksum"):
+        E.read_episode_file(path)
+    assert E.load_episodes("eval", tmp_path) == eps
+    data["version"] = -1
+    path.write_text(json.dumps(data))
+    with pytest.raises(E.EpisodeFileError, match="version"):
+        E.read_episode_file(path)
+
+
+def test_bad_split_and_difficulty():
+    with pytest.raises(ValueError, match="unknown split 'test'"):
+        E.load_episodes("test")
+    with pytest.raises(ValueError, match="unknown difficulty 'medium'"):
+        E.filter_episodes(E.load_episodes("eval"), "medium")
+    with pytest.raises(ValueError, match="unknown receptacles"):
+        E.filter_episodes(E.load_episodes("eval"), "all", ["sofa"])

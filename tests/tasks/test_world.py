@@ -1,0 +1,170 @@
+"""The world env: determinism, contract, suction grasp, bad input, wrappers, GPU topology."""
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from tasks import world as W
+from tasks.observations import STATE_DIM, obs_shapes, to_contract_obs
+
+
+def test_seeded_reset_determinism(env):
+    o1, i1 = env.reset(seed=11)
+    u = env.unwrapped
+    p1, ep1 = u.obj.pose.p.clone(), u.current_episodes[0]["id"]
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        env.step(rng.uniform(-1, 1, 10).astype(np.float32))
+    o2, i2 = env.reset(seed=11)
+    assert u.current_episodes[0]["id"] == ep1
+    assert torch.allclose(o1, o2) and torch.allclose(p1, u.obj.pose.p)
+    o3, _ = env.reset(seed=12)
+    assert not torch.allclose(o1, o3)
+
+
+def test_obs_info_contract(env):
+    obs, info = env.reset(seed=3)
+    assert env.action_space.shape == (10,)
+    c = to_contract_obs(obs)
+    assert c["state"].shape == (1, STATE_DIM) and c["task_onehot"].shape == (1, 1)
+    assert env.unwrapped.contract_obs(obs)["state"].shape == (1, STATE_DIM)
+    assert obs_shapes("depth", 6, 32) == {"state": (20,), "task_onehot": (6,), "depth": (1, 32, 32)}
+    for k in ("success", "plan_receptacle", "plan_picked", "plan_opened", "plan_holding", "plan_stage"):
+        assert info[k].shape == (1,), k
+    u = env.unwrapped
+    # state layout: ee->object-start, ee->goal in the start frame; holding; ee->rest; arm; egomotion
+    s = c["state"][0]
+    yaw = u.base_start[0, 2]
+    v = u.obj_start[0] - u.ee_pos[0]
+    rot = torch.tensor([math.cos(yaw) * v[0] + math.sin(yaw) * v[1], -math.sin(yaw) * v[0] + math.cos(yaw) * v[1], v[2]])
+    assert torch.allclose(s[0:3], rot, atol=1e-4)
+    assert s[6] == 0.0
+    assert torch.allclose(s[10:17], torch.tensor(W.ARM_REST), atol=0.02)
+    assert torch.allclose(s[17:20], torch.zeros(3), atol=1e-3)
+    assert torch.linalg.norm(s[7:10]) < 0.02  # ee at rest at the start (EE_REST_BASE is measured)
+    obs, r, term, trunc, info = env.step(np.zeros(10, dtype=np.float32))
+    assert torch.isfinite(r).all() and info["plan_stage"].dtype == torch.long
+
+
+def _put_object_at_ee(u, offset=(0.0, 0.0, -0.08)):
+    from mani_skill.utils.structs import Pose
+
+    p = u.ee_pos.clone() + torch.tensor([offset])
+    u.obj.set_pose(Pose.create_from_pq(p))
+    u.obj.set_linear_velocity(torch.zeros(1, 3))
+    u._invalidate()
+
+
+def test_suction_attach_carry_release(env):
+    env.reset(seed=5)
+    u = env.unwrapped
+    a = np.zeros(10, dtype=np.float32)
+    _put_object_at_ee(u, (0.0, 0.0, -0.3))  # too far: no attach
+    a[9] = 1.0
+    env.step(a)
+    assert not u.holding_obj[0]
+    _put_object_at_ee(u)
+    obs, r, term, trunc, info = env.step(a)
+    assert u.holding_obj[0] and info["plan_holding"][0] and info["plan_picked"][0]
+    off = u.obj.pose.p - u.ee_pos
+    a[0] = 0.5  # pan the arm and drive: the object follows the ee
+    a[7] = 0.5
+    for _ in range(10):
+        env.step(a)
+    assert u.holding_obj[0]
+    assert torch.linalg.norm(u.obj.pose.p - u.ee_pos) == pytest.approx(torch.linalg.norm(off).item(), abs=0.03)
+    a[:] = 0.0
+    a[9] = -1.0
+    for _ in range(10):
+        obs, r, term, trunc, info = env.step(a)
+    assert not u.holding_obj[0] and info["plan_picked"][0]  # picked is sticky
+    rel = u.obj.pose.p - u.ee_pos
+    a[7] = -0.8  # the base backs off; the released object no longer follows the ee
+    for _ in range(10):
+        env.step(a)
+    assert torch.linalg.norm(u.obj.pose.p - u.ee_pos - rel) > 0.1
+
+
+def test_articulations_stay_settled(env, eval_episodes):
+    env.reset(seed=0, options={"episodes": [eval_episodes[9]]})  # closed fridge
+    u = env.unwrapped
+    for _ in range(30):
+        env.step(np.zeros(10, dtype=np.float32))
+    assert abs(u.fridge_qpos[0].item()) < 1e-3 and abs(u.drawer_qpos[0].item()) < 1e-3
+
+
+def test_bad_input():
+    with pytest.raises(TypeError, match="unknown keyword argument.*'colour'"):
+        gym.make("FetchRearrange-v0", colour="red")
+    with pytest.raises(ValueError, match="unknown split 'val'"):
+        gym.make("FetchRearrange-v0", split="val")
+    with pytest.raises(ValueError, match="unknown difficulty 'medium'"):
+        gym.make("FetchRearrange-v0", difficulty="medium")
+    with pytest.raises(ValueError, match="unknown task 'dance'"):
+        gym.make("FetchHome-v0", task_names=["dance"])
+    with pytest.raises(ValueError, match="unknown obs_mode"):
+        gym.make("FetchRearrange-v0", obs_mode="lidar")
+    with pytest.raises(ValueError, match="force_threshold"):
+        gym.make("FetchRearrange-v0", force_threshold=-1)
+    with pytest.raises(ValueError, match="onehot_index"):
+        gym.make("FetchRearrange-v0", num_tasks_max=2, onehot_index=2)
+    with pytest.raises(TypeError, match="to_contract_obs|unsupported"):
+        to_contract_obs("nope")
+
+
+def test_bad_action_shape(env):
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="action must have 10 entries"):
+        env.step(np.zeros(13, dtype=np.float32))
+
+
+def test_wrappers():
+    from mani_skill.utils.wrappers import CPUGymWrapper
+    from mani_skill.vector.wrappers.gymnasium import ManiSkillVectorEnv
+
+    w = CPUGymWrapper(gym.make("FetchRearrange-v0", num_envs=1, obs_mode="state", split="eval"))
+    o, _ = w.reset(seed=0)
+    assert o.shape == (STATE_DIM + 1,) and w.action_space.shape == (10,)
+    o, r, te, tr, info = w.step(w.action_space.sample())
+    assert np.isfinite(r)
+    w.close()
+    v = ManiSkillVectorEnv(gym.make("FetchRearrange-v0", num_envs=1, obs_mode="state", split="eval"), auto_reset=True)
+    o, _ = v.reset(seed=0)
+    o, r, te, tr, info = v.step(torch.zeros(1, 10))
+    assert o.shape == (1, STATE_DIM + 1) and "plan_stage" in info
+    v.close()
+
+
+@pytest.mark.render
+def test_depth_observation(needs_render):
+    e = gym.make("FetchRearrange-v0", num_envs=1, obs_mode="depth", camera_size=16, split="eval")
+    o, _ = e.reset(seed=0)
+    c = to_contract_obs(o)
+    assert c["depth"].shape == (1, 1, 16, 16) and c["depth"].dtype == torch.float32
+    assert 0.0 <= c["depth"].min() and c["depth"].max() < 20.0
+    e.close()
+
+
+@pytest.mark.gpu
+def test_gpu_batch_topology():
+    if not torch.cuda.is_available():
+        pytest.skip("needs CUDA")
+    e = gym.make("FetchHome-v0", num_envs=8, obs_mode="state", sim_backend="physx_cuda", split="train")
+    obs, info = e.reset(seed=0)
+    u = e.unwrapped
+    assert obs.shape == (8, STATE_DIM + 1)
+    assert len({lay.seed for lay in u.layouts}) > 1  # sub-scenes differ by layout
+    for _ in range(20):
+        obs, r, te, tr, info = e.step(torch.zeros(8, 10, device=u.device))
+    assert torch.isfinite(r).all()
+    closed = torch.tensor([ep["kind"] == "closed_fridge" for ep in u.current_episodes], device=u.device)
+    assert (u.fridge_qpos[closed].abs() < 1e-2).all()  # settled: doors do not open by themselves
+    # partial reset keeps the other sub-scenes
+    p_before = u.obj.pose.p.clone()
+    e.reset(options={"env_idx": torch.tensor([0], device=u.device)})
+    assert torch.allclose(u.obj.pose.p[1:], p_before[1:], atol=1e-3)
+    e.close()
