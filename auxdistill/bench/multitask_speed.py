@@ -1,20 +1,24 @@
 """Benchmark (not a test): steps/s of the batched multi-task env beside ManiSkill's stock
 PickCube-v1 stepped in a single process, measured in the same run, and their ratio.
 
-    python -m auxdistill.bench.multitask_speed                      # 6 tasks x 2, state obs, CPU
-    python -m auxdistill.bench.multitask_speed --tasks FetchRearrange-v0 FetchPick-v0 ... \\
+    python -m auxdistill.bench.multitask_speed                      # main + 5 aux x 2, state, CPU
+    python -m auxdistill.bench.multitask_speed --tasks PickCube-v1 PickCube-v1 ... \\
         --envs-per-task 4 --num-workers 2
     python -m auxdistill.bench.multitask_speed --sim-backend physx_cuda --envs-per-task 171 \\
         --obs-mode depth --camera-size 128                          # GPU: 6 x 171 = 1,026 sub-scenes
 
-Until the world env lands, the default task list is six copies of PickCube-v1 (six task ids, the
-same env), so the ratio compares like with like: the pool's parallel speed-up minus its overhead.
+The default task list is the Rearrange main task and its five aux tasks (issue 4's benchmark);
+where the world env is not registered it falls back to six copies of PickCube-v1 (six task ids,
+the same env), whose ratio is the pool's parallel speed-up minus its overhead.
 "Steps" are sub-environment steps (a batched step of B slots counts B). Random actions in [-1, 1].
 """
 from __future__ import annotations
 
 import argparse
 import time
+
+WORLD_TASKS = ("FetchRearrange-v0", "FetchPick-v0", "FetchPlace-v0", "FetchOpenFridge-v0",
+               "FetchOpenCabinet-v0", "FetchPickFromFridge-v0")
 
 
 def single_process_steps_per_s(env_id: str, steps: int, warmup: int, obs_mode: str = "state") -> float:
@@ -74,7 +78,7 @@ def multitask_steps_per_s(tasks: list[str], envs_per_task: int, num_workers: int
 
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--tasks", nargs="+", default=["PickCube-v1"] * 6)
+    p.add_argument("--tasks", nargs="+", default=None, help="env ids (default: see the module docstring)")
     p.add_argument("--envs-per-task", type=int, default=2)
     p.add_argument("--num-workers", type=int, default=2)
     p.add_argument("--steps", type=int, default=200, help="batched steps timed for the multi-task env")
@@ -84,12 +88,21 @@ def main(argv=None) -> None:
     p.add_argument("--camera-size", type=int, default=64)
     p.add_argument("--sim-backend", default="physx_cpu", choices=["physx_cpu", "physx_cuda"])
     args = p.parse_args(argv)
+    if args.tasks is None:
+        import gymnasium as gym
+
+        from tasks.multitask import _import_registrations
+
+        _import_registrations()
+        world = list(WORLD_TASKS)
+        args.tasks = world if all(t in gym.registry for t in world) else ["PickCube-v1"] * 6
 
     base = single_process_steps_per_s("PickCube-v1", args.baseline_steps, args.warmup)
     print(f"PickCube-v1 single process (physx_cpu, state): {base:.1f} steps/s")
     sps, startup, n = multitask_steps_per_s(args.tasks, args.envs_per_task, args.num_workers, args.steps,
                                             args.warmup, args.obs_mode, args.camera_size, args.sim_backend)
     workers = f"{args.num_workers} workers" if args.sim_backend == "physx_cpu" else "one batch"
+    print(f"tasks: {' '.join(args.tasks)}")
     print(f"multi-task env: {len(args.tasks)} tasks x {args.envs_per_task} = {n} sub-envs, {args.sim_backend}, "
           f"{workers}, obs={args.obs_mode}: {sps:.1f} steps/s (startup {startup:.1f} s)")
     print(f"ratio multi-task / PickCube-v1 single process: {sps / base:.2f}")
