@@ -237,8 +237,9 @@ class PickFromFridgeSpec(PickSpec):
 
 # ee orientation at the arm's rest pose in the base frame (w, x, y, z), measured on physx_cpu
 EE_REST_QUAT_BASE = (-0.52318, -0.45981, 0.50311, -0.51161)
-# where a held object sits relative to the ee at rest, in the base frame (ahead of and below it)
-HELD_OFFSET_BASE = (0.06, 0.0, -0.09)
+# the held object's pose in the ee frame: the one a Rearrange-oracle pick from a table front leaves
+# (measured), so Place starts in the state the main task reaches after picking
+HELD_OFFSET_EE = ((0.0165, -0.0884, 0.1052), (0.0184, 0.6943, 0.5538, 0.4593))
 
 
 def _quat_mul(a, b):
@@ -276,12 +277,11 @@ class PlaceSpec(AuxSpec):
                             torch.full_like(yaw, float(r[2]))], 1)
         qyaw = torch.stack([torch.cos(yaw / 2), torch.zeros_like(yaw), torch.zeros_like(yaw), torch.sin(yaw / 2)], 1)
         ee_q = _quat_mul(qyaw, torch.tensor(EE_REST_QUAT_BASE, device=dev).expand(b, 4))
-        o = HELD_OFFSET_BASE
-        obj_p = torch.stack([ee_p[:, 0] + c * o[0] - s * o[1], ee_p[:, 1] + s * o[0] + c * o[1],
-                             ee_p[:, 2] + o[2]], 1)
-        obj_q = qyaw
-        ee_pose, obj_pose = Pose.create_from_pq(ee_p, ee_q), Pose.create_from_pq(obj_p, obj_q)
-        off = ee_pose.inv() * obj_pose
+        ee_pose = Pose.create_from_pq(ee_p, ee_q)
+        off = Pose.create_from_pq(torch.tensor([HELD_OFFSET_EE[0]], device=dev).expand(b, 3),
+                                  torch.tensor([HELD_OFFSET_EE[1]], device=dev).expand(b, 4))
+        obj_pose = ee_pose * off
+        obj_p = obj_pose.p
         mask = torch.zeros(env.num_envs, dtype=torch.bool, device=dev)
         mask[env_idx] = True
 

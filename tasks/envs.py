@@ -25,3 +25,7 @@ class FetchRearrangeEnv(FetchHomeEnv):
 @register_env("FetchHome-v0", max_episode_steps=1500)
 class FetchHomeMixEnv(FetchHomeEnv):
     """The world with any task mix: task_names=[...] (one per sub-scene, or one for all)."""
+
+
+# the aux tasks of issue 4 register their own ids (FetchPick-v0, FetchPlace-v0, ...) on import
+import tasks.aux_tasks  # noqa: E402,F401
