@@ -82,6 +82,7 @@ class Runner:
         self.env_steps = 0
         self.update = 0
         self.last_eval: Dict = {}
+        self.eval_envs: Dict[str, object] = {}
 
     # ---- construction ------------------------------------------------------------------------
     def _stage_of(self, update: int):
@@ -223,13 +224,14 @@ class Runner:
         results = {}
         self.model.eval()
         for split in splits:
-            env = self.eval_builder(main, 10_000 + self.seed, split, self.task.difficulty)
-            try:
-                eps = run_episodes(self.model, env, self.scale.eval_episodes, seed=10_000 + self.seed,
-                                   recorder=self.recorder if record else None,
-                                   record_episodes=self.scale.eval_record_episodes)
-            finally:
-                env.close()
+            # Eval envs are kept for the whole run (worker start-up is expensive); each evaluation
+            # resets them with the same seed, so successive evaluations see the same episodes.
+            if split not in self.eval_envs:
+                self.eval_envs[split] = self.eval_builder(main, 10_000 + self.seed, split,
+                                                          self.task.difficulty)
+            eps = run_episodes(self.model, self.eval_envs[split], self.scale.eval_episodes,
+                               seed=10_000 + self.seed, recorder=self.recorder if record else None,
+                               record_episodes=self.scale.eval_record_episodes)
             res = summarize(eps, self.task.difficulty)
             write_eval_json(self.run_dir / "eval.json", self.env_steps, str(self.ckpt_path), split, res)
             results[split] = res
@@ -313,9 +315,12 @@ class Runner:
             if self.env is not None:
                 self.env.close()
                 self.env = None
+            for env in self.eval_envs.values():
+                env.close()
+            self.eval_envs = {}
 
     def _metrics_row(self, losses: Dict[str, float], t_roll: float, t_upd: float, lr: float) -> Dict:
-        row = {"step": self.env_steps, "update": self.update, "stage": self.stage}
+        row = {"step": self.env_steps, "update": self.update, "train/stage": self.stage}
         for k, v in losses.items():
             row[f"losses/{k}"] = v
         head = self.model.value_head

@@ -49,6 +49,7 @@ def main(cfg: DictConfig) -> None:
 
     from auxdistill.algorithm import NonFiniteLossError
     from auxdistill.checkpoint import CheckpointError
+    from auxdistill.envs.factory import EnvBuildError
     from auxdistill.rundir import record_status
     from auxdistill.runlog import write_git
 
@@ -64,7 +65,7 @@ def main(cfg: DictConfig) -> None:
         with record_status(run_dir) as status:
             results = runner.run()
             status.steps = runner.env_steps
-    except (NonFiniteLossError, CheckpointError) as exc:
+    except (NonFiniteLossError, CheckpointError, EnvBuildError) as exc:
         print(f"training stopped: {exc}", file=sys.stderr)
         sys.exit(1)
     print(f"run directory: {run_dir}")

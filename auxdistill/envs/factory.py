@@ -1,12 +1,32 @@
 """Builds the batched multi-task env for a task layout: the real ManiSkill env through
 tasks.multitask.make_multitask_env, or the toy twin (auxdistill/envs/toy.py) when
-`sim.toy_env` is true. The runner never calls this itself: the entry point passes a builder in."""
+`sim.toy_env` is true. The runner never calls this itself: the entry point passes a builder in.
+
+The real env is asked for with these keyword arguments:
+  env_ids          env id of each task that gets envs, in slot order (main first where trained)
+  envs_per_task    M sub-envs per listed task (slots grouped by task)
+  onehot_index     one-hot id per listed task (the RL Curriculum's stage 2 shows the main task
+                   under the fresh id N + 1)
+  num_tasks_max    one-hot width (task.max_tasks)
+  obs_mode, camera_size                   obs.mode / obs.camera_size
+  split, difficulty, receptacles          task.split / task.difficulty / task.receptacles
+                                          (evaluation overrides split and difficulty)
+  sim_backend, num_workers                sim.backend / sim.num_workers
+  seed             base seed (the runner derives one per stage and per evaluation)
+  force_threshold  sim.force_threshold while training, None for evaluation
+  device           sim.device, the torch device of the returned tensors
+The learner reads slot task ids from the layout, not from env.task_index (whose numbering is
+relative to the env_ids passed)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
 from typing import List, Sequence
 
 from auxdistill.config.schema import ObsConfig, SimConfig, TaskConfig
+
+
+class EnvBuildError(RuntimeError):
+    """The env for a layout could not be built; the message names the env ids and the cause."""
 
 
 @dataclass(frozen=True)
@@ -62,10 +82,10 @@ def make_env(layout: TaskLayout, task: TaskConfig, obs: ObsConfig, sim: SimConfi
     try:
         from tasks.multitask import make_multitask_env
     except ImportError as exc:  # the world package is built beside the learner
-        raise RuntimeError(
+        raise EnvBuildError(
             f"tasks.multitask.make_multitask_env is not available ({exc}); "
             "use sim.toy_env=true for the toy env") from exc
-    return make_multitask_env(
+    kwargs = dict(
         env_ids=used_env_ids,
         envs_per_task=m,
         onehot_index=list(layout.onehot_indices),
@@ -81,6 +101,11 @@ def make_env(layout: TaskLayout, task: TaskConfig, obs: ObsConfig, sim: SimConfi
         force_threshold=sim.force_threshold if training else None,
         device=sim.device,
     )
+    try:
+        return make_multitask_env(**kwargs)
+    except Exception as exc:  # bad ids / kwargs (ValueError), a worker failing to start, ...
+        first = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
+        raise EnvBuildError(f"cannot build the env for {used_env_ids}: {first}") from exc
 
 
 def layouts_for(task_names: Sequence[str], env_ids: Sequence[str], envs_per_task: int,

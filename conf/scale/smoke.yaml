@@ -5,7 +5,7 @@ scale:
   total_steps: 1536
   envs_per_task: 2
   eval_episodes: 2
-  eval_every: 1
+  eval_every: 2
   checkpoint_every: 1
 ppo:
   rollout_steps: 32

@@ -54,15 +54,15 @@ def test_every_method_config_trains(tmp_path, method):
     ev = json.loads((run / "eval.json").read_text())
     assert set(ev["results"]) == {"train", "eval"} and "all" in ev["results"]["eval"]
     assert results["eval"]["all"]["episodes"] == cfg.scale.eval_episodes
-    stages = {row["stage"] for row in upd}
+    stages = {row["train/stage"] for row in upd}
     if method == "rl_curriculum":
         assert stages == {0, 1}
         # Stage 1: aux tasks only; stage 2: the main task under the fresh id N + 1 = 6.
-        assert not any(f"losses/value_mean/{cfg.task.name}" in row for row in upd if row["stage"] == 0)
+        assert not any(f"losses/value_mean/{cfg.task.name}" in row for row in upd if row["train/stage"] == 0)
         assert r.eval_onehot == 6 and r.model.value_head.count[6] > 0 and r.model.value_head.count[0] == 0
         # The lr schedule restarts at the stage boundary.
         lrs = [row["train/lr"] for row in upd]
-        first2 = [row["train/lr"] for row in upd if row["stage"] == 1][0]
+        first2 = [row["train/lr"] for row in upd if row["train/stage"] == 1][0]
         assert first2 == cfg.ppo.lr and lrs[0] == cfg.ppo.lr
     else:
         assert stages == {0}
