@@ -344,6 +344,12 @@ class CategoryPickSpec(PickSpec):
     spawn_max: float = 2.0
     coordinate_sensor: bool = False
 
+    def initialize(self, env, env_idx, eps):
+        if not hasattr(env, "distractors"):
+            raise ValueError(f"task {self.name!r} needs the Category Pick env (distractors, target one-hot): "
+                             "use FetchCategoryPick-v0 / FetchCoordinatePick-v0 (tasks/category_pick.py), "
+                             "with task_names=[...] for a mix of the two")
+
 
 @dataclass(frozen=True)
 class CoordinatePickSpec(CategoryPickSpec):

@@ -29,3 +29,4 @@ class FetchHomeMixEnv(FetchHomeEnv):
 
 # the aux tasks of issue 4 register their own ids (FetchPick-v0, FetchPlace-v0, ...) on import
 import tasks.aux_tasks  # noqa: E402,F401
+import tasks.category_pick  # noqa: E402,F401  (FetchCategoryPick-v0, FetchCoordinatePick-v0)

@@ -1,0 +1,234 @@
+"""Category Pick (paper Table 3, appendix "Category Pick") and its auxiliary twin Coordinate Pick.
+
+`FetchCategoryPick-v0` (spec "category_pick") and `FetchCoordinatePick-v0` (spec
+"coordinate_pick") are one env class, a FetchHomeEnv subclass that adds, per sub-scene,
+`num_distractors` (default 3) distractor objects of other categories and the observation
+`extra["target_onehot"]` [B, 20]: the target object's category over the 20 categories of
+tasks/objects.py. Both tasks share the Pick spec of tasks/aux_tasks.py: object on an open surface,
+robot spawned < 2 m from it, success = holding the target and the ee within 0.15 m of rest,
+reward 10 succ + 2 d(ee,obj) [not holding] + 2 d(ee,rest) [holding] + 2 pick_event, horizon 700.
+The default observation is the head RGB camera (obs_mode="rgb"; any world obs mode is accepted).
+
+The two differ only in the coordinate sensor: in "category_pick" sub-scenes the ee->object-start
+entries of `extra["state"]` (state[:, 0:3]) are zero, so the target is known only through the
+one-hot and the camera; "coordinate_pick" keeps them (and also shows the one-hot, so that the two
+tasks have the same observation keys and can be batched together, as the paper trains them).
+
+Distractors: distractor j of a sub-scene whose target has category c has category
+(c + 1 + 6 j) mod 20 (distinct, never c; fixed per built scene, like the target's). At every
+episode start one distractor goes on the target's receptacle and the others on random plain
+receptacles, at least 0.3 m (xy) from the target and from each other, resting upright at a random
+yaw. They are ordinary dynamic bodies (they can be pushed) but the suction grasp attaches only to
+the target, so picking "the wrong object" is impossible rather than penalised.
+
+kwargs besides the world's: `categories` (target category ids to keep, each in [0, 20); default
+all), `num_distractors` (0..19).
+
+Where ManiSkill / this world forces a difference from the paper:
+  * Objects are 20 primitive categories (shape x size x colour) rather than YCB meshes; several
+    share a colour or a shape, none both.
+  * Spawn "< 2 m to the target receptacle" is measured to the target object itself (straight-line,
+    xy), which implies it.
+  * A category's episodes come from the rearrange episode cache, whose categories cycle over the
+    20; on CPU a layout (and the target category) is rebuilt every 10 episodes (the world's
+    reconfiguration), the target is the built object's category (the one-hot follows it).
+  * The GPU multi-task path (tasks/multitask.py) hosts task mixes in FetchHome-v0, which has no
+    distractors: a "category_pick" / "coordinate_pick" sub-scene there raises a clear error; run
+    Category Pick + Coordinate Pick as this env with task_names=[...] instead.
+"""
+from __future__ import annotations
+
+import math
+from typing import Optional, Sequence
+
+import numpy as np
+import sapien
+import torch
+from mani_skill.utils.registration import register_env
+from mani_skill.utils.structs import Actor, Pose
+
+import tasks.aux_tasks  # noqa: F401  (the category / coordinate pick specs)
+from tasks import layout as L
+from tasks.objects import CATEGORIES, NUM_CATEGORIES
+from tasks.world import FetchHomeEnv, STATE_DIM
+
+CATEGORY_TASKS = ("category_pick", "coordinate_pick")
+NUM_DISTRACTORS = 3
+DISTRACTOR_STRIDE = 6
+MIN_SEPARATION = 0.3
+
+
+def check_category(c) -> int:
+    """A category id as int; ValueError unless it is an integer in [0, NUM_CATEGORIES)."""
+    if isinstance(c, bool) or not isinstance(c, (int, np.integer)) or not 0 <= int(c) < NUM_CATEGORIES:
+        raise ValueError(f"category id {c!r} out of range: expected an integer in [0, {NUM_CATEGORIES})")
+    return int(c)
+
+
+def target_onehot(categories, device=None) -> torch.Tensor:
+    """float32 [B, NUM_CATEGORIES] one-hot of category ids (checked)."""
+    ids = [check_category(c) for c in categories]
+    return torch.nn.functional.one_hot(torch.tensor(ids, dtype=torch.long, device=device), NUM_CATEGORIES).float()
+
+
+def distractor_categories(target: int, n: int) -> list:
+    target = check_category(target)
+    return [(target + 1 + DISTRACTOR_STRIDE * j) % NUM_CATEGORIES for j in range(n)]
+
+
+class FetchCategoryPickEnv(FetchHomeEnv):
+    """Category Pick / Coordinate Pick host (see the module docstring)."""
+
+    default_task = "category_pick"
+
+    def __init__(self, *args, categories: Optional[Sequence[int]] = None, num_distractors: int = NUM_DISTRACTORS,
+                 task_names: Optional[Sequence[str]] = None, obs_mode: Optional[str] = None, **kwargs):
+        if isinstance(num_distractors, bool) or not isinstance(num_distractors, int) or \
+                not 0 <= num_distractors < NUM_CATEGORIES:
+            raise ValueError(f"num_distractors must be an int in [0, {NUM_CATEGORIES}), got {num_distractors!r}")
+        if categories is not None:
+            categories = sorted({check_category(c) for c in categories})
+            if not categories:
+                raise ValueError("categories must name at least one category id")
+        names = list(task_names) if task_names is not None else [self.default_task]
+        bad = sorted({n for n in names if n not in CATEGORY_TASKS})
+        if bad:
+            raise ValueError(f"{type(self).__name__} hosts only {CATEGORY_TASKS}, got {bad}; "
+                             "use FetchHome-v0 for other task mixes")
+        self.num_distractors = num_distractors
+        self._category_filter = categories
+        self._filtered = False
+        super().__init__(*args, task_names=names, obs_mode="rgb" if obs_mode is None else obs_mode, **kwargs)
+
+    # ------------------------------------------------------------------------------------------
+    def _apply_category_filter(self):
+        if self._filtered or self._category_filter is None:
+            return
+        keep = set(self._category_filter)
+        for name, eps in self.episodes.items():
+            kept = [e for e in eps if e["category"] in keep]
+            if not kept:
+                raise ValueError(f"no {name} episodes with target categories {sorted(keep)}")
+            self.episodes[name] = kept
+            self._by_layout[name] = {}
+            for i, e in enumerate(kept):
+                self._by_layout[name].setdefault(e["layout"], []).append(i)
+        self._filtered = True
+
+    def _load_scene(self, options: dict):
+        self._apply_category_filter()
+        super()._load_scene(options)
+        self.distractor_cats = [distractor_categories(c, self.num_distractors) for c in self.categories]
+        self.distractors = []
+        for j in range(self.num_distractors):
+            parts = [self._build_distractor(i, CATEGORIES[cats[j]], j) for i, cats in enumerate(self.distractor_cats)]
+            self.distractors.append(Actor.merge(parts, f"distractor_{j}"))
+
+    def _build_distractor(self, i, cat, j):
+        b = self.scene.create_actor_builder()
+        b.set_scene_idxs([i])
+        mat = sapien.pysapien.physx.PhysxMaterial(0.8, 0.7, 0.0)
+        if cat.shape == "box":
+            b.add_box_collision(half_size=list(cat.dims), material=mat, density=cat.density)
+            b.add_box_visual(half_size=list(cat.dims), material=self._color(cat.color))
+        else:
+            up = sapien.Pose(q=[0.7071068, 0, 0.7071068, 0])
+            b.add_cylinder_collision(up, radius=cat.dims[0], half_length=cat.dims[1], material=mat, density=cat.density)
+            b.add_cylinder_visual(up, radius=cat.dims[0], half_length=cat.dims[1], material=self._color(cat.color))
+        b.initial_pose = sapien.Pose([0.5 * j, 0, 3.0 + i])
+        return b.build(name=f"distractor_{j}_{i}")
+
+    def _after_reconfigure(self, options):
+        super()._after_reconfigure(options)
+        self._target_onehot = target_onehot(self.categories, device=self.device)
+        self._coord_mask = torch.tensor([self.unique_specs[k].coordinate_sensor for k in self._task_of_env],
+                                        dtype=torch.bool, device=self.device)
+        self.distractor_pos = torch.zeros(self.num_envs, self.num_distractors, 3, device=self.device)
+
+    # ------------------------------------------------------------------------------------------
+    def _distractor_layout(self, i: int, rng) -> list:
+        """Positions [[x, y, z]] * num_distractors for sub-scene i (numpy, deterministic from rng)."""
+        lay, ep = self.layouts[i], self.current_episodes[i]
+        target = np.asarray(self._object_start(i, ep)[:2])
+        placed = [target]
+        out = []
+        for j, c in enumerate(self.distractor_cats[i]):
+            cat = CATEGORIES[c]
+            recs = [ep["obj_receptacle"]] if j == 0 and ep["obj_receptacle"] in L.PLAIN_RECEPTACLES else []
+            recs += [L.PLAIN_RECEPTACLES[int(k)] for k in rng.permutation(len(L.PLAIN_RECEPTACLES))]
+            pos = None
+            for rec in recs:
+                for _ in range(20):
+                    lx, ly = L.sample_surface_point(lay, rec, rng, cat.half_extent)
+                    xy = lay.pieces[rec].to_world(np.array([lx, ly]))
+                    if all(np.linalg.norm(xy - p) >= MIN_SEPARATION for p in placed):
+                        pos = [float(xy[0]), float(xy[1]), lay.surface_z(rec) + cat.half_height + 0.002]
+                        break
+                if pos is not None:
+                    break
+            if pos is None:  # no room anywhere (never seen): stand it in a room corner, off the nav box
+                pos = [-lay.width / 2 + 0.2 + 0.15 * j, -lay.depth / 2 + 0.2, cat.half_height + 0.002]
+            placed.append(np.asarray(pos[:2]))
+            out.append(pos)
+        return out
+
+    def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
+        super()._initialize_episode(env_idx, options)
+        if not self.num_distractors:
+            return
+        idx = env_idx.cpu().numpy().tolist()
+        pos = torch.tensor([self._distractor_layout(i, self._batched_episode_rng[i]) for i in idx],
+                           dtype=torch.float32, device=self.device)  # [b, K, 3]
+        b = len(idx)
+        for j, actor in enumerate(self.distractors):
+            yaw = torch.rand(b, device=self.device) * 2 * math.pi
+            q = torch.stack([torch.cos(yaw / 2), torch.zeros_like(yaw), torch.zeros_like(yaw), torch.sin(yaw / 2)], 1)
+            actor.set_pose(Pose.create_from_pq(pos[:, j], q))
+            actor.set_linear_velocity(torch.zeros(b, 3, device=self.device))
+            actor.set_angular_velocity(torch.zeros(b, 3, device=self.device))
+        self.distractor_pos[env_idx] = pos
+        if self.gpu_sim_enabled:  # push the poses now (the world already stepped its reset)
+            self.scene._gpu_apply_all()
+        self._invalidate()
+
+    # ------------------------------------------------------------------------------------------
+    def _get_obs_extra(self, info: dict):
+        extra = super()._get_obs_extra(info)
+        state = extra["state"].clone()
+        state[:, 0:3] = torch.where(self._coord_mask[:, None], state[:, 0:3], torch.zeros_like(state[:, 0:3]))
+        extra["state"] = state
+        extra["target_onehot"] = self._target_onehot
+        return extra
+
+    def contract_obs(self, raw_obs) -> dict:
+        """The learner's contract keys, "target_onehot" [B, 20] included."""
+        from tasks.observations import to_contract_obs
+
+        if isinstance(raw_obs, (torch.Tensor, np.ndarray)):
+            flat = torch.as_tensor(raw_obs).float()
+            flat = flat[None] if flat.ndim == 1 else flat
+            k = self.num_tasks_max
+            if flat.shape[-1] != STATE_DIM + k + NUM_CATEGORIES:
+                raise ValueError(f"flat observation has {flat.shape[-1]} entries, expected "
+                                 f"{STATE_DIM}+{k}+{NUM_CATEGORIES}")
+            return {"state": flat[:, :STATE_DIM], "task_onehot": flat[:, STATE_DIM:STATE_DIM + k],
+                    "target_onehot": flat[:, STATE_DIM + k:]}
+        extra = dict(raw_obs["extra"])
+        tgt = extra.pop("target_onehot")
+        out = to_contract_obs(dict(raw_obs, extra=extra))
+        out["target_onehot"] = torch.as_tensor(tgt).float()
+        return out
+
+
+@register_env("FetchCategoryPick-v0", max_episode_steps=700)
+class FetchCategoryPickTaskEnv(FetchCategoryPickEnv):
+    """Main task of Table 3: pick the object of the one-hot category (RGB, distractors)."""
+
+    default_task = "category_pick"
+
+
+@register_env("FetchCoordinatePick-v0", max_episode_steps=700)
+class FetchCoordinatePickEnv(FetchCategoryPickEnv):
+    """Category Pick's auxiliary twin: the same scenes, with the coordinate sensor."""
+
+    default_task = "coordinate_pick"
