@@ -443,6 +443,7 @@ class FetchHomeEnv(BaseEnv):
         self.picked, self.opened, self.placed = z(torch.bool), z(torch.bool), z(torch.bool)
         self.grasp_event, self.place_event, self.release_event = z(torch.bool), z(torch.bool), z(torch.bool)
         self.first_pick, self.first_place = z(torch.bool), z(torch.bool)
+        self.handle_grasped, self.was_open = z(torch.bool), z(torch.bool)  # open-task bookkeeping
         self.stage, self.stage_steps, self.max_force = z(torch.long), z(torch.long), z()
         self.receptacle = z(torch.long)
         self.hold_offset = Pose.create_from_pq(torch.zeros(B, 3, device=dev), torch.tensor([[1.0, 0, 0, 0]] * B, device=dev))
@@ -537,10 +538,9 @@ class FetchHomeEnv(BaseEnv):
                 sel = [j for j, i in enumerate(idx) if self._task_of_env[i] == k]
                 if sel:
                     spec.initialize(self, env_idx[sel], [eps[j] for j in sel])
-        if self.gpu_sim_enabled:
+        if self.gpu_sim_enabled:  # apply the new state and refresh link poses (no physics step)
             self.scene._gpu_apply_all()
             self.scene.px.gpu_update_articulation_kinematics()
-            self.scene.px.step()
             self.scene._gpu_fetch_all()
         self.agent.controller.reset()
         self._invalidate()
@@ -679,8 +679,8 @@ class FetchHomeEnv(BaseEnv):
             mask[env_idx if env_idx is not None else slice(None)] = True
             old = self.scene._reset_mask
             self.scene._reset_mask = mask
-            jf.set_drive_target(self.fridge_target[mask][:, None])
-            jc.set_drive_target(self.drawer_target[mask][:, None])
+            jf.set_drive_target(self.fridge_target[mask])
+            jc.set_drive_target(self.drawer_target[mask])
             self.scene._reset_mask = old
         else:
             jf.set_drive_target(self.fridge_target[:1])
@@ -752,11 +752,11 @@ class FetchHomeEnv(BaseEnv):
                     self.obj.set_angular_velocity(self._zeros3)
             self._set_masked(mask, setter)
             self._invalidate("obj", "objv")
-            if self.gpu_sim_enabled:
-                self.scene._gpu_apply_all()
-                self.scene._gpu_fetch_all()
-        if changed and self.gpu_sim_enabled:
+            changed = True
+        if changed and self.gpu_sim_enabled:  # push the writes to the GPU buffers (apply, then fetch)
             self.scene._gpu_apply_all()
+            self.scene.px.gpu_update_articulation_kinematics()
+            self.scene._gpu_fetch_all()
         self.prev_ee = ee
 
     def _update_progress(self):
