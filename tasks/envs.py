@@ -29,24 +29,4 @@ class FetchHomeMixEnv(FetchHomeEnv):
 
 # the aux tasks of issue 4 register their own ids (FetchPick-v0, FetchPlace-v0, ...) on import
 import tasks.aux_tasks  # noqa: E402,F401
-
-
-def _single(task: str, doc: str):
-    class _Env(FetchHomeEnv):
-        default_task = task
-
-        def __init__(self, *args, **kwargs):
-            if "task_names" in kwargs:
-                raise ValueError(f"this env runs only the {task!r} task; use FetchHome-v0 for a task mix")
-            super().__init__(*args, **kwargs)
-    _Env.__doc__ = doc
-    _Env.__name__ = _Env.__qualname__ = "Fetch" + "".join(p.title() for p in task.split("_")) + "Env"
-    return _Env
-
-
-# aux tasks of issue 4 (specs in tasks/specs.py; their scripted oracles are not written yet)
-for _id, _task, _h in (("FetchPick-v0", "pick", 700), ("FetchPlace-v0", "place", 700),
-                       ("FetchOpenFridge-v0", "open_fridge", 600), ("FetchOpenCabinet-v0", "open_cabinet", 600),
-                       ("FetchPickFromFridge-v0", "pick_from_fridge", 700)):
-    globals()[_task] = register_env(_id, max_episode_steps=_h)(_single(_task, f"Aux task {_task!r} (tasks/specs.py)."))
 import tasks.category_pick  # noqa: E402,F401  (FetchCategoryPick-v0, FetchCoordinatePick-v0)

@@ -253,6 +253,7 @@ class RearrangeOracle:
         if sub["phase"] == 1:  # pull
             self.grip = 1.0
             held = bool(e.holding_fridge[0] if kind == "fridge" else e.holding_drawer[0])
+            yaw = 0.0
             if kind == "cabinet":
                 done = float(e.drawer_qpos[0]) >= 0.47
                 fwd = -0.25
@@ -274,14 +275,16 @@ class RearrangeOracle:
                 wp = self.ik.fk(qf).p + d * min(1.0, 0.04 / max(float(np.linalg.norm(d)), 1e-6))
                 qa, _ = self.ik.solve(qf, wp, iters=30, tol=0.003)
                 arm = self._arm_toward(qa, tgt, speed=0.6)
-                dist = float(np.linalg.norm(ee[:2] - base[:2]))
-                fwd = -0.2 if dist > 0.6 else 0.0
+                rel = h[:2] - base[:2]
+                dist = float(np.linalg.norm(rel))
+                fwd = -0.3 if dist < 0.65 else (-0.12 if dist < 0.8 else 0.0)  # make room for the arc
+                yaw = float(np.clip(1.5 * _wrap(math.atan2(rel[1], rel[0]) - base[2]) / W.BASE_YAW_SCALE, -0.5, 0.5))
             if done or not held:
                 sub["phase"], sub["t"] = 2, 0
                 self.grip = -1.0
             if sub["t"] > 400:
                 sub["phase"], sub["t"] = 2, 0
-            return self._pack(arm, fwd, 0.0)
+            return self._pack(arm, fwd, yaw)
         self.grip = -1.0
         arm, at_rest = self._to_rest(q, tgt, sub)
         if at_rest:

@@ -443,7 +443,6 @@ class FetchHomeEnv(BaseEnv):
         self.picked, self.opened, self.placed = z(torch.bool), z(torch.bool), z(torch.bool)
         self.grasp_event, self.place_event, self.release_event = z(torch.bool), z(torch.bool), z(torch.bool)
         self.first_pick, self.first_place = z(torch.bool), z(torch.bool)
-        self.handle_grasped, self.was_open = z(torch.bool), z(torch.bool)  # open-task bookkeeping
         self.stage, self.stage_steps, self.max_force = z(torch.long), z(torch.long), z()
         self.receptacle = z(torch.long)
         self.hold_offset = Pose.create_from_pq(torch.zeros(B, 3, device=dev), torch.tensor([[1.0, 0, 0, 0]] * B, device=dev))
