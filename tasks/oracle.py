@@ -248,7 +248,8 @@ class RearrangeOracle:
             if held:
                 sub["phase"], sub["t"] = 1, 0
             elif there and sub["t"] > 150:
-                sub.pop("qh")
+                sub.pop("qh_n", None)
+                sub["t"] = 0  # grip off for two steps, then retry
             return self._pack(arm, 0.0, 0.0)
         if sub["phase"] == 1:  # pull
             self.grip = 1.0
@@ -265,8 +266,8 @@ class RearrangeOracle:
                 sgn = float(e.fridge_sign[0])
                 ee = e.ee_pos[0].cpu().numpy()
                 r = ee[:2] - hinge[:2]
-                rad = max(float(np.linalg.norm(r)), 1e-3)
-                ang = math.atan2(r[1], r[0]) + sgn * 0.12  # a point ahead on the ee's arc
+                rad = float(e.fridge_handle_radius[0])  # stay on the handle's circle
+                ang = math.atan2(r[1], r[0]) + sgn * 0.12  # a point ahead of the ee on it
                 target = np.array([hinge[0] + rad * math.cos(ang), hinge[1] + rad * math.sin(ang), h[2]])
                 qf = q.copy()
                 qf[self.ik.arm] = tgt
@@ -277,7 +278,7 @@ class RearrangeOracle:
                 arm = self._arm_toward(qa, tgt, speed=0.6)
                 rel = h[:2] - base[:2]
                 dist = float(np.linalg.norm(rel))
-                fwd = -0.3 if dist < 0.65 else (-0.12 if dist < 0.8 else 0.0)  # make room for the arc
+                fwd = -0.2 if dist < 0.65 else (-0.08 if dist < 0.8 else 0.0)  # make room for the arc
                 yaw = float(np.clip(1.5 * _wrap(math.atan2(rel[1], rel[0]) - base[2]) / W.BASE_YAW_SCALE, -0.5, 0.5))
             if done or not held:
                 sub["phase"], sub["t"] = 2, 0
