@@ -83,6 +83,7 @@ class Runner:
         self.update = 0
         self.last_eval: Dict = {}
         self.eval_envs: Dict[str, object] = {}
+        self.status = None  # optional rundir.RunStatus kept up to date with env_steps
 
     # ---- construction ------------------------------------------------------------------------
     def _stage_of(self, update: int):
@@ -280,6 +281,8 @@ class Runner:
                 self.recorder.scalars(self.env_steps, {k: v for k, v in row.items() if "/" in k})
                 if self.update % self.scale.checkpoint_every == 0 or self.update == total_updates:
                     self.save()
+                if self.status is not None:
+                    self.status.steps = self.env_steps
                 if bar is not None:
                     main_succ = row.get(f"train/success/{self.task.name}")
                     bar.set_postfix(upd=self.update, sps=f"{row['time/steps_per_s']:.0f}",

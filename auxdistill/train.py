@@ -3,6 +3,7 @@ builders and the Runner (the only place things are instantiated), trains, evalua
 small success table. Also `python -m auxdistill.train`."""
 from __future__ import annotations
 
+import signal
 import sys
 from pathlib import Path
 
@@ -42,6 +43,10 @@ def format_table(results: dict) -> str:
     return "\n".join(lines)
 
 
+def _terminate(signum, frame):
+    raise SystemExit(128 + signum)
+
+
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="config")
 @report_config_errors
 def main(cfg: DictConfig) -> None:
@@ -54,6 +59,9 @@ def main(cfg: DictConfig) -> None:
     from auxdistill.runlog import write_git
 
     validate(cfg)
+    # SIGTERM (timeout, scheduler pre-emption) unwinds like Ctrl-C: status.json says failed, env
+    # worker processes are closed, and the last checkpoint stays for resume=auto.
+    signal.signal(signal.SIGTERM, _terminate)
     typed: TrainConfig = OmegaConf.to_object(cfg)
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     write_git(run_dir)
@@ -63,6 +71,7 @@ def main(cfg: DictConfig) -> None:
     try:
         # In a multirun a failed job is recorded in its status.json and the sweep goes on.
         with record_status(run_dir) as status:
+            runner.status = status
             results = runner.run()
             status.steps = runner.env_steps
     except (NonFiniteLossError, CheckpointError, EnvBuildError) as exc:
