@@ -1,0 +1,234 @@
+"""Aux tasks (tasks/aux_tasks.py), Category / Coordinate Pick (tasks/category_pick.py) and their
+oracles (tasks/aux_oracle.py), on CPU (physx_cpu, state observations unless stated)."""
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+import tasks.envs  # noqa: F401  (registers the env ids)
+from tasks import aux_tasks as A
+from tasks import category_pick as CP
+from tasks import episodes as E
+from tasks import world as W
+from tasks.objects import NUM_CATEGORIES
+from tasks.oracle import make_oracle, run_episode
+
+AUX_IDS = {"FetchPick-v0": "pick", "FetchPlace-v0": "place", "FetchOpenFridge-v0": "open_fridge",
+           "FetchOpenCabinet-v0": "open_cabinet", "FetchPickFromFridge-v0": "pick_from_fridge",
+           "FetchCategoryPick-v0": "category_pick", "FetchCoordinatePick-v0": "coordinate_pick"}
+HORIZONS = {"FetchOpenFridge-v0": 600, "FetchOpenCabinet-v0": 600}
+
+
+@pytest.fixture(scope="module")
+def envs():
+    made = {}
+
+    def get(env_id):
+        if env_id not in made:
+            made[env_id] = gym.make(env_id, num_envs=1, obs_mode="state", split="eval", force_threshold=None,
+                                    reward_mode="dense")
+        return made[env_id]
+    yield get
+    for e in made.values():
+        e.close()
+
+
+@pytest.fixture(scope="module")
+def eval_eps():
+    return E.load_episodes("eval")
+
+
+def _episodes(env):
+    u = env.unwrapped
+    return u.episodes[u.unique_specs[0].name]
+
+
+# ---------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("env_id", list(AUX_IDS))
+def test_resets_steps_finite(envs, env_id):
+    env = envs(env_id)
+    u = env.unwrapped
+    assert u.unique_specs[0].name == AUX_IDS[env_id]
+    assert gym.registry[env_id].max_episode_steps == HORIZONS.get(env_id, 700)
+    obs, info = env.reset(seed=3)
+    assert torch.isfinite(obs).all()
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        obs, r, term, trunc, info = env.step(rng.uniform(-1, 1, 10).astype(np.float32))
+        assert r.shape == (1,) and torch.isfinite(r).all()
+        assert info["success"].dtype == torch.bool and info["success"].shape == (1,)
+        assert torch.isfinite(obs).all()
+    for k in ("plan_receptacle", "plan_picked", "plan_opened", "plan_holding", "plan_stage", "task_id"):
+        assert k in info
+
+
+def test_spawn_bounds_of_derived_episodes(eval_eps):
+    bounds = {"pick": ("obj", 3.0, math.inf), "place": ("goal", 3.0, math.inf),
+              "pick_from_fridge": ("obj", 0.0, 2.0), "category_pick": ("obj", 0.0, 2.0),
+              "coordinate_pick": ("obj", 0.0, 2.0)}
+    for name, (ref, lo, hi) in bounds.items():
+        eps = A.derive_episodes(A.aux_spec(name), eval_eps)
+        assert len(eps) >= 50, name
+        d = np.array([A.spawn_distance(e, ref) for e in eps])
+        assert (d >= lo).all() and (d < hi).all(), name
+        for e in eps[:40]:
+            assert E.robot_pose_free(A._layout(e["layout"]), e["spawn"][:2]), name
+    kinds = {"pick": {"plain"}, "pick_from_fridge": {"open_fridge"}, "open_fridge": {"closed_fridge"},
+             "open_cabinet": {"closed_cabinet"}, "category_pick": {"plain"}}
+    for name, k in kinds.items():
+        assert {e["kind"] for e in A.derive_episodes(A.aux_spec(name), eval_eps)} == k
+    # deterministic, and the eval layouts stay disjoint from the training ones
+    a = A.derive_episodes(A.aux_spec("pick"), eval_eps)
+    A._DERIVED.clear()
+    assert A.derive_episodes(A.aux_spec("pick"), eval_eps) == a
+    assert {e["layout"] for e in a} <= set(E.EVAL_LAYOUTS)
+
+
+@pytest.mark.parametrize("env_id,ref,lo,hi", [("FetchPick-v0", "obj", 3.0, math.inf),
+                                              ("FetchPlace-v0", "goal", 3.0, math.inf),
+                                              ("FetchPickFromFridge-v0", "obj", 0.0, 2.0),
+                                              ("FetchCategoryPick-v0", "obj", 0.0, 2.0)])
+def test_spawn_bounds_in_env(envs, env_id, ref, lo, hi):
+    env = envs(env_id)
+    u = env.unwrapped
+    for s in range(3):
+        env.reset(seed=s)
+        base = u.base_pose[0].numpy()
+        p = (u.obj_start if ref == "obj" else u.goal_pos)[0].numpy()
+        if env_id == "FetchPlace-v0":
+            p = u.goal_pos[0].numpy()
+        d = float(np.hypot(*(base[:2] - p[:2])))
+        assert lo <= d < hi + 1e-3, (env_id, d)
+
+
+def test_place_starts_with_object_held(envs):
+    env = envs("FetchPlace-v0")
+    u = env.unwrapped
+    for s in range(3):
+        _, info = env.reset(seed=s)
+        assert bool(u.holding_obj[0]) and bool(info["plan_holding"][0]) and bool(info["plan_picked"][0])
+        assert float(torch.linalg.norm(u.obj_pos[0] - u.ee_pos[0])) < W.GRASP_DIST
+        a = np.zeros(10, np.float32)
+        a[9] = 1.0  # keep the grip
+        for _ in range(5):
+            env.step(a)
+        assert bool(u.holding_obj[0]) and float(torch.linalg.norm(u.obj_pos[0] - u.ee_pos[0])) < W.GRASP_DIST
+        a[9] = -1.0
+        env.step(a)
+        assert not bool(u.holding_obj[0])
+
+
+def test_receptacle_start_states(envs):
+    u = envs("FetchPickFromFridge-v0").unwrapped
+    for s in range(3):
+        envs("FetchPickFromFridge-v0").reset(seed=s)
+        assert float(u.fridge_qpos[0]) >= W.FRIDGE_OPEN_THRESHOLD
+        assert u.current_episodes[0]["obj_receptacle"] == "fridge" and not bool(u.holding_obj[0])
+    for env_id, attr in (("FetchOpenFridge-v0", "fridge_qpos"), ("FetchOpenCabinet-v0", "drawer_qpos")):
+        env = envs(env_id)
+        env.reset(seed=1)
+        assert abs(float(getattr(env.unwrapped, attr)[0])) < 1e-3
+        assert not bool(env.unwrapped.receptacle_open()[0])
+
+
+def test_category_pick_observations_and_distractors(envs):
+    cat, coord = envs("FetchCategoryPick-v0"), envs("FetchCoordinatePick-v0")
+    for env, masked in ((cat, True), (coord, False)):
+        u = env.unwrapped
+        obs, _ = env.reset(seed=5)
+        c = u.contract_obs(obs)
+        assert c["state"].shape == (1, W.STATE_DIM) and c["target_onehot"].shape == (1, NUM_CATEGORIES)
+        assert int(c["target_onehot"].argmax()) == u.categories[0] and float(c["target_onehot"].sum()) == 1.0
+        assert torch.equal(c["task_onehot"], torch.ones(1, 1))
+        assert (float(c["state"][0, :3].abs().sum()) == 0.0) == masked
+        tgt = u.obj_pos[0].numpy()
+        cats = u.distractor_cats[0]
+        assert len(set(cats)) == CP.NUM_DISTRACTORS and u.categories[0] not in cats
+        pts = [tgt[:2]] + [d.pose.p[0, :2].numpy() for d in u.distractors]
+        for i in range(len(pts)):
+            for j in range(i):
+                assert np.linalg.norm(pts[i] - pts[j]) >= CP.MIN_SEPARATION - 1e-4
+        for d in u.distractors:
+            assert float(d.pose.p[0, 2]) > 0.5  # on a receptacle surface, not the floor
+
+
+@pytest.mark.parametrize("env_id", list(AUX_IDS))
+def test_oracle_succeeds(envs, env_id):
+    env = envs(env_id)
+    eps = _episodes(env)
+    rng = np.random.default_rng(1)
+    for k, i in enumerate(rng.choice(len(eps), 2, replace=False)):
+        res = run_episode(env, eps[int(i)], seed=k)
+        assert res["success"], (env_id, eps[int(i)]["id"], res["steps"])
+        assert res["ret"] >= 10.0  # the success bonus (dense reward)
+        assert res["steps"] < gym.registry[env_id].max_episode_steps
+    assert type(make_oracle(env)).__name__ == "AuxOracle"
+
+
+def test_open_events_paid_once(envs):
+    env = envs("FetchOpenCabinet-v0")
+    eps = _episodes(env)
+    env.reset(seed=0, options={"episodes": [eps[0]]})
+    oracle, opens, grasps = make_oracle(env), 0, 0
+    spec = env.unwrapped.unique_specs[0]
+    for _ in range(600):
+        _, r, term, trunc, info = env.step(oracle.act())
+        opens += int(spec.open_event(env.unwrapped)[0])
+        grasps += int(spec.grasp_event(env.unwrapped)[0])
+        if bool(info["success"][0]):
+            break
+    assert bool(info["success"][0]) and opens == 1 and grasps >= 1
+
+
+# ---------------------------------------------------------------------------------------------
+# bad input: one clear error each
+
+def test_category_id_out_of_range():
+    for bad in (20, -1, 3.0, True):
+        with pytest.raises(ValueError, match="out of range"):
+            CP.check_category(bad)
+    with pytest.raises(ValueError, match=r"category id 25 out of range.*\[0, 20\)"):
+        CP.target_onehot([1, 25])
+    with pytest.raises(ValueError, match="category id 20 out of range"):
+        gym.make("FetchCategoryPick-v0", num_envs=1, obs_mode="state", split="eval", categories=[3, 20])
+
+
+def test_unknown_task_name():
+    with pytest.raises(ValueError, match="unknown aux task 'fly'"):
+        A.aux_spec("fly")
+    with pytest.raises(ValueError, match="unknown task 'fly'"):
+        gym.make("FetchHome-v0", num_envs=1, obs_mode="state", split="eval", task_names=["fly"])
+    with pytest.raises(ValueError, match="hosts only"):
+        gym.make("FetchCategoryPick-v0", num_envs=1, obs_mode="state", split="eval", task_names=["pick"])
+
+
+def test_category_pick_needs_its_env():
+    with pytest.raises(ValueError, match="needs the Category Pick env"):
+        gym.make("FetchHome-v0", num_envs=1, obs_mode="state", split="eval", task_names=["category_pick"])
+
+
+def test_category_filter(envs):
+    env = gym.make("FetchCategoryPick-v0", num_envs=1, obs_mode="state", split="eval", categories=[4])
+    try:
+        u = env.unwrapped
+        assert {e["category"] for e in u.episodes["category_pick"]} == {4}
+        env.reset(seed=0)
+        assert u.categories == [4]
+    finally:
+        env.close()
+
+
+def test_category_pick_rgb(needs_render):
+    env = gym.make("FetchCategoryPick-v0", num_envs=1, split="eval")
+    try:
+        obs, _ = env.reset(seed=0)
+        c = env.unwrapped.contract_obs(obs)
+        assert c["rgb"].shape == (1, 3, 64, 64) and c["rgb"].dtype == torch.uint8
+        assert c["target_onehot"].shape == (1, NUM_CATEGORIES)
+        assert float(c["state"][0, :3].abs().sum()) == 0.0
+    finally:
+        env.close()
