@@ -3,12 +3,16 @@
 Each task is a `TaskSpec` (tasks/specs.py) added to `TASK_SPECS`, so FetchHome-v0 can host it in
 any sub-scene (`task_names=[...]`), plus its own registered env id:
 
-  id                      spec name          horizon  episodes (from the rearrange split)       spawn
-  FetchPick-v0            pick               700      object on an open surface ("plain")       >= 3 m from the object
-  FetchPlace-v0           place              700      any; object starts held, arm at rest      >= 3 m from the goal
-  FetchOpenFridge-v0      open_fridge        600      object in the closed fridge               anywhere (navigable floor)
-  FetchOpenCabinet-v0     open_cabinet       600      object in the closed drawer               anywhere (navigable floor)
-  FetchPickFromFridge-v0  pick_from_fridge   700      object in the open fridge                 < 2 m from the object
+  id                      spec name          horizon  episodes (from the rearrange split)         spawn
+  FetchPick-v0            pick               700      any; the object starts at the episode's     >= 3 m from the object
+                                                      goal (always an open surface: counter,
+                                                      table, side table), goal at its start
+  FetchPlace-v0           place              700      any; object starts held, arm at rest        >= 3 m from the goal
+  FetchOpenFridge-v0      open_fridge        600      any with the fridge closed; the target      anywhere (navigable floor)
+                                                      receptacle is the fridge
+  FetchOpenCabinet-v0     open_cabinet       600      any with the drawer closed; the target      anywhere (navigable floor)
+                                                      receptacle is the drawer
+  FetchPickFromFridge-v0  pick_from_fridge   700      object in the open fridge                   < 2 m from the object
   FetchCategoryPick-v0 / FetchCoordinatePick-v0: tasks/category_pick.py (specs defined here).
 
 Success (all evaluated every step, tensors [B]):
@@ -25,8 +29,10 @@ Rewards (d(.) = a distance delta, previous - current, positive when closing in):
   open_cabinet: 10 succ + d(ee,handle) [not open] + 10 d(ee,rest) [open] + 5 open_event + 5 grasp_event
 
 Episodes: each aux task derives its episodes from the main task's versioned episode cache of the
-same split (so the eval split's layouts stay unseen): the source episodes of the kinds above, with
-the robot spawn re-drawn (deterministically, from the task name and episode id) on the navigable
+same split (so the eval split's layouts stay unseen): the source episodes above, adapted as
+described (so that every task covers every layout of the split where its source allows: the
+rearrange generator ties episode kinds to layouts, e.g. closed-fridge episodes exist on a quarter of
+them), with the robot spawn re-drawn (deterministically, from the task name and episode id) on the navigable
 floor, clear of every piece, until the task's distance bound holds; an episode whose layout has no
 such spawn is dropped. Aux tasks ignore `difficulty` and `receptacles` (they select main-task
 episodes; each aux task has one fixed distribution), so a run can pass the same kwargs to all.
@@ -117,13 +123,13 @@ def derive_episodes(spec: "AuxSpec", episodes: list) -> list:
     task_seed = zlib.crc32(spec.name.encode())
     out = []
     for ep in episodes:
-        if spec.kinds is not None and ep["kind"] not in spec.kinds:
+        e = spec.source_episode(ep)
+        if e is None:
             continue
-        e = dict(ep)
         e["task"] = spec.name
         if spec.spawn_ref is not None:
             rng = np.random.default_rng([AUX_EPISODES_VERSION, task_seed, int(ep["id"])])
-            ref = ep["obj_pos"] if spec.spawn_ref == "obj" else ep["goal_pos"]
+            ref = e["obj_pos"] if spec.spawn_ref == "obj" else e["goal_pos"]
             spawn = sample_spawn(_layout(int(ep["layout"])), ref, spec.spawn_min, spec.spawn_max, rng)
             if spawn is None:
                 continue
@@ -162,6 +168,12 @@ class AuxSpec(S.TaskSpec):
     def filter_episodes(self, episodes, difficulty, receptacles):
         E.check_difficulty(difficulty)
         return derive_episodes(self, episodes)
+
+    def source_episode(self, ep: dict):
+        """This task's version of a main-task episode (a new dict), or None to skip it."""
+        if self.kinds is not None and ep["kind"] not in self.kinds:
+            return None
+        return dict(ep)
 
     def fail(self, env):
         return torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
@@ -209,9 +221,19 @@ class PickSpec(AuxSpec):
     horizon: int = 700
     stage_names: tuple = ("pick", "rest")
     distances: tuple = ("ee_obj", "ee_rest")
-    kinds: tuple | None = ("plain",)
+    kinds: tuple | None = None
     spawn_ref: str | None = "obj"
     spawn_min: float = 3.0
+    swap_goal: bool = True  # object starts at the source episode's goal (an open surface)
+
+    def source_episode(self, ep):
+        e = super().source_episode(ep)
+        if e is None or not self.swap_goal:
+            return e
+        for a, b in (("obj_receptacle", "goal_receptacle"), ("obj_local", "goal_local"), ("obj_pos", "goal_pos")):
+            e[a], e[b] = ep[b], ep[a]
+        e["source_kind"], e["kind"], e["difficulty"] = ep["kind"], "plain", "easy"
+        return e
 
     def stage(self, env):
         return env.picked.long()
@@ -233,6 +255,7 @@ class PickFromFridgeSpec(PickSpec):
     kinds: tuple | None = ("open_fridge",)
     spawn_min: float = 0.0
     spawn_max: float = 2.0
+    swap_goal: bool = False
 
 
 # ee orientation at the arm's rest pose in the base frame (w, x, y, z), measured on physx_cpu
@@ -319,8 +342,20 @@ class OpenSpec(AuxSpec):
     horizon: int = 600
     stage_names: tuple = ("open", "rest")
     distances: tuple = ("ee_handle", "ee_rest")
-    kinds: tuple | None = ("closed_fridge",)
+    receptacle: str = "fridge"
     rest_weight: float = 1.0
+
+    def source_episode(self, ep):
+        if ep["fridge_qpos" if self.receptacle == "fridge" else "drawer_qpos"] != 0.0:
+            return None
+        e = dict(ep)
+        e["source_kind"] = ep["kind"]
+        return e
+
+    def initialize(self, env, env_idx, eps):
+        """The target receptacle is this task's (wherever the object is), closed."""
+        env.receptacle[env_idx] = 1 if self.receptacle == "fridge" else 2
+        env.opened[env_idx] = False
 
     def stage(self, env):
         return S.is_open(env).long()
@@ -361,7 +396,7 @@ class CoordinatePickSpec(CategoryPickSpec):
 
 AUX_SPECS = {s.name: s for s in (
     PickSpec(), PlaceSpec(), OpenSpec(),
-    OpenSpec(name="open_cabinet", kinds=("closed_cabinet",), rest_weight=10.0),
+    OpenSpec(name="open_cabinet", receptacle="cabinet", rest_weight=10.0),
     PickFromFridgeSpec(), CategoryPickSpec(), CoordinatePickSpec())}
 S.TASK_SPECS.update(AUX_SPECS)
 

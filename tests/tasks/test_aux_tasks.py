@@ -77,10 +77,14 @@ def test_spawn_bounds_of_derived_episodes(eval_eps):
         assert (d >= lo).all() and (d < hi).all(), name
         for e in eps[:40]:
             assert E.robot_pose_free(A._layout(e["layout"]), e["spawn"][:2]), name
-    kinds = {"pick": {"plain"}, "pick_from_fridge": {"open_fridge"}, "open_fridge": {"closed_fridge"},
-             "open_cabinet": {"closed_cabinet"}, "category_pick": {"plain"}}
-    for name, k in kinds.items():
-        assert {e["kind"] for e in A.derive_episodes(A.aux_spec(name), eval_eps)} == k
+    for name in ("pick", "category_pick", "coordinate_pick"):  # objects on open surfaces, every layout
+        eps = A.derive_episodes(A.aux_spec(name), eval_eps)
+        assert {e["obj_receptacle"] for e in eps} <= {"counter", "table", "side_table"}
+        assert {e["kind"] for e in eps} == {"plain"} and {e["layout"] for e in eps} == set(E.EVAL_LAYOUTS)
+    assert {e["kind"] for e in A.derive_episodes(A.aux_spec("pick_from_fridge"), eval_eps)} == {"open_fridge"}
+    for name, q in (("open_fridge", "fridge_qpos"), ("open_cabinet", "drawer_qpos")):
+        eps = A.derive_episodes(A.aux_spec(name), eval_eps)
+        assert all(e[q] == 0.0 for e in eps) and {e["layout"] for e in eps} == set(E.EVAL_LAYOUTS)
     # deterministic, and the eval layouts stay disjoint from the training ones
     a = A.derive_episodes(A.aux_spec("pick"), eval_eps)
     A._DERIVED.clear()
@@ -133,6 +137,7 @@ def test_receptacle_start_states(envs):
         env.reset(seed=1)
         assert abs(float(getattr(env.unwrapped, attr)[0])) < 1e-3
         assert not bool(env.unwrapped.receptacle_open()[0])
+        assert int(env.unwrapped.receptacle[0]) == (1 if attr == "fridge_qpos" else 2)
 
 
 def test_category_pick_observations_and_distractors(envs):
