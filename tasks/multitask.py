@@ -840,7 +840,8 @@ class VectorTaskEnv(_BatchedBase):
             if len(set(env_ids)) > 1:
                 specs = [getattr(_entry_object(e), "default_task", None) for e in slot_ids]
                 if all(sp is not None for sp in specs) and WORLD_MIX_ENV_ID in gym.registry:
-                    main, kw["task_names"] = WORLD_MIX_ENV_ID, specs  # the world's task-mix env
+                    # the world's task-mix env, or the one the main env's class names (mix_env_id)
+                    main, kw["task_names"] = getattr(_entry_object(main), "mix_env_id", None) or WORLD_MIX_ENV_ID, specs
                 elif _flag(main, "accepts_scene_tasks"):
                     kw["scene_tasks"] = slot_ids
                 else:
