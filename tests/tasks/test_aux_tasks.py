@@ -237,3 +237,26 @@ def test_category_pick_rgb(needs_render):
         assert float(c["state"][0, :3].abs().sum()) == 0.0
     finally:
         env.close()
+
+
+def test_gpu_mix_is_hosted_by_the_category_env(monkeypatch):
+    """The physx_cuda multi-task path builds one Category Pick env for the category/coordinate mix
+    (checked on CPU by intercepting gym.make; the GPU run itself needs a GPU)."""
+    from tasks import multitask as MT
+
+    seen = {}
+
+    class Stop(Exception):
+        pass
+
+    def fake_make(env_id, **kw):
+        seen.update(env_id=env_id, **kw)
+        raise Stop
+
+    monkeypatch.setattr(MT.gym, "make", fake_make)
+    ids = ["FetchCategoryPick-v0", "FetchCoordinatePick-v0"]
+    with pytest.raises(Stop):
+        MT.VectorTaskEnv(ids, 2, [0, 1], 2, make_kwargs={i: dict(sim_backend="physx_cuda") for i in ids})
+    assert seen["env_id"] == "FetchCategoryPick-v0" and seen["num_envs"] == 4
+    assert seen["task_names"] == ["category_pick"] * 2 + ["coordinate_pick"] * 2
+    assert seen["max_episode_steps"] == 700
