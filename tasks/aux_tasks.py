@@ -1,7 +1,9 @@
 """The auxiliary tasks of the paper (appendix "Auxiliary Task Definitions", issue 4), as task specs.
 
-Each task is a `TaskSpec` (tasks/specs.py) added to `TASK_SPECS`, so FetchHome-v0 can host it in
-any sub-scene (`task_names=[...]`), plus its own registered env id:
+Each task is a `TaskSpec` (tasks/specs.py) added to `TASK_SPECS` on import (replacing any entry
+of the same name), so FetchHome-v0 can host it in any sub-scene (`task_names=[...]`), plus its
+own registered env id. Each spec names its scripted oracle (tasks/aux_oracle.py), which
+`auxdistill-oracle env_id=<id>` runs.
 
   id                      spec name          horizon  episodes (from the rearrange split)         spawn
   FetchPick-v0            pick               700      any; the object starts at the episode's     >= 3 m from the object
@@ -40,11 +42,11 @@ episodes; each aux task has one fixed distribution), so a run can pass the same 
 Where ManiSkill / this world forces a difference from the paper:
   * Distances for the spawn bounds are straight-line (xy) distances from the robot base to the
     object (goal), not Habitat's geodesic distances; the rooms here are one open room, so the two
-    are close. Pick / Place's ">= 3 m" is feasible on most, not all, episodes of a layout.
+    are close. (">= 3 m" and "< 2 m" are feasible on every episode of both splits here.)
   * The appendix writes the Place spawn as "without the object in hand", which contradicts its own
     "spawned with the object in hand" (section "Auxiliary Task Learning") and Habitat's Place
-    skill; we spawn it held (issue 4), placed below the ee at the arm's rest pose (kinematic
-    suction hold; the grip must stay > 0 to keep it).
+    skill; we spawn it held (issue 4), at the pose relative to the ee that the main task's pick
+    from a table leaves, arm at rest (kinematic suction hold; the grip must stay > 0 to keep it).
   * The appendix's indicator terms I_pick, I_place, I_open, I_grasp are paid once, on the step
     the event first happens (the world's pick_event / place_event convention). Paid every step,
     5 I_open would out-pay the success bonus and reward never returning the arm to rest.
@@ -52,6 +54,10 @@ Where ManiSkill / this world forces a difference from the paper:
     ends on success through the env's termination).
   * No per-task failure: episodes end on success or at the horizon (truncation, so they can be
     bootstrapped); the training-time force threshold of the world still applies.
+  * Habitat draws each skill's episodes from its own dataset over all scenes; here Pick, Place and
+    the Open tasks cover every layout of a split, Pick from Fridge only the half of the layouts
+    that have open-fridge episodes (the generator's kind/layout pattern). In the Open tasks the
+    object may be anywhere (its position does not enter their reward or success).
   * Habitat's marker for the handle is the handle's centre; the world's `ee_handle` distance is
     to the analytic handle point of the receptacle's door / drawer.
 """
