@@ -25,7 +25,8 @@ from auxdistill.runlog import MetricsLog, Recorder
 from auxdistill.storage import RolloutStorage
 from tasks.api import ACTION_DIM
 
-EnvBuilder = Callable[..., object]  # (layout, seed) -> env ; eval: (layout, seed, split, difficulty)
+# (layout, seed) -> env, or an env object itself; eval builder: (layout, seed, split, difficulty)
+EnvBuilder = Callable[..., object]
 
 
 @dataclass
@@ -96,9 +97,17 @@ class Runner:
 
     def _open_stage(self, i: int, state: Optional[dict] = None):
         layout = self.stages[i].layout
-        if self.env is not None:
+        if self.env is not None and self.env is not self.env_builder:
             self.env.close()
-        self.env = self.env_builder(layout, self.seed * 1000 + i)
+        if callable(self.env_builder):
+            self.env = self.env_builder(layout, self.seed * 1000 + i)
+        else:  # an env object given directly (single-stage runs)
+            if len(self.stages) > 1:
+                raise ValueError("a multi-stage run (RL Curriculum) needs an env builder, not an env")
+            if self.env_builder.num_envs != layout.num_envs:
+                raise ValueError(f"the given env has {self.env_builder.num_envs} sub-envs, the "
+                                 f"task layout needs {layout.num_envs}")
+            self.env = self.env_builder
         env = self.env
         self.layout = layout
         dev = env.device

@@ -174,3 +174,17 @@ def test_tiny_run_on_cuda(tmp_path):
     r = make_runner(cfg, tmp_path / "cuda")
     r.run()
     assert next(r.model.parameters()).is_cuda and r.update == 3
+
+
+def test_runner_takes_an_env_object(tmp_path):
+    """Dependency injection: any object following tasks/api.py can be trained on directly."""
+    from auxdistill.envs.toy import ToyTaskEnv
+    from auxdistill.runner import Runner
+
+    cfg = tiny_cfg([STEPS3, "method=monolithic", "aux=none", "task=pick"])
+    env = ToyTaskEnv(["FetchPick-v0"], [0] * 2, [0] * 2, cfg.task.max_tasks)
+    r = Runner(task=cfg.task, aux=cfg.aux, method=cfg.method, policy=cfg.policy, ppo=cfg.ppo,
+               scale=cfg.scale, seed=0, run_dir=tmp_path / "obj", env_builder=env,
+               record_rerun=False)
+    r.run()
+    assert r.update == 288 // (2 * 8)
