@@ -306,25 +306,30 @@ class RearrangeOracle:
         obj = e.obj.pose.p[0].cpu().numpy()
         n = self._front_normal(kind)
         up = np.array([0, 0, 1.0])
-        if "pre" not in sub:  # targets frozen at the start (the object moves once held)
+        if sub["phase"] <= 1:  # track the object until it is held (it may be nudged), then freeze
+            drop = 0.02 * sub.get("retry", 0)  # aim lower after a stalled attempt
             if kind == "cabinet":
-                sub["pre"], sub["grasp"] = obj + 0.22 * up - 0.05 * n, obj + 0.09 * up
+                sub["pre"], sub["grasp"] = obj + 0.22 * up - 0.05 * n, obj + (0.09 - drop) * up
             elif kind == "fridge":
-                sub["pre"], sub["grasp"] = obj + 0.22 * n + 0.05 * up, obj + 0.07 * n + 0.04 * up
+                sub["pre"], sub["grasp"] = obj + 0.22 * n + 0.05 * up, obj + (0.07 - drop) * n + 0.04 * up
             else:
-                sub["pre"], sub["grasp"] = obj + 0.15 * n + 0.12 * up, obj + 0.06 * n + 0.06 * up
+                sub["pre"], sub["grasp"] = obj + 0.15 * n + 0.12 * up, obj + 0.06 * n + (0.06 - drop) * up
         pre, grasp = sub["pre"], sub["grasp"]
         if sub["phase"] == 0:
             arm, there = self._reach(pre, q, tgt, sub, "qpre")
             if there:
-                sub["phase"] = 1
+                sub["phase"], sub["t"] = 1, 0
             return self._pack(arm, 0.0, 0.0)
         if sub["phase"] == 1:
             arm, there = self._reach(grasp, q, tgt, sub, "qg")
             self.grip = 1.0
             if bool(e.holding_obj[0]):
                 sub["phase"], sub["t"] = 2, 0
-            elif there and sub["t"] > 300:
+            elif sub["t"] > 90 and sub.get("retry", 0) < 3:  # stalled: aim a little lower
+                sub["retry"] = sub.get("retry", 0) + 1
+                sub["t"] = 0
+                sub.pop("qg_n", None)
+            elif there and sub["t"] > 200:
                 self.grip = -1.0
                 self._next()  # give up
             return self._pack(arm, 0.0, 0.0)
