@@ -219,8 +219,10 @@ def load_episodes(split: str, data_dir=None) -> list:
     if path.exists():
         try:
             return read_episode_file(path)
-        except EpisodeFileError:
-            pass  # regenerate below
+        except EpisodeFileError as exc:
+            import warnings
+
+            warnings.warn(f"{exc}; regenerating it")
     eps = generate(split)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")

@@ -29,13 +29,31 @@ Tasks: each sub-scene runs one task spec (tasks/specs.py; `task_names=[...]`, on
 one for all). The spec samples the episode (from the versioned episode cache, tasks/episodes.py),
 sets its start state, and gives reward, success, failure, horizon and plan stages.
 
+Episodes and layouts: a sub-scene's layout (room, furniture sizes and poses) and object category are
+fixed when the scene is built; resets in between draw episodes of that layout. On CPU (num_envs=1)
+the default reconfiguration_freq is 10 (a new layout every 10 episodes; a rebuild costs ~0.2 s); a
+seeded reset always rebuilds, so `reset(seed=s)` fully determines the episode; `reset(options=
+{"episodes": [ep, ...]})` runs given episodes (rebuilding when the layout or category differs). On
+GPU (num_envs > 1) the default is 0 (layouts fixed for the run, one per sub-scene).
+
+Physics: sim 60 Hz, control 20 Hz (3 substeps; SIM_FREQ / CONTROL_FREQ).
+
+kwargs (besides ManiSkill's num_envs, obs_mode, control_mode (only "suction_ctrl"), reward_mode,
+render_mode, sim_backend, reconfiguration_freq, sensor_configs, ...): task_names, split ("train" |
+"eval"), difficulty ("easy" | "hard" | "all"), receptacles (subset of the object receptacles, or
+None), camera_size (head camera resolution, default 64), force_threshold (newtons; "auto" = 30 kN
+on the train split and none on eval, as in the paper; None disables), num_tasks_max (one-hot
+width), onehot_index (int or one per sub-scene), data_dir (episode cache root). Unknown kwargs, an
+unknown split / difficulty / task / obs_mode raise one clear error naming the problem.
+
 Observations (`obs_mode` "state" or a camera mode "depth" / "rgb" / "rgb+depth" / "rgbd"): the
 agent part is empty; `extra` holds "state" [B, 20] (ee->object-start 3, ee->goal 3, holding 1,
-ee->rest 3, arm joints 7, base egomotion 3 -- the vectors expressed in the robot's start frame,
-targets fixed at episode start) and "task_onehot" [B, num_tasks_max]. With a camera mode the head
-depth/RGB camera (camera_size x camera_size) is in sensor_data["fetch_head"].
-`tasks.observations.to_contract_obs(raw_obs)` maps any of these raw observations to the learner's
-contract keys (tasks/api.py).
+ee->rest 3, arm joints 7, base egomotion 3 -- the two target vectors expressed in the robot's start
+frame with the targets fixed at episode start, ee->rest in the current base frame, egomotion
+(dx, dy, dyaw) of the base in its start frame) and "task_onehot" [B, num_tasks_max]. With a camera
+mode the head depth/RGB camera (camera_size^2) is in sensor_data["fetch_head"].
+`tasks.observations.to_contract_obs(raw_obs)` (also `env.contract_obs(raw_obs)`) maps any of these
+raw observations to the learner's contract keys (tasks/api.py).
 
 info (every step and at reset; tensors [B]): success, fail, picked, opened, placed, holding,
 plan_receptacle (0 open, 1 fridge, 2 cabinet: where the object started), plan_picked (sticky),
@@ -161,7 +179,6 @@ class FetchHomeEnv(BaseEnv):
         if len(names) not in (1, num_envs):
             raise ValueError(f"task_names has {len(names)} entries; give 1 or num_envs={num_envs}")
         names = names * num_envs if len(names) == 1 else names
-        self.task_specs = []
         for n in names:
             if n not in S.TASK_SPECS:
                 raise ValueError(f"unknown task {n!r}: expected one of {sorted(S.TASK_SPECS)}")
@@ -189,7 +206,8 @@ class FetchHomeEnv(BaseEnv):
             for i, e in enumerate(eps):
                 self._by_layout[name].setdefault(e["layout"], []).append(i)
         self.camera_size = camera_size
-        SuctionFetch.camera_size = camera_size
+        sc = kwargs.pop("sensor_configs", None) or {}
+        kwargs["sensor_configs"] = {"width": camera_size, "height": camera_size, **sc}
         self._pending = [None] * num_envs
         if reconfiguration_freq is None:  # CPU: a new layout every 10 episodes (rebuild ~0.2 s)
             reconfiguration_freq = 10 if num_envs == 1 else 0
