@@ -103,8 +103,6 @@ def test_spawn_bounds_in_env(envs, env_id, ref, lo, hi):
         env.reset(seed=s)
         base = u.base_pose[0].numpy()
         p = (u.obj_start if ref == "obj" else u.goal_pos)[0].numpy()
-        if env_id == "FetchPlace-v0":
-            p = u.goal_pos[0].numpy()
         d = float(np.hypot(*(base[:2] - p[:2])))
         assert lo <= d < hi + 1e-3, (env_id, d)
 
