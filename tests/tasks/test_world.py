@@ -139,6 +139,18 @@ def test_wrappers():
     v.close()
 
 
+def test_record_episode_wrapper(tmp_path):
+    from mani_skill.utils.wrappers import RecordEpisode
+
+    e = RecordEpisode(gym.make("FetchRearrange-v0", num_envs=1, obs_mode="state", split="eval"),
+                      output_dir=str(tmp_path), save_video=False, save_trajectory=True)
+    e.reset(seed=0)
+    for _ in range(3):
+        e.step(np.zeros(10, dtype=np.float32))
+    e.close()
+    assert list(tmp_path.glob("*.h5")) and list(tmp_path.glob("*.json"))
+
+
 @pytest.mark.render
 def test_depth_observation(needs_render):
     e = gym.make("FetchRearrange-v0", num_envs=1, obs_mode="depth", camera_size=16, split="eval")
