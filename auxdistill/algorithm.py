@@ -132,10 +132,19 @@ class AuxDistillPPO:
         ids = onehot_index.unsqueeze(0).expand_as(storage.returns)
         head = self.model.value_head
         head.update(storage.returns, ids)
-        # Scale-free policy gradient across tasks: advantages in PopArt-normalised units.
-        adv = storage.advantages / head.sigma[ids]
+        # Scale-free policy gradient across tasks. With normalize_advantage, advantages are
+        # standardised within each task id (robust where a task's returns are near constant);
+        # otherwise they are expressed in PopArt-normalised units (divided by the task's sigma).
+        adv = storage.advantages
         if c.normalize_advantage:
-            adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+            out = torch.empty_like(adv)
+            for oid in onehot_index.unique():
+                cols = onehot_index == oid
+                a = adv[:, cols]
+                out[:, cols] = (a - a.mean()) / (a.std() + 1e-8) if a.numel() > 1 else a - a.mean()
+            adv = out
+        else:
+            adv = adv / head.sigma[ids]
         storage.advantages.copy_(adv)
 
         sums: Dict[str, float] = defaultdict(float)
