@@ -32,7 +32,8 @@ sets its start state, and gives reward, success, failure, horizon and plan stage
 Episodes and layouts: a sub-scene's layout (room, furniture sizes and poses) and object category are
 fixed when the scene is built; resets in between draw episodes of that layout. On CPU (num_envs=1)
 the default reconfiguration_freq is 10 (a new layout every 10 episodes; a rebuild costs ~0.2 s); a
-seeded reset always rebuilds, so `reset(seed=s)` fully determines the episode; `reset(options=
+seeded reset rebuilds (unless options["reconfigure"] is given), so `reset(seed=s)` fully
+determines the episode; `reset(options=
 {"episodes": [ep, ...]})` runs given episodes (rebuilding when the layout or category differs). On
 GPU (num_envs > 1) the default is 0 (layouts fixed for the run, one per sub-scene).
 
@@ -484,8 +485,10 @@ class FetchHomeEnv(BaseEnv):
             if built is None or any(l.seed != e["layout"] for l, e in zip(built, eps)) or \
                     any(c != e["category"] for c, e in zip(self.categories, eps)):
                 options["reconfigure"] = True
-        if seed is not None and self.reconfiguration_freq != 0:
-            options["reconfigure"] = True  # a seeded reset fully determines the episode, layout included
+        if seed is not None and self.reconfiguration_freq != 0 and "reconfigure" not in options:
+            # a seeded reset fully determines the episode, layout included (pass
+            # options={"reconfigure": False} to keep the built layout, e.g. from a worker pool)
+            options["reconfigure"] = True
         obs, info = super().reset(seed=seed, options=options)
         info.update(self.get_info())
         return obs, info
