@@ -12,19 +12,19 @@ from tests.trainer.conftest import make_runner, params, same_params, tiny_cfg
 STEPS3 = "scale.total_steps=288"  # 3 updates of 12 envs x 8 steps
 
 
-def _run(tmp_path, name, extra=(), **kw):
+def _run(tmp_path, name, extra=()):
+    """Trains a tiny run; returns the runner and the parameters it started from."""
     cfg = tiny_cfg([STEPS3, *extra])
-    r = make_runner(cfg, tmp_path / name, **kw)
-    init = None
+    r = make_runner(cfg, tmp_path / name)
+    init = {}
+    original = r._open_stage
 
-    def grab(u):
-        pass
+    def open_and_grab(i, state=None):
+        original(i, state)
+        if not init:
+            init.update(params(r.model))
 
-    r.on_update = kw.get("on_update", grab)
-    r._open_stage(0)
-    init = params(r.model)
-    r.env.close()
-    r.env, r.model, r.algo = None, None, None
+    r._open_stage = open_and_grab
     r.run()
     return r, init
 
