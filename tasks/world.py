@@ -31,7 +31,7 @@ sets its start state, and gives reward, success, failure, horizon and plan stage
 
 Episodes and layouts: a sub-scene's layout (room, furniture sizes and poses) and object category are
 fixed when the scene is built; resets in between draw episodes of that layout. On CPU (num_envs=1)
-the default reconfiguration_freq is 10 (a new layout every 10 episodes; a rebuild costs ~0.2 s); a
+the default reconfiguration_freq is 1 (a new layout every episode; a rebuild costs ~0.1 s); a
 seeded reset rebuilds (unless options["reconfigure"] is given), so `reset(seed=s)` fully
 determines the episode; `reset(options=
 {"episodes": [ep, ...]})` runs given episodes (rebuilding when the layout or category differs). On
@@ -63,8 +63,8 @@ stage_steps, force (max contact force on the robot, when a force threshold is se
 """
 from __future__ import annotations
 
+import gc
 import math
-from copy import deepcopy
 from typing import Any, Optional, Sequence
 
 import numpy as np
@@ -72,7 +72,7 @@ import sapien
 import torch
 
 from mani_skill.agents.controllers import (PDBaseForwardVelControllerConfig, PDJointPosControllerConfig,
-                                           PDJointPosMimicControllerConfig, deepcopy_dict)
+                                           PDJointPosMimicControllerConfig)
 from mani_skill.agents.registration import register_agent
 from mani_skill.agents.robots.fetch.fetch import FETCH_WHEELS_COLLISION_BIT, Fetch
 from mani_skill.envs.sapien_env import BaseEnv
@@ -122,7 +122,6 @@ class SuctionFetch(Fetch):
 
     @property
     def _controller_configs(self):
-        cfgs = super()._controller_configs
         arm = PDJointPosControllerConfig(self.arm_joint_names, -0.1, 0.1, self.arm_stiffness, self.arm_damping,
                                          self.arm_force_limit, use_delta=True, use_target=True)
         grip = PDJointPosMimicControllerConfig(self.gripper_joint_names, -0.01, 0.05, self.gripper_stiffness,
@@ -131,8 +130,7 @@ class SuctionFetch(Fetch):
         body = PDJointPosControllerConfig(self.body_joint_names, None, None, 1e5, 1e4, 1e5, normalize_action=False)
         base = PDBaseForwardVelControllerConfig(self.base_joint_names, lower=[-1, -BASE_YAW_SCALE],
                                                 upper=[1, BASE_YAW_SCALE], damping=1000, force_limit=500)
-        cfgs["suction_ctrl"] = dict(arm=arm, gripper=grip, body=body, base=base)
-        return deepcopy_dict(cfgs)
+        return dict(suction_ctrl=dict(arm=arm, gripper=grip, body=body, base=base))  # built fresh each call
 
 
 def _quat_yaw(yaw: float) -> list:
@@ -210,8 +208,8 @@ class FetchHomeEnv(BaseEnv):
         sc = kwargs.pop("sensor_configs", None) or {}
         kwargs["sensor_configs"] = {"width": camera_size, "height": camera_size, **sc}
         self._pending = [None] * num_envs
-        if reconfiguration_freq is None:  # CPU: a new layout every 10 episodes (rebuild ~0.2 s)
-            reconfiguration_freq = 10 if num_envs == 1 else 0
+        if reconfiguration_freq is None:  # CPU: a new layout every episode (a rebuild is ~0.1 s)
+            reconfiguration_freq = 1 if num_envs == 1 else 0
         super().__init__(*args, robot_uids=robot_uids, num_envs=num_envs, reconfiguration_freq=reconfiguration_freq,
                          control_mode="suction_ctrl", obs_mode=obs_mode, **kwargs)
         import gymnasium as gym
@@ -219,6 +217,9 @@ class FetchHomeEnv(BaseEnv):
         self.single_action_space = gym.spaces.Box(-1.0, 1.0, (10,), np.float32)
         self.action_space = batch_space(self.single_action_space, n=self.num_envs) if self.num_envs > 1 \
             else self.single_action_space
+        # ManiSkill runs gc.collect() on every rebuild; its cost grows with the live Python objects
+        # (the episode lists hold ~10^5). Freezing what exists now keeps a rebuild ~0.1 s.
+        gc.freeze()
 
     # ------------------------------------------------------------------------------------------
     @property
