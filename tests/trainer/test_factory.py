@@ -1,0 +1,55 @@
+"""The env factory: what it asks tasks.multitask.make_multitask_env for, per stage and for eval."""
+import sys
+import types
+
+from auxdistill.envs.factory import layouts_for, make_env
+from auxdistill.envs.toy import ToyTaskEnv
+from tests.trainer.conftest import typed_cfg
+
+
+def _capture(monkeypatch):
+    calls = []
+    fake = types.ModuleType("tasks.multitask")
+    fake.make_multitask_env = lambda **kw: calls.append(kw) or "env"
+    monkeypatch.setitem(sys.modules, "tasks.multitask", fake)
+    return calls
+
+
+def test_kwargs_for_each_method_layout(monkeypatch):
+    calls = _capture(monkeypatch)
+    cfg = typed_cfg(["method=rl_curriculum", "obs=depth", "obs.camera_size=32", "sim.num_workers=3"])
+    names = [cfg.task.name] + [t.name for t in cfg.aux.tasks]
+    ids = [cfg.task.env_id] + [t.env_id for t in cfg.aux.tasks]
+    stage1, stage2 = layouts_for(names, ids, 2, cfg.task.max_tasks, True, True)
+    make_env(stage1, cfg.task, cfg.obs, cfg.sim, seed=5)
+    make_env(stage2, cfg.task, cfg.obs, cfg.sim, seed=6, split="eval", difficulty="hard", training=False)
+    a, b = calls
+    assert a["env_ids"] == ids[1:] and a["onehot_index"] == [1, 2, 3, 4, 5] and a["envs_per_task"] == 2
+    assert b["env_ids"] == ids[:1] and b["onehot_index"] == [6] and b["envs_per_task"] == 12
+    assert a["force_threshold"] == cfg.sim.force_threshold and b["force_threshold"] is None
+    assert (b["split"], b["difficulty"]) == ("eval", "hard")
+    for kw in (a, b):
+        assert kw["obs_mode"] == "depth" and kw["camera_size"] == 32 and kw["num_workers"] == 3
+        assert kw["num_tasks_max"] == cfg.task.max_tasks and kw["sim_backend"] == cfg.sim.backend
+        assert kw["receptacles"] == list(cfg.task.receptacles)
+
+
+def test_monolithic_puts_all_envs_on_the_main_task():
+    cfg = typed_cfg(["method=monolithic"])
+    names = [cfg.task.name] + [t.name for t in cfg.aux.tasks]
+    ids = [cfg.task.env_id] + [t.env_id for t in cfg.aux.tasks]
+    (layout,) = layouts_for(names, ids, 2, cfg.task.max_tasks, False, False)
+    assert layout.tasks == (0,) and layout.num_envs == 2 * len(names)
+
+
+def test_toy_switch_builds_the_toy_twin():
+    cfg = typed_cfg(["sim.toy_env=true"])
+    names = [cfg.task.name] + [t.name for t in cfg.aux.tasks]
+    ids = [cfg.task.env_id] + [t.env_id for t in cfg.aux.tasks]
+    (layout,) = layouts_for(names, ids, 2, cfg.task.max_tasks, True, False)
+    env = make_env(layout, cfg.task, cfg.obs, cfg.sim, seed=0)
+    assert isinstance(env, ToyTaskEnv) and env.num_envs == 12
+    obs, info = env.reset(seed=0)
+    assert obs["task_onehot"].argmax(-1).tolist() == layout.onehot_index
+    for k in ("plan_receptacle", "plan_picked", "plan_opened", "plan_holding", "plan_stage"):
+        assert info[k].shape == (12,)
