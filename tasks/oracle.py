@@ -335,7 +335,8 @@ class RearrangeOracle:
             return self._pack(arm, 0.0, 0.0)
         if sub["phase"] == 2:  # lift back out to the pre-grasp point
             self.grip = 1.0
-            arm, there = self._reach(pre + 0.05 * up, q, tgt, sub, "qlift")
+            lift = pre + (0.18 if kind == "cabinet" else 0.05) * up  # clear the drawer's front panel
+            arm, there = self._reach(lift, q, tgt, sub, "qlift")
             if there:
                 sub["phase"] = 3
             return self._pack(arm, 0.0, 0.0)
