@@ -236,10 +236,17 @@ def filter_episodes(episodes: list, difficulty: str = "all", receptacles=None) -
     check_difficulty(difficulty)
     out = [e for e in episodes if difficulty == "all" or e["difficulty"] == difficulty]
     if receptacles is not None:
-        bad = set(receptacles) - set(L.ALL_RECEPTACLES)
-        if bad:
-            raise ValueError(f"unknown receptacles {sorted(bad)}: expected a subset of {L.ALL_RECEPTACLES}")
-        out = [e for e in out if e["obj_receptacle"] in receptacles]
+        # "open" is the category of every open receptacle (the paper's relevance table and the
+        # config speak in categories: open / fridge / cabinet); specific names also work.
+        allowed = set()
+        for r in receptacles:
+            if r == "open":
+                allowed.update(L.PLAIN_RECEPTACLES)
+            elif r in L.ALL_RECEPTACLES:
+                allowed.add(r)
+            else:
+                raise ValueError(f"unknown receptacle {r!r}: expected 'open' or one of {L.ALL_RECEPTACLES}")
+        out = [e for e in out if e["obj_receptacle"] in allowed]
     if not out:
         raise ValueError(f"no episodes left for difficulty={difficulty!r} receptacles={receptacles!r}")
     return out

@@ -78,5 +78,14 @@ def test_bad_split_and_difficulty():
         E.load_episodes("test")
     with pytest.raises(ValueError, match="unknown difficulty 'medium'"):
         E.filter_episodes(E.load_episodes("eval"), "medium")
-    with pytest.raises(ValueError, match="unknown receptacles"):
+    with pytest.raises(ValueError, match="unknown receptacle 'sofa'"):
         E.filter_episodes(E.load_episodes("eval"), "all", ["sofa"])
+
+
+def test_open_receptacle_category_selects_every_open_surface():
+    eps = E.load_episodes("eval")
+    opened = E.filter_episodes(eps, "all", ["open"])
+    assert opened and {e["obj_receptacle"] for e in opened} <= set(L.PLAIN_RECEPTACLES)
+    assert len(opened) == sum(e["obj_receptacle"] in L.PLAIN_RECEPTACLES for e in eps)
+    both = E.filter_episodes(eps, "all", ["open", "fridge"])
+    assert len(both) == len(opened) + sum(e["obj_receptacle"] == "fridge" for e in eps)
