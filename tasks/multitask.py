@@ -645,6 +645,14 @@ def _close_live_pools() -> None:
         res.shutdown()
 
 
+def _ensure_standard_start_method() -> None:
+    """A spawned child re-applies its parent's *global* start method before anything else. Inside
+    a joblib/loky worker (Hydra's joblib launcher) that method is 'loky', which a plain child
+    cannot load, so every env worker would die on start-up; fall back to 'spawn' there."""
+    if mp.get_start_method(allow_none=True) not in (None, "spawn", "fork", "forkserver"):
+        mp.set_start_method("spawn", force=True)
+
+
 class CpuPoolTaskEnv(_BatchedBase):
     """physx_cpu backend: worker processes, each stepping its env instances in lockstep."""
 
@@ -657,6 +665,7 @@ class CpuPoolTaskEnv(_BatchedBase):
         _LIVE_POOLS.add(self._res)
         self._broken = None
         self._worker_slots = [list(range(w, self.num_envs, self.num_workers)) for w in range(self.num_workers)]
+        _ensure_standard_start_method()
         ctx = mp.get_context(start_method)
         try:
             for w, slots in enumerate(self._worker_slots):
