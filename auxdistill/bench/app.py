@@ -1,0 +1,151 @@
+"""auxdistill-bench: how fast each part is, each number beside its reference measured in the same
+run (so ratios hold on any machine), written to results/bench/<name>.json and printed as a table.
+
+    auxdistill-bench                      # CPU: physx_cpu worker processes, state and depth
+    auxdistill-bench sim=gpu name=h100    # GPU: the batched physx_cuda env (see conf/bench.yaml)
+
+Targets (issue 7): FetchRearrange state >= 0.8x PickCube-v1; training >= 0.6x raw env steps/s;
+AuxDistill update <= 1.3x No-Distill; on one H100 >= 10k env steps/s with 128x128 depth and
+>= 5k steps/s end to end. Speed is never asserted by tests."""
+from __future__ import annotations
+
+import json
+import shutil
+from dataclasses import replace
+from pathlib import Path
+from typing import List
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, OmegaConf
+
+from auxdistill.bench import measure
+from auxdistill.cli import CONFIG_PATH, report_config_errors
+
+BENCH_DIR = Path("results/bench")
+
+
+def compose_train(overrides: List[str]):
+    """A validated, typed training config (the bench runs the real training code path)."""
+    from hydra import compose
+
+    from auxdistill.config import validate
+
+    cfg = compose(config_name="config", overrides=list(overrides))
+    validate(cfg)
+    return OmegaConf.to_object(cfg)
+
+
+def _runner(cfg, run_dir: Path, env=None):
+    from auxdistill.train import build_runner
+
+    shutil.rmtree(run_dir, ignore_errors=True)
+    runner = build_runner(cfg, run_dir, {}, progress_bar=False, resume="never")
+    runner.eval_builder = None  # timing only: no evaluation episodes
+    return runner
+
+
+def run_bench(cfg: DictConfig) -> dict:
+    from auxdistill.envs.factory import layouts_for, make_env
+
+    out: dict = {"name": cfg.name, "sim": OmegaConf.to_container(cfg.sim), "rows": []}
+    rows = out["rows"]
+
+    def add(what: str, value: float, unit: str, reference: str = "", ref_value=None, target=None):
+        r = measure.ratio(value, ref_value)
+        rows.append({"what": what, "value": value, "unit": unit, "reference": reference,
+                     "reference_value": ref_value, "ratio": r, "target": target})
+        ratio_txt = "" if r is None else f"  ratio {r:.2f}" + (f" (target {target})" if target else "")
+        print(f"{what}: {value:.1f} {unit}{ratio_txt}", flush=True)
+
+    backend = cfg.sim.backend
+    if backend == "physx_cpu":
+        base = measure.single_env_steps_per_s(cfg.baseline_env, cfg.env_steps, obs_mode="state")
+        add(f"{cfg.baseline_env} state (1 process)", base, "steps/s")
+        for env_id in cfg.tasks:
+            v = measure.single_env_steps_per_s(env_id, cfg.env_steps, obs_mode="state")
+            target = ">= 0.8" if env_id == "FetchRearrange-v0" else None
+            add(f"{env_id} state (1 process)", v, "steps/s", cfg.baseline_env, base, target)
+        cs = cfg.camera_size
+        if cfg.depth_steps > 0:  # needs a Vulkan renderer (lavapipe on CPU)
+            base_d = measure.single_env_steps_per_s(cfg.baseline_env, cfg.depth_steps,
+                                                    obs_mode="depth",
+                                                    sensor_configs=dict(width=cs, height=cs))
+            add(f"{cfg.baseline_env} depth {cs}x{cs} (1 process)", base_d, "steps/s")
+            v = measure.single_env_steps_per_s(cfg.tasks[0], cfg.depth_steps, obs_mode="depth",
+                                               camera_size=cs)
+            add(f"{cfg.tasks[0]} depth {cs}x{cs} (1 process)", v, "steps/s", cfg.baseline_env,
+                base_d)
+    else:
+        base = None
+
+    # The training config gets the bench's sim group choice and any sim.* values set on it.
+    overrides = list(cfg.train_overrides) + [f"sim={HydraConfig.get().runtime.choices['sim']}"]
+    for key, val in OmegaConf.to_container(cfg.sim).items():
+        overrides.append(f"sim.{key}={'null' if val is None else val}")
+    train_cfg = compose_train(overrides)
+    names = [train_cfg.task.name] + [t.name for t in train_cfg.aux.tasks]
+    ids = [train_cfg.task.env_id] + [t.env_id for t in train_cfg.aux.tasks]
+    layout = layouts_for(names, ids, train_cfg.scale.envs_per_task, train_cfg.task.max_tasks,
+                         True, False)[0]
+    env = make_env(layout, train_cfg.task, train_cfg.obs, train_cfg.sim, seed=0)
+    try:
+        raw = measure.batched_env_steps_per_s(env, cfg.multitask_steps)
+    finally:
+        env.close()
+    add(f"multi-task env, {len(ids)} tasks x {train_cfg.scale.envs_per_task} "
+        f"({train_cfg.obs.mode}, {train_cfg.sim.num_workers} workers)", raw, "steps/s",
+        cfg.baseline_env if base else "", base)
+
+    steps_per_update = layout.num_envs * train_cfg.ppo.rollout_steps
+    budget = dict(total_steps=steps_per_update * cfg.train_updates, checkpoint_every=10**9,
+                  eval_every=0)
+    train_cfg = replace(train_cfg, scale=replace(train_cfg.scale, **budget), record_rerun=False)
+    timing = measure.training_timing(lambda: _runner(train_cfg, BENCH_DIR / ".runs" / "train"))
+    add("training end to end (rollout + update)", timing.steps_per_s, "steps/s",
+        "multi-task env raw", raw, ">= 0.6")
+
+    # Update-phase cost on the toy env (identical tensor shapes for both methods, no sim time).
+    upd = {}
+    for method in ("auxdistill", "no_distill"):
+        c = compose_train(list(cfg.train_overrides) + [f"method={method}", "sim.toy_env=true"])
+        c = replace(c, record_rerun=False, scale=replace(
+            c.scale, **budget | {"total_steps": steps_per_update * (cfg.update_repeats + 1)}))
+        upd[method] = measure.training_timing(
+            lambda: _runner(c, BENCH_DIR / ".runs" / method)).update_s
+    add("update phase, AuxDistill (5 aux tasks)", upd["auxdistill"], "s/update",
+        "No-Distill", upd["no_distill"], "<= 1.3")
+    add("update phase, No-Distill", upd["no_distill"], "s/update")
+
+    out["memory"] = measure.peak_memory_mb()
+    for k, v in out["memory"].items():
+        print(f"peak memory {k}: {v:.0f} MB")
+    return out
+
+
+def format_table(result: dict) -> str:
+    head = f"{'measurement':<58} {'value':>10} {'unit':<9} {'vs':<20} {'ratio':>6} {'target':>7}"
+    lines = [head, "-" * len(head)]
+    for r in result["rows"]:
+        ratio = "" if r["ratio"] is None else f"{r['ratio']:.2f}"
+        lines.append(f"{r['what']:<58} {r['value']:>10.1f} {r['unit']:<9} {r['reference']:<20} "
+                     f"{ratio:>6} {r['target'] or '':>7}")
+    for k, v in result.get("memory", {}).items():
+        lines.append(f"{'peak memory ' + k:<58} {v:>10.0f} MB")
+    return "\n".join(lines)
+
+
+@hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="bench")
+@report_config_errors
+def main(cfg: DictConfig) -> None:
+    result = run_bench(cfg)
+    BENCH_DIR.mkdir(parents=True, exist_ok=True)
+    path = BENCH_DIR / f"{cfg.name}.json"
+    path.write_text(json.dumps(result, indent=2))
+    print()
+    print(format_table(result))
+    print(f"written {path}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,105 @@
+"""Measurements for the benchmark command: env steps/s (one process, or the multi-task env),
+training steps/s, update-phase time, and peak memory. Each function measures one thing and
+returns plain numbers; auxdistill/bench/app.py puts them side by side."""
+from __future__ import annotations
+
+import resource
+import statistics
+import time
+from dataclasses import dataclass
+from typing import Callable, Optional
+
+import torch
+
+
+def _done(term, trunc) -> bool:
+    return bool(torch.as_tensor(term).any()) or bool(torch.as_tensor(trunc).any())
+
+
+def single_env_steps_per_s(env_id: str, steps: int, warmup: int = 20, sim_backend: str = "physx_cpu",
+                           **env_kwargs) -> float:
+    """Steps/s of one ManiSkill env instance (num_envs=1) under random actions, resetting when an
+    episode ends (resets count in the time, as they do in training)."""
+    import gymnasium as gym
+    import mani_skill.envs  # noqa: F401  (registers the stock tasks)
+
+    import tasks.envs  # noqa: F401  (registers ours)
+
+    env = gym.make(env_id, num_envs=1, sim_backend=sim_backend, **env_kwargs)
+    try:
+        env.reset(seed=0)
+        space = env.action_space
+        gen = torch.Generator().manual_seed(0)
+
+        def run(n: int) -> None:
+            for _ in range(n):
+                action = torch.rand(space.shape, generator=gen) * 2 - 1
+                _, _, term, trunc, _ = env.step(action)
+                if _done(term, trunc):
+                    env.reset()
+
+        run(warmup)
+        t0 = time.perf_counter()
+        run(steps)
+        return steps / (time.perf_counter() - t0)
+    finally:
+        env.close()
+
+
+def batched_env_steps_per_s(env, steps: int, warmup: int = 10) -> float:
+    """Sub-environment steps/s of a BatchedTaskEnv (tasks/api.py) under random actions; a batched
+    step of B slots counts B."""
+    env.reset(seed=0)
+    gen = torch.Generator().manual_seed(0)
+
+    def run(n: int) -> None:
+        for _ in range(n):
+            env.step((torch.rand(env.num_envs, 10, generator=gen) * 2 - 1).to(env.device))
+        if env.device.type == "cuda":
+            torch.cuda.synchronize()
+
+    run(warmup)
+    t0 = time.perf_counter()
+    run(steps)
+    return steps * env.num_envs / (time.perf_counter() - t0)
+
+
+@dataclass
+class TrainingTiming:
+    steps_per_s: float  # env steps / (rollout + update) time, first update excluded
+    rollout_s: float  # median rollout-phase seconds per update
+    update_s: float  # median update-phase seconds per update
+
+
+def training_timing(make_runner: Callable[[], object], skip_first: int = 1) -> TrainingTiming:
+    """Runs a Runner to completion and averages its per-update timings from metrics.jsonl,
+    skipping the first update(s) (allocation and warm-up)."""
+    import json
+
+    runner = make_runner()
+    runner.run()
+    rows = [json.loads(line) for line in (runner.run_dir / "metrics.jsonl").read_text().splitlines()]
+    rows = [r for r in rows if "time/update_s" in r][skip_first:]
+    if not rows:
+        raise ValueError("the benchmark run made too few updates to time; raise its budget")
+    # Medians: on a shared machine a single slow update should not decide a ratio.
+    roll = statistics.median(r["time/rollout_s"] for r in rows)
+    upd = statistics.median(r["time/update_s"] for r in rows)
+    steps = sum(r["time/steps_per_s"] * (r["time/rollout_s"] + r["time/update_s"]) for r in rows)
+    seconds = sum(r["time/rollout_s"] + r["time/update_s"] for r in rows)
+    return TrainingTiming(steps_per_s=steps / seconds, rollout_s=roll, update_s=upd)
+
+
+def peak_memory_mb() -> dict:
+    """Peak resident memory of this process and of its finished children (env workers), and the
+    peak GPU memory allocated by torch when CUDA is used."""
+    kib_self = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    kib_children = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    out = {"host_process_mb": kib_self / 1024, "host_largest_child_mb": kib_children / 1024}
+    if torch.cuda.is_available():
+        out["gpu_mb"] = torch.cuda.max_memory_allocated() / 2**20
+    return out
+
+
+def ratio(a: float, b: Optional[float]) -> Optional[float]:
+    return None if not b else a / b

@@ -1,0 +1,28 @@
+# auxdistill-bench: speed and memory, each measured beside its reference in the same run.
+# Writes results/bench/<name>.json and prints a table. Not a test: numbers are not asserted.
+name: ${hydra:runtime.choices.sim}
+baseline_env: PickCube-v1
+# Single-process env steps/s (physx_cpu only) of each task with state observations, and of the
+# first task with a depth camera (depth_steps: 0 skips it; it needs a Vulkan renderer).
+env_steps: 600
+depth_steps: 40
+camera_size: 64
+tasks: [FetchRearrange-v0, FetchPick-v0, FetchPlace-v0, FetchOpenFridge-v0, FetchOpenCabinet-v0,
+        FetchPickFromFridge-v0]
+# The multi-task env (main + 5 aux) and end-to-end training use these training overrides. On a GPU,
+# e.g. sim=gpu 'train_overrides=[scale=smoke,scale.envs_per_task=171,obs=depth,obs.camera_size=128]'
+# gives 6 x 171 = 1,026 sub-scenes with 128x128 depth.
+train_overrides: [scale=smoke, ppo.rollout_steps=32]
+multitask_steps: 100
+train_updates: 4
+# Update-phase cost of AuxDistill (5 aux tasks) against No-Distill: both on the toy env with the
+# same layout and model (no simulation time), median over update_repeats updates.
+update_repeats: 5
+defaults:
+  - sim: cpu
+  - _self_
+hydra:
+  run:
+    dir: results/bench/.hydra/${now:%Y%m%d-%H%M%S}
+  job:
+    chdir: false
