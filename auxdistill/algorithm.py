@@ -14,6 +14,7 @@ from torch import nn
 
 from auxdistill.config.schema import PPOConfig
 from auxdistill.distill import distill_loss
+from auxdistill.distributed import SINGLE_PROCESS, DistributedContext, all_reduce_sum, average_gradients
 from auxdistill.model import ActorCritic
 from auxdistill.ppo import explained_variance, gae, ppo_terms
 from auxdistill.relevance import Relevance
@@ -26,8 +27,10 @@ class NonFiniteLossError(RuntimeError):
 
 class AuxDistillPPO:
     def __init__(self, model: ActorCritic, ppo: PPOConfig, distill_coef: float,
-                 relevance: Optional[Relevance], aux_onehot_ids: List[int], seed: int):
+                 relevance: Optional[Relevance], aux_onehot_ids: List[int], seed: int,
+                 dist: DistributedContext = SINGLE_PROCESS):
         self.model = model
+        self.dist = dist
         self.cfg = ppo
         self.distill_coef = float(distill_coef)
         self.relevance = relevance
@@ -131,7 +134,8 @@ class AuxDistillPPO:
                 f"value targets are NaN/inf at update {self.num_updates_done + 1} (non-finite {bad})")
         ids = onehot_index.unsqueeze(0).expand_as(storage.returns)
         head = self.model.value_head
-        head.update(storage.returns, ids)
+        head.update(storage.returns, ids,
+                    (lambda sums: all_reduce_sum(sums, self.dist)) if self.dist.enabled else None)
         # Scale-free policy gradient across tasks. With normalize_advantage, advantages are
         # standardised within each task id (robust where a task's returns are near constant);
         # otherwise they are expressed in PopArt-normalised units (divided by the task's sigma).
@@ -158,6 +162,7 @@ class AuxDistillPPO:
                             f"loss term {name!r} is {float(val.detach())} at update {self.num_updates_done + 1}")
                 self.optimizer.zero_grad(set_to_none=True)
                 terms["total"].backward()
+                average_gradients(self.model.parameters(), self.dist)  # no-op on one process
                 grad_norm = nn.utils.clip_grad_norm_(self.model.parameters(), c.max_grad_norm)
                 if not torch.isfinite(grad_norm):
                     raise NonFiniteLossError(

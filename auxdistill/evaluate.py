@@ -9,7 +9,7 @@ import json
 import os
 import sys
 from pathlib import Path
-from typing import Dict, List, Optional
+from typing import Callable, Dict, List, Optional
 
 import torch
 from omegaconf import OmegaConf
@@ -34,6 +34,9 @@ def run_episodes(model: ActorCritic, env, episodes: int, seed: int, recorder=Non
     hidden = model.initial_hidden(B, device)
     starts = torch.ones(B, dtype=torch.bool, device=device)
     rec = info["plan_receptacle"].clone()
+    # A hard episode starts with its receptacle closed (easy ones, an already-open fridge or
+    # drawer included, start with it open).
+    start_open = info["plan_opened"].clone()
     picked = info["plan_picked"].clone()
     opened = info["plan_opened"].clone()
     out: List[Dict] = []
@@ -54,7 +57,8 @@ def run_episodes(model: ActorCritic, env, episodes: int, seed: int, recorder=Non
         for b in ended.nonzero(as_tuple=True)[0].tolist():
             if done_count[b] < quota[b]:
                 out.append({
-                    "receptacle": int(rec[b]), "success": bool(succ[b]),
+                    "receptacle": int(rec[b]), "hard": not bool(start_open[b]),
+                    "success": bool(succ[b]),
                     "picked": bool(ep_picked[b] or picked[b] or succ[b]),
                     "opened": bool(ep_opened[b] or opened[b] or succ[b]),
                     "placed": bool(succ[b]),
@@ -66,6 +70,7 @@ def run_episodes(model: ActorCritic, env, episodes: int, seed: int, recorder=Non
                 t = 0
         # plan_* describe the returned obs: the new episode where a slot just reset.
         rec = torch.where(ended, info["plan_receptacle"], rec)
+        start_open = torch.where(ended, info["plan_opened"], start_open)
         picked = torch.where(ended, info["plan_picked"], picked | info["plan_picked"])
         opened = torch.where(ended, info["plan_opened"], opened | info["plan_opened"])
         starts = term | trunc
@@ -73,8 +78,9 @@ def run_episodes(model: ActorCritic, env, episodes: int, seed: int, recorder=Non
 
 
 def summarize(episodes: List[Dict], difficulty: str) -> Dict[str, Dict]:
-    groups = {"easy": [e for e in episodes if e["receptacle"] == 0],
-              "hard": [e for e in episodes if e["receptacle"] != 0]}
+    """Success and stage-wise rates per difficulty (and pooled over both for 'all')."""
+    groups = {"easy": [e for e in episodes if not e["hard"]],
+              "hard": [e for e in episodes if e["hard"]]}
     if difficulty == "all":
         groups["all"] = episodes
     else:
@@ -87,6 +93,27 @@ def summarize(episodes: List[Dict], difficulty: str) -> Dict[str, Dict]:
         res[name] = {m: sum(e[m] for e in eps) / n for m in ("success", "picked", "opened", "placed")}
         res[name]["episodes"] = len(eps)
     return res
+
+
+def difficulty_quotas(difficulty: str, episodes: int) -> Dict[str, int]:
+    """Episodes per difficulty. 'all' evaluates easy and hard episodes separately, 1 : 2 as the
+    paper's 100 easy + 200 hard, at least one of each, so neither column is left empty."""
+    if difficulty != "all":
+        return {difficulty: episodes}
+    easy = max(1, round(episodes / 3))
+    return {"easy": easy, "hard": max(1, episodes - easy)}
+
+
+def evaluate_policy(model, env_for: Callable[[str], object], difficulty: str, episodes: int,
+                    seed: int, recorder=None, record_episodes: int = 0) -> Dict[str, Dict]:
+    """Runs `episodes` deterministic episodes split over difficulties (env_for(d) gives the env of
+    difficulty d) and summarises them."""
+    eps: List[Dict] = []
+    for d, n in difficulty_quotas(difficulty, episodes).items():
+        eps += run_episodes(model, env_for(d), n, seed, recorder=recorder,
+                            record_episodes=record_episodes)
+        recorder, record_episodes = None, 0  # record from the first difficulty only
+    return summarize(eps, difficulty)
 
 
 def write_eval_json(path: Path, step: int, checkpoint: str, split: str, results: Dict) -> dict:
@@ -153,17 +180,24 @@ def evaluate_checkpoint(ckpt, cfg: TrainConfig, split, difficulty, episodes, env
                         TaskLayout, make_env):
     layout = TaskLayout((cfg.task.name,), (cfg.task.env_id,), (0,), (ckpt["eval_onehot"],), envs,
                         cfg.task.max_tasks)
-    env = make_env(layout, cfg.task, cfg.obs, cfg.sim, seed, split=split, difficulty=difficulty,
-                   training=False)
+    envs = {}
+
+    def env_for(d):
+        if d not in envs:
+            envs[d] = make_env(layout, cfg.task, cfg.obs, cfg.sim, seed, split=split, difficulty=d,
+                               training=False)
+        return envs[d]
+
     try:
-        model = ActorCritic(env.obs_shapes, ckpt["action_dim"], cfg.task.max_tasks, cfg.policy,
-                            cfg.ppo.popart_beta).to(env.device)
+        first = env_for(next(iter(difficulty_quotas(difficulty, episodes))))
+        model = ActorCritic(first.obs_shapes, ckpt["action_dim"], cfg.task.max_tasks, cfg.policy,
+                            cfg.ppo.popart_beta).to(first.device)
         model.load_state_dict(ckpt["model"])
         model.eval()
-        eps = run_episodes(model, env, episodes, seed)
+        return evaluate_policy(model, env_for, difficulty, episodes, seed)
     finally:
-        env.close()
-    return summarize(eps, difficulty)
+        for env in envs.values():
+            env.close()
 
 
 if __name__ == "__main__":

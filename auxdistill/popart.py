@@ -23,11 +23,13 @@ def popart_sigma(mu: torch.Tensor, nu: torch.Tensor) -> torch.Tensor:
     return (nu - mu * mu).clamp(min=SIGMA_MIN ** 2).sqrt().clamp(max=SIGMA_MAX)
 
 
-def popart_update(mu, nu, count, weight, bias, targets, task_ids, beta):
+def popart_update(mu, nu, count, weight, bias, targets, task_ids, beta, reduce_sums=None):
     """Pure PopArt statistics update with output preservation.
 
     mu, nu, count: [K] running mean, second moment, number of updates per task; weight [K, D],
     bias [K]: the normalised value layer; targets [M] value targets of task ids task_ids [M].
+    reduce_sums: optional map of the stacked per-task [count, sum, sum of squares] (shape [3, K])
+    to their totals over data-parallel ranks, so every rank applies the same statistics.
     Returns new (mu, nu, count, weight, bias)."""
     K = mu.shape[0]
     t = targets.detach().to(mu.dtype).reshape(-1)
@@ -35,6 +37,8 @@ def popart_update(mu, nu, count, weight, bias, targets, task_ids, beta):
     n = torch.zeros(K, dtype=mu.dtype, device=mu.device).index_add_(0, ids, torch.ones_like(t))
     s1 = torch.zeros_like(n).index_add_(0, ids, t)
     s2 = torch.zeros_like(n).index_add_(0, ids, t * t)
+    if reduce_sums is not None:
+        n, s1, s2 = reduce_sums(torch.stack([n, s1, s2])).unbind(0)
     present = n > 0
     m1 = torch.where(present, s1 / n.clamp(min=1), mu)
     m2 = torch.where(present, s2 / n.clamp(min=1), nu)
@@ -77,9 +81,10 @@ class PopArtHead(nn.Module):
         return values * self.sigma[task_ids] + self.mu[task_ids]
 
     @torch.no_grad()
-    def update(self, targets: torch.Tensor, task_ids: torch.Tensor) -> None:
+    def update(self, targets: torch.Tensor, task_ids: torch.Tensor, reduce_sums=None) -> None:
         mu, nu, count, w, b = popart_update(self.mu, self.nu, self.count, self.linear.weight,
-                                            self.linear.bias, targets, task_ids, self.beta)
+                                            self.linear.bias, targets, task_ids, self.beta,
+                                            reduce_sums)
         self.mu.copy_(mu)
         self.nu.copy_(nu)
         self.count.copy_(count)

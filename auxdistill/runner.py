@@ -14,10 +14,11 @@ import torch
 
 from auxdistill.algorithm import AuxDistillPPO, NonFiniteLossError
 from auxdistill.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from auxdistill.distributed import SINGLE_PROCESS, DistributedContext, all_reduce_sum, broadcast_module
 from auxdistill.config.schema import (AuxConfig, MethodConfig, PolicyConfig, PPOConfig,
                                       ScaleConfig, TaskConfig)
 from auxdistill.envs.factory import TaskLayout, layouts_for
-from auxdistill.evaluate import run_episodes, summarize, write_eval_json
+from auxdistill.evaluate import evaluate_policy, write_eval_json
 from auxdistill.model import ActorCritic
 from auxdistill.relevance import Relevance
 from auxdistill.rundir import COMPLETED, FAILED, RUNNING, write_status
@@ -53,7 +54,14 @@ class Runner:
                  run_dir: str | Path, env_builder: EnvBuilder, eval_builder: Optional[EnvBuilder] = None,
                  config_dict: Optional[dict] = None, record_rerun: bool = True,
                  progress_bar: bool = False, resume: str = "auto",
-                 on_update: Optional[Callable[[int], None]] = None):
+                 on_update: Optional[Callable[[int], None]] = None,
+                 dist: DistributedContext = SINGLE_PROCESS):
+        # Data parallel (torchrun): every rank steps its own envs (seeds offset by rank) and
+        # averages gradients; only rank 0 writes files, evaluates and logs aggregated metrics.
+        self.dist = dist
+        self.rank_seed = 100_003 * dist.rank  # offsets every seed of this rank's rollouts
+        if not dist.is_main:
+            eval_builder, record_rerun, progress_bar = None, False, False
         self.task, self.aux, self.method, self.policy = task, aux, method, policy
         self.ppo, self.scale, self.seed = ppo, scale, seed
         self.run_dir = Path(run_dir)
@@ -68,7 +76,8 @@ class Runner:
         curriculum = method.curriculum_aux_fraction > 0
         layouts = layouts_for(self.task_names, env_ids, scale.envs_per_task, task.max_tasks,
                               method.train_aux_tasks, curriculum)
-        self.stages = plan_stages(layouts, scale.total_steps, ppo.rollout_steps,
+        # The step budget counts every rank's env steps.
+        self.stages = plan_stages(layouts, scale.total_steps // dist.world_size, ppo.rollout_steps,
                                   method.curriculum_aux_fraction)
         last = self.stages[-1].layout
         self.eval_onehot = last.onehot_indices[last.tasks.index(0)]
@@ -100,7 +109,7 @@ class Runner:
         if self.env is not None and self.env is not self.env_builder:
             self.env.close()
         if callable(self.env_builder):
-            self.env = self.env_builder(layout, self.seed * 1000 + i)
+            self.env = self.env_builder(layout, self.seed * 1000 + i + self.rank_seed)
         else:  # an env object given directly (single-stage runs)
             if len(self.stages) > 1:
                 raise ValueError("a multi-stage run (RL Curriculum) needs an env builder, not an env")
@@ -126,7 +135,7 @@ class Runner:
         else:
             if state is not None:
                 print("note: this env cannot restore its state; resuming from a fresh reset")
-            self.obs, info = env.reset(seed=self.seed * 1000 + i + 7919 * self.update)
+            self.obs, info = env.reset(seed=self.seed * 1000 + i + 7919 * self.update + self.rank_seed)
             self.plan = {k: info[k] for k in ("plan_receptacle", "plan_picked", "plan_opened")}
             self.starts = torch.ones(env.num_envs, dtype=torch.bool, device=dev)
             self.hidden = None
@@ -135,8 +144,10 @@ class Runner:
             torch.manual_seed(self.seed)
             self.model = ActorCritic(env.obs_shapes, ACTION_DIM, self.task.max_tasks, self.policy,
                                      self.ppo.popart_beta).to(dev)
+            broadcast_module(self.model, self.dist)
             self.algo = AuxDistillPPO(self.model, self.ppo, self.method.distill_coef, self.relevance,
-                                      self.aux_onehot_ids, seed=self.seed)
+                                      self.aux_onehot_ids, seed=self.seed + self.rank_seed,
+                                      dist=self.dist)
         if fresh:
             self.hidden = self.model.initial_hidden(env.num_envs, dev)
         self.storage = RolloutStorage(self.ppo.rollout_steps, env.num_envs, env.obs_shapes,
@@ -166,8 +177,18 @@ class Runner:
             "eval_onehot": self.eval_onehot, "action_dim": ACTION_DIM,
         }
 
-    def save(self) -> Path:
+    def save(self) -> Optional[Path]:
+        if not self.dist.is_main:
+            return None
         return save_checkpoint(self.ckpt_path, self._payload())
+
+    def _write_status(self, *args, **kwargs) -> None:
+        if self.dist.is_main:
+            write_status(self.run_dir, *args, **kwargs)
+
+    def _write_metrics(self, row: Dict) -> None:
+        if self.dist.is_main:
+            self.metrics.write(row)
 
     def _restore(self, path: Path) -> None:
         ck = load_checkpoint(path)
@@ -223,7 +244,7 @@ class Runner:
             self.plan = {k: info[k] for k in ("plan_receptacle", "plan_picked", "plan_opened")}
             self.starts = term | trunc
         st.last_values.copy_(algo.value_after(self.obs, self.hidden, self.onehot_index, self.starts))
-        self.env_steps += self.ppo.rollout_steps * env.num_envs
+        self.env_steps += self.ppo.rollout_steps * env.num_envs * self.dist.world_size
 
     # ---- evaluation ------------------------------------------------------------------------------
     def evaluate(self, splits=("eval",), record: bool = False) -> Dict:
@@ -236,13 +257,16 @@ class Runner:
         for split in splits:
             # Eval envs are kept for the whole run (worker start-up is expensive); each evaluation
             # resets them with the same seed, so successive evaluations see the same episodes.
-            if split not in self.eval_envs:
-                self.eval_envs[split] = self.eval_builder(main, 10_000 + self.seed, split,
-                                                          self.task.difficulty)
-            eps = run_episodes(self.model, self.eval_envs[split], self.scale.eval_episodes,
-                               seed=10_000 + self.seed, recorder=self.recorder if record else None,
-                               record_episodes=self.scale.eval_record_episodes)
-            res = summarize(eps, self.task.difficulty)
+            def env_for(difficulty, split=split):
+                if (split, difficulty) not in self.eval_envs:
+                    self.eval_envs[(split, difficulty)] = self.eval_builder(
+                        main, 10_000 + self.seed, split, difficulty)
+                return self.eval_envs[(split, difficulty)]
+
+            res = evaluate_policy(self.model, env_for, self.task.difficulty,
+                                  self.scale.eval_episodes, seed=10_000 + self.seed,
+                                  recorder=self.recorder if record else None,
+                                  record_episodes=self.scale.eval_record_episodes)
             write_eval_json(self.run_dir / "eval.json", self.env_steps, str(self.ckpt_path), split, res)
             results[split] = res
         self.model.train()
@@ -251,7 +275,7 @@ class Runner:
 
     # ---- main loop -------------------------------------------------------------------------------
     def run(self) -> Dict:
-        write_status(self.run_dir, RUNNING, steps=self.env_steps)
+        self._write_status(RUNNING, steps=self.env_steps)
         self.recorder = Recorder(self.run_dir / "recording.rrd" if self.record_rerun else None)
         bar = None
         try:
@@ -263,7 +287,8 @@ class Runner:
             else:
                 self._open_stage(0)
             total_updates = sum(s.updates for s in self.stages)
-            total_steps = sum(s.updates * s.layout.num_envs for s in self.stages) * self.ppo.rollout_steps
+            total_steps = (sum(s.updates * s.layout.num_envs for s in self.stages)
+                           * self.ppo.rollout_steps * self.dist.world_size)
             if self.progress_bar:
                 from tqdm import tqdm
 
@@ -286,7 +311,7 @@ class Runner:
                     for split, res in self.evaluate().items():
                         for d, m in res.items():
                             row.update({f"eval/{split}/{d}/{n}": v for n, v in m.items()})
-                self.metrics.write(row)
+                self._write_metrics(row)
                 self.recorder.scalars(self.env_steps, {k: v for k, v in row.items() if "/" in k})
                 if self.update % self.scale.checkpoint_every == 0 or self.update == total_updates:
                     self.save()
@@ -296,7 +321,7 @@ class Runner:
                     main_succ = row.get(f"train/success/{self.task.name}")
                     bar.set_postfix(upd=self.update, sps=f"{row['time/steps_per_s']:.0f}",
                                     succ="-" if main_succ is None else f"{main_succ:.2f}")
-                    bar.update(self.ppo.rollout_steps * self.env.num_envs)
+                    bar.update(self.ppo.rollout_steps * self.env.num_envs * self.dist.world_size)
                 if self.on_update is not None:
                     self.on_update(self.update)
             if bar is not None:
@@ -308,17 +333,17 @@ class Runner:
                 for split, res in results.items():
                     for d, m in res.items():
                         row.update({f"eval/{split}/{d}/{n}": v for n, v in m.items()})
-                self.metrics.write(row)
+                self._write_metrics(row)
                 self.recorder.scalars(self.env_steps, {k: v for k, v in row.items() if "/" in k})
-            write_status(self.run_dir, COMPLETED, steps=self.env_steps)
+            self._write_status(COMPLETED, steps=self.env_steps)
             return results
         except NonFiniteLossError as exc:
             msg = (f"{exc}; stopped, the last good checkpoint is kept at {self.ckpt_path}"
                    if self.ckpt_path.exists() else f"{exc}; stopped before any checkpoint")
-            write_status(self.run_dir, FAILED, msg, self.env_steps)
+            self._write_status(FAILED, msg, self.env_steps)
             raise NonFiniteLossError(msg) from exc
         except BaseException as exc:
-            write_status(self.run_dir, FAILED, f"{type(exc).__name__}: {exc}", self.env_steps)
+            self._write_status(FAILED, f"{type(exc).__name__}: {exc}", self.env_steps)
             raise
         finally:
             if bar is not None:
@@ -336,11 +361,15 @@ class Runner:
         for k, v in losses.items():
             row[f"losses/{k}"] = v
         head = self.model.value_head
+        # [task, (success sum, return sum, episodes)], summed over data-parallel ranks
+        sums = torch.tensor([[sum(self.windows[n]["success"]), sum(self.windows[n]["return"]),
+                              len(self.windows[n]["success"])] for n in self.task_names],
+                            dtype=torch.float64)
+        sums = all_reduce_sum(sums, self.dist)
         for i, name in enumerate(self.task_names):
-            w = self.windows[name]
-            if w["success"]:
-                row[f"train/success/{name}"] = sum(w["success"]) / len(w["success"])
-                row[f"train/return/{name}"] = sum(w["return"]) / len(w["return"])
+            if sums[i, 2] > 0:
+                row[f"train/success/{name}"] = float(sums[i, 0] / sums[i, 2])
+                row[f"train/return/{name}"] = float(sums[i, 1] / sums[i, 2])
         for oid in sorted(set(self.layout.onehot_indices)):
             t = self.layout.tasks[self.layout.onehot_indices.index(oid)]
             name = self.task_names[t]
@@ -348,7 +377,7 @@ class Runner:
             row[f"losses/value_mean/{name}"] = float(self.storage.values[:, mask].mean())
             row[f"losses/popart_mu/{name}"] = float(head.mu[oid])
             row[f"losses/popart_sigma/{name}"] = float(head.sigma[oid])
-        steps = self.ppo.rollout_steps * self.env.num_envs
+        steps = self.ppo.rollout_steps * self.env.num_envs * self.dist.world_size
         row["time/rollout_s"] = t_roll
         row["time/update_s"] = t_upd
         row["time/steps_per_s"] = steps / max(1e-9, t_roll + t_upd)

@@ -3,6 +3,7 @@ builders and the Runner (the only place things are instantiated), trains, evalua
 small success table. Also `python -m auxdistill.train`."""
 from __future__ import annotations
 
+import contextlib
 import signal
 import sys
 from pathlib import Path
@@ -54,6 +55,7 @@ def main(cfg: DictConfig) -> None:
 
     from auxdistill.algorithm import NonFiniteLossError
     from auxdistill.checkpoint import CheckpointError
+    from auxdistill.distributed import init_from_environment, shutdown
     from auxdistill.envs.factory import EnvBuildError
     from auxdistill.rundir import record_status
     from auxdistill.runlog import write_git
@@ -64,19 +66,28 @@ def main(cfg: DictConfig) -> None:
     signal.signal(signal.SIGTERM, _terminate)
     typed: TrainConfig = OmegaConf.to_object(cfg)
     run_dir = Path(HydraConfig.get().runtime.output_dir)
-    write_git(run_dir)
+    # Under torchrun every rank runs this app; give them one shared hydra.run.dir so that they
+    # resume from the same checkpoint. Only rank 0 writes the run directory's files.
+    dist = init_from_environment()
+    if dist.is_main:
+        write_git(run_dir)
     runner = build_runner(typed, run_dir, OmegaConf.to_container(cfg, resolve=True),
-                          progress_bar=typed.progress_bar, resume=typed.resume)
+                          progress_bar=typed.progress_bar, resume=typed.resume, dist=dist)
     results = None
     try:
         # In a multirun a failed job is recorded in its status.json and the sweep goes on.
-        with record_status(run_dir) as status:
+        with record_status(run_dir) if dist.is_main else contextlib.nullcontext() as status:
             runner.status = status
             results = runner.run()
-            status.steps = runner.env_steps
+            if status is not None:
+                status.steps = runner.env_steps
     except (NonFiniteLossError, CheckpointError, EnvBuildError) as exc:
         print(f"training stopped: {exc}", file=sys.stderr)
         sys.exit(1)
+    finally:
+        shutdown(dist)
+    if not dist.is_main:
+        return
     print(f"run directory: {run_dir}")
     if results:
         print(format_table(results))

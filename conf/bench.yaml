@@ -10,9 +10,9 @@ camera_size: 64
 tasks: [FetchRearrange-v0, FetchPick-v0, FetchPlace-v0, FetchOpenFridge-v0, FetchOpenCabinet-v0,
         FetchPickFromFridge-v0]
 # The multi-task env (main + 5 aux) and end-to-end training use these training overrides. On a GPU,
-# e.g. sim=gpu 'train_overrides=[scale=smoke,scale.envs_per_task=171,obs=depth,obs.camera_size=128]'
+# e.g. sim=gpu "train_overrides=['scale=smoke','scale.envs_per_task=171','obs=depth','obs.camera_size=128']"
 # gives 6 x 171 = 1,026 sub-scenes with 128x128 depth.
-train_overrides: [scale=smoke, ppo.rollout_steps=32]
+train_overrides: ['scale=smoke', 'ppo.rollout_steps=32']
 multitask_steps: 100
 train_updates: 4
 # Update-phase cost of AuxDistill (5 aux tasks) against No-Distill: both on the toy env with the

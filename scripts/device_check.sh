@@ -14,6 +14,6 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | 
 python3 scripts/check_render.py || export VK_DRIVER_FILES=/usr/local/nvidia/share/vulkan/icd.d/nvidia_icd.json
 timeout 180 python3 -m pytest -q -m gpu tests 2>&1 | tee "$out/gpu_tests.log" | tail -15
 timeout 300 python3 -m auxdistill.bench.app sim=gpu name=gpu env_steps=0 depth_steps=0 \
-    'train_overrides=[scale=smoke,scale.envs_per_task=171,obs=depth,obs.camera_size=128,ppo.rollout_steps=32]' \
+    "train_overrides=['scale=smoke','scale.envs_per_task=171','obs=depth','obs.camera_size=128','ppo.rollout_steps=32']" \
     multitask_steps=50 train_updates=3 update_repeats=3 2>&1 | tee "$out/bench.log" | tail -25
 cp results/bench/gpu.json "$out/" 2>/dev/null || true

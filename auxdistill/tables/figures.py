@@ -79,20 +79,31 @@ def _save(fig: Figure, path: Path) -> None:
 def main_success_figure(spec: TableSpec, runs: List[Run], path: Path) -> bool:
     """Main-task training success vs steps; False (nothing written) when no run logged it."""
     keys = main_task_key(runs)
-    by_variant: Dict[str, List[Series]] = {}
-    for run in runs:
-        s = series(run, keys[run.variant])
-        if s is not None:
-            by_variant.setdefault(run.variant, []).append(s)
+
+    def collect(key_of) -> Dict[str, List[Series]]:
+        out: Dict[str, List[Series]] = {}
+        for run in runs:
+            s = series(run, key_of(run))
+            if s is not None:
+                out.setdefault(run.variant, []).append(s)
+        return out
+
+    by_variant = collect(lambda run: keys[run.variant])
+    ylabel = "training success (%)"
+    if not by_variant:
+        # Short runs may finish no main-task episode in training (1,500-step horizon); the
+        # periodic and final evaluations on the eval split still give a curve, labelled as such.
+        by_variant = collect(lambda run: "eval/eval/all/success")
+        ylabel = "evaluation success, eval split (%)"
     if not by_variant:
         return False
     fig = Figure(figsize=(6.4, 4.2), layout="constrained")
     ax = fig.add_subplot()
     _plot(ax, spec, by_variant)
     ax.set_xlabel("environment steps (all tasks)")
-    ax.set_ylabel("training success (%)")
+    ax.set_ylabel(ylabel)
     task = runs[0].task
-    ax.set_title(f"Table {spec.number}: {task} training success, mean ± std over seeds")
+    ax.set_title(f"Table {spec.number}: {task} {ylabel.split(' (')[0]}, mean ± std over seeds")
     ax.grid(alpha=0.3)
     ax.legend(fontsize="small")
     _save(fig, path)

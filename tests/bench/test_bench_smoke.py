@@ -16,7 +16,8 @@ def test_bench_runs_and_writes_every_measurement(tmp_path):
         [sys.executable, "-m", "auxdistill.bench.app", f"name={name}", "env_steps=5",
          "depth_steps=0", "tasks=[FetchRearrange-v0]", "multitask_steps=3", "train_updates=2",
          "update_repeats=1",
-         "train_overrides=[scale=smoke,ppo.rollout_steps=8,scale.envs_per_task=1,ppo.num_minibatches=1]"],
+         "train_overrides=['scale=smoke','ppo.rollout_steps=8','scale.envs_per_task=1',"
+         "'ppo.num_minibatches=1']"],
         capture_output=True, text=True, timeout=600, cwd=ROOT)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     result = json.loads(out.read_text())

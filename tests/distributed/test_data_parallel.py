@@ -35,3 +35,24 @@ def test_parameters_identical_and_metrics_weighted_across_ranks(tmp_path):
     expected = {"success": 1 / 3, "rare": 1.0}
     for r in (r0, r1):
         assert r["metrics"] == pytest.approx(expected)
+
+
+def test_runner_data_parallel_keeps_ranks_identical_and_logs_once(tmp_path):
+    """Two ranks of the real Runner (toy env): different rollouts, identical parameters and PopArt
+    statistics after every update, and one metrics log (rank 0) counting both ranks' steps."""
+    import json
+
+    torchrun(HERE / "runner_worker.py", str(tmp_path))
+    r0 = torch.load(tmp_path / "params0.pt")
+    r1 = torch.load(tmp_path / "params1.pt")
+    assert r0["returns"] != r1["returns"]  # each rank stepped its own envs
+    for a, b in zip(r0["params"], r1["params"]):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
+    torch.testing.assert_close(r0["popart_mu"], r1["popart_mu"], rtol=0, atol=0)
+    assert r0["updates"] == r1["updates"] == 4  # 1536 steps / (2 ranks x 12 envs x 16 steps)
+    rows = [json.loads(line) for line in (tmp_path / "rank0" / "metrics.jsonl").read_text().splitlines()]
+    assert [r["update"] for r in rows] == [1, 2, 3, 4]
+    assert rows[-1]["step"] == r0["env_steps"] == 1536
+    assert (tmp_path / "rank0" / "checkpoints" / "last.pt").is_file()
+    assert json.loads((tmp_path / "rank0" / "status.json").read_text())["status"] == "completed"
+    assert not any((tmp_path / "rank1").rglob("*.*")), "rank 1 must not write run files"
