@@ -127,17 +127,7 @@ class FetchCategoryPickEnv(FetchHomeEnv):
             self.distractors.append(Actor.merge(parts, f"distractor_{j}"))
 
     def _build_distractor(self, i, cat, j):
-        b = self.scene.create_actor_builder()
-        b.set_scene_idxs([i])
-        mat = sapien.pysapien.physx.PhysxMaterial(0.8, 0.7, 0.0)
-        if cat.shape == "box":
-            b.add_box_collision(half_size=list(cat.dims), material=mat, density=cat.density)
-            b.add_box_visual(half_size=list(cat.dims), material=self._color(cat.color))
-        else:
-            up = sapien.Pose(q=[0.7071068, 0, 0.7071068, 0])
-            b.add_cylinder_collision(up, radius=cat.dims[0], half_length=cat.dims[1], material=mat, density=cat.density)
-            b.add_cylinder_visual(up, radius=cat.dims[0], half_length=cat.dims[1], material=self._color(cat.color))
-        b.initial_pose = sapien.Pose([0.5 * j, 0, 3.0 + i])
+        b = self._object_builder(i, cat, sapien.Pose([0.5 * j, 0, 3.0 + i]))
         return b.build(name=f"distractor_{j}_{i}")
 
     def _after_reconfigure(self, options):

@@ -341,16 +341,21 @@ class FetchHomeEnv(BaseEnv):
         box(p, [0, 0, L.FRIDGE_SHELF_Z - 0.015], [d / 2 - t, w / 2 - t, 0.015], (0.8, 0.85, 0.9, 1))
         return b.build_static(name=f"static_{i}")
 
-    def _build_fridge(self, i, lay: L.Layout):
-        p = lay.pieces["fridge"]
-        d, w, h = p.size
-        s = p.hinge_side
+    def _articulation_root(self, i, p):
+        """Builder of a fixed articulation for layout piece p in sub-scene i, with its body link."""
         ab = self.scene.create_articulation_builder()
         ab.set_scene_idxs([i])
         ab.initial_pose = sapien.Pose([p.x, p.y, 0.0], _quat_yaw(p.yaw))
         root = ab.create_link_builder()
         root.set_name("body")
         root.set_mass_and_inertia(10.0, sapien.Pose(), [1.0, 1.0, 1.0])
+        return ab, root
+
+    def _build_fridge(self, i, lay: L.Layout):
+        p = lay.pieces["fridge"]
+        d, w, h = p.size
+        s = p.hinge_side
+        ab, root = self._articulation_root(i, p)
         door = ab.create_link_builder(root)
         door.set_name("door")
         T = L.FRIDGE_DOOR_T
@@ -372,12 +377,7 @@ class FetchHomeEnv(BaseEnv):
     def _build_cabinet(self, i, lay: L.Layout):
         p = lay.pieces["cabinet"]
         d, w, h = p.size
-        ab = self.scene.create_articulation_builder()
-        ab.set_scene_idxs([i])
-        ab.initial_pose = sapien.Pose([p.x, p.y, 0.0], _quat_yaw(p.yaw))
-        root = ab.create_link_builder()
-        root.set_name("body")
-        root.set_mass_and_inertia(10.0, sapien.Pose(), [1.0, 1.0, 1.0])
+        ab, root = self._articulation_root(i, p)
         dr = ab.create_link_builder(root)
         dr.set_name("drawer")
         col = self._color((0.65, 0.5, 0.35, 1))
@@ -400,7 +400,8 @@ class FetchHomeEnv(BaseEnv):
                                 pose_in_child=sapien.Pose(), friction=0.0, damping=0.0)
         return ab.build(name=f"cabinet_{i}", fix_root_link=True)
 
-    def _build_object(self, i, cat):
+    def _object_builder(self, i, cat, initial_pose):
+        """An actor builder of object category `cat` in sub-scene i (targets and distractors)."""
         b = self.scene.create_actor_builder()
         b.set_scene_idxs([i])
         mat = sapien.pysapien.physx.PhysxMaterial(0.8, 0.7, 0.0)
@@ -411,8 +412,11 @@ class FetchHomeEnv(BaseEnv):
             up = sapien.Pose(q=[0.7071068, 0, 0.7071068, 0])  # cylinder axis x -> z
             b.add_cylinder_collision(up, radius=cat.dims[0], half_length=cat.dims[1], material=mat, density=cat.density)
             b.add_cylinder_visual(up, radius=cat.dims[0], half_length=cat.dims[1], material=self._color(cat.color))
-        b.initial_pose = sapien.Pose([0, 0, 2.0 + i])
-        return b.build(name=f"object_{i}")
+        b.initial_pose = initial_pose
+        return b
+
+    def _build_object(self, i, cat):
+        return self._object_builder(i, cat, sapien.Pose([0, 0, 2.0 + i])).build(name=f"object_{i}")
 
     def _build_goal(self, i):
         b = self.scene.create_actor_builder()
