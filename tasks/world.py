@@ -296,6 +296,7 @@ class FetchHomeEnv(BaseEnv):
     def _build_static(self, i, lay: L.Layout):
         b = self.scene.create_actor_builder()
         b.set_scene_idxs([i])
+        b.initial_pose = sapien.Pose()  # shapes carry their own poses (room frame at the origin)
         W, D, T, H = lay.width, lay.depth, L.WALL_THICK, L.WALL_HEIGHT
         wall_col = self._color((0.8, 0.78, 0.72, 1))
         for cx, cy, hx, hy in ((0, D / 2 + T / 2, W / 2 + T, T / 2), (0, -D / 2 - T / 2, W / 2 + T, T / 2),
