@@ -56,7 +56,7 @@ def run_bench(cfg: DictConfig) -> dict:
         rows.append({"what": what, "value": value, "unit": unit, "reference": reference,
                      "reference_value": ref_value, "ratio": r, "target": target})
         ratio_txt = "" if r is None else f"  ratio {r:.2f}" + (f" (target {target})" if target else "")
-        print(f"{what}: {value:.1f} {unit}{ratio_txt}", flush=True)
+        print(f"{what}: {value:.4g} {unit}{ratio_txt}", flush=True)
 
     backend = cfg.sim.backend
     if backend == "physx_cpu":
@@ -128,7 +128,7 @@ def format_table(result: dict) -> str:
     lines = [head, "-" * len(head)]
     for r in result["rows"]:
         ratio = "" if r["ratio"] is None else f"{r['ratio']:.2f}"
-        lines.append(f"{r['what']:<58} {r['value']:>10.1f} {r['unit']:<9} {r['reference']:<20} "
+        lines.append(f"{r['what']:<58} {r['value']:>10.4g} {r['unit']:<9} {r['reference']:<20} "
                      f"{ratio:>6} {r['target'] or '':>7}")
     for k, v in result.get("memory", {}).items():
         lines.append(f"{'peak memory ' + k:<58} {v:>10.0f} MB")
