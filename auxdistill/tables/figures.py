@@ -103,7 +103,8 @@ def main_success_figure(spec: TableSpec, runs: List[Run], path: Path) -> bool:
     ax.set_xlabel("environment steps (all tasks)")
     ax.set_ylabel(ylabel)
     task = runs[0].task
-    ax.set_title(f"Table {spec.number}: {task} {ylabel.split(' (')[0]}, mean ± std over seeds")
+    ax.set_title(f"Table {spec.number}: {task}\n{ylabel.split(' (')[0]}, mean ± std over seeds",
+                 fontsize="medium")
     ax.grid(alpha=0.3)
     ax.legend(fontsize="small")
     _save(fig, path)
