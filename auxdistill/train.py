@@ -16,8 +16,10 @@ from auxdistill.config import validate
 from auxdistill.config.schema import TrainConfig
 
 
-def build_runner(cfg: TrainConfig, run_dir: Path, config_dict: dict, **kwargs):
-    """Runner for a validated, typed config, with env builders over auxdistill.envs.make_env."""
+def build_runner(cfg: TrainConfig, run_dir: Path, config_dict: dict, with_eval: bool = True,
+                 **kwargs):
+    """Runner for a validated, typed config, with env builders over auxdistill.envs.make_env
+    (with_eval=False: no evaluation episodes, e.g. for timing)."""
     from auxdistill.envs.factory import make_env
     from auxdistill.runner import Runner
 
@@ -30,7 +32,7 @@ def build_runner(cfg: TrainConfig, run_dir: Path, config_dict: dict, **kwargs):
 
     return Runner(task=cfg.task, aux=cfg.aux, method=cfg.method, policy=cfg.policy, ppo=cfg.ppo,
                   scale=cfg.scale, seed=cfg.seed, run_dir=run_dir, env_builder=env_builder,
-                  eval_builder=eval_builder, config_dict=config_dict,
+                  eval_builder=eval_builder if with_eval else None, config_dict=config_dict,
                   record_rerun=cfg.record_rerun, **kwargs)
 
 

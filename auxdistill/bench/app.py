@@ -40,9 +40,7 @@ def _runner(cfg, run_dir: Path, env=None):
     from auxdistill.train import build_runner
 
     shutil.rmtree(run_dir, ignore_errors=True)
-    runner = build_runner(cfg, run_dir, {}, progress_bar=False, resume="never")
-    runner.eval_builder = None  # timing only: no evaluation episodes
-    return runner
+    return build_runner(cfg, run_dir, {}, with_eval=False, progress_bar=False, resume="never")
 
 
 def run_bench(cfg: DictConfig) -> dict:
@@ -105,10 +103,11 @@ def run_bench(cfg: DictConfig) -> dict:
     add("training end to end (rollout + update)", timing.steps_per_s, "steps/s",
         "multi-task env raw", raw, ">= 0.6")
 
-    # Update-phase cost on the toy env (identical tensor shapes for both methods, no sim time).
+    # Update-phase cost on the toy env on the same device (same tensor shapes for both
+    # methods, no simulation time).
     upd = {}
     for method in ("auxdistill", "no_distill"):
-        c = compose_train(list(cfg.train_overrides) + [f"method={method}", "sim.toy_env=true"])
+        c = compose_train(overrides + [f"method={method}", "sim.toy_env=true"])
         c = replace(c, record_rerun=False, scale=replace(
             c.scale, **budget | {"total_steps": steps_per_update * (cfg.update_repeats + 1)}))
         upd[method] = measure.training_timing(

@@ -23,8 +23,7 @@ def main(out_dir: str) -> None:
     validate(cfg)
     typed = OmegaConf.to_object(cfg)
     run_dir = Path(out_dir) / f"rank{ctx.rank}"
-    runner = build_runner(typed, run_dir, {}, resume="never", dist=ctx)
-    runner.eval_builder = None
+    runner = build_runner(typed, run_dir, {}, with_eval=False, resume="never", dist=ctx)
     runner.run()
     returns = {n: list(w["return"]) for n, w in runner.windows.items()}
     torch.save({"params": [p.detach().clone() for p in runner.model.parameters()],
