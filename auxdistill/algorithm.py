@@ -75,39 +75,39 @@ class AuxDistillPPO:
         storage.advantages.copy_(adv)
         storage.returns.copy_(ret)
 
-    def _distill(self, batch: Batch, mean: torch.Tensor) -> torch.Tensor:
+    def _distill(self, batch: Batch, x: torch.Tensor, mean: torch.Tensor) -> torch.Tensor:
+        """x, mean: the student's LSTM inputs and action means over the minibatch [T, B, ...]."""
         m = batch.is_main
         N = len(self.aux_onehot_ids)
         if self.relevance is None or N == 0 or self.distill_coef == 0.0 or not bool(m.any()):
             return torch.zeros((), device=mean.device)
-        T = batch.starts.shape[0]
-        Bm = int(m.sum())
-        # Teacher: the same network, re-unrolled from the stored chunk state under every aux task
-        # id in one batched forward pass (aux-major replication of the main-task columns).
-        obs = {}
-        for k, v in batch.obs.items():
-            vm = v[:, m]
-            obs[k] = vm.unsqueeze(1).expand(T, N, *vm.shape[1:]).reshape(T, N * Bm, *vm.shape[2:])
-        onehot = torch.zeros(N, self.model.num_tasks_max, device=mean.device)
-        onehot[torch.arange(N), torch.tensor(self.aux_onehot_ids)] = 1.0
-        obs["task_onehot"] = onehot[None, :, None, :].expand(T, N, Bm, -1).reshape(T, N * Bm, -1)
-        rep = lambda x: x[:, m].unsqueeze(1).expand(x.shape[0], N, Bm, x.shape[-1]).reshape(  # noqa
-            x.shape[0], N * Bm, x.shape[-1])
-        hidden = (rep(batch.hidden[0]), rep(batch.hidden[1]))
-        starts = batch.starts[:, m].unsqueeze(1).expand(T, N, Bm).reshape(T, N * Bm)
-        with torch.no_grad():
-            tfeat, _ = self.model.forward_seq(obs, hidden, starts)
-            tmean = self.model.action_mean(tfeat).view(T, N, Bm, -1).permute(0, 2, 1, 3)
         w = self.relevance(batch.plan_receptacle[:, m], batch.plan_picked[:, m], batch.plan_opened[:, m])
+        # Teacher: the same network under each aux task id, re-unrolled from the stored chunk
+        # state in one batched pass. Only (main-task column, aux task) pairs relevant somewhere in
+        # the chunk are unrolled (elsewhere the weight is 0), and the LSTM inputs are the
+        # student's with the task one-hot swapped, so the visual encoder runs once, not N times.
+        col, aux = (w.amax(0) > 0).nonzero(as_tuple=True)
+        T, Bm, A = mean.shape[0], int(m.sum()), mean.shape[-1]
+        teacher_mean = torch.zeros(T, Bm, N, A, device=mean.device)
+        if col.numel():
+            with torch.no_grad():
+                tx = x.detach()[:, m][:, col].clone()
+                onehot = torch.zeros(col.numel(), self.model.num_tasks_max, device=x.device)
+                onehot[torch.arange(col.numel()), torch.tensor(self.aux_onehot_ids, device=x.device)[aux]] = 1.0
+                tx[..., self.model.task_onehot_slice] = onehot
+                hidden = tuple(h[:, m][:, col] for h in batch.hidden)
+                tfeat, _ = self.model.unroll(tx, hidden, batch.starts[:, m][:, col])
+                teacher_mean[:, col, aux] = self.model.action_mean(tfeat)
         log_std = self.model.log_std
-        return distill_loss(mean[:, m], log_std.expand_as(mean[:, m]), tmean,
-                            log_std.detach().expand_as(tmean), w)
+        return distill_loss(mean[:, m], log_std.expand_as(mean[:, m]), teacher_mean,
+                            log_std.detach().expand_as(teacher_mean), w)
 
     def loss(self, batch: Batch):
         """Named loss terms and diagnostics for one minibatch (no optimizer step)."""
         c = self.cfg
         model = self.model
-        feat, _ = model.forward_seq(batch.obs, batch.hidden, batch.starts)
+        x = model.embed_seq(batch.obs)
+        feat, _ = model.unroll(x, batch.hidden, batch.starts)
         mean = model.action_mean(feat)
         dist = model.distribution(mean)
         new_logp = dist.log_prob(batch.actions).sum(-1)
@@ -119,7 +119,7 @@ class AuxDistillPPO:
         old_vnorm = head.normalize(batch.values, ids)
         terms, diag = ppo_terms(new_logp, batch.log_probs, batch.advantages, vnorm, old_vnorm,
                                 targets, entropy, c.clip, c.clip_value_loss)
-        terms["distill"] = self._distill(batch, mean)
+        terms["distill"] = self._distill(batch, x, mean)
         terms["total"] = (terms["policy"] + c.value_coef * terms["value"]
                           - c.entropy_coef * terms["entropy"] + self.distill_coef * terms["distill"])
         return terms, diag

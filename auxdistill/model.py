@@ -98,7 +98,8 @@ class ActorCritic(nn.Module):
         self.num_tasks_max = num_tasks_max
         self.hidden_size = cfg.hidden_size
         self.num_layers = cfg.num_layers
-        in_dim = sum(int(math.prod(obs_shapes[k])) for k in self.vector_keys)
+        self._vector_widths = {k: int(math.prod(obs_shapes[k])) for k in self.vector_keys}
+        in_dim = sum(self._vector_widths.values())
         if self.visual_keys:
             channels = sum(obs_shapes[k][0] for k in self.visual_keys)
             self.encoder = ResNetEncoder(channels, cfg.visual_encoder, cfg.visual_base_width,
@@ -135,11 +136,25 @@ class ActorCritic(nn.Module):
             parts.insert(0, self.encoder(torch.cat(imgs, dim=1)))
         return torch.cat(parts, dim=-1)
 
-    def forward_seq(self, obs: Dict[str, torch.Tensor], hidden: Hidden, starts: torch.Tensor):
-        """obs [T, B, ...], hidden ([L, B, H] x 2) before step 0, starts [T, B] (obs t begins an
-        episode: the hidden state is zeroed before it). Returns LSTM outputs [T, B, H], hidden."""
+    def embed_seq(self, obs: Dict[str, torch.Tensor]) -> torch.Tensor:
+        """obs [T, B, ...] -> LSTM inputs [T, B, D] (visual features first, then the vectors)."""
+        T, B = obs["task_onehot"].shape[:2]
+        return self._embed({k: obs[k] for k in self.vector_keys + self.visual_keys}, T * B).view(T, B, -1)
+
+    @property
+    def task_onehot_slice(self) -> slice:
+        """Where the task one-hot sits in the LSTM input (embed_seq's last dimension)."""
+        start = self.lstm.input_size - sum(self._vector_widths[k] for k in self.vector_keys)
+        for k in self.vector_keys:
+            if k == "task_onehot":
+                return slice(start, start + self._vector_widths[k])
+            start += self._vector_widths[k]
+        raise KeyError("the policy has no task_onehot input")
+
+    def unroll(self, x: torch.Tensor, hidden: Hidden, starts: torch.Tensor):
+        """LSTM over inputs x [T, B, D] from hidden ([L, B, H] x 2) before step 0; starts [T, B]
+        (step t begins an episode: the hidden state is zeroed before it). Returns [T, B, H], hidden."""
         T, B = starts.shape
-        x = self._embed({k: obs[k] for k in self.vector_keys + self.visual_keys}, T * B).view(T, B, -1)
         h, c = hidden
         # Run the LSTM in segments between the time steps at which some slot restarts.
         cuts = [0] + [t for t in range(1, T) if bool(starts[t].any())] + [T]
@@ -150,6 +165,11 @@ class ActorCritic(nn.Module):
             out, (h, c) = self.lstm(x[a:b], (h, c))
             outs.append(out)
         return torch.cat(outs, 0), (h, c)
+
+    def forward_seq(self, obs: Dict[str, torch.Tensor], hidden: Hidden, starts: torch.Tensor):
+        """obs [T, B, ...], hidden ([L, B, H] x 2) before step 0, starts [T, B]. Returns LSTM
+        outputs [T, B, H], hidden (see unroll)."""
+        return self.unroll(self.embed_seq(obs), hidden, starts)
 
     def action_mean(self, feat: torch.Tensor) -> torch.Tensor:
         return self.actor_mean(feat)

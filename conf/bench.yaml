@@ -16,8 +16,14 @@ train_overrides: ['scale=smoke', 'ppo.rollout_steps=32']
 multitask_steps: 100
 train_updates: 4
 # Update-phase cost of AuxDistill (5 aux tasks) against No-Distill: both on the toy env with the
-# same layout and model (no simulation time), median over update_repeats updates.
+# same layout and model (no simulation time), median over update_repeats updates, for each case
+# (a name and training overrides applied after train_overrides: model, batch and sensor sizes;
+# drop one with e.g. ~update_cases.depth_64).
 update_repeats: 5
+update_cases:
+  smoke: []
+  cpu_state: ['scale=cpu', 'ppo.rollout_steps=128']
+  depth_64: ['scale=cpu', 'obs=depth', 'obs.camera_size=64', 'ppo.rollout_steps=16']
 defaults:
   - sim: cpu
   - _self_

@@ -167,6 +167,9 @@ class FetchHomeEnv(BaseEnv):
         unknown = sorted(set(kwargs) - allowed)
         if unknown:
             raise TypeError(f"{type(self).__name__}: unknown keyword argument(s) {unknown}")
+        if "render_backend" not in kwargs and not torch.cuda.is_available():
+            # ManiSkill's default asks for a CUDA renderer and warns once per env when it falls back
+            kwargs["render_backend"] = "sapien_cpu"
         if obs_mode is not None and obs_mode not in OBS_MODES:
             raise ValueError(f"unknown obs_mode {obs_mode!r}: expected one of {OBS_MODES}")
         if control_mode not in (None, "suction_ctrl"):

@@ -104,17 +104,20 @@ def run_bench(cfg: DictConfig) -> dict:
         "multi-task env raw", raw, ">= 0.6")
 
     # Update-phase cost on the toy env on the same device (same tensor shapes for both
-    # methods, no simulation time).
-    upd = {}
-    for method in ("auxdistill", "no_distill"):
-        c = compose_train(overrides + [f"method={method}", "sim.toy_env=true"])
-        c = replace(c, record_rerun=False, scale=replace(
-            c.scale, **budget | {"total_steps": steps_per_update * (cfg.update_repeats + 1)}))
-        upd[method] = measure.training_timing(
-            lambda: _runner(c, BENCH_DIR / ".runs" / method)).update_s
-    add("update phase, AuxDistill (5 aux tasks)", upd["auxdistill"], "s/update",
-        "No-Distill", upd["no_distill"], "<= 1.3")
-    add("update phase, No-Distill", upd["no_distill"], "s/update")
+    # methods, no simulation time), at each configured model / batch size.
+    for case, case_overrides in cfg.update_cases.items():
+        upd = {}
+        for method in ("auxdistill", "no_distill"):
+            c = compose_train(overrides + list(case_overrides) + [f"method={method}", "sim.toy_env=true"])
+            case_layout = layouts_for(names, ids, c.scale.envs_per_task, c.task.max_tasks, True, False)[0]
+            spu = case_layout.num_envs * c.ppo.rollout_steps
+            c = replace(c, record_rerun=False, scale=replace(
+                c.scale, total_steps=spu * (cfg.update_repeats + 1), checkpoint_every=10**9, eval_every=0))
+            upd[method] = measure.training_timing(
+                lambda: _runner(c, BENCH_DIR / ".runs" / method)).update_s
+        add(f"update phase, AuxDistill (5 aux tasks), {case}", upd["auxdistill"], "s/update",
+            "No-Distill", upd["no_distill"], "<= 1.3")
+        add(f"update phase, No-Distill, {case}", upd["no_distill"], "s/update")
 
     out["memory"] = measure.peak_memory_mb()
     for k, v in out["memory"].items():

@@ -44,8 +44,8 @@ def test_zero_when_no_step_is_relevant():
     assert sm.grad.abs().sum() == 0
 
 
-def _runner_with_rollout(tmp_path, lam):
-    cfg = tiny_cfg([f"method.distill_coef={lam}"])
+def _runner_with_rollout(tmp_path, lam, extra=()):
+    cfg = tiny_cfg([f"method.distill_coef={lam}", *extra])
     r = make_runner(cfg, tmp_path / f"lam{lam}")
     r._open_stage(0)
     r._rollout()
@@ -57,17 +57,28 @@ def _first_batch(r):
     return next(r.storage.minibatches(1, r.onehot_index, r.is_main, torch.Generator().manual_seed(0)))
 
 
-def test_algorithm_teacher_branch_gets_no_gradient(tmp_path):
-    """The distill term's parameter gradient equals that of KL(student || constant teacher)."""
-    _, r = _runner_with_rollout(tmp_path, 0.5)
+@pytest.mark.parametrize("plan,obs", [("all_picked", "state"), ("random", "state"), ("random", "depth")])
+def test_algorithm_teacher_branch_gets_no_gradient(tmp_path, plan, obs):
+    """The distill term and its parameter gradient equal those of KL(student || constant teacher)
+    with the teacher computed in full (every aux task on every main-task step, encoder re-run):
+    the pruned teacher pass (relevant pairs only, the student's LSTM inputs reused) is exact."""
+    extra = ["obs=depth", "obs.camera_size=16", "policy.visual_base_width=4"] if obs == "depth" else []
+    _, r = _runner_with_rollout(tmp_path, 0.5, extra)
     batch = _first_batch(r)
     model = r.model
-    # Force relevance everywhere so the term is non-trivial.
-    batch.plan_picked[:] = True
+    assert (model.encoder is not None) == (obs == "depth")
+    if plan == "all_picked":  # place is relevant on every main-task step
+        batch.plan_picked[:] = True
+    else:  # plan states varying along time and across columns: different pairs per column
+        g = torch.Generator().manual_seed(3)
+        batch.plan_receptacle.copy_(torch.randint(0, 3, batch.plan_receptacle.shape, generator=g))
+        batch.plan_picked.copy_(torch.rand(batch.plan_picked.shape, generator=g) > 0.5)
+        batch.plan_opened.copy_(torch.rand(batch.plan_opened.shape, generator=g) > 0.5)
     model.zero_grad()
-    feat, _ = model.forward_seq(batch.obs, batch.hidden, batch.starts)
+    x = model.embed_seq(batch.obs)
+    feat, _ = model.unroll(x, batch.hidden, batch.starts)
     mean = model.action_mean(feat)
-    d = r.algo._distill(batch, mean)
+    d = r.algo._distill(batch, x, mean)
     assert d.item() > 0
     d.backward()
     g_algo = {n: p.grad.clone() for n, p in model.named_parameters() if p.grad is not None}
