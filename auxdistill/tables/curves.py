@@ -1,0 +1,189 @@
+"""Learning curves of individual runs, finished or not, straight from their metrics.jsonl.
+
+    python -m auxdistill.tables.curves RUN_DIR [RUN_DIR ...] --out results/learning/cpu_pick
+        [--metrics success,return] [--tasks rearrange,pick] [--milestones 100000,500000,1000000,2000000]
+
+Writes <out>.png (one panel per metric: train/<metric>/<task> for every task a run logged, or only
+those in --tasks, against env steps; one line style per run) and <out>.md (per run and task: the logged value at each milestone, i.e. the last row at
+or before it, and at the run's last row), and prints the table. Unlike auxdistill-tables, runs need
+no status or eval.json: a stopped or still-running run shows the curve it has so far. A line of
+metrics.jsonl that is not JSON (e.g. one being written) is skipped and counted in the output.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+Curve = Tuple[np.ndarray, np.ndarray]  # steps, values
+
+
+@dataclass
+class RunCurves:
+    label: str
+    rows: List[dict]
+    skipped_lines: int = 0
+    curves: Dict[str, Curve] = field(default_factory=dict)  # metric key -> curve
+
+    @property
+    def last_step(self) -> int:
+        return max((int(r["step"]) for r in self.rows), default=0)
+
+
+def read_metrics(path: Path) -> Tuple[List[dict], int]:
+    """Rows with an integer "step", and the number of lines skipped as unreadable."""
+    rows, skipped = [], 0
+    for line in path.read_text().splitlines():
+        if not line.strip():
+            continue
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError:
+            skipped += 1
+            continue
+        if isinstance(row, dict) and isinstance(row.get("step"), int):
+            rows.append(row)
+        else:
+            skipped += 1
+    return rows, skipped
+
+
+def curve(rows: Sequence[dict], key: str) -> Optional[Curve]:
+    pts = {}
+    for r in rows:
+        v = r.get(key)
+        if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v):
+            pts[int(r["step"])] = float(v)
+    if not pts:
+        return None
+    steps = np.array(sorted(pts))
+    return steps, np.array([pts[s] for s in steps])
+
+
+def value_at(c: Curve, step: int) -> Optional[float]:
+    """The last logged value at or before `step`; None before the first row."""
+    steps, values = c
+    i = int(np.searchsorted(steps, step, side="right")) - 1
+    return None if i < 0 else float(values[i])
+
+
+def load_run(run_dir: Path, label: str, metrics: Sequence[str],
+             tasks: Optional[Sequence[str]] = None) -> RunCurves:
+    path = run_dir / "metrics.jsonl"
+    if not path.is_file():
+        raise FileNotFoundError(f"{run_dir}: no metrics.jsonl (is this a run directory?)")
+    rows, skipped = read_metrics(path)
+    run = RunCurves(label, rows, skipped)
+    prefixes = tuple(f"train/{m}/" for m in metrics)
+    keys = sorted({k for r in rows for k in r if k.startswith(prefixes)
+                   and (tasks is None or k.split("/", 2)[2] in tasks)})
+    for k in keys:
+        c = curve(rows, k)
+        if c is not None:
+            run.curves[k] = c
+    return run
+
+
+def default_labels(run_dirs: Sequence[Path]) -> List[str]:
+    """Each run's path relative to the runs' common parent (the dir name for a single run)."""
+    parts = [d.resolve().parts for d in run_dirs]
+    common = 0
+    while all(len(p) > common + 1 for p in parts) and len({p[common] for p in parts}) == 1:
+        common += 1
+    if len(run_dirs) == 1:
+        return [run_dirs[0].resolve().name]
+    return ["/".join(p[common:]) for p in parts]
+
+
+def markdown(runs: Sequence[RunCurves], metrics: Sequence[str], milestones: Sequence[int]) -> str:
+    head = ["run", "metric"] + [f"{m:,}" for m in milestones] + ["last (step)"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for run in runs:
+        for key, c in run.curves.items():
+            if key.split("/")[1] not in metrics:
+                continue
+            cells = []
+            for m in milestones:
+                v = value_at(c, m) if m <= run.last_step else None
+                cells.append("" if v is None else f"{v:.3g}")
+            cells.append(f"{c[1][-1]:.3g} ({int(c[0][-1]):,})")
+            lines.append("| " + " | ".join([run.label, key] + cells) + " |")
+    return "\n".join(lines)
+
+
+def figure(runs: Sequence[RunCurves], metrics: Sequence[str], path: Path) -> None:
+    fig = Figure(figsize=(6.0 * len(metrics), 4.0))
+    styles = ("-", "--", ":", "-.")
+    task_names = sorted({k.split("/", 2)[2] for r in runs for k in r.curves})
+    colors = {t: f"C{i % 10}" for i, t in enumerate(task_names)}  # one colour per task
+    for i, metric in enumerate(metrics):
+        ax = fig.add_subplot(1, len(metrics), i + 1)
+        for j, run in enumerate(runs):
+            for key, (steps, values) in run.curves.items():
+                if key.split("/")[1] == metric:
+                    task = key.split("/", 2)[2]
+                    ax.plot(steps, values, styles[j % len(styles)], color=colors[task],
+                            label=f"{run.label}: {task}")
+        ax.set_xlabel("env steps")
+        ax.set_ylabel(f"training {metric}")
+        if metric == "success":
+            ax.set_ylim(-0.02, 1.02)
+        ax.grid(alpha=0.3)
+        if ax.lines:
+            ax.legend(fontsize=7)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    FigureCanvasAgg(fig)
+    fig.savefig(path, dpi=110, metadata={"Software": None})
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m auxdistill.tables.curves", description=__doc__.split("\n\n")[0])
+    ap.add_argument("runs", nargs="+", type=Path, help="run directories (each with metrics.jsonl)")
+    ap.add_argument("--out", type=Path, required=True, help="output prefix: writes <out>.png and <out>.md")
+    ap.add_argument("--labels", default=None, help="comma-separated labels, one per run")
+    ap.add_argument("--metrics", default="success,return", help="train/<metric>/<task> families to show")
+    ap.add_argument("--tasks", default=None, help="comma-separated task names to show (default: all)")
+    ap.add_argument("--milestones", default="100000,500000,1000000,2000000", help="env steps for the table")
+    args = ap.parse_args(argv)
+    metrics = [m for m in args.metrics.split(",") if m]
+    try:
+        milestones = [int(float(m)) for m in args.milestones.split(",") if m]
+    except ValueError:
+        ap.error(f"--milestones must be comma-separated numbers, got {args.milestones!r}")
+    labels = args.labels.split(",") if args.labels else default_labels(args.runs)
+    if len(labels) != len(args.runs):
+        ap.error(f"--labels has {len(labels)} entries for {len(args.runs)} runs")
+    try:
+        tasks = args.tasks.split(",") if args.tasks else None
+        runs = [load_run(d, lab, metrics, tasks) for d, lab in zip(args.runs, labels)]
+    except FileNotFoundError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    empty = [r.label for r in runs if not r.curves]
+    if empty:
+        which = f"train/{{{','.join(metrics)}}}/{{{args.tasks or '<task>'}}}"
+        print(f"error: no {which} metrics in run(s) {empty}", file=sys.stderr)
+        return 2
+    table = markdown(runs, metrics, milestones)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    Path(f"{args.out}.md").write_text(table + "\n")
+    figure(runs, metrics, Path(f"{args.out}.png"))
+    print(table)
+    for r in runs:
+        if r.skipped_lines:
+            print(f"{r.label}: skipped {r.skipped_lines} unreadable metrics.jsonl line(s)")
+    print(f"wrote {args.out}.md and {args.out}.png")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
