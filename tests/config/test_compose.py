@@ -78,6 +78,16 @@ def test_scale_sets_budget_and_model_in_one_place():
     assert custom.policy.hidden_size == 64
 
 
+def test_experiment_budget_gives_way_to_a_command_line_scale():
+    pick = compose_train(["experiment=cpu_pick"])
+    assert (pick.task.name, pick.method.name, pick.aux.tasks) == ("pick", "monolithic", [])
+    assert (pick.scale.name, pick.scale.total_steps, pick.scale.envs_per_task) == ("cpu_pick", 2_000_000, 8)
+    assert (pick.ppo.lr, pick.ppo.epochs) == (1e-3, 4)  # ppo=small_budget
+    smoke = compose_train(["experiment=cpu_pick", "scale=smoke"])
+    assert (smoke.scale.name, smoke.scale.total_steps) == ("smoke", 1536)
+    assert smoke.task.name == "pick" and smoke.ppo.lr == 1e-3
+
+
 def test_validated_config_is_read_only():
     cfg = validate(compose_train([]))
     with pytest.raises(ReadonlyConfigError):
