@@ -84,7 +84,7 @@ class Runner:
         self.relevance = Relevance([t.relevant_when for t in aux.tasks]) if aux.tasks else None
         self.aux_onehot_ids = list(range(1, len(aux.tasks) + 1))
         self.metrics = MetricsLog(self.run_dir)
-        self.windows = {n: {"success": deque(maxlen=20), "return": deque(maxlen=20)}
+        self.windows = {n: {"success": deque(maxlen=20), "return": deque(maxlen=20), "picked": deque(maxlen=20)}
                         for n in self.task_names}
         self.env = None
         self.model = None
@@ -240,6 +240,7 @@ class Runner:
                     name = self.task_names[int(self.task_index[b])]
                     self.windows[name]["success"].append(float(info["episode_success"][b]))
                     self.windows[name]["return"].append(float(info["episode_return"][b]))
+                    self.windows[name]["picked"].append(float(info["episode_picked"][b]))
             self.obs, self.hidden = obs, hidden
             self.plan = {k: info[k] for k in ("plan_receptacle", "plan_picked", "plan_opened")}
             self.starts = term | trunc
@@ -361,15 +362,20 @@ class Runner:
         for k, v in losses.items():
             row[f"losses/{k}"] = v
         head = self.model.value_head
-        # [task, (success sum, return sum, episodes)], summed over data-parallel ranks
-        sums = torch.tensor([[sum(self.windows[n]["success"]), sum(self.windows[n]["return"]),
-                              len(self.windows[n]["success"])] for n in self.task_names],
+        # [task, (success sum, return sum, episodes, picked sum, picked episodes)], summed over
+        # data-parallel ranks (the picked window is counted apart: checkpoints from before it
+        # existed resume without one)
+        w = self.windows
+        sums = torch.tensor([[sum(w[n]["success"]), sum(w[n]["return"]), len(w[n]["success"]),
+                              sum(w[n]["picked"]), len(w[n]["picked"])] for n in self.task_names],
                             dtype=torch.float64)
         sums = all_reduce_sum(sums, self.dist)
         for i, name in enumerate(self.task_names):
             if sums[i, 2] > 0:
                 row[f"train/success/{name}"] = float(sums[i, 0] / sums[i, 2])
                 row[f"train/return/{name}"] = float(sums[i, 1] / sums[i, 2])
+            if sums[i, 4] > 0:
+                row[f"train/picked/{name}"] = float(sums[i, 3] / sums[i, 4])
         for oid in sorted(set(self.layout.onehot_indices)):
             t = self.layout.tasks[self.layout.onehot_indices.index(oid)]
             name = self.task_names[t]

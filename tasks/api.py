@@ -34,6 +34,8 @@ info keys (tensors [B]):
   "episode_return"   float  return of that episode (valid where episode_done)
   "episode_length"   long
   "episode_success"  bool
+  "episode_picked"   bool   the finished episode picked its object at some step (sticky plan_picked
+                            after its last step; true from the start where a task starts holding)
 """
 from __future__ import annotations
 

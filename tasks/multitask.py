@@ -37,8 +37,8 @@ Auto-reset (both backends): finished slots (terminated | truncated) are reset in
 the returned obs row is the new episode's first obs, ``info["final_obs"]`` holds the last obs of
 the finished episode (rows of unfinished slots are stale / unspecified). ``success`` is the
 success of the step just taken; ``plan_*`` describe the returned obs. ``episode_return``,
-``episode_length`` and ``episode_success`` (the success flag of the episode's last step) are
-valid where ``episode_done``. ``info["task_index"]`` / ``info["onehot_index"]`` are also given.
+``episode_length``, ``episode_success`` (the success flag of the episode's last step) and
+``episode_picked`` (its sticky plan_picked after the last step) are valid where ``episode_done``. ``info["task_index"]`` / ``info["onehot_index"]`` are also given.
 
 Seeds: the k-th episode of slot b (k = 0 for the episode started by ``reset``) is reset with
 ``episode_seed(seed, b, k)``, so runs are reproducible and independent of the worker count.
@@ -396,6 +396,7 @@ class _BatchedBase(gym.Env):
         info["episode_return"] = torch.zeros(self.num_envs, dtype=torch.float32, device=self.device)
         info["episode_length"] = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)
         info["episode_success"] = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
+        info["episode_picked"] = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
         self._ep_return.zero_()
         self._ep_length.zero_()
         return info
@@ -403,13 +404,14 @@ class _BatchedBase(gym.Env):
     def _id_info(self) -> dict:
         return {"task_index": self.task_index.clone(), "onehot_index": self.onehot_index.clone()}
 
-    def _episode_stats(self, reward, done, success, info) -> None:
+    def _episode_stats(self, reward, done, success, picked, info) -> None:
         self._ep_return += reward.to(torch.float64)
         self._ep_length += 1
         info["episode_done"] = done.clone()
         info["episode_return"] = torch.where(done, self._ep_return, 0.0).float()
         info["episode_length"] = torch.where(done, self._ep_length, 0)
         info["episode_success"] = done & success
+        info["episode_picked"] = done & picked
         self._ep_return[done] = 0.0
         self._ep_length[done] = 0
         info.update(self._id_info())
@@ -438,6 +440,7 @@ def _layout(num_envs: int, obs: dict, num_workers: int) -> tuple[dict, int]:
                ("current_slot", (num_workers,), np.int64)]
     for k, (dt, _) in PLAN_KEYS.items():
         entries.append(("info/" + k, (num_envs,), dt))
+    entries.append(("info/final_picked", (num_envs,), np.bool_))  # plan_picked after the step, before a reset
     for k, (sh, dt) in obs.items():
         entries.append(("obs/" + k, (num_envs, *sh), dt))
         entries.append(("final_obs/" + k, (num_envs, *sh), dt))
@@ -542,6 +545,7 @@ def _worker_main(worker_idx: int, conn, slot_specs: list, modules: list) -> None
                     views["reward"][b] = float(_np(rew).reshape(-1)[0])
                     views["terminated"][b], views["truncated"][b] = term, trunc
                     write_plan(j, info, ["success"])
+                    views["info/final_picked"][b] = _plan_info(info, 1)["plan_picked"][0]
                     if term or trunc:
                         write_obs("final_obs/", j, raw)
                         seed = episode_seed(base_seed, b, episode[b])
@@ -812,10 +816,11 @@ class CpuPoolTaskEnv(_BatchedBase):
         success = torch.from_numpy(self._buf["info/success"].copy()).to(self.device)
         done = term | trunc
         self._episode += done.cpu().numpy().astype(np.int64)
+        final_picked = torch.from_numpy(self._buf["info/final_picked"].copy()).to(self.device)
         info = self._plan()
         info["success"] = success
         info["final_obs"] = self._obs_from("final_obs/")
-        self._episode_stats(reward, done, success, info)
+        self._episode_stats(reward, done, success, final_picked, info)
         return self._obs_from("obs/"), reward, term, trunc, info
 
     def close(self) -> None:
@@ -916,6 +921,7 @@ class VectorTaskEnv(_BatchedBase):
         trunc = torch.as_tensor(trunc, device=self.device).reshape(self.num_envs).bool() | (self._t >= self._horizon)
         plan = self._plan_t(info)
         success = plan.pop("success")
+        final_picked = plan["plan_picked"].clone()  # before the auto-reset below replaces it
         obs = self._contract(raw)
         done = term | trunc
         out_info = {}
@@ -935,7 +941,7 @@ class VectorTaskEnv(_BatchedBase):
         out_info.update(plan)
         out_info["success"] = success
         out_info["final_obs"] = final_obs
-        self._episode_stats(reward, done, success, out_info)
+        self._episode_stats(reward, done, success, final_picked, out_info)
         return obs, reward, term, trunc, out_info
 
     def close(self) -> None:

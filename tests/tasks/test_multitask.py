@@ -55,7 +55,7 @@ def test_layout_and_ids(pool):
     assert torch.equal(obs["task_onehot"], torch.nn.functional.one_hot(pool.onehot_index, 8).float())
     assert info["task_index"].tolist() == pool.task_index.tolist()
     for k in ("plan_receptacle", "plan_picked", "plan_opened", "plan_holding", "plan_stage", "success",
-              "episode_done", "episode_return", "episode_length", "episode_success"):
+              "episode_done", "episode_return", "episode_length", "episode_success", "episode_picked"):
         assert info[k].shape == (6,), k
 
 
@@ -109,6 +109,9 @@ def test_auto_reset_and_episode_stats(pool):
         assert torch.equal(done, te | tr)
         if t == 2:
             assert te[0] and info["success"][0] and info["episode_success"][0]
+            # picked at the last step (the test env picks from its 2nd step on), not after the reset
+            assert info["episode_picked"][0] and not info["plan_picked"][0]
+            assert not info["episode_picked"][1:].any()  # unfinished slots
             assert info["episode_return"][0].item() == pytest.approx(1.5 + 2.5)
             assert info["episode_length"][0].item() == 2
         if t == 3:  # variant B (slots 2, 3) truncates at its horizon of 3
@@ -146,6 +149,7 @@ def _rollout(env, seed, steps=12):
         a = torch.rand(env.num_envs, 10, generator=gen) * 2 - 1
         obs, r, te, tr, info = env.step(a)
         out += [obs["state"].clone(), r.clone(), info["final_obs"]["state"][te | tr].clone()]
+        out += [info[k].clone() for k in ("episode_done", "episode_return", "episode_success", "episode_picked")]
     return out
 
 

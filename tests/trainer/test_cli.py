@@ -40,7 +40,7 @@ def test_train_then_eval_cli(tmp_path):
     assert set(git) == {"commit", "dirty", "diff"}
     rows = [json.loads(l) for l in (run / "metrics.jsonl").read_text().splitlines()]
     keys = set().union(*rows)
-    for prefix in ("train/success/", "train/return/", "losses/", "time/", "eval/"):
+    for prefix in ("train/success/", "train/return/", "train/picked/", "losses/", "time/", "eval/"):
         assert any(k.startswith(prefix) for k in keys), prefix
     assert (run / "recording.rrd").stat().st_size > 1000
 

@@ -39,6 +39,8 @@ def test_runner_trains_on_the_cpu_worker_pool(tmp_path):
     assert results["eval"]["all"]["episodes"] == 2
     rows = [json.loads(l) for l in (tmp_path / "a" / "metrics.jsonl").read_text().splitlines()]
     assert any("train/return/aux_b" in row for row in rows)
+    picked = [row[k] for row in rows for k in ("train/picked/main", "train/picked/aux_b") if k in row]
+    assert picked and all(0.0 <= v <= 1.0 for v in picked)
     r2 = make_runner(cfg, tmp_path / "b")
     r2.run()
     assert same_params(params(r.model), params(r2.model))  # the pool is deterministic too
