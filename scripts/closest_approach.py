@@ -1,0 +1,83 @@
+"""How close does a policy's end-effector get to the object? A diagnostic for pick-type tasks that
+succeed 0% of the time: it separates "never finds the object" from "arrives but never grasps".
+
+    .venv/bin/python scripts/closest_approach.py CHECKPOINT_OR_RUN_DIR [--episodes 10] [--split eval]
+        [--sampled] [--seed 1000]
+
+Runs the checkpoint's main task (state observations, one env, deterministic actions unless
+--sampled) and prints, per episode, the ee-object distance at the start, the closest it got, and
+whether the object was picked; then the median closest approach. The grasp radius is 0.15 m.
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+from pathlib import Path
+
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+
+def main() -> int:
+    import gymnasium as gym
+    from omegaconf import OmegaConf
+
+    import tasks.envs  # noqa: F401  (registers the env ids)
+    from auxdistill.checkpoint import load_checkpoint, resolve_checkpoint
+    from auxdistill.config.schema import TrainConfig
+    from auxdistill.model import ActorCritic
+    from tasks.observations import obs_shapes, to_contract_obs
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("checkpoint")
+    ap.add_argument("--episodes", type=int, default=10)
+    ap.add_argument("--split", choices=("train", "eval"), default="eval")
+    ap.add_argument("--sampled", action="store_true", help="sample actions instead of the mean")
+    ap.add_argument("--seed", type=int, default=1000)
+    args = ap.parse_args()
+    ck = load_checkpoint(resolve_checkpoint(args.checkpoint))
+    cfg = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(TrainConfig), ck["config"]))
+    if cfg.obs.mode != "state":
+        ap.error(f"the checkpoint was trained on obs.mode={cfg.obs.mode!r}; this script runs state only")
+    K = cfg.task.max_tasks
+    env = gym.make(cfg.task.env_id, num_tasks_max=K, onehot_index=ck["eval_onehot"], split=args.split)
+    world = env.unwrapped
+    model = ActorCritic(obs_shapes("state", K, cfg.obs.camera_size), ck["action_dim"], K, cfg.policy,
+                        cfg.ppo.popart_beta)
+    model.load_state_dict(ck["model"])
+    model.eval()
+    gen = torch.Generator().manual_seed(args.seed)
+    closest = []
+    print(f"{cfg.task.env_id}, checkpoint at {ck['env_steps']:,} env steps, {args.split} split, "
+          f"{'sampled' if args.sampled else 'deterministic'} actions")
+    for ep in range(args.episodes):
+        obs, _ = env.reset(seed=args.seed + ep)
+        hidden = model.initial_hidden(1)
+        starts = torch.ones(1, 1, dtype=torch.bool)
+        start = best = float(torch.linalg.norm(world.ee_pos - world.obj_pos, dim=-1)[0])
+        picked, done, steps = False, False, 0
+        while not done:
+            o = to_contract_obs(obs)
+            with torch.no_grad():
+                feat, hidden = model.forward_seq({k: v[None] for k, v in o.items()}, hidden, starts)
+                action = model.action_mean(feat[0])
+                if args.sampled:
+                    action = action + model.log_std.exp() * torch.randn(action.shape, generator=gen)
+            starts[:] = False
+            obs, _, term, trunc, _ = env.step(action.clamp(-1.0, 1.0))
+            steps += 1
+            best = min(best, float(torch.linalg.norm(world.ee_pos - world.obj_pos, dim=-1)[0]))
+            picked |= bool(world.picked[0])
+            done = bool(term) or bool(trunc)
+        closest.append(best)
+        print(f"episode {ep}: start {start:.2f} m, closest {best:.2f} m, picked {picked}, {steps} steps")
+    print(f"median closest approach {statistics.median(closest):.2f} m over {len(closest)} episodes "
+          f"(grasp radius 0.15 m)")
+    env.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
