@@ -13,7 +13,7 @@ tasks: [FetchRearrange-v0, FetchPick-v0, FetchPlace-v0, FetchOpenFridge-v0, Fetc
 # e.g. sim=gpu "train_overrides=['scale=smoke','scale.envs_per_task=171','obs=depth','obs.camera_size=128']"
 # gives 6 x 171 = 1,026 sub-scenes with 128x128 depth.
 train_overrides: ['scale=smoke', 'ppo.rollout_steps=32']
-multitask_steps: 100
+multitask_steps: 400
 train_updates: 4
 # Update-phase cost of AuxDistill (5 aux tasks) against No-Distill: both on the toy env with the
 # same layout and model (no simulation time), median over update_repeats updates, for each case
