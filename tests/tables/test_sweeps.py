@@ -43,7 +43,7 @@ def sweep_jobs(name: str, scale: str):
 
 def test_the_four_tables_have_sweeps():
     assert set(TABLES) <= set(SWEEPS)
-    assert SCALES == ["cpu", "paper", "smoke"]
+    assert SCALES == ["cpu", "cpu_pick", "paper", "smoke"]
 
 
 @pytest.mark.parametrize("scale", SCALES)
