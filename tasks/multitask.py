@@ -38,7 +38,8 @@ the returned obs row is the new episode's first obs, ``info["final_obs"]`` holds
 the finished episode (rows of unfinished slots are stale / unspecified). ``success`` is the
 success of the step just taken; ``plan_*`` describe the returned obs. ``episode_return``,
 ``episode_length``, ``episode_success`` (the success flag of the episode's last step) and
-``episode_picked`` (its sticky plan_picked after the last step) are valid where ``episode_done``. ``info["task_index"]`` / ``info["onehot_index"]`` are also given.
+``episode_picked`` (its sticky plan_picked after the last step) are valid where ``episode_done``.
+``info["task_index"]`` / ``info["onehot_index"]`` are also given.
 
 Seeds: the k-th episode of slot b (k = 0 for the episode started by ``reset``) is reset with
 ``episode_seed(seed, b, k)``, so runs are reproducible and independent of the worker count.
@@ -544,8 +545,9 @@ def _worker_main(worker_idx: int, conn, slot_specs: list, modules: list) -> None
                     term, trunc = bool(_np(term).reshape(-1)[0]), bool(_np(trunc).reshape(-1)[0])
                     views["reward"][b] = float(_np(rew).reshape(-1)[0])
                     views["terminated"][b], views["truncated"][b] = term, trunc
-                    write_plan(j, info, ["success"])
-                    views["info/final_picked"][b] = _plan_info(info, 1)["plan_picked"][0]
+                    p = _plan_info(info, 1)
+                    views["info/success"][b] = p["success"][0]
+                    views["info/final_picked"][b] = p["plan_picked"][0]  # before a reset replaces it
                     if term or trunc:
                         write_obs("final_obs/", j, raw)
                         seed = episode_seed(base_seed, b, episode[b])
