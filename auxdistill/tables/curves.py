@@ -4,26 +4,26 @@
         [--metrics success,return] [--tasks rearrange,pick] [--milestones 100000,500000,1000000,2000000]
 
 Writes <out>.png (one panel per metric: train/<metric>/<task> for every task a run logged, or only
-those in --tasks, against env steps; one line style per run) and <out>.md (per run and task: the logged value at each milestone, i.e. the last row at
-or before it, and at the run's last row), and prints the table. Unlike auxdistill-tables, runs need
+those in --tasks, against env steps; one line style per run) and <out>.md (per run and task: the
+logged value at each milestone, i.e. the last row at or before it, and at the run's last row), and
+prints the table. Unlike auxdistill-tables, runs need
 no status or eval.json: a stopped or still-running run shows the curve it has so far. A line of
 metrics.jsonl that is not JSON (e.g. one being written) is skipped and counted in the output.
 """
 from __future__ import annotations
 
 import argparse
-import json
-import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Dict, List, Optional, Sequence
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-Curve = Tuple[np.ndarray, np.ndarray]  # steps, values
+from auxdistill.tables.collect import load_metrics
+from auxdistill.tables.figures import Series as Curve
+from auxdistill.tables.figures import metric_series, save_figure
 
 
 @dataclass
@@ -38,36 +38,6 @@ class RunCurves:
         return max((int(r["step"]) for r in self.rows), default=0)
 
 
-def read_metrics(path: Path) -> Tuple[List[dict], int]:
-    """Rows with an integer "step", and the number of lines skipped as unreadable."""
-    rows, skipped = [], 0
-    for line in path.read_text().splitlines():
-        if not line.strip():
-            continue
-        try:
-            row = json.loads(line)
-        except json.JSONDecodeError:
-            skipped += 1
-            continue
-        if isinstance(row, dict) and isinstance(row.get("step"), int):
-            rows.append(row)
-        else:
-            skipped += 1
-    return rows, skipped
-
-
-def curve(rows: Sequence[dict], key: str) -> Optional[Curve]:
-    pts = {}
-    for r in rows:
-        v = r.get(key)
-        if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v):
-            pts[int(r["step"])] = float(v)
-    if not pts:
-        return None
-    steps = np.array(sorted(pts))
-    return steps, np.array([pts[s] for s in steps])
-
-
 def value_at(c: Curve, step: int) -> Optional[float]:
     """The last logged value at or before `step`; None before the first row."""
     steps, values = c
@@ -80,13 +50,13 @@ def load_run(run_dir: Path, label: str, metrics: Sequence[str],
     path = run_dir / "metrics.jsonl"
     if not path.is_file():
         raise FileNotFoundError(f"{run_dir}: no metrics.jsonl (is this a run directory?)")
-    rows, skipped = read_metrics(path)
+    rows, skipped = load_metrics(run_dir)
     run = RunCurves(label, rows, skipped)
     prefixes = tuple(f"train/{m}/" for m in metrics)
     keys = sorted({k for r in rows for k in r if k.startswith(prefixes)
                    and (tasks is None or k.split("/", 2)[2] in tasks)})
     for k in keys:
-        c = curve(rows, k)
+        c = metric_series(rows, k)
         if c is not None:
             run.curves[k] = c
     return run
@@ -140,9 +110,7 @@ def figure(runs: Sequence[RunCurves], metrics: Sequence[str], path: Path) -> Non
         if ax.lines:
             ax.legend(fontsize=7)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    FigureCanvasAgg(fig)
-    fig.savefig(path, dpi=110, metadata={"Software": None})
+    save_figure(fig, path, dpi=110)
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:

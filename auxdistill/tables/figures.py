@@ -17,9 +17,15 @@ Series = Tuple[np.ndarray, np.ndarray]  # steps, values
 
 
 def series(run: Run, key: str) -> Optional[Series]:
-    """(steps, values) of one metric, finite values only, sorted by step; None when absent."""
+    """(steps, values) of one metric of a run; see metric_series."""
+    return metric_series(run.metrics, key)
+
+
+def metric_series(rows: Sequence[dict], key: str) -> Optional[Series]:
+    """(steps, values) of one metric over metrics.jsonl rows, finite values only, sorted by step;
+    None when absent."""
     points = {}
-    for row in run.metrics:
+    for row in rows:
         value = row.get(key)
         if isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value):
             points[float(row["step"])] = float(value)
@@ -70,10 +76,10 @@ def _plot(ax, spec: TableSpec, by_variant: Dict[str, List[Series]], percent: boo
     return drawn
 
 
-def _save(fig: Figure, path: Path) -> None:
+def save_figure(fig: Figure, path: Path, dpi: int = 120) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     FigureCanvasAgg(fig)
-    fig.savefig(path, dpi=120, metadata={"Software": None})
+    fig.savefig(path, dpi=dpi, metadata={"Software": None})
 
 
 def main_success_figure(spec: TableSpec, runs: List[Run], path: Path) -> bool:
@@ -107,7 +113,7 @@ def main_success_figure(spec: TableSpec, runs: List[Run], path: Path) -> bool:
                  fontsize="medium")
     ax.grid(alpha=0.3)
     ax.legend(fontsize="small")
-    _save(fig, path)
+    save_figure(fig, path)
     return True
 
 
@@ -136,5 +142,5 @@ def aux_success_figure(spec: TableSpec, runs: List[Run], path: Path) -> bool:
         ax.grid(alpha=0.3)
         ax.legend(fontsize="x-small")
     fig.suptitle(f"Table {spec.number} ({spec.sweep}): aux-task success, mean ± std over seeds")
-    _save(fig, path)
+    save_figure(fig, path)
     return True

@@ -4,7 +4,9 @@ import json
 
 import pytest
 
-from auxdistill.tables.curves import curve, main, read_metrics, value_at
+from auxdistill.tables.collect import load_metrics
+from auxdistill.tables.curves import main, value_at
+from auxdistill.tables.figures import metric_series as curve
 
 
 def _write_run(path, rows, tail=""):
@@ -24,7 +26,7 @@ ROWS = [
 
 def test_value_at_is_the_last_value_at_or_before_the_step(tmp_path):
     run = _write_run(tmp_path / "r", ROWS, tail='{"step": 6000, "train/succ')
-    rows, skipped = read_metrics(run / "metrics.jsonl")
+    rows, skipped = load_metrics(run)
     assert skipped == 1 and [r["step"] for r in rows] == [1000, 2000, 3000, 5000]
     c = curve(rows, "train/success/pick")
     assert list(c[0]) == [1000, 3000, 5000]
