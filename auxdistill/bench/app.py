@@ -36,7 +36,7 @@ def compose_train(overrides: List[str]):
     return OmegaConf.to_object(cfg)
 
 
-def _runner(cfg, run_dir: Path, env=None):
+def _runner(cfg, run_dir: Path):
     from auxdistill.train import build_runner
 
     shutil.rmtree(run_dir, ignore_errors=True)
@@ -112,7 +112,7 @@ def run_bench(cfg: DictConfig) -> dict:
             case_layout = layouts_for(names, ids, c.scale.envs_per_task, c.task.max_tasks, True, False)[0]
             spu = case_layout.num_envs * c.ppo.rollout_steps
             c = replace(c, record_rerun=False, scale=replace(
-                c.scale, total_steps=spu * (cfg.update_repeats + 1), checkpoint_every=10**9, eval_every=0))
+                c.scale, **budget | {"total_steps": spu * (cfg.update_repeats + 1)}))
             upd[method] = measure.training_timing(
                 lambda: _runner(c, BENCH_DIR / ".runs" / method)).update_s
         add(f"update phase, AuxDistill (5 aux tasks), {case}", upd["auxdistill"], "s/update",
