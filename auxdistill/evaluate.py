@@ -116,6 +116,19 @@ def evaluate_policy(model, env_for: Callable[[str], object], difficulty: str, ep
     return summarize(eps, difficulty)
 
 
+def train_config_of(ckpt: dict) -> TrainConfig:
+    """The typed training config stored in a checkpoint (schema defaults fill keys it lacks)."""
+    return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(TrainConfig), ckpt["config"]))
+
+
+def policy_from_checkpoint(ckpt: dict, cfg: TrainConfig, obs_shapes: dict, device) -> ActorCritic:
+    """The checkpoint's policy, built for these observation shapes, in eval mode on `device`."""
+    model = ActorCritic(obs_shapes, ckpt["action_dim"], cfg.task.max_tasks, cfg.policy,
+                        cfg.ppo.popart_beta).to(device)
+    model.load_state_dict(ckpt["model"])
+    return model.eval()
+
+
 def write_eval_json(path: Path, step: int, checkpoint: str, split: str, results: Dict) -> dict:
     """Merges one split's results into eval.json (other splits already there are kept when they
     belong to the same checkpoint step)."""
@@ -164,8 +177,7 @@ def main(argv: Optional[List[str]] = None) -> None:
     except CheckpointError as exc:
         print(f"checkpoint error: {exc}", file=sys.stderr)
         sys.exit(2)
-    cfg: TrainConfig = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(TrainConfig),
-                                                           ckpt["config"]))
+    cfg = train_config_of(ckpt)
     if ev.toy_env is not None:
         cfg.sim.toy_env = ev.toy_env
     results = evaluate_checkpoint(ckpt, cfg, ev.split, ev.difficulty, ev.episodes, ev.envs, ev.seed,
@@ -190,10 +202,7 @@ def evaluate_checkpoint(ckpt, cfg: TrainConfig, split, difficulty, episodes, env
 
     try:
         first = env_for(next(iter(difficulty_quotas(difficulty, episodes))))
-        model = ActorCritic(first.obs_shapes, ckpt["action_dim"], cfg.task.max_tasks, cfg.policy,
-                            cfg.ppo.popart_beta).to(first.device)
-        model.load_state_dict(ckpt["model"])
-        model.eval()
+        model = policy_from_checkpoint(ckpt, cfg, first.obs_shapes, first.device)
         return evaluate_policy(model, env_for, difficulty, episodes, seed)
     finally:
         for env in envs.values():

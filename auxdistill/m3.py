@@ -173,14 +173,13 @@ class M3Config:
 def load_skills(skills_dir: Path, seed: int, device="cpu"):
     """{skill: (checkpoint dict, TrainConfig)} of the skill runs of one seed."""
     from auxdistill.checkpoint import load_checkpoint, resolve_checkpoint
-    from auxdistill.config.schema import TrainConfig
+    from auxdistill.evaluate import train_config_of
 
     out = {}
     for name in SKILLS:
         path = resolve_checkpoint(skills_dir / name / f"seed{seed}")
         ckpt = load_checkpoint(path, map_location=device)
-        cfg = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(TrainConfig), ckpt["config"]))
-        out[name] = (ckpt, cfg, path)
+        out[name] = (ckpt, train_config_of(ckpt), path)
     return out
 
 
@@ -188,8 +187,7 @@ def evaluate_planner(planner: str, skills_dir: Path, run_dir: Path, seed: int, e
                      envs=None, toy_env=None) -> Dict:
     from auxdistill.config.schema import TaskConfig
     from auxdistill.envs.factory import TaskLayout, make_env
-    from auxdistill.evaluate import run_episodes, summarize, write_eval_json
-    from auxdistill.model import ActorCritic
+    from auxdistill.evaluate import policy_from_checkpoint, run_episodes, summarize, write_eval_json
 
     loaded = load_skills(skills_dir, seed)
     _, ref, _ = loaded["pick"]
@@ -215,10 +213,8 @@ def evaluate_planner(planner: str, skills_dir: Path, run_dir: Path, seed: int, e
         try:
             models = {}
             for name, (ckpt, cfg, _) in loaded.items():
-                model = ActorCritic(env.obs_shapes, ckpt["action_dim"], cfg.task.max_tasks, cfg.policy,
-                                    cfg.ppo.popart_beta).to(env.device)
-                model.load_state_dict(ckpt["model"])
-                models[name] = (model.eval(), int(ckpt["eval_onehot"]))
+                models[name] = (policy_from_checkpoint(ckpt, cfg, env.obs_shapes, env.device),
+                                int(ckpt["eval_onehot"]))
             policy = SequencedPolicy(models, PLANNERS[planner], env)
             eps = run_episodes(policy, env, episodes, seed=10_000 + seed)
         finally:

@@ -22,12 +22,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 def main() -> int:
     import gymnasium as gym
-    from omegaconf import OmegaConf
 
     import tasks.envs  # noqa: F401  (registers the env ids)
     from auxdistill.checkpoint import load_checkpoint, resolve_checkpoint
-    from auxdistill.config.schema import TrainConfig
-    from auxdistill.model import ActorCritic
+    from auxdistill.evaluate import policy_from_checkpoint, train_config_of
     from tasks.observations import obs_shapes, to_contract_obs
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -38,16 +36,13 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=1000)
     args = ap.parse_args()
     ck = load_checkpoint(resolve_checkpoint(args.checkpoint))
-    cfg = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(TrainConfig), ck["config"]))
+    cfg = train_config_of(ck)
     if cfg.obs.mode != "state":
         ap.error(f"the checkpoint was trained on obs.mode={cfg.obs.mode!r}; this script runs state only")
     K = cfg.task.max_tasks
     env = gym.make(cfg.task.env_id, num_tasks_max=K, onehot_index=ck["eval_onehot"], split=args.split)
     world = env.unwrapped
-    model = ActorCritic(obs_shapes("state", K, cfg.obs.camera_size), ck["action_dim"], K, cfg.policy,
-                        cfg.ppo.popart_beta)
-    model.load_state_dict(ck["model"])
-    model.eval()
+    model = policy_from_checkpoint(ck, cfg, obs_shapes("state", K, cfg.obs.camera_size), "cpu")
     gen = torch.Generator().manual_seed(args.seed)
     closest = []
     print(f"{cfg.task.env_id}, checkpoint at {ck['env_steps']:,} env steps, {args.split} split, "
