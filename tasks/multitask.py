@@ -56,7 +56,8 @@ What the world env (tasks/, FetchRearrange-v0 and friends) is expected to provid
    class before ``gym.make``; the parent imports the modules in ``REGISTRATION_MODULES``.
 2. Constructor kwargs: ``num_envs``, ``sim_backend``, ``obs_mode`` (one of the contract modes
    "state" / "depth" / "rgb" / "rgbd", passed as is), ``camera_size``, ``split``, ``difficulty``,
-   ``receptacles`` (list or None), ``force_threshold`` (always passed; None disables), and on GPU
+   ``receptacles`` (list or None), ``force_threshold`` (always passed; None disables),
+   ``target_frame`` ("start" | "base"), and on GPU
    with mixed tasks ``task_names`` (FetchHome-v0, see above). Extra ``env_kwargs`` are passed
    through. A "world env" is a ``tasks.catalog.TASK_IDS`` id or a class with ``default_task``;
    other envs get the world kwargs only if their class (or entry point) sets
@@ -186,12 +187,13 @@ def _horizon(env_id: str) -> int | None:
 
 
 def _make_kwargs(env_id: str, num_envs: int, sim_backend: str, obs_mode: str, camera_size: int,
-                 split: str, difficulty: str, receptacles, force_threshold, env_kwargs: dict) -> dict:
+                 split: str, difficulty: str, receptacles, force_threshold, target_frame: str,
+                 env_kwargs: dict) -> dict:
     kw = dict(num_envs=num_envs, sim_backend=sim_backend, obs_mode=obs_mode)
     if _flag(env_id, "accepts_world_kwargs"):
         kw.update(camera_size=camera_size, split=split, difficulty=difficulty,
                   receptacles=None if receptacles is None else list(receptacles),
-                  force_threshold=force_threshold)
+                  force_threshold=force_threshold, target_frame=target_frame)
     elif obs_mode != "state":
         kw["sensor_configs"] = dict(width=camera_size, height=camera_size)
     common = {k: v for k, v in env_kwargs.items() if not (k in gym.registry and isinstance(v, dict))}
@@ -959,8 +961,8 @@ def make_multitask_env(env_ids: list[str], envs_per_task: int, onehot_index: lis
                        num_tasks_max: int = 8, obs_mode: str = "state", camera_size: int = 64,
                        split: str = "train", difficulty: str = "all", receptacles=None,
                        sim_backend: str = "physx_cpu", num_workers: int = 2, seed: int = 0,
-                       force_threshold: float | None = None, env_kwargs: dict | None = None,
-                       device: str | None = None):
+                       force_threshold: float | None = None, target_frame: str = "start",
+                       env_kwargs: dict | None = None, device: str | None = None):
     """Build the batched multi-task env for tasks ``env_ids = [main, aux_1, ..., aux_N]``.
 
     ``onehot_index``: one entry per task (default ``range(len(env_ids))``). ``env_kwargs``: extra
@@ -995,7 +997,7 @@ def make_multitask_env(env_ids: list[str], envs_per_task: int, onehot_index: lis
         raise ValueError(msg)
     env_kwargs = dict(env_kwargs or {})
     kwargs = {e: _make_kwargs(e, 1, sim_backend, obs_mode, camera_size, split, difficulty, receptacles,
-                              force_threshold, env_kwargs) for e in dict.fromkeys(env_ids)}
+                              force_threshold, target_frame, env_kwargs) for e in dict.fromkeys(env_ids)}
     if sim_backend == "physx_cpu":
         return CpuPoolTaskEnv(env_ids, int(envs_per_task), onehot_index, num_tasks_max, kwargs,
                               num_workers=num_workers, seed=seed, device=device or "cpu")

@@ -43,15 +43,16 @@ kwargs (besides ManiSkill's num_envs, obs_mode, control_mode (only "suction_ctrl
 render_mode, sim_backend, reconfiguration_freq, sensor_configs, ...): task_names, split ("train" |
 "eval"), difficulty ("easy" | "hard" | "all"), receptacles (subset of the object receptacles, or
 None), camera_size (head camera resolution, default 64), force_threshold (newtons; "auto" = 30 kN
-on the train split and none on eval, as in the paper; None disables), num_tasks_max (one-hot
+on the train split and none on eval, as in the paper; None disables), target_frame ("start" |
+"base", the frame of the target vectors in the state, see Observations), num_tasks_max (one-hot
 width), onehot_index (int or one per sub-scene), data_dir (episode cache root). Unknown kwargs, an
 unknown split / difficulty / task / obs_mode raise one clear error naming the problem.
 
 Observations (`obs_mode` "state" or a camera mode "depth" / "rgb" / "rgb+depth" / "rgbd"): the
 agent part is empty; `extra` holds "state" [B, 20] (ee->object-start 3, ee->goal 3, holding 1,
-ee->rest 3, arm joints 7, base egomotion 3 -- the two target vectors expressed in the robot's start
-frame with the targets fixed at episode start, ee->rest in the current base frame, egomotion
-(dx, dy, dyaw) of the base in its start frame) and "task_onehot" [B, num_tasks_max]. With a camera
+ee->rest 3, arm joints 7, base egomotion 3 -- the two target vectors (targets fixed at episode
+start) expressed in the robot's start frame, or with target_frame="base" in its current base frame,
+ee->rest in the current base frame, egomotion (dx, dy, dyaw) of the base in its start frame) and "task_onehot" [B, num_tasks_max]. With a camera
 mode the head depth/RGB camera (camera_size^2) is in sensor_data["fetch_head"].
 `tasks.observations.to_contract_obs(raw_obs)` (also `env.contract_obs(raw_obs)`) maps any of these
 raw observations to the learner's contract keys (tasks/api.py).
@@ -104,6 +105,9 @@ STATE_DIM = 20
 SIM_FREQ, CONTROL_FREQ = 60, 20  # 3 physics substeps per control step
 CAMERA_MODES = ("depth", "rgb", "rgb+depth", "rgbd", "sensor_data")
 OBS_MODES = ("state", "state_dict", "none") + CAMERA_MODES
+# Frame of the ee->object-start and ee->goal vectors: the robot's base at the episode start, or
+# its base now (then the vector turns with the robot and maps linearly onto arm motions).
+TARGET_FRAMES = ("start", "base")
 
 
 @register_agent()
@@ -152,7 +156,8 @@ class FetchHomeEnv(BaseEnv):
 
     def __init__(self, *args, robot_uids="fetch_suction", task_names: Optional[Sequence[str]] = None,
                  split: str = "train", difficulty: str = "all", receptacles: Optional[Sequence[str]] = None,
-                 camera_size: int = 64, force_threshold: Any = "auto", num_tasks_max: int = 1,
+                 camera_size: int = 64, force_threshold: Any = "auto", target_frame: str = "start",
+                 num_tasks_max: int = 1,
                  onehot_index: Any = 0, data_dir: Optional[str] = None, num_envs: int = 1,
                  reconfiguration_freq: Optional[int] = None, control_mode: Optional[str] = None,
                  obs_mode: Optional[str] = None, **kwargs):
@@ -177,6 +182,9 @@ class FetchHomeEnv(BaseEnv):
                              "(10-D action: 7 arm deltas, base forward, base yaw, grip)")
         if not isinstance(camera_size, int) or camera_size < 8:
             raise ValueError(f"camera_size must be an int >= 8, got {camera_size!r}")
+        if target_frame not in TARGET_FRAMES:
+            raise ValueError(f"unknown target_frame {target_frame!r}: expected one of {TARGET_FRAMES}")
+        self.target_frame = target_frame
         names = list(task_names) if task_names is not None else [self.default_task]
         if len(names) not in (1, num_envs):
             raise ValueError(f"task_names has {len(names)} entries; give 1 or num_envs={num_envs}")
@@ -862,15 +870,16 @@ class FetchHomeEnv(BaseEnv):
         ee = self.ee_pos
         c0, sn0 = torch.cos(s0[:, 2:3]), torch.sin(s0[:, 2:3])
         c, s = torch.cos(base[:, 2:3]), torch.sin(base[:, 2:3])
-        # vectors to rotate: [ee->obj_start, ee->goal] into the start frame; ee - base into the base frame
+        # [ee->obj_start, ee->goal] rotated into the target frame; ee - base into the base frame
         v = torch.stack([self.obj_start - ee, self.goal_pos - ee], 1)  # [B, 2, 3]
         vx, vy = v[..., 0], v[..., 1]
-        v_start = torch.stack([c0 * vx + sn0 * vy, -sn0 * vx + c0 * vy, v[..., 2]], 2).reshape(-1, 6)
+        ct, st = (c0, sn0) if self.target_frame == "start" else (c, s)
+        v_target = torch.stack([ct * vx + st * vy, -st * vx + ct * vy, v[..., 2]], 2).reshape(-1, 6)
         rx, ry = ee[:, 0:1] - base[:, 0:1], ee[:, 1:2] - base[:, 1:2]
         ee_base = torch.cat([c * rx + s * ry, -s * rx + c * ry, ee[:, 2:3]], 1)
         dx, dy = base[:, 0:1] - s0[:, 0:1], base[:, 1:2] - s0[:, 1:2]
         ego = torch.cat([c0 * dx + sn0 * dy, -sn0 * dx + c0 * dy, _wrap(base[:, 2:3] - s0[:, 2:3])], 1)
-        state = torch.cat([v_start, self.holding_obj.float()[:, None], self.ee_rest_base[None] - ee_base,
+        state = torch.cat([v_target, self.holding_obj.float()[:, None], self.ee_rest_base[None] - ee_base,
                            qpos[:, self.arm_idx], ego], 1)
         return dict(state=state, task_onehot=self._onehot)
 

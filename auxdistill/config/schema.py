@@ -12,6 +12,7 @@ RECEPTACLES = ("open", "fridge", "cabinet")
 SPLITS = ("train", "eval")
 DIFFICULTIES = ("easy", "hard", "all")
 OBS_MODES = ("state", "depth", "rgb", "rgbd")
+TARGET_FRAMES = ("start", "base")
 SIM_BACKENDS = ("physx_cpu", "physx_cuda")
 METHODS = ("auxdistill", "no_distill", "monolithic", "rl_curriculum")
 
@@ -109,6 +110,9 @@ class SimConfig:
 class ObsConfig:
     mode: str = "state"
     camera_size: int = 64
+    # Frame of the ee->object and ee->goal vectors in the state: "start" (the robot at the episode
+    # start, as the paper specifies the goal) or "base" (the robot's base now). The toy env has none.
+    target_frame: str = "start"
 
 
 @dataclass

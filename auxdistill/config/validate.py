@@ -83,6 +83,7 @@ def validate(cfg: DictConfig, known_env_ids: tuple[str, ...] | None = None) -> D
     if cfg.ppo.lr <= 0:
         raise ConfigError(f"ppo.lr={cfg.ppo.lr} must be > 0")
     _check_choice("obs.mode", cfg.obs.mode, schema.OBS_MODES)
+    _check_choice("obs.target_frame", cfg.obs.target_frame, schema.TARGET_FRAMES)
     if cfg.obs.camera_size < 16:
         raise ConfigError(f"obs.camera_size={cfg.obs.camera_size} must be >= 16")
     _check_choice("sim.backend", cfg.sim.backend, schema.SIM_BACKENDS)

@@ -8,7 +8,7 @@ The real env is asked for with these keyword arguments:
   onehot_index     one-hot id per listed task (the RL Curriculum's stage 2 shows the main task
                    under the fresh id N + 1)
   num_tasks_max    one-hot width (task.max_tasks)
-  obs_mode, camera_size                   obs.mode / obs.camera_size
+  obs_mode, camera_size, target_frame     obs.mode / obs.camera_size / obs.target_frame
   split, difficulty, receptacles          task.split / task.difficulty / task.receptacles
                                           (evaluation overrides split and difficulty)
   sim_backend, num_workers                sim.backend / sim.num_workers
@@ -92,6 +92,7 @@ def make_env(layout: TaskLayout, task: TaskConfig, obs: ObsConfig, sim: SimConfi
         num_tasks_max=layout.num_tasks_max,
         obs_mode=obs.mode,
         camera_size=obs.camera_size,
+        target_frame=obs.target_frame,
         split=split,
         difficulty=difficulty,
         receptacles=list(task.receptacles),

@@ -106,6 +106,7 @@ def test_validated_config_is_read_only():
         (["task.max_tasks=3"], "task.max_tasks=3 is smaller than the 6 task ids needed"),
         (["method=rl_curriculum", "task.max_tasks=6"], "smaller than the 7 task ids needed"),
         (["obs.mode=lidar"], "obs.mode='lidar' is not one of state, depth, rgb, rgbd"),
+        (["obs.target_frame=ee"], "obs.target_frame='ee' is not one of start, base"),
         (["task.difficulty=medium"], "task.difficulty='medium' is not one of easy, hard, all"),
         (["ppo.gamma_aux=1.5"], "ppo.gamma_aux=1.5 must be in [0, 1]"),
         (["task.receptacles=[open,garage]"], "task.receptacles='garage'"),

@@ -266,11 +266,19 @@ def test_maniskill_pickcube_pool():
         env.close()
 
 
+def test_world_envs_get_the_world_kwargs():
+    kw = _make_kwargs("FetchPick-v0", 1, "physx_cpu", "depth", 32, "eval", "easy", ["open"], None, "base",
+                      {"FetchPick-v0": {"data_dir": "/x"}, "FetchPlace-v0": {"data_dir": "/y"}})
+    assert (kw["target_frame"], kw["camera_size"], kw["split"], kw["difficulty"]) == ("base", 32, "eval", "easy")
+    assert kw["receptacles"] == ["open"] and kw["force_threshold"] is None and kw["data_dir"] == "/x"
+
+
 def test_vector_backend_with_maniskill_env_on_cpu():
     """The GPU-path wrapper around a real ManiSkill env (physx_cpu, one sub-scene): per-slot
     horizon from the registry, partial reset through env_idx, seeds through reset(seed=[...])."""
     kw = {"PickCube-v1": _make_kwargs("PickCube-v1", 1, "physx_cpu", "state", 64, "train", "all",
-                                      None, None, {})}
+                                      None, None, "start", {})}
+    assert "target_frame" not in kw["PickCube-v1"]  # stock envs get no world kwargs
     env = VectorTaskEnv(["PickCube-v1"], 1, [0], 8, kw, seed=0)
     try:
         assert env._horizon.tolist() == [50]

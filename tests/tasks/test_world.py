@@ -50,6 +50,35 @@ def test_obs_info_contract(env):
     assert torch.isfinite(r).all() and info["plan_stage"].dtype == torch.long
 
 
+def _rotate_into(yaw, v):
+    c, s = math.cos(yaw), math.sin(yaw)
+    return torch.tensor([c * v[0] + s * v[1], -s * v[0] + c * v[1], v[2]])
+
+
+def test_target_frame_base_turns_with_the_robot():
+    e = gym.make("FetchRearrange-v0", num_envs=1, obs_mode="state", split="eval", force_threshold=None,
+                 target_frame="base")
+    try:
+        e.reset(seed=5)
+        turn = np.zeros(10, dtype=np.float32)
+        turn[8] = 1.0  # base yaw
+        for _ in range(8):
+            obs, *_ = e.step(turn)
+        u = e.unwrapped
+        s = to_contract_obs(obs)["state"][0]
+        yaw, yaw0 = float(u.robot_qpos[0, 2]), float(u.base_start[0, 2])
+        assert abs(W._wrap(torch.tensor(yaw - yaw0))) > 0.3  # the robot really turned
+        for sl, target in ((slice(0, 3), u.obj_start[0]), (slice(3, 6), u.goal_pos[0])):
+            v = target - u.ee_pos[0]
+            assert torch.allclose(s[sl], _rotate_into(yaw, v), atol=1e-4)
+            assert not torch.allclose(s[sl], _rotate_into(yaw0, v), atol=1e-2)
+        assert abs(float(s[19]) - float(W._wrap(torch.tensor(yaw - yaw0)))) < 1e-4
+    finally:
+        e.close()
+    with pytest.raises(ValueError, match="unknown target_frame 'ee'"):
+        gym.make("FetchRearrange-v0", target_frame="ee")
+
+
 def _put_object_at_ee(u, offset=(0.0, 0.0, -0.08)):
     from mani_skill.utils.structs import Pose
 

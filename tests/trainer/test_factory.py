@@ -17,7 +17,8 @@ def _capture(monkeypatch):
 
 def test_kwargs_for_each_method_layout(monkeypatch):
     calls = _capture(monkeypatch)
-    cfg = typed_cfg(["method=rl_curriculum", "obs=depth", "obs.camera_size=32", "sim.num_workers=3"])
+    cfg = typed_cfg(["method=rl_curriculum", "obs=depth", "obs.camera_size=32", "obs.target_frame=base",
+                     "sim.num_workers=3"])
     names = [cfg.task.name] + [t.name for t in cfg.aux.tasks]
     ids = [cfg.task.env_id] + [t.env_id for t in cfg.aux.tasks]
     stage1, stage2 = layouts_for(names, ids, 2, cfg.task.max_tasks, True, True)
@@ -30,6 +31,7 @@ def test_kwargs_for_each_method_layout(monkeypatch):
     assert (b["split"], b["difficulty"]) == ("eval", "hard")
     for kw in (a, b):
         assert kw["obs_mode"] == "depth" and kw["camera_size"] == 32 and kw["num_workers"] == 3
+        assert kw["target_frame"] == "base"
         assert kw["num_tasks_max"] == cfg.task.max_tasks and kw["sim_backend"] == cfg.sim.backend
         assert kw["receptacles"] == list(cfg.task.receptacles)
 
