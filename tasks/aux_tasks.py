@@ -203,8 +203,7 @@ class AuxSpec(S.TaskSpec):
         f["open_event"][env_idx] = False
         f["grasp_event"][env_idx] = False
 
-    def update_distances(self, env):
-        super().update_distances(env)
+    def update_flags(self, env):
         f = self._flags(env)
         op, gr = S.is_open(env), S.grasp_handle(env)
         f["open_event"] = op & ~f["opened"]

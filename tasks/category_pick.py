@@ -171,17 +171,18 @@ class FetchCategoryPickEnv(FetchHomeEnv):
         idx = env_idx.cpu().numpy().tolist()
         pos = torch.tensor([self._distractor_layout(i, self._batched_episode_rng[i]) for i in idx],
                            dtype=torch.float32, device=self.device)  # [b, K, 3]
+        yaws = torch.tensor(np.array([rng.uniform(0.0, 2 * math.pi, len(self.distractors))
+                                      for rng in (self._batched_episode_rng[i] for i in idx)]), dtype=torch.float32,
+                            device=self.device)  # [b, K], each sub-env's own episode RNG
         b = len(idx)
         for j, actor in enumerate(self.distractors):
-            yaw = torch.rand(b, device=self.device) * 2 * math.pi
+            yaw = yaws[:, j]
             q = torch.stack([torch.cos(yaw / 2), torch.zeros_like(yaw), torch.zeros_like(yaw), torch.sin(yaw / 2)], 1)
             actor.set_pose(Pose.create_from_pq(pos[:, j], q))
             actor.set_linear_velocity(torch.zeros(b, 3, device=self.device))
             actor.set_angular_velocity(torch.zeros(b, 3, device=self.device))
         self.distractor_pos[env_idx] = pos
-        if self.gpu_sim_enabled:  # push the poses now (the world already stepped its reset)
-            self.scene._gpu_apply_all()
-        self._invalidate()
+        self._invalidate()  # (on GPU, ManiSkill's reset applies these poses after this hook)
 
     # ------------------------------------------------------------------------------------------
     def _get_obs_extra(self, info: dict):

@@ -932,9 +932,7 @@ class VectorTaskEnv(_BatchedBase):
         if bool(done.any()):
             final_obs = {k: v.clone() for k, v in obs.items()}
             idx = torch.nonzero(done).flatten()
-            for b in idx.tolist():
-                self._seeds[b] = self._next_seed(b)
-            raw, rinfo = self.env.reset(seed=list(self._seeds), options=dict(env_idx=idx))
+            raw, rinfo = self._reset_slots(idx)
             self._t[idx] = 0
             obs = self._contract(raw)
             rplan = self._plan_t(rinfo)
@@ -947,6 +945,25 @@ class VectorTaskEnv(_BatchedBase):
         out_info["final_obs"] = final_obs
         self._episode_stats(reward, done, success, final_picked, out_info)
         return obs, reward, term, trunc, out_info
+
+    def _reset_slots(self, idx: torch.Tensor):
+        """Reset the sub-scenes idx with their next episode seeds. ManiSkill's reset(seed=[B seeds])
+        rebuilds the numpy RNGs of all B sub-scenes, twice (over 0.1 ms each, so a third of a second
+        per step at B = 2,048), so for a ManiSkill env only the reset ones are re-seeded here and
+        torch's RNG is seeded as ManiSkill would (from the first reset sub-scene's seed)."""
+        slots = idx.tolist()
+        for b in slots:
+            self._seeds[b] = self._next_seed(b)
+        base = self.env.unwrapped
+        if getattr(base, "_batched_episode_rng", None) is None or getattr(base, "_episode_seed", None) is None:
+            return self.env.reset(seed=list(self._seeds), options=dict(env_idx=idx))
+        seeds = [self._seeds[b] for b in slots]
+        base._episode_seed[slots] = seeds
+        base._batched_episode_rng[slots] = [np.random.RandomState(s) for s in seeds]
+        base._episode_rng = base._batched_episode_rng[0]  # as ManiSkill keeps it (older tasks use it)
+        with torch.random.fork_rng(devices=[self.device] if self.device.type == "cuda" else []):
+            torch.manual_seed(seeds[0])
+            return self.env.reset(options=dict(env_idx=idx))
 
     def close(self) -> None:
         if self.env is not None:

@@ -101,11 +101,8 @@ class TaskSpec:
             env.dist_prev[n][env_idx] = cur[env_idx]
             env.dist_delta[n][env_idx] = 0.0
 
-    def update_distances(self, env):
-        for n in self.distances:
-            cur = DISTANCES[n](env)
-            env.dist_delta[n] = env.dist_prev[n] - cur
-            env.dist_prev[n] = cur
+    def update_flags(self, env):
+        """Per-step bookkeeping of this task after the world updated the distance deltas."""
 
     # --- evaluation -------------------------------------------------------------------------
     def stage(self, env) -> torch.Tensor:

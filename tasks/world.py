@@ -194,6 +194,7 @@ class FetchHomeEnv(BaseEnv):
                 raise ValueError(f"unknown task {n!r}: expected one of {sorted(S.TASK_SPECS)}")
         self.unique_specs = [S.TASK_SPECS[n] for n in dict.fromkeys(names)]
         self._task_of_env = np.array([[s.name for s in self.unique_specs].index(n) for n in names])
+        self._distance_fns = {d: S.DISTANCES[d] for s in self.unique_specs for d in s.distances}
         if isinstance(onehot_index, int):
             onehot_index = [onehot_index] * num_envs
         onehot_index = list(onehot_index)
@@ -274,19 +275,18 @@ class FetchHomeEnv(BaseEnv):
             self.categories.append(int(ep["category"]))
         self.ground = build_ground(self.scene, floor_width=30)
         self.ground.set_collision_group_bit(group=2, bit_idx=FETCH_WHEELS_COLLISION_BIT, bit=1)
-        statics, fridges, cabinets, objs, goals = [], [], [], [], []
+        statics, fridges, cabinets, objs = [], [], [], []
         for i, lay in enumerate(self.layouts):
             statics.append(self._build_static(i, lay))
             fridges.append(self._build_fridge(i, lay))
             cabinets.append(self._build_cabinet(i, lay))
             objs.append(self._build_object(i, CATEGORIES[self.categories[i]]))
-            goals.append(self._build_goal(i))
         self.static = Actor.merge(statics, "static")
         self.fridge = Articulation.merge(fridges, "fridge", merge_links=True)
         self.cabinet = Articulation.merge(cabinets, "cabinet", merge_links=True)
         self.obj = Actor.merge(objs, "object")
-        self.goal_marker = Actor.merge(goals, "goal_marker")
-        self._hidden_objects.extend(goals)  # per-sub-scene actors (merged ones cannot be hidden)
+        self.goal_marker = self._build_goal_marker()
+        self._hidden_objects.append(self.goal_marker)  # shown only in human renders / recordings
         for art in (self.fridge, self.cabinet):
             j = art.active_joints[0]
             j.set_drive_properties(stiffness=2000.0, damping=300.0, force_limit=2000.0)
@@ -430,12 +430,14 @@ class FetchHomeEnv(BaseEnv):
     def _build_object(self, i, cat):
         return self._object_builder(i, cat, sapien.Pose([0, 0, 2.0 + i])).build(name=f"object_{i}")
 
-    def _build_goal(self, i):
+    def _build_goal_marker(self):
+        """One visual-only actor over all sub-scenes (not a merge of per-scene actors: ManiSkill can
+        hide only unmerged actors, and on GPU a hidden actor's set_pose is deferred until it is
+        shown, so the sensors never see the marker)."""
         b = self.scene.create_actor_builder()
-        b.set_scene_idxs([i])
         b.add_sphere_visual(radius=0.04, material=self._color((0.1, 0.9, 0.1, 0.6)))
         b.initial_pose = sapien.Pose([0, 0, -1.0])
-        return b.build_kinematic(name=f"goal_{i}")
+        return b.build_kinematic(name="goal_marker")
 
     def _make_layout_tensors(self):
         dev = self.device
@@ -506,9 +508,29 @@ class FetchHomeEnv(BaseEnv):
             # a seeded reset fully determines the episode, layout included (pass
             # options={"reconfigure": False} to keep the built layout, e.g. from a worker pool)
             options["reconfigure"] = True
+        kept = self._controller_targets() if "env_idx" in options else None
         obs, info = super().reset(seed=seed, options=options)
+        if kept is not None:
+            self._restore_controller_targets(kept, options["env_idx"])
         info.update(self.get_info())
         return obs, info
+
+    def _controller_targets(self) -> dict:
+        """Copies of the accumulated joint targets of the controllers (the arm's use_target)."""
+        subs = getattr(self.agent.controller, "controllers", {})
+        return {(name, attr): getattr(c, attr).clone() for name, c in subs.items()
+                for attr in ("_start_qpos", "_target_qpos") if isinstance(getattr(c, attr, None), torch.Tensor)}
+
+    def _restore_controller_targets(self, kept: dict, env_idx) -> None:
+        """ManiSkill's partial reset ends by resetting every controller of every sub-env (its reset
+        mask is all ones again by then), which would snap the arm targets of the sub-envs still
+        running to their current, sagged joint positions. Put those sub-envs' targets back."""
+        running = torch.ones(self.num_envs, dtype=torch.bool, device=self.device)
+        running[torch.as_tensor(env_idx, device=self.device).long()] = False
+        subs = self.agent.controller.controllers
+        for (name, attr), old in kept.items():
+            cur = getattr(subs[name], attr)
+            cur[running] = old[running]
 
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
         idx = env_idx.cpu().numpy().tolist()
@@ -553,7 +575,10 @@ class FetchHomeEnv(BaseEnv):
             self._apply_joint_targets(env_idx)
             # object and goal
             obj_p = torch.tensor([self._object_start(i, e) for i, e in zip(idx, eps)], dtype=torch.float32)
-            yaw = torch.rand(b) * 2 * math.pi
+            # each sub-env's own episode RNG (under a seeded reset ManiSkill seeds torch's global
+            # RNG from sub-env 0's seed alone, so torch.rand would repeat across partial resets)
+            yaw = torch.tensor([self._batched_episode_rng[i].uniform(0.0, 2 * math.pi) for i in idx],
+                               dtype=torch.float32)
             q = torch.stack([torch.cos(yaw / 2), torch.zeros(b), torch.zeros(b), torch.sin(yaw / 2)], 1)
             self.obj.set_pose(Pose.create_from_pq(obj_p, q))
             self.obj.set_linear_velocity(torch.zeros(b, 3))
@@ -710,18 +735,17 @@ class FetchHomeEnv(BaseEnv):
             fn(mask)
 
     def _apply_joint_targets(self, env_idx=None):
+        """Push fridge_target / drawer_target of the sub-envs in env_idx (default all) to the joint
+        drives. Through the articulation, not the joint: a merged joint's GPU setter indexes all B
+        sub-scenes' joint slots and cannot take a subset of 2 .. B-1 of them."""
         jf, jc = self.fridge.active_joints[0], self.cabinet.active_joints[0]
-        if self.gpu_sim_enabled:
-            mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
-            mask[env_idx if env_idx is not None else slice(None)] = True
-            old = self.scene._reset_mask
-            self.scene._reset_mask = mask
-            jf.set_drive_target(self.fridge_target[mask])
-            jc.set_drive_target(self.drawer_target[mask])
-            self.scene._reset_mask = old
-        else:
-            jf.set_drive_target(self.fridge_target[:1])
-            jc.set_drive_target(self.drawer_target[:1])
+        mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
+        mask[env_idx if env_idx is not None else slice(None)] = True
+
+        def setter(m):
+            self.fridge.set_joint_drive_targets(self.fridge_target[m][:, None], joints=[jf])
+            self.cabinet.set_joint_drive_targets(self.drawer_target[m][:, None], joints=[jc])
+        self._set_masked(mask, setter)
 
     def _update_grasp(self, grip: torch.Tensor):
         self._invalidate()
@@ -810,8 +834,14 @@ class FetchHomeEnv(BaseEnv):
         if self.force_threshold is not None:
             f = self.agent.robot.get_net_contact_forces(self._force_links)
             self.max_force = torch.linalg.norm(f, dim=-1).max(dim=1).values
+        # each distance once per step: specs share names (ee_obj, ee_rest, ...), and a second
+        # update in the same step would see prev == cur and zero the delta
+        for n, dist in self._distance_fns.items():
+            cur = dist(self)
+            self.dist_delta[n] = self.dist_prev[n] - cur
+            self.dist_prev[n] = cur
         for spec in self.unique_specs:
-            spec.update_distances(self)
+            spec.update_flags(self)
 
     @property
     def _force_links(self):

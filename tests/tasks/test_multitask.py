@@ -296,6 +296,13 @@ def test_vector_backend_with_maniskill_env_on_cpu():
             runs.append(states)
         for x, y in zip(*runs):
             assert torch.allclose(x, y)
+        # the auto-reset (which re-seeds only the finished sub-scenes) starts exactly the episode
+        # that ManiSkill's own reset with that episode's seed starts
+        after_auto_reset = runs[0][50]
+        raw, _ = env.env.reset(seed=[episode_seed(4, 0, 1)])
+        assert torch.allclose(env._contract(raw)["state"], after_auto_reset)
+        raw, _ = env.env.reset(seed=[episode_seed(4, 0, 2)])
+        assert not torch.allclose(env._contract(raw)["state"], after_auto_reset)
     finally:
         env.close()
 
