@@ -112,11 +112,22 @@ class TaskSpec:
         return torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
 
     def fail(self, env) -> torch.Tensor:
-        caps = torch.tensor(self.stage_caps, device=env.device)
+        caps = _stage_caps(self.stage_caps, env.device)
         return env.stage_steps >= caps[env.stage.clamp(0, len(self.stage_caps) - 1)]
 
     def reward(self, env, info) -> torch.Tensor:
         return torch.zeros(env.num_envs, device=env.device)
+
+
+_CAPS: dict = {}
+
+
+def _stage_caps(caps: tuple, device) -> torch.Tensor:
+    """The caps as a tensor on device, made once (not a host-to-device copy every step)."""
+    key = (caps, str(device))
+    if key not in _CAPS:
+        _CAPS[key] = torch.tensor(caps, device=device)
+    return _CAPS[key]
 
 
 @dataclass(frozen=True)
