@@ -2,11 +2,13 @@
 # Writes results/bench/<name>.json and prints a table. Not a test: numbers are not asserted.
 name: ${hydra:runtime.choices.sim}
 baseline_env: PickCube-v1
-# Single-process env steps/s (physx_cpu only) of each task with state observations, and of the
-# first task with a depth camera (depth_steps: 0 skips it; it needs a Vulkan renderer).
+# Env steps/s of each task with state observations, and of the first task with a depth camera
+# (depth_steps: 0 skips it; it needs a Vulkan renderer), each beside baseline_env: on CPU one
+# physx_cpu process, with sim=gpu one physx_cuda batch of gpu_batch sub-scenes per task.
 env_steps: 600
 depth_steps: 40
 camera_size: 64
+gpu_batch: 256
 tasks: [FetchRearrange-v0, FetchPick-v0, FetchPlace-v0, FetchOpenFridge-v0, FetchOpenCabinet-v0,
         FetchPickFromFridge-v0]
 # The multi-task env (main + 5 aux) and end-to-end training use these training overrides. On a GPU,

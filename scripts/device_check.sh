@@ -13,7 +13,8 @@ export PYTHONPATH="/tmp/site:$PWD" PYTHONUNBUFFERED=1
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$out/gpu.txt"
 python3 scripts/check_render.py || export VK_DRIVER_FILES=/usr/local/nvidia/share/vulkan/icd.d/nvidia_icd.json
 timeout 210 python3 -m pytest -q -m gpu -p no:cacheprovider tests 2>&1 | tee "$out/gpu_tests.log" | tail -15
-timeout 270 python3 -m auxdistill.bench.app sim=gpu name=gpu env_steps=0 depth_steps=0 \
+timeout 270 python3 -m auxdistill.bench.app sim=gpu name=gpu env_steps=30 depth_steps=30 camera_size=128 \
+    gpu_batch=256 "tasks=[FetchRearrange-v0]" \
     "train_overrides=['scale=smoke','scale.envs_per_task=171','obs=depth','obs.camera_size=128','ppo.rollout_steps=32']" \
     multitask_steps=50 train_updates=3 update_repeats=3 2>&1 | tee "$out/bench.log" | tail -25
 cp results/bench/gpu.json "$out/" 2>/dev/null || true

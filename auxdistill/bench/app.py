@@ -2,7 +2,7 @@
 run (so ratios hold on any machine), written to results/bench/<name>.json and printed as a table.
 
     auxdistill-bench                      # CPU: physx_cpu worker processes, state and depth
-    auxdistill-bench sim=gpu name=h100    # GPU: the batched physx_cuda env (see conf/bench.yaml)
+    auxdistill-bench sim=gpu name=h100    # GPU: physx_cuda batches (see conf/bench.yaml)
 
 Targets (issue 7): FetchRearrange state >= 0.8x PickCube-v1; training >= 0.6x raw env steps/s;
 AuxDistill update <= 1.3x No-Distill; on one H100 >= 10k env steps/s with 128x128 depth and
@@ -43,6 +43,38 @@ def _runner(cfg, run_dir: Path):
     return build_runner(cfg, run_dir, {}, with_eval=False, progress_bar=False, resume="never")
 
 
+def _batched_task_rows(cfg: DictConfig, add) -> float:
+    """GPU: the stock reference and each task as one physx_cuda batch of cfg.gpu_batch sub-scenes,
+    state (cfg.env_steps) and, for the first task, depth (cfg.depth_steps); 0 steps skips a mode.
+    Returns the reference's steps/s by observation mode (the modes measured)."""
+    from tasks.multitask import make_multitask_env
+
+    n, cs = cfg.gpu_batch, cfg.camera_size
+
+    def rate(env_id: str, obs_mode: str, steps: int) -> float:
+        env = make_multitask_env([env_id], n, sim_backend="physx_cuda", obs_mode=obs_mode, camera_size=cs,
+                                 seed=0)
+        try:
+            return measure.batched_env_steps_per_s(env, steps)
+        finally:
+            env.close()
+
+    refs = {}
+    for mode, steps, env_ids in (("state", cfg.env_steps, list(cfg.tasks)),
+                                 ("depth", cfg.depth_steps, list(cfg.tasks)[:1])):
+        if steps <= 0:
+            continue
+        label = "state" if mode == "state" else f"depth {cs}x{cs}"
+        ref = rate(cfg.baseline_env, mode, steps)
+        add(f"{cfg.baseline_env} {label} ({n} sub-scenes)", ref, "steps/s")
+        refs[mode] = ref
+        for env_id in env_ids:
+            target = ">= 0.8" if (env_id, mode) == ("FetchRearrange-v0", "state") else None
+            add(f"{env_id} {label} ({n} sub-scenes)", rate(env_id, mode, steps), "steps/s",
+                cfg.baseline_env, ref, target)
+    return refs
+
+
 def run_bench(cfg: DictConfig) -> dict:
     from auxdistill.envs.factory import layouts_for, make_env
 
@@ -59,6 +91,7 @@ def run_bench(cfg: DictConfig) -> dict:
     backend = cfg.sim.backend
     if backend == "physx_cpu":
         base = measure.single_env_steps_per_s(cfg.baseline_env, cfg.env_steps, obs_mode="state")
+        refs = {"state": base}
         add(f"{cfg.baseline_env} state (1 process)", base, "steps/s")
         for env_id in cfg.tasks:
             v = measure.single_env_steps_per_s(env_id, cfg.env_steps, obs_mode="state")
@@ -66,16 +99,16 @@ def run_bench(cfg: DictConfig) -> dict:
             add(f"{env_id} state (1 process)", v, "steps/s", cfg.baseline_env, base, target)
         cs = cfg.camera_size
         if cfg.depth_steps > 0:  # needs a Vulkan renderer (lavapipe on CPU)
-            base_d = measure.single_env_steps_per_s(cfg.baseline_env, cfg.depth_steps,
-                                                    obs_mode="depth",
+            base_d = measure.single_env_steps_per_s(cfg.baseline_env, cfg.depth_steps, obs_mode="depth",
                                                     sensor_configs=dict(width=cs, height=cs))
+            refs["depth"] = base_d
             add(f"{cfg.baseline_env} depth {cs}x{cs} (1 process)", base_d, "steps/s")
             v = measure.single_env_steps_per_s(cfg.tasks[0], cfg.depth_steps, obs_mode="depth",
                                                camera_size=cs)
             add(f"{cfg.tasks[0]} depth {cs}x{cs} (1 process)", v, "steps/s", cfg.baseline_env,
                 base_d)
     else:
-        base = None
+        refs = _batched_task_rows(cfg, add)
 
     # The training config gets the bench's sim group choice and any sim.* values set on it.
     overrides = list(cfg.train_overrides) + [f"sim={HydraConfig.get().runtime.choices['sim']}"]
@@ -91,9 +124,10 @@ def run_bench(cfg: DictConfig) -> dict:
         raw = measure.batched_env_steps_per_s(env, cfg.multitask_steps)
     finally:
         env.close()
+    ref = refs.get(train_cfg.obs.mode)  # the reference in the same observation mode, if measured
+    where = f"{train_cfg.sim.num_workers} workers" if backend == "physx_cpu" else "one physx_cuda batch"
     add(f"multi-task env, {len(ids)} tasks x {train_cfg.scale.envs_per_task} "
-        f"({train_cfg.obs.mode}, {train_cfg.sim.num_workers} workers)", raw, "steps/s",
-        cfg.baseline_env if base else "", base)
+        f"({train_cfg.obs.mode}, {where})", raw, "steps/s", cfg.baseline_env if ref else "", ref)
 
     steps_per_update = layout.num_envs * train_cfg.ppo.rollout_steps
     budget = dict(total_steps=steps_per_update * cfg.train_updates, checkpoint_every=10**9,

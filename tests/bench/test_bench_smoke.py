@@ -34,3 +34,24 @@ def test_bench_runs_and_writes_every_measurement(tmp_path):
     assert result["memory"]["host_process_mb"] > 0
     assert "ratio" in proc.stdout and str(out.relative_to(ROOT)) in proc.stdout
     out.unlink()
+
+
+def test_gpu_rows_put_each_task_beside_the_reference_batch():
+    """The sim=gpu rows (one physx_cuda batch per env id), run here on the single-batch wrapper
+    around the CPU test envs: every task row has the reference of its own mode."""
+    from omegaconf import OmegaConf
+
+    import tasks.testing as T
+    from auxdistill.bench.app import _batched_task_rows
+
+    cfg = OmegaConf.create(dict(baseline_env=T.TEST_ENV_ID, tasks=[T.TEST_ENV_B_ID, T.TEST_ENV_ID],
+                                gpu_batch=3, camera_size=8, env_steps=4, depth_steps=2))
+    rows = []
+    refs = _batched_task_rows(cfg, lambda what, value, unit, reference="", ref_value=None, target=None:
+                              rows.append((what, value, reference, ref_value)))
+    assert [r[0] for r in rows] == [f"{T.TEST_ENV_ID} state (3 sub-scenes)", f"{T.TEST_ENV_B_ID} state (3 sub-scenes)",
+                                    f"{T.TEST_ENV_ID} state (3 sub-scenes)", f"{T.TEST_ENV_ID} depth 8x8 (3 sub-scenes)",
+                                    f"{T.TEST_ENV_B_ID} depth 8x8 (3 sub-scenes)"]
+    assert set(refs) == {"state", "depth"} and all(v > 0 for v in refs.values())
+    assert rows[1][3] == refs["state"] and rows[4][3] == refs["depth"]
+    assert all(r[2] == T.TEST_ENV_ID for r in rows[1:3] + rows[4:])
