@@ -112,9 +112,7 @@ class FetchCategoryPickEnv(FetchHomeEnv):
             if not kept:
                 raise ValueError(f"no {name} episodes with target categories {sorted(keep)}")
             self.episodes[name] = kept
-            self._by_layout[name] = {}
-            for i, e in enumerate(kept):
-                self._by_layout[name].setdefault(e["layout"], []).append(i)
+        self._index_episodes()
         self._filtered = True
 
     def _load_scene(self, options: dict):

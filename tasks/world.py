@@ -30,7 +30,8 @@ one for all). The spec samples the episode (from the versioned episode cache, ta
 sets its start state, and gives reward, success, failure, horizon and plan stages.
 
 Episodes and layouts: a sub-scene's layout (room, furniture sizes and poses) and object category are
-fixed when the scene is built; resets in between draw episodes of that layout. On CPU (num_envs=1)
+fixed when the scene is built; resets in between draw episodes of that layout and, where the task
+has them, of that object category (placements are checked per object size). On CPU (num_envs=1)
 the default reconfiguration_freq is 1 (a new layout every episode; a rebuild costs ~0.1 s); a
 seeded reset rebuilds (unless options["reconfigure"] is given), so `reset(seed=s)` fully
 determines the episode; `reset(options=
@@ -212,10 +213,7 @@ class FetchHomeEnv(BaseEnv):
         self.episodes = {}  # spec name -> filtered list
         for spec in self.unique_specs:
             self.episodes[spec.name] = spec.filter_episodes(all_eps, difficulty, receptacles)
-        self._by_layout = {name: {} for name in self.episodes}
-        for name, eps in self.episodes.items():
-            for i, e in enumerate(eps):
-                self._by_layout[name].setdefault(e["layout"], []).append(i)
+        self._index_episodes()
         self.camera_size = camera_size
         sc = kwargs.pop("sensor_configs", None) or {}
         kwargs["sensor_configs"] = {"width": camera_size, "height": camera_size, **sc}
@@ -252,12 +250,26 @@ class FetchHomeEnv(BaseEnv):
         super()._load_agent(options, sapien.Pose())
 
     # ------------------------------------------------------------------------------------------
-    def _choose_episode(self, env: int, rng: np.random.RandomState, layout: Optional[int] = None):
+    def _index_episodes(self):
+        """Episode indices of each task by layout and by (layout, object category)."""
+        self._by_layout = {name: {} for name in self.episodes}
+        self._by_layout_category = {name: {} for name in self.episodes}
+        for name, eps in self.episodes.items():
+            for i, e in enumerate(eps):
+                self._by_layout[name].setdefault(e["layout"], []).append(i)
+                self._by_layout_category[name].setdefault((e["layout"], e["category"]), []).append(i)
+
+    def _choose_episode(self, env: int, rng: np.random.RandomState, layout: Optional[int] = None,
+                        category: Optional[int] = None):
+        """An episode for sub-env `env`; on a built scene (layout and the built object's category
+        given) one of that layout with that object where the task has one, since the episode's
+        placement was checked for its object's size."""
         spec = self.unique_specs[self._task_of_env[env]]
         eps = self.episodes[spec.name]
         if layout is None:
             return eps[int(rng.randint(len(eps)))]
-        idxs = self._by_layout[spec.name].get(layout)
+        idxs = self._by_layout_category[spec.name].get((layout, category)) or \
+            self._by_layout[spec.name].get(layout)
         if not idxs:  # this task has no episode on the built layout: keep the layout, any episode
             return dict(eps[int(rng.randint(len(eps)))])
         return eps[idxs[int(rng.randint(len(idxs)))]]
@@ -542,7 +554,8 @@ class FetchHomeEnv(BaseEnv):
             elif self._pending[i] is not None:
                 ep = self._pending[i]
             else:
-                ep = self._choose_episode(i, self._batched_episode_rng[i], self.layouts[i].seed)
+                ep = self._choose_episode(i, self._batched_episode_rng[i], self.layouts[i].seed,
+                                          self.categories[i])
             self._pending[i] = None
             self.current_episodes[i] = ep
             eps.append(ep)

@@ -79,6 +79,26 @@ def test_target_frame_base_turns_with_the_robot():
         gym.make("FetchRearrange-v0", target_frame="ee")
 
 
+def test_built_scene_keeps_its_layout_and_object():
+    """Without reconfiguration (as on GPU) episodes come from the built layout with the built
+    object's category: the episode's placement was checked for that object's size."""
+    e = gym.make("FetchRearrange-v0", num_envs=1, obs_mode="state", split="train", force_threshold=None,
+                 reconfiguration_freq=0)
+    try:
+        e.reset(seed=0)
+        u = e.unwrapped
+        built = (u.layouts[0].seed, u.categories[0])
+        seen = set()
+        for s in range(1, 9):
+            e.reset(seed=s)
+            ep = u.current_episodes[0]
+            assert (ep["layout"], ep["category"]) == built
+            seen.add(ep["id"])
+        assert len(seen) > 2  # still several episodes
+    finally:
+        e.close()
+
+
 def _put_object_at_ee(u, offset=(0.0, 0.0, -0.08)):
     from mani_skill.utils.structs import Pose
 
