@@ -40,7 +40,8 @@ def main() -> int:
     if cfg.obs.mode != "state":
         ap.error(f"the checkpoint was trained on obs.mode={cfg.obs.mode!r}; this script runs state only")
     K = cfg.task.max_tasks
-    env = gym.make(cfg.task.env_id, num_tasks_max=K, onehot_index=ck["eval_onehot"], split=args.split)
+    env = gym.make(cfg.task.env_id, num_tasks_max=K, onehot_index=ck["eval_onehot"], split=args.split,
+                   target_frame=cfg.obs.target_frame)
     world = env.unwrapped
     model = policy_from_checkpoint(ck, cfg, obs_shapes("state", K, cfg.obs.camera_size), "cpu")
     gen = torch.Generator().manual_seed(args.seed)
