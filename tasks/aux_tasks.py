@@ -195,8 +195,7 @@ class AuxSpec(S.TaskSpec):
                                     grasp_event=z.clone())
         return flags[self.name]
 
-    def reset_distances(self, env, env_idx):
-        super().reset_distances(env, env_idx)
+    def reset_flags(self, env, env_idx):
         f = self._flags(env)
         f["opened"][env_idx] = S.is_open(env)[env_idx]
         f["grasped"][env_idx] = S.grasp_handle(env)[env_idx]

@@ -169,9 +169,8 @@ class FetchCategoryPickEnv(FetchHomeEnv):
         idx = env_idx.cpu().numpy().tolist()
         pos = torch.tensor([self._distractor_layout(i, self._batched_episode_rng[i]) for i in idx],
                            dtype=torch.float32, device=self.device)  # [b, K, 3]
-        yaws = torch.tensor(np.array([rng.uniform(0.0, 2 * math.pi, len(self.distractors))
-                                      for rng in (self._batched_episode_rng[i] for i in idx)]), dtype=torch.float32,
-                            device=self.device)  # [b, K], each sub-env's own episode RNG
+        yaws = torch.tensor(np.array([self._batched_episode_rng[i].uniform(0.0, 2 * math.pi, len(self.distractors))
+                                      for i in idx]), dtype=torch.float32, device=self.device)  # [b, K], own RNG each
         b = len(idx)
         for j, actor in enumerate(self.distractors):
             yaw = yaws[:, j]

@@ -15,6 +15,7 @@ Adding a task (e.g. the aux tasks of issue 4) = subclass TaskSpec, override what
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import torch
@@ -91,15 +92,9 @@ class TaskSpec:
     def initialize(self, env, env_idx, eps) -> None:
         """Task-specific start state after the common reset (robot, object, receptacles)."""
 
-    # --- distance bookkeeping ---------------------------------------------------------------
-    def reset_distances(self, env, env_idx):
-        for n in self.distances:
-            cur = DISTANCES[n](env)
-            if n not in env.dist_prev:
-                env.dist_prev[n] = cur.clone()
-                env.dist_delta[n] = torch.zeros_like(cur)
-            env.dist_prev[n][env_idx] = cur[env_idx]
-            env.dist_delta[n][env_idx] = 0.0
+    # --- per-task bookkeeping (the env tracks the distances in `distances` itself) ------------
+    def reset_flags(self, env, env_idx):
+        """Per-task state of the sub-envs env_idx at reset, after the distances are reset."""
 
     def update_flags(self, env):
         """Per-step bookkeeping of this task after the world updated the distance deltas."""
@@ -112,22 +107,17 @@ class TaskSpec:
         return torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
 
     def fail(self, env) -> torch.Tensor:
-        caps = _stage_caps(self.stage_caps, env.device)
+        caps = _stage_caps(self.stage_caps, str(env.device))
         return env.stage_steps >= caps[env.stage.clamp(0, len(self.stage_caps) - 1)]
 
     def reward(self, env, info) -> torch.Tensor:
         return torch.zeros(env.num_envs, device=env.device)
 
 
-_CAPS: dict = {}
-
-
-def _stage_caps(caps: tuple, device) -> torch.Tensor:
+@functools.lru_cache(maxsize=None)
+def _stage_caps(caps: tuple, device: str) -> torch.Tensor:
     """The caps as a tensor on device, made once (not a host-to-device copy every step)."""
-    key = (caps, str(device))
-    if key not in _CAPS:
-        _CAPS[key] = torch.tensor(caps, device=device)
-    return _CAPS[key]
+    return torch.tensor(caps, device=device)
 
 
 @dataclass(frozen=True)

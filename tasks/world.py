@@ -53,8 +53,9 @@ Observations (`obs_mode` "state" or a camera mode "depth" / "rgb" / "rgb+depth" 
 agent part is empty; `extra` holds "state" [B, 20] (ee->object-start 3, ee->goal 3, holding 1,
 ee->rest 3, arm joints 7, base egomotion 3 -- the two target vectors (targets fixed at episode
 start) expressed in the robot's start frame, or with target_frame="base" in its current base frame,
-ee->rest in the current base frame, egomotion (dx, dy, dyaw) of the base in its start frame) and "task_onehot" [B, num_tasks_max]. With a camera
-mode the head depth/RGB camera (camera_size^2) is in sensor_data["fetch_head"].
+ee->rest in the current base frame, egomotion (dx, dy, dyaw) of the base in its start frame) and
+"task_onehot" [B, num_tasks_max]. With a camera mode the head depth/RGB camera (camera_size^2) is
+in sensor_data["fetch_head"].
 `tasks.observations.to_contract_obs(raw_obs)` (also `env.contract_obs(raw_obs)`) maps any of these
 raw observations to the learner's contract keys (tasks/api.py).
 
@@ -158,8 +159,7 @@ class FetchHomeEnv(BaseEnv):
     def __init__(self, *args, robot_uids="fetch_suction", task_names: Optional[Sequence[str]] = None,
                  split: str = "train", difficulty: str = "all", receptacles: Optional[Sequence[str]] = None,
                  camera_size: int = 64, force_threshold: Any = "auto", target_frame: str = "start",
-                 num_tasks_max: int = 1,
-                 onehot_index: Any = 0, data_dir: Optional[str] = None, num_envs: int = 1,
+                 num_tasks_max: int = 1, onehot_index: Any = 0, data_dir: Optional[str] = None, num_envs: int = 1,
                  reconfiguration_freq: Optional[int] = None, control_mode: Optional[str] = None,
                  obs_mode: Optional[str] = None, **kwargs):
         from tasks import specs as S  # local import: specs imports this module
@@ -621,8 +621,14 @@ class FetchHomeEnv(BaseEnv):
         self._invalidate()
         self.prev_ee[env_idx] = self.ee_pos[env_idx]
         self.stage[env_idx] = self._compute_stage()[env_idx]
+        for n, dist in self._distance_fns.items():  # each distance once, as in _update_grasp
+            cur = dist(self)
+            if n not in self.dist_prev:
+                self.dist_prev[n], self.dist_delta[n] = cur.clone(), torch.zeros_like(cur)
+            self.dist_prev[n][env_idx] = cur[env_idx]
+            self.dist_delta[n][env_idx] = 0.0
         for spec in self.unique_specs:
-            spec.reset_distances(self, env_idx)
+            spec.reset_flags(self, env_idx)
 
     def _object_start(self, i, ep):
         lay = self.layouts[i]

@@ -43,7 +43,7 @@ def _runner(cfg, run_dir: Path):
     return build_runner(cfg, run_dir, {}, with_eval=False, progress_bar=False, resume="never")
 
 
-def _batched_task_rows(cfg: DictConfig, add) -> float:
+def _batched_task_rows(cfg: DictConfig, add) -> dict:
     """GPU: the stock reference and each task as one physx_cuda batch of cfg.gpu_batch sub-scenes,
     state (cfg.env_steps) and, for the first task, depth (cfg.depth_steps); 0 steps skips a mode.
     Returns the reference's steps/s by observation mode (the modes measured)."""
