@@ -6,27 +6,70 @@ succeed 0% of the time: it separates "never finds the object" from "arrives but 
 
 Runs the checkpoint's main task (state observations, one env, deterministic actions unless
 --sampled) and prints, per episode, the ee-object distance at the start, the closest it got, and
-whether the object was picked; then the median closest approach. The grasp radius is 0.15 m.
+whether the object was picked; then the median closest approach, beside the grasp radius
+(tasks.world.GRASP_DIST).
 """
 from __future__ import annotations
 
 import argparse
 import statistics
 import sys
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Optional, Sequence
 
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 
-def main() -> int:
+@dataclass
+class Approach:
+    start: float  # ee-object distance after the reset (m)
+    closest: float  # smallest ee-object distance over the episode (m)
+    picked: bool
+    steps: int
+
+
+def ee_object_distance(world) -> float:
+    return float(torch.linalg.norm(world.ee_pos - world.obj_pos, dim=-1)[0])
+
+
+def run_episode(model, env, seed: int, gen: Optional[torch.Generator] = None) -> Approach:
+    """One episode of `model` (deterministic; sampled where a generator is given) on a
+    single-env world."""
+    from tasks.observations import to_contract_obs
+
+    world = env.unwrapped
+    obs, _ = env.reset(seed=seed)
+    hidden = model.initial_hidden(1)
+    starts = torch.ones(1, 1, dtype=torch.bool)
+    start = best = ee_object_distance(world)
+    picked, done, steps = False, False, 0
+    while not done:
+        o = to_contract_obs(obs)
+        with torch.no_grad():
+            feat, hidden = model.forward_seq({k: v[None] for k, v in o.items()}, hidden, starts)
+            action = model.action_mean(feat[0])
+            if gen is not None:
+                action = action + model.log_std.exp() * torch.randn(action.shape, generator=gen)
+        starts[:] = False
+        obs, _, term, trunc, _ = env.step(action.clamp(-1.0, 1.0))
+        steps += 1
+        best = min(best, ee_object_distance(world))
+        picked |= bool(world.picked[0])
+        done = bool(term) or bool(trunc)
+    return Approach(start, best, picked, steps)
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
     import gymnasium as gym
 
     import tasks.envs  # noqa: F401  (registers the env ids)
     from auxdistill.checkpoint import load_checkpoint, resolve_checkpoint
     from auxdistill.evaluate import policy_from_checkpoint, train_config_of
-    from tasks.observations import obs_shapes, to_contract_obs
+    from tasks.observations import obs_shapes
+    from tasks.world import GRASP_DIST
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("checkpoint")
@@ -34,7 +77,9 @@ def main() -> int:
     ap.add_argument("--split", choices=("train", "eval"), default="eval")
     ap.add_argument("--sampled", action="store_true", help="sample actions instead of the mean")
     ap.add_argument("--seed", type=int, default=1000)
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
+    if args.episodes < 1:
+        ap.error(f"--episodes must be >= 1, got {args.episodes}")
     ck = load_checkpoint(resolve_checkpoint(args.checkpoint))
     cfg = train_config_of(ck)
     if cfg.obs.mode != "state":
@@ -42,36 +87,21 @@ def main() -> int:
     K = cfg.task.max_tasks
     env = gym.make(cfg.task.env_id, num_tasks_max=K, onehot_index=ck["eval_onehot"], split=args.split,
                    target_frame=cfg.obs.target_frame)
-    world = env.unwrapped
     model = policy_from_checkpoint(ck, cfg, obs_shapes("state", K, cfg.obs.camera_size), "cpu")
-    gen = torch.Generator().manual_seed(args.seed)
-    closest = []
+    gen = torch.Generator().manual_seed(args.seed) if args.sampled else None
     print(f"{cfg.task.env_id}, checkpoint at {ck['env_steps']:,} env steps, {args.split} split, "
           f"{'sampled' if args.sampled else 'deterministic'} actions")
-    for ep in range(args.episodes):
-        obs, _ = env.reset(seed=args.seed + ep)
-        hidden = model.initial_hidden(1)
-        starts = torch.ones(1, 1, dtype=torch.bool)
-        start = best = float(torch.linalg.norm(world.ee_pos - world.obj_pos, dim=-1)[0])
-        picked, done, steps = False, False, 0
-        while not done:
-            o = to_contract_obs(obs)
-            with torch.no_grad():
-                feat, hidden = model.forward_seq({k: v[None] for k, v in o.items()}, hidden, starts)
-                action = model.action_mean(feat[0])
-                if args.sampled:
-                    action = action + model.log_std.exp() * torch.randn(action.shape, generator=gen)
-            starts[:] = False
-            obs, _, term, trunc, _ = env.step(action.clamp(-1.0, 1.0))
-            steps += 1
-            best = min(best, float(torch.linalg.norm(world.ee_pos - world.obj_pos, dim=-1)[0]))
-            picked |= bool(world.picked[0])
-            done = bool(term) or bool(trunc)
-        closest.append(best)
-        print(f"episode {ep}: start {start:.2f} m, closest {best:.2f} m, picked {picked}, {steps} steps")
+    closest = []
+    try:
+        for ep in range(args.episodes):
+            a = run_episode(model, env, args.seed + ep, gen)
+            closest.append(a.closest)
+            print(f"episode {ep}: start {a.start:.2f} m, closest {a.closest:.2f} m, picked {a.picked}, "
+                  f"{a.steps} steps")
+    finally:
+        env.close()
     print(f"median closest approach {statistics.median(closest):.2f} m over {len(closest)} episodes "
-          f"(grasp radius 0.15 m)")
-    env.close()
+          f"(grasp radius {GRASP_DIST:.2f} m)")
     return 0
 
 
