@@ -823,9 +823,10 @@ class FetchHomeEnv(BaseEnv):
 
             def setter(m):
                 if self.gpu_sim_enabled:
-                    self.obj.set_pose(Pose.create_from_pq(tgt.p[m], tgt.q[m]))
-                    self.obj.set_linear_velocity(torch.zeros(int(m.sum()), 3, device=self.device))
-                    self.obj.set_angular_velocity(torch.zeros(int(m.sum()), 3, device=self.device))
+                    p = tgt.p[m]
+                    self.obj.set_pose(Pose.create_from_pq(p, tgt.q[m]))
+                    self.obj.set_linear_velocity(torch.zeros_like(p))  # sized by p: no second host sync
+                    self.obj.set_angular_velocity(torch.zeros_like(p))
                 else:
                     self.obj.set_pose(tgt)
                     self.obj.set_linear_velocity(self._zeros3)
