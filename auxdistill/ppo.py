@@ -9,12 +9,13 @@ def gae(rewards, values, last_values, terminated, truncated, final_values, gamma
 
     values[t]: V(o_t); last_values [B]: V of the observation after the rollout; final_values[t]:
     V(final_obs_t) where step t truncated (its episode was cut by the horizon: bootstrap from the
-    last observation of that episode). Terminated steps do not bootstrap. gamma: scalar or [B].
-    Returns (advantages, returns), both [T, B]."""
+    last observation of that episode). Terminated steps do not bootstrap, also where the same
+    step hit the horizon (ManiSkill's time limit sets truncated regardless of terminated).
+    gamma: scalar or [B]. Returns (advantages, returns), both [T, B]."""
     T = rewards.shape[0]
     gamma = torch.as_tensor(gamma, dtype=rewards.dtype, device=rewards.device).expand_as(rewards[0])
     term = terminated.to(rewards.dtype)
-    trunc = truncated.to(rewards.dtype)
+    trunc = (truncated & ~terminated).to(rewards.dtype)  # a terminal step never bootstraps
     done = torch.clamp(term + trunc, max=1.0)
     adv = torch.zeros_like(rewards)
     running = torch.zeros_like(rewards[0])

@@ -36,6 +36,20 @@ def test_gae_hand_computed_truncation_and_termination():
     torch.testing.assert_close(ret, expected + v)
 
 
+
+def test_step_that_terminates_at_the_horizon_does_not_bootstrap():
+    # 2 steps x 2 slots; at t=1 both slots end with reward 10 and a final obs of value 100.
+    # Slot 0 only hit the horizon (bootstraps), slot 1 also terminated (success on the last
+    # step: both flags set, as ManiSkill's time limit sets them).
+    r = torch.tensor([[0.0, 0.0], [10.0, 10.0]])
+    v = torch.zeros(2, 2)
+    term = torch.tensor([[False, False], [False, True]])
+    trunc = torch.tensor([[False, False], [True, True]])
+    final = torch.tensor([[0.0, 0.0], [100.0, 100.0]])
+    adv, _ = gae(r, v, torch.zeros(2), term, trunc, final, 0.9, 1.0)
+    torch.testing.assert_close(adv[1], torch.tensor([10.0 + 0.9 * 100.0, 10.0]))
+    torch.testing.assert_close(adv[0], 0.9 * adv[1])
+
 def test_gae_lambda_one_gives_discounted_returns():
     T = 5
     r = torch.arange(1.0, T + 1).unsqueeze(1)
