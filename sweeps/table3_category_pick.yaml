@@ -6,15 +6,18 @@
 #
 #   auxdistill-train -m +sweep=table3_category_pick                     # scale=cpu (the default)
 #   auxdistill-train -m +sweep=table3_category_pick scale=smoke seed=0  # smoke test
-#   auxdistill-train -m +sweep=table3_category_pick scale=paper obs=rgb scale.total_steps=140_000_000
+#   auxdistill-train -m +sweep=table3_category_pick scale=paper scale.total_steps=140_000_000
 #
-# Seeds: 0, 1, 2. Budget: set by `scale`, not here (the paper: 140M steps over both tasks, RGB
-# observations; scale=paper selects depth, hence obs=rgb above). The paper's starting learning
-# rate for this task, 2e-4, is a method setting, so it is set here for every method.
+# Seeds: 0, 1, 2. Budget: set by `scale`, not here (the paper: 140M steps over both tasks).
+# Observations: RGB at every scale, as in the paper (this file's obs override beats the depth of
+# scale=paper): Category Pick names its target only by category, which state or depth cannot
+# show, and validation refuses those modes for it. The paper's starting learning rate for this
+# task, 2e-4, is a method setting, so it is set here for every method.
 # Per-method settings (lambda) are the variant files in sweeps/table3_category_pick/.
 defaults:
   - override /task: category_pick
   - override /aux: coordinate_pick
+  - override /obs: rgb
 
 sweep: table3_category_pick
 variant: ${method.name}

@@ -10,3 +10,5 @@ AUX_TASK_IDS = (
     "FetchCoordinatePick-v0",
 )
 TASK_IDS = MAIN_TASK_IDS + AUX_TASK_IDS
+# Tasks whose target is named by its category (shape, size and colour): only a colour camera shows it.
+RGB_ONLY_TASK_IDS = ("FetchCategoryPick-v0",)

@@ -27,9 +27,9 @@ def total_envs(cfg: DictConfig) -> int:
 
 def validate(cfg: DictConfig, known_env_ids: tuple[str, ...] | None = None) -> DictConfig:
     """Checks cross-field rules and freezes cfg. known_env_ids defaults to the tasks catalog."""
-    if known_env_ids is None:
-        from tasks.catalog import TASK_IDS
+    from tasks.catalog import RGB_ONLY_TASK_IDS, TASK_IDS
 
+    if known_env_ids is None:
         known_env_ids = TASK_IDS
 
     _check_choice("method.name", cfg.method.name, schema.METHODS)
@@ -84,6 +84,9 @@ def validate(cfg: DictConfig, known_env_ids: tuple[str, ...] | None = None) -> D
         raise ConfigError(f"ppo.lr={cfg.ppo.lr} must be > 0")
     _check_choice("obs.mode", cfg.obs.mode, schema.OBS_MODES)
     _check_choice("obs.target_frame", cfg.obs.target_frame, schema.TARGET_FRAMES)
+    if cfg.task.env_id in RGB_ONLY_TASK_IDS and cfg.obs.mode not in ("rgb", "rgbd"):
+        raise ConfigError(f"task.env_id={cfg.task.env_id} names its target by category (colour, shape, "
+                          f"size), which obs.mode={cfg.obs.mode!r} cannot show: use obs=rgb")
     if cfg.obs.camera_size < 16:
         raise ConfigError(f"obs.camera_size={cfg.obs.camera_size} must be >= 16")
     _check_choice("sim.backend", cfg.sim.backend, schema.SIM_BACKENDS)

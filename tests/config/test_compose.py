@@ -39,11 +39,11 @@ def test_group_file_composes(group, name):
     if group == "aux" and name == "none":
         overrides.append("method=monolithic")
     if group == "aux" and name == "coordinate_pick":
-        overrides.append("task=category_pick")
+        overrides += ["task=category_pick", "obs=rgb"]
     if group == "task" and name == "pick":
         overrides += ["aux=none", "method=monolithic"]
     if group == "task" and name == "category_pick":
-        overrides.append("aux=coordinate_pick")
+        overrides += ["aux=coordinate_pick", "obs=rgb"]
     cfg = compose_train(overrides)
     validate(cfg)
     assert OmegaConf.is_readonly(cfg)
@@ -110,6 +110,9 @@ def test_validated_config_is_read_only():
         (["task.difficulty=medium"], "task.difficulty='medium' is not one of easy, hard, all"),
         (["ppo.gamma_aux=1.5"], "ppo.gamma_aux=1.5 must be in [0, 1]"),
         (["task.receptacles=[open,garage]"], "task.receptacles='garage'"),
+        (["task=category_pick", "aux=coordinate_pick", "obs=depth"],
+         "task.env_id=FetchCategoryPick-v0 names its target by category (colour, shape, size), "
+         "which obs.mode='depth' cannot show: use obs=rgb"),
     ],
 )
 def test_bad_value_gives_one_readable_error(overrides, fragment):

@@ -57,7 +57,11 @@ def test_every_job_composes_and_validates(name, scale):
         cfg = _compose(overrides)
         assert cfg.sweep == name
         for key in SCALE_OWNED:  # the sweep does not pin what scale sets
-            assert OmegaConf.to_container(cfg[key]) == OmegaConf.to_container(plain[key]), key
+            mine, theirs = OmegaConf.to_container(cfg[key]), OmegaConf.to_container(plain[key])
+            if key == "obs" and name == "table3_category_pick":  # except the colour camera its task needs
+                assert mine.pop("mode") == "rgb"
+                theirs.pop("mode")
+            assert mine == theirs, key
         validate(cfg)
         groups.setdefault(cfg.variant, set()).add(cfg.seed)
         assert f"seed{cfg.seed}" not in cfg.variant
@@ -93,6 +97,8 @@ def test_sweep_settings_follow_the_paper():
     assert by_variant["auxdistill"].method.distill_coef == 0.5
     assert {by_variant[v].method.distill_coef for v in ("no_distill", "monolithic", "rl_curriculum")} == {0.0}
     assert all(c.task.name == "category_pick" and c.aux.name == "coordinate_pick" for c in by_variant.values())
+    assert {c.obs.mode for c in by_variant.values()} == {"rgb"}  # the paper's RGB; the target is a category
+    assert {_compose(j).obs.mode for j in sweep_jobs("table3_category_pick", "paper")} == {"rgb"}  # beats scale's depth
     t2 = [_compose(j) for j in sweep_jobs("table2_aux_sets", "cpu")]
     assert {c.task.name for c in t2} == {"rearrange_fridge"} and {c.method.name for c in t2} == {"auxdistill"}
     t1 = [_compose(j) for j in sweep_jobs("table1_methods", "cpu")]
