@@ -48,6 +48,15 @@ def plan_stages(layouts: List[TaskLayout], total_steps: int, rollout_steps: int,
     return [Stage(layouts[0], u1), Stage(layouts[1], u2)]
 
 
+def lr_fraction(stages: List[Stage], stage: int, k: int) -> float:
+    """Learning-rate factor at update k of `stage`. Every stage starts at the full rate and decays
+    linearly over as many env steps as the longest stage has (the paper's RL Curriculum: each
+    stage starts at 3e-4 and decays over 300M steps, so its 200M-step first stage ends at a third
+    of the rate and its 300M-step second stage at 0). With one stage: linear decay to 0."""
+    steps = [st.updates * st.layout.num_envs for st in stages]  # per rollout step; the ratio is what counts
+    return 1.0 - k * stages[stage].layout.num_envs / max(steps)
+
+
 class Runner:
     def __init__(self, *, task: TaskConfig, aux: AuxConfig, method: MethodConfig,
                  policy: PolicyConfig, ppo: PPOConfig, scale: ScaleConfig, seed: int,
@@ -298,7 +307,7 @@ class Runner:
                 stage, k = self._stage_of(self.update)
                 if stage != self.stage:
                     self._open_stage(stage)
-                frac = 1.0 - k / self.stages[stage].updates
+                frac = lr_fraction(self.stages, stage, k)
                 self.algo.set_lr(self.ppo.lr * frac)
                 t0 = time.perf_counter()
                 self._rollout()

@@ -82,6 +82,32 @@ def test_lr_decays_linearly_to_zero(tmp_path):
     assert lrs == pytest.approx([cfg.ppo.lr * f for f in (1.0, 0.75, 0.5, 0.25)])
 
 
+
+def test_curriculum_stages_each_restart_the_rate_and_decay_over_the_longer_stage(tmp_path):
+    # stage 1: 10 envs (M per aux task), 2 updates; stage 2: 12 envs (all on the main task), 3
+    # updates. The decay spans stage 2's 36 env steps per rollout step, as the paper decays both
+    # of its stages over the 300M steps of the longer one.
+    from types import SimpleNamespace
+
+    from auxdistill.runner import Stage, lr_fraction
+
+    stages = [Stage(SimpleNamespace(num_envs=10), 2), Stage(SimpleNamespace(num_envs=12), 3)]
+    assert [lr_fraction(stages, 0, k) for k in range(2)] == pytest.approx([1.0, 1 - 10 / 36])
+    assert [lr_fraction(stages, 1, k) for k in range(3)] == pytest.approx([1.0, 2 / 3, 1 / 3])
+    # the paper's budget: 200M steps on 5 aux tasks then 300M on the main task (same env count)
+    paper = [Stage(SimpleNamespace(num_envs=1), 200), Stage(SimpleNamespace(num_envs=1), 300)]
+    assert lr_fraction(paper, 0, 200) == pytest.approx(1 / 3)  # stage 1 ends at 1e-4 of 3e-4
+
+    cfg = tiny_cfg(["method=rl_curriculum", "scale.total_steps=960"])
+    r = make_runner(cfg, tmp_path / "curr")
+    r.run()
+    rows = [json.loads(l) for l in (tmp_path / "curr" / "metrics.jsonl").read_text().splitlines()]
+    lrs = [row["train/lr"] for row in rows if "train/lr" in row]
+    expected = [cfg.ppo.lr * lr_fraction(r.stages, i, k) for i, st in enumerate(r.stages) for k in range(st.updates)]
+    assert len(r.stages) == 2 and lrs == pytest.approx(expected)
+    assert lrs[r.stages[0].updates] == pytest.approx(cfg.ppo.lr)  # stage 2 restarts at the full rate
+    assert lrs[r.stages[0].updates - 1] > lrs[-1]
+
 def test_checkpoint_round_trip(tmp_path):
     cfg = tiny_cfg([STEPS3])
     r = make_runner(cfg, tmp_path / "ck")
