@@ -189,7 +189,10 @@ def _horizon(env_id: str) -> int | None:
 def _make_kwargs(env_id: str, num_envs: int, sim_backend: str, obs_mode: str, camera_size: int,
                  split: str, difficulty: str, receptacles, force_threshold, target_frame: str,
                  env_kwargs: dict) -> dict:
-    kw = dict(num_envs=num_envs, sim_backend=sim_backend, obs_mode=obs_mode)
+    # The learner trains on ManiSkill's normalized_dense reward, which for this world is the paper's
+    # dense reward / 10 (FetchHomeEnv.compute_normalized_dense_reward). Logged returns are in those
+    # units; PopArt and per-task advantage standardisation make the updates independent of the scale.
+    kw = dict(num_envs=num_envs, sim_backend=sim_backend, obs_mode=obs_mode, reward_mode="normalized_dense")
     if _flag(env_id, "accepts_world_kwargs"):
         kw.update(camera_size=camera_size, split=split, difficulty=difficulty,
                   receptacles=None if receptacles is None else list(receptacles),

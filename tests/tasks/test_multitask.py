@@ -271,6 +271,22 @@ def test_world_envs_get_the_world_kwargs():
                       {"FetchPick-v0": {"data_dir": "/x"}, "FetchPlace-v0": {"data_dir": "/y"}})
     assert (kw["target_frame"], kw["camera_size"], kw["split"], kw["difficulty"]) == ("base", 32, "eval", "easy")
     assert kw["receptacles"] == ["open"] and kw["force_threshold"] is None and kw["data_dir"] == "/x"
+    assert kw["reward_mode"] == "normalized_dense"  # stated, not left to ManiSkill's default
+
+
+def test_the_learners_reward_is_the_dense_reward_over_ten():
+    rewards = {}
+    for mode in ("dense", "normalized_dense"):
+        env = gym.make("FetchPick-v0", num_envs=1, obs_mode="state", split="eval", reward_mode=mode)
+        try:
+            env.reset(seed=3)
+            gen = torch.Generator().manual_seed(0)
+            rewards[mode] = torch.stack([env.step(torch.rand(1, 10, generator=gen) * 2 - 1)[1].reshape(())
+                                         for _ in range(30)])
+        finally:
+            env.close()
+    assert rewards["dense"].abs().max() > 0  # the random arm moves shape the reward
+    torch.testing.assert_close(rewards["normalized_dense"], rewards["dense"] / 10.0)
 
 
 def test_vector_backend_with_maniskill_env_on_cpu():
