@@ -1,4 +1,10 @@
-# The five aux tasks of the main experiment with the paper's relevance table (tab:aux-skills).
+# The five aux tasks of the main experiment with the paper's relevance table (tab:aux-skills),
+# read literally, as the paper's results were made. Two consequences worth knowing:
+# - `picked` is the sticky "did pick object?" of the table: after a drop away from the goal, Place
+#   stays the relevant task although the plan needs a re-pick.
+# - No aux task covers the pick stage of a cabinet episode (object in the drawer, drawer open, not
+#   picked): Pick lists only open receptacles. To distil Pick there too, add `cabinet` to its
+#   receptacle list (an ablation, not the paper's table).
 defaults:
   - aux_schema
 name: rearrange_all
