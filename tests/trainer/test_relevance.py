@@ -20,8 +20,8 @@ REC = ["open", "fridge", "cabinet"]
 STATES = list(itertools.product(range(3), (False, True), (False, True)))
 
 
-def _weights(aux_name, main="task=rearrange"):
-    cfg = typed_cfg([main, f"aux={aux_name}"])
+def _weights(aux_name, main="task=rearrange", *extra):
+    cfg = typed_cfg([main, f"aux={aux_name}", *extra])
     rel = Relevance([t.relevant_when for t in cfg.aux.tasks])
     rec = torch.tensor([s[0] for s in STATES])
     picked = torch.tensor([s[1] for s in STATES])
@@ -79,7 +79,7 @@ def test_dropping_a_task_only_drops_its_column(drop):
 
 
 def test_coordinate_pick_always_relevant():
-    names, w = _weights("coordinate_pick", main="task=category_pick")
+    names, w = _weights("coordinate_pick", "task=category_pick", "obs=rgb")
     assert names == ["coordinate_pick"] and bool((w == 1).all())
 
 
