@@ -50,6 +50,8 @@ Where ManiSkill / this world forces a difference from the paper:
   * The appendix's indicator terms I_pick, I_place, I_open, I_grasp are paid once, on the step
     the event first happens (the world's pick_event / place_event convention). Paid every step,
     5 I_open would out-pay the success bonus and reward never returning the arm to rest.
+  * No per-step reward (`slack` 0): the paper gives none; the reference implementation
+    subtracts 0.005 per step in its aux tasks (and adds 0.005 in the main task, which we copy).
   * Success needs no explicit "stop" action (Habitat's skills end on success; here the episode
     ends on success through the env's termination).
   * No per-task failure: episodes end on success or at the horizon (truncation, so they can be

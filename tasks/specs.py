@@ -83,7 +83,7 @@ class TaskSpec:
     stage_names: tuple = ("task",)
     stage_caps: tuple = (1500,)
     distances: tuple = ()
-    slack: float = 0.0  # per-step reward added every step
+    slack: float = 0.0  # per-step reward the world adds to `reward` every step
 
     # --- episodes -------------------------------------------------------------------------
     def filter_episodes(self, episodes, difficulty, receptacles):
@@ -148,8 +148,7 @@ class RearrangeSpec(TaskSpec):
     def reward(self, env, info):
         hold = holding(env)
         r = 2.0 * delta(env, "ee_obj") * (~hold & ~env.placed) + 2.0 * delta(env, "obj_goal") * hold
-        r = r + 2.0 * pick_event(env) + 5.0 * place_event(env) + 10.0 * info["success"] + self.slack
-        return r
+        return r + 2.0 * pick_event(env) + 5.0 * place_event(env) + 10.0 * info["success"]
 
 
 TASK_SPECS = {s.name: s for s in (RearrangeSpec(),)}  # tasks/aux_tasks.py adds the aux specs

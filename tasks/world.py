@@ -896,7 +896,7 @@ class FetchHomeEnv(BaseEnv):
     def compute_dense_reward(self, obs: Any, action: torch.Tensor, info: dict):
         r = torch.zeros(self.num_envs, device=self.device)
         for k, spec in enumerate(self.unique_specs):
-            r = torch.where(self.task_id == k, spec.reward(self, info), r)
+            r = torch.where(self.task_id == k, spec.reward(self, info) + spec.slack, r)
         return r
 
     def compute_normalized_dense_reward(self, obs: Any, action: torch.Tensor, info: dict):

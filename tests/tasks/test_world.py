@@ -229,3 +229,45 @@ def test_gpu_batch_topology():
     e.reset(options={"env_idx": torch.tensor([0], device=u.device)})
     assert torch.allclose(u.obj.pose.p[1:], p_before[1:], atol=1e-3)
     e.close()
+
+
+def _dist(a, b) -> float:
+    return float(torch.linalg.norm(a - b, dim=-1)[0])
+
+
+@pytest.mark.parametrize("env_id,slack", [("FetchRearrange-v0", 0.005), ("FetchPick-v0", 0.0)])
+def test_dense_reward_terms_by_hand(env_id, slack):
+    """The appendix's terms, recomputed from positions: approach 2 * d(ee, obj) while not holding,
+    then on the attach step 2 (first pick) + 2 * d(obj, goal) (Rearrange) or 2 * d(ee, rest)
+    (Pick) while holding; plus the per-step slack (Rearrange only, the reference's +0.005)."""
+    e = gym.make(env_id, num_envs=1, obs_mode="state", split="eval", force_threshold=None, reward_mode="dense")
+    try:
+        e.reset(seed=5)
+        u = e.unwrapped
+        a = np.zeros(10, dtype=np.float32)
+        a[0], a[7] = 0.5, 0.5  # arm and base move: the ee-object distance changes
+        before = _dist(u.ee_pos, u.obj_pos)
+        _, r, *_ = e.step(a)
+        change = before - _dist(u.ee_pos, u.obj_pos)
+        assert abs(change) > 1e-3
+        assert float(r[0]) == pytest.approx(2.0 * change + slack, abs=1e-4)
+
+        e.reset(seed=5)  # from rest again (a moving ee can shake the placed object out of reach)
+        a[:] = 0.0
+        e.step(a)
+        a[9] = 1.0  # grip with the object under the ee: the first pick
+        if env_id == "FetchRearrange-v0":
+            before = _dist(u.obj_pos, u.goal_pos)
+            _put_object_at_ee(u)
+            _, r, _, _, info = e.step(a)
+            change = before - _dist(u.obj_pos, u.goal_pos)
+        else:
+            before = _dist(u.ee_pos, u.ee_rest_world())
+            _put_object_at_ee(u)
+            _, r, _, _, info = e.step(a)
+            change = before - _dist(u.ee_pos, u.ee_rest_world())
+        assert u.holding_obj[0] and u.first_pick[0]
+        success = 10.0 * float(info["success"][0])  # Pick: holding with the arm still near rest
+        assert float(r[0]) == pytest.approx(2.0 + 2.0 * change + success + slack, abs=1e-4)
+    finally:
+        e.close()
