@@ -9,6 +9,8 @@ import torch
 
 FORMAT = "auxdistill-checkpoint-v1"
 REQUIRED = ("format", "model", "optimizer", "update", "env_steps", "config")
+# A data-parallel rank's own part (rank > 0: RNGs, rollout in progress, episode windows).
+RANK_STATE_KEYS = ("format", "update", "stage", "algo_rng", "runner")
 
 
 class CheckpointError(RuntimeError):
@@ -36,7 +38,7 @@ def resolve_checkpoint(path: str | Path) -> Path:
     return p
 
 
-def load_checkpoint(path: str | Path, map_location="cpu") -> dict:
+def load_checkpoint(path: str | Path, map_location="cpu", required=REQUIRED) -> dict:
     p = resolve_checkpoint(path)
     try:
         data = torch.load(p, map_location=map_location, weights_only=False)
@@ -45,7 +47,7 @@ def load_checkpoint(path: str | Path, map_location="cpu") -> dict:
                               f"({type(exc).__name__}: {exc}); not restarting silently") from exc
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise CheckpointError(f"checkpoint {p} is not an {FORMAT} file")
-    missing = [k for k in REQUIRED if k not in data]
+    missing = [k for k in required if k not in data]
     if missing:
         raise CheckpointError(f"checkpoint {p} lacks {missing}")
     return data

@@ -3,6 +3,7 @@ resume. Methods differ only by config (task layouts per stage, lambda); no metho
 from __future__ import annotations
 
 import random
+import sys
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -13,7 +14,7 @@ import numpy as np
 import torch
 
 from auxdistill.algorithm import AuxDistillPPO, NonFiniteLossError
-from auxdistill.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from auxdistill.checkpoint import RANK_STATE_KEYS, CheckpointError, load_checkpoint, save_checkpoint
 from auxdistill.distributed import SINGLE_PROCESS, DistributedContext, all_reduce_sum, broadcast_module
 from auxdistill.config.schema import (AuxConfig, MethodConfig, PolicyConfig, PPOConfig,
                                       ScaleConfig, TaskConfig)
@@ -165,14 +166,11 @@ class Runner:
         self.stage = i
 
     # ---- checkpoints ---------------------------------------------------------------------------
-    def _payload(self) -> dict:
+    def _rank_state(self) -> dict:
+        """What differs between data-parallel ranks: RNGs, the rollout in progress, episode windows."""
         env_state = self.env.state_dict() if hasattr(self.env, "state_dict") else None
-        head = self.model.value_head
         return {
-            "model": self.model.state_dict(),
-            "optimizer": self.algo.optimizer.state_dict(),
-            "popart": {"mu": head.mu.clone(), "nu": head.nu.clone(), "count": head.count.clone()},
-            "update": self.update, "env_steps": self.env_steps, "stage": self.stage,
+            "update": self.update, "stage": self.stage,
             "algo_rng": self.algo.generator.get_state(),
             "torch_rng": torch.get_rng_state(), "numpy_rng": np.random.get_state(),
             "python_rng": random.getstate(),
@@ -181,15 +179,43 @@ class Runner:
                        "starts": self.starts.cpu(), "hidden": tuple(h.cpu() for h in self.hidden),
                        "env_state": env_state},
             "windows": {n: {k: list(d) for k, d in w.items()} for n, w in self.windows.items()},
+        }
+
+    def _payload(self) -> dict:
+        head = self.model.value_head
+        return {
+            "model": self.model.state_dict(),
+            "optimizer": self.algo.optimizer.state_dict(),
+            "popart": {"mu": head.mu.clone(), "nu": head.nu.clone(), "count": head.count.clone()},
+            "env_steps": self.env_steps,
+            **self._rank_state(),  # rank 0's; other ranks keep theirs in rank_state_path
             "algo_updates": self.algo.num_updates_done,
             "config": self.config_dict, "task_names": self.task_names,
             "eval_onehot": self.eval_onehot, "action_dim": ACTION_DIM,
         }
 
+    @staticmethod
+    def rank_state_path(checkpoint: Path, rank: int) -> Path:
+        """Where rank `rank` > 0 of a data-parallel run keeps its part of `checkpoint`."""
+        return checkpoint.with_name(f"{checkpoint.stem}.rank{rank}{checkpoint.suffix}")
+
     def save(self) -> Optional[Path]:
         if not self.dist.is_main:
+            save_checkpoint(self.rank_state_path(self.ckpt_path, self.dist.rank), self._rank_state())
             return None
         return save_checkpoint(self.ckpt_path, self._payload())
+
+    def _rank_state_of(self, path: Path, update: int) -> Optional[dict]:
+        """This rank's (> 0) saved part of the checkpoint at `path`, or None (with a note) where
+        there is none for its update: a rank the saving run did not have, or a crash between the
+        ranks' saves."""
+        own = self.rank_state_path(path, self.dist.rank)
+        state = load_checkpoint(own, required=RANK_STATE_KEYS) if own.exists() else None
+        if state is None or state["update"] != update:
+            print(f"note: rank {self.dist.rank}: {own} holds no rollout state for update {update}; "
+                  "this rank resumes from fresh episodes", file=sys.stderr)
+            return None
+        return state
 
     def _write_status(self, *args, **kwargs) -> None:
         if self.dist.is_main:
@@ -205,19 +231,23 @@ class Runner:
             raise CheckpointError(f"checkpoint {path} was trained on tasks {ck.get('task_names')}, "
                                   f"this run has {self.task_names}")
         self.update, self.env_steps = ck["update"], ck["env_steps"]
+        own = ck if self.dist.is_main else self._rank_state_of(path, ck["update"])
         stage, _ = self._stage_of(self.update)
-        self._open_stage(stage, ck["runner"] if ck["stage"] == stage else None)
+        self._open_stage(stage, own["runner"] if own is not None and own["stage"] == stage else None)
         try:
             self.model.load_state_dict(ck["model"])
             self.algo.optimizer.load_state_dict(ck["optimizer"])
         except (RuntimeError, ValueError, KeyError) as exc:
             raise CheckpointError(f"checkpoint {path} does not fit this model: {exc}") from exc
-        self.algo.generator.set_state(ck["algo_rng"])
         self.algo.num_updates_done = ck.get("algo_updates", self.update)
-        torch.set_rng_state(ck["torch_rng"])
-        np.random.set_state(ck["numpy_rng"])
-        random.setstate(ck["python_rng"])
-        for n, w in ck.get("windows", {}).items():
+        if own is None:  # fresh episodes above; fresh, rank-distinct sampling noise too
+            self.algo.generator.manual_seed(self.seed + self.rank_seed + 7919 * self.update)
+            return
+        self.algo.generator.set_state(own["algo_rng"])
+        torch.set_rng_state(own["torch_rng"])
+        np.random.set_state(own["numpy_rng"])
+        random.setstate(own["python_rng"])
+        for n, w in own.get("windows", {}).items():
             if n in self.windows:
                 for k, vals in w.items():
                     self.windows[n][k].extend(vals)

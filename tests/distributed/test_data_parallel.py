@@ -16,11 +16,12 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def torchrun(script: Path, *args: str, nproc: int = 2, timeout: int = 300) -> None:
+def torchrun(script: Path, *args: str, nproc: int = 2, timeout: int = 300) -> str:
     cmd = [sys.executable, "-m", "torch.distributed.run", f"--nproc_per_node={nproc}",
            "--master_addr=127.0.0.1", f"--master_port={free_port()}", str(script), *args]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    return proc.stdout + proc.stderr
 
 
 def test_parameters_identical_and_metrics_weighted_across_ranks(tmp_path):
@@ -55,4 +56,34 @@ def test_runner_data_parallel_keeps_ranks_identical_and_logs_once(tmp_path):
     assert rows[-1]["step"] == r0["env_steps"] == 1536
     assert (tmp_path / "rank0" / "checkpoints" / "last.pt").is_file()
     assert json.loads((tmp_path / "rank0" / "status.json").read_text())["status"] == "completed"
-    assert not any((tmp_path / "rank1").rglob("*.*")), "rank 1 must not write run files"
+    written = sorted(str(f.relative_to(tmp_path / "rank1")) for f in (tmp_path / "rank1").rglob("*.*"))
+    assert written == ["checkpoints/last.rank1.pt"], "rank 1 writes only its own part of the checkpoint"
+
+
+def test_data_parallel_resume_continues_every_rank_identically(tmp_path):
+    """A 2-rank run stopped after update 2 and resumed (each rank from its own rollout state and
+    RNGs) ends exactly where the uninterrupted run ends, on both ranks, episode windows included."""
+    import shutil
+
+    torchrun(HERE / "resume_worker.py", str(tmp_path), "full")
+    torchrun(HERE / "resume_worker.py", str(tmp_path), "crash")
+    assert (tmp_path / "interrupted" / "checkpoints" / "last.rank1.pt").is_file()
+    shutil.copytree(tmp_path / "interrupted", tmp_path / "lost_rank1")
+    (tmp_path / "lost_rank1" / "checkpoints" / "last.rank1.pt").unlink()
+    torchrun(HERE / "resume_worker.py", str(tmp_path), "resume")
+    for rank in (0, 1):
+        full, crash, resumed = (torch.load(tmp_path / f"{m}{rank}.pt")
+                                for m in ("full", "crash", "resumeinterrupted"))
+        assert (crash["update"], resumed["update"], full["update"]) == (2, 4, 4)
+        for a, b in zip(full["params"], resumed["params"]):
+            torch.testing.assert_close(a, b, rtol=0, atol=0)
+        assert resumed["windows"] == full["windows"]  # counted once, by the rank that saw them
+    assert torch.load(tmp_path / "full0.pt")["windows"] != torch.load(tmp_path / "full1.pt")["windows"]
+    # Without rank 1's part (e.g. a crash between the ranks' saves) rank 1 starts fresh episodes,
+    # with a note, and the ranks still end with identical parameters.
+    note = torchrun(HERE / "resume_worker.py", str(tmp_path), "resume", "lost_rank1")
+    assert "rank 1: " in note and "resumes from fresh episodes" in note
+    r0, r1 = (torch.load(tmp_path / f"resumelost_rank1{rank}.pt") for rank in (0, 1))
+    assert r0["update"] == r1["update"] == 4
+    for a, b in zip(r0["params"], r1["params"]):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
