@@ -124,14 +124,25 @@ class AuxDistillPPO:
                           - c.entropy_coef * terms["entropy"] + self.distill_coef * terms["distill"])
         return terms, diag
 
+    def _stop_if_any_rank(self, problem: Optional[str], device) -> None:
+        """Raises NonFiniteLossError on every rank when any rank found `problem` (data parallel:
+        one rank stopping alone would leave the others waiting in the next all-reduce)."""
+        if self.dist.enabled:
+            flag = all_reduce_sum(torch.tensor([0.0 if problem is None else 1.0], device=device), self.dist)
+            if problem is None and float(flag[0]) > 0:
+                problem = f"another rank hit a NaN/inf loss or value target at update {self.num_updates_done + 1}"
+        if problem is not None:
+            raise NonFiniteLossError(problem)
+
     def update(self, storage: RolloutStorage, onehot_index: torch.Tensor, is_main: torch.Tensor,
                gamma: torch.Tensor) -> Dict[str, float]:
         c = self.cfg
         self.compute_returns(storage, gamma)
+        problem = None
         if not bool(torch.isfinite(storage.returns).all()):
             bad = "rewards" if not bool(torch.isfinite(storage.rewards).all()) else "values"
-            raise NonFiniteLossError(
-                f"value targets are NaN/inf at update {self.num_updates_done + 1} (non-finite {bad})")
+            problem = f"value targets are NaN/inf at update {self.num_updates_done + 1} (non-finite {bad})"
+        self._stop_if_any_rank(problem, storage.returns.device)
         ids = onehot_index.unsqueeze(0).expand_as(storage.returns)
         head = self.model.value_head
         head.update(storage.returns, ids,
@@ -156,10 +167,10 @@ class AuxDistillPPO:
         for _ in range(c.epochs):
             for batch in storage.minibatches(c.num_minibatches, onehot_index, is_main, self.generator):
                 terms, diag = self.loss(batch)
-                for name, val in terms.items():
-                    if not torch.isfinite(val):
-                        raise NonFiniteLossError(
-                            f"loss term {name!r} is {float(val.detach())} at update {self.num_updates_done + 1}")
+                problem = next((f"loss term {name!r} is {float(val.detach())} at update "
+                                f"{self.num_updates_done + 1}" for name, val in terms.items()
+                                if not torch.isfinite(val)), None)
+                self._stop_if_any_rank(problem, terms["total"].device)
                 self.optimizer.zero_grad(set_to_none=True)
                 terms["total"].backward()
                 average_gradients(self.model.parameters(), self.dist)  # no-op on one process

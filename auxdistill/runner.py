@@ -15,7 +15,8 @@ import torch
 
 from auxdistill.algorithm import AuxDistillPPO, NonFiniteLossError
 from auxdistill.checkpoint import RANK_STATE_KEYS, CheckpointError, load_checkpoint, save_checkpoint
-from auxdistill.distributed import SINGLE_PROCESS, DistributedContext, all_reduce_sum, broadcast_module
+from auxdistill.distributed import (SINGLE_PROCESS, DistributedContext, aggregate_metrics, all_reduce_sum,
+                                    broadcast_module)
 from auxdistill.config.schema import (AuxConfig, MethodConfig, PolicyConfig, PPOConfig,
                                       ScaleConfig, TaskConfig)
 from auxdistill.envs.factory import TaskLayout, layouts_for
@@ -398,8 +399,11 @@ class Runner:
 
     def _metrics_row(self, losses: Dict[str, float], t_roll: float, t_upd: float, lr: float) -> Dict:
         row = {"step": self.env_steps, "update": self.update, "train/stage": self.stage}
-        for k, v in losses.items():
-            row[f"losses/{k}"] = v
+        local = {f"losses/{k}": v for k, v in losses.items()}
+        for oid in sorted(set(self.layout.onehot_indices)):
+            name = self.task_names[self.layout.tasks[self.layout.onehot_indices.index(oid)]]
+            local[f"losses/value_mean/{name}"] = float(self.storage.values[:, self.onehot_index == oid].mean())
+        row.update(aggregate_metrics(local, None, self.dist))  # mean over data-parallel ranks
         head = self.model.value_head
         # [task, (success sum, return sum, episodes, picked sum, picked episodes)], summed over
         # data-parallel ranks (the picked window is counted apart: checkpoints from before it
@@ -415,11 +419,8 @@ class Runner:
                 row[f"train/return/{name}"] = float(sums[i, 1] / sums[i, 2])
             if sums[i, 4] > 0:
                 row[f"train/picked/{name}"] = float(sums[i, 3] / sums[i, 4])
-        for oid in sorted(set(self.layout.onehot_indices)):
-            t = self.layout.tasks[self.layout.onehot_indices.index(oid)]
-            name = self.task_names[t]
-            mask = self.onehot_index == oid
-            row[f"losses/value_mean/{name}"] = float(self.storage.values[:, mask].mean())
+        for oid in sorted(set(self.layout.onehot_indices)):  # PopArt: the same on every rank
+            name = self.task_names[self.layout.tasks[self.layout.onehot_indices.index(oid)]]
             row[f"losses/popart_mu/{name}"] = float(head.mu[oid])
             row[f"losses/popart_sigma/{name}"] = float(head.sigma[oid])
         steps = self.ppo.rollout_steps * self.env.num_envs * self.dist.world_size

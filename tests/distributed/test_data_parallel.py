@@ -87,3 +87,10 @@ def test_data_parallel_resume_continues_every_rank_identically(tmp_path):
     assert r0["update"] == r1["update"] == 4
     for a, b in zip(r0["params"], r1["params"]):
         torch.testing.assert_close(a, b, rtol=0, atol=0)
+
+
+def test_a_nan_on_one_rank_stops_every_rank(tmp_path):
+    torchrun(HERE / "nan_worker.py", str(tmp_path), timeout=120)  # a hang would time out
+    own, other = (tmp_path / "stop1.txt").read_text(), (tmp_path / "stop0.txt").read_text()
+    assert own.startswith("update 1: value targets are NaN/inf at update 2 (non-finite rewards)"), own
+    assert other.startswith("update 1: another rank hit a NaN/inf loss or value target at update 2"), other
