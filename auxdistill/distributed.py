@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from datetime import timedelta
 from typing import Iterable
 
 import torch
@@ -32,6 +33,7 @@ class DistributedContext:
 
 
 SINGLE_PROCESS = DistributedContext()
+COLLECTIVE_TIMEOUT = timedelta(hours=2)
 
 
 def init_from_environment(backend: str | None = None) -> DistributedContext:
@@ -49,7 +51,9 @@ def init_from_environment(backend: str | None = None) -> DistributedContext:
     if backend == "nccl":
         torch.cuda.set_device(local_rank)
     if not dist.is_initialized():
-        dist.init_process_group(backend=backend, rank=rank, world_size=world_size)
+        # Only rank 0 runs the periodic evaluation; the others wait for it in the next all-reduce,
+        # so the collective timeout must outlast an evaluation (NCCL's default is 10 minutes).
+        dist.init_process_group(backend=backend, rank=rank, world_size=world_size, timeout=COLLECTIVE_TIMEOUT)
     return DistributedContext(rank=rank, world_size=world_size, local_rank=local_rank)
 
 
