@@ -29,3 +29,43 @@ def test_open_fridge_episode_counts_as_easy():
 ])
 def test_difficulty_quotas(difficulty, n, expected):
     assert difficulty_quotas(difficulty, n) == expected
+
+
+class _EpisodeLog:
+    """Passes a batched env through and logs (slot, return) of every episode it finishes."""
+
+    def __init__(self, env):
+        self.env, self.finished = env, []
+
+    def step(self, action):
+        out = self.env.step(action)
+        info = out[-1]
+        for b in info["episode_done"].nonzero(as_tuple=True)[0].tolist():
+            self.finished.append((b, float(info["episode_return"][b])))
+        return out
+
+    def __getattr__(self, name):
+        return getattr(self.env, name)
+
+
+def test_run_episodes_takes_each_slots_first_quota_of_episodes():
+    import torch
+
+    from auxdistill.config.schema import PolicyConfig
+    from auxdistill.envs.toy import ToyTaskEnv
+    from auxdistill.evaluate import run_episodes
+    from auxdistill.model import ActorCritic
+
+    # 3 slots, 7 episodes: quotas 3, 2, 2. Slot 2 runs the aux task of half the horizon and finishes
+    # episodes fastest; it must not fill the quota of the others.
+    env = _EpisodeLog(ToyTaskEnv(["FetchRearrange-v0", "FetchRearrange-v0", "FetchPick-v0"], [0, 0, 1],
+                                 [0, 0, 1], 4, horizon_scale=0.2))
+    torch.manual_seed(0)
+    model = ActorCritic(env.obs_shapes, 10, 4, PolicyConfig(hidden_size=8, critic_hidden=8), 3e-4).eval()
+    out = run_episodes(model, env, episodes=7, seed=3)
+    first = {b: [r for s, r in env.finished if s == b] for b in range(3)}
+    assert len(out) == 7 and len(first[2]) >= 4  # slot 2 finished twice its quota meanwhile
+    expected = sorted(first[0][:3] + first[1][:2] + first[2][:2])
+    assert sorted(e["return"] for e in out) == pytest.approx(expected)
+    again = run_episodes(model, _EpisodeLog(env.env), episodes=7, seed=3)
+    assert again == out  # deterministic for a seed
