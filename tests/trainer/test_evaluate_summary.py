@@ -58,7 +58,7 @@ def test_run_episodes_takes_each_slots_first_quota_of_episodes():
 
     # 3 slots, 7 episodes: quotas 3, 2, 2. Slot 2 runs the aux task of half the horizon and finishes
     # episodes fastest; it must not fill the quota of the others.
-    env = _EpisodeLog(ToyTaskEnv(["FetchRearrange-v0", "FetchRearrange-v0", "FetchPick-v0"], [0, 0, 1],
+    env = _EpisodeLog(ToyTaskEnv(["FetchRearrange-v0", "FetchPick-v0"], [0, 0, 1],
                                  [0, 0, 1], 4, horizon_scale=0.2))
     torch.manual_seed(0)
     model = ActorCritic(env.obs_shapes, 10, 4, PolicyConfig(hidden_size=8, critic_hidden=8), 3e-4).eval()
