@@ -399,9 +399,10 @@ class Runner:
 
     def _metrics_row(self, losses: Dict[str, float], t_roll: float, t_upd: float, lr: float) -> Dict:
         row = {"step": self.env_steps, "update": self.update, "train/stage": self.stage}
+        ids = self.layout.onehot_indices
+        task_of_id = {oid: self.task_names[self.layout.tasks[ids.index(oid)]] for oid in sorted(set(ids))}
         local = {f"losses/{k}": v for k, v in losses.items()}
-        for oid in sorted(set(self.layout.onehot_indices)):
-            name = self.task_names[self.layout.tasks[self.layout.onehot_indices.index(oid)]]
+        for oid, name in task_of_id.items():
             local[f"losses/value_mean/{name}"] = float(self.storage.values[:, self.onehot_index == oid].mean())
         row.update(aggregate_metrics(local, None, self.dist))  # mean over data-parallel ranks
         head = self.model.value_head
@@ -419,8 +420,7 @@ class Runner:
                 row[f"train/return/{name}"] = float(sums[i, 1] / sums[i, 2])
             if sums[i, 4] > 0:
                 row[f"train/picked/{name}"] = float(sums[i, 3] / sums[i, 4])
-        for oid in sorted(set(self.layout.onehot_indices)):  # PopArt: the same on every rank
-            name = self.task_names[self.layout.tasks[self.layout.onehot_indices.index(oid)]]
+        for oid, name in task_of_id.items():  # PopArt: the same on every rank
             row[f"losses/popart_mu/{name}"] = float(head.mu[oid])
             row[f"losses/popart_sigma/{name}"] = float(head.sigma[oid])
         steps = self.ppo.rollout_steps * self.env.num_envs * self.dist.world_size

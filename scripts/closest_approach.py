@@ -32,7 +32,9 @@ class Approach:
 
 
 def ee_object_distance(world) -> float:
-    return float(torch.linalg.norm(world.ee_pos - world.obj_pos, dim=-1)[0])
+    from tasks.specs import DISTANCES
+
+    return float(DISTANCES["ee_obj"](world)[0])
 
 
 def run_episode(model, env, seed: int, gen: Optional[torch.Generator] = None) -> Approach:

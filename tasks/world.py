@@ -621,7 +621,7 @@ class FetchHomeEnv(BaseEnv):
         self._invalidate()
         self.prev_ee[env_idx] = self.ee_pos[env_idx]
         self.stage[env_idx] = self._compute_stage()[env_idx]
-        for n, dist in self._distance_fns.items():  # each distance once, as in _update_grasp
+        for n, dist in self._distance_fns.items():  # each distance once, as in _update_progress
             cur = dist(self)
             if n not in self.dist_prev:
                 self.dist_prev[n], self.dist_delta[n] = cur.clone(), torch.zeros_like(cur)

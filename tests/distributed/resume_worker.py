@@ -7,13 +7,10 @@ import sys
 from pathlib import Path
 
 import torch
-from hydra import compose, initialize_config_dir
-from omegaconf import OmegaConf
 
-from auxdistill.config import validate
-from auxdistill.config.store import CONF_DIR
 from auxdistill.distributed import init_from_environment, shutdown
 from auxdistill.train import build_runner
+from toy_run import toy_run_config
 
 
 class Stop(Exception):
@@ -27,12 +24,7 @@ def stop_after_two(update: int) -> None:
 
 def main(out_dir: str, mode: str, name: str = "interrupted") -> None:
     ctx = init_from_environment("gloo")
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=[
-            "scale=smoke", "sim.toy_env=true", "ppo.rollout_steps=16", "scale.total_steps=1536",
-            "scale.eval_every=0", "scale.checkpoint_every=1", "record_rerun=false", "progress_bar=false"])
-    validate(cfg)
-    typed = OmegaConf.to_object(cfg)
+    typed = toy_run_config("scale.checkpoint_every=1")
     run_dir = Path(out_dir) / ("full" if mode == "full" else name)
     runner = build_runner(typed, run_dir, {}, with_eval=False, resume="never" if mode != "resume" else "auto",
                           dist=ctx, on_update=stop_after_two if mode == "crash" else None)

@@ -5,23 +5,15 @@ import sys
 from pathlib import Path
 
 import torch
-from hydra import compose, initialize_config_dir
-from omegaconf import OmegaConf
 
-from auxdistill.config import validate
-from auxdistill.config.store import CONF_DIR
 from auxdistill.distributed import init_from_environment, shutdown
 from auxdistill.train import build_runner
+from toy_run import toy_run_config
 
 
 def main(out_dir: str) -> None:
     ctx = init_from_environment("gloo")
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=[
-            "scale=smoke", "sim.toy_env=true", "ppo.rollout_steps=16", "scale.total_steps=1536",
-            "scale.eval_every=0", "record_rerun=false", "progress_bar=false"])
-    validate(cfg)
-    typed = OmegaConf.to_object(cfg)
+    typed = toy_run_config()
     run_dir = Path(out_dir) / f"rank{ctx.rank}"
     runner = build_runner(typed, run_dir, {}, with_eval=False, resume="never", dist=ctx)
     runner.run()

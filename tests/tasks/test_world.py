@@ -235,8 +235,11 @@ def _dist(a, b) -> float:
     return float(torch.linalg.norm(a - b, dim=-1)[0])
 
 
-@pytest.mark.parametrize("env_id,slack", [("FetchRearrange-v0", 0.005), ("FetchPick-v0", 0.0)])
-def test_dense_reward_terms_by_hand(env_id, slack):
+@pytest.mark.parametrize("env_id,slack,held_pair", [
+    ("FetchRearrange-v0", 0.005, lambda u: (u.obj_pos, u.goal_pos)),  # holding: d(obj, goal)
+    ("FetchPick-v0", 0.0, lambda u: (u.ee_pos, u.ee_rest_world())),  # holding: d(ee, rest)
+], ids=["rearrange", "pick"])
+def test_dense_reward_terms_by_hand(env_id, slack, held_pair):
     """The appendix's terms, recomputed from positions: approach 2 * d(ee, obj) while not holding,
     then on the attach step 2 (first pick) + 2 * d(obj, goal) (Rearrange) or 2 * d(ee, rest)
     (Pick) while holding; plus the per-step slack (Rearrange only, the reference's +0.005)."""
@@ -256,16 +259,10 @@ def test_dense_reward_terms_by_hand(env_id, slack):
         a[:] = 0.0
         e.step(a)
         a[9] = 1.0  # grip with the object under the ee: the first pick
-        if env_id == "FetchRearrange-v0":
-            before = _dist(u.obj_pos, u.goal_pos)
-            _put_object_at_ee(u)
-            _, r, _, _, info = e.step(a)
-            change = before - _dist(u.obj_pos, u.goal_pos)
-        else:
-            before = _dist(u.ee_pos, u.ee_rest_world())
-            _put_object_at_ee(u)
-            _, r, _, _, info = e.step(a)
-            change = before - _dist(u.ee_pos, u.ee_rest_world())
+        before = _dist(*held_pair(u))
+        _put_object_at_ee(u)
+        _, r, _, _, info = e.step(a)
+        change = before - _dist(*held_pair(u))
         assert u.holding_obj[0] and u.first_pick[0]
         success = 10.0 * float(info["success"][0])  # Pick: holding with the arm still near rest
         assert float(r[0]) == pytest.approx(2.0 + 2.0 * change + success + slack, abs=1e-4)
