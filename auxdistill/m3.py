@@ -130,22 +130,32 @@ class SequencedPolicy:
 
     @torch.no_grad()
     def forward_seq(self, obs: Dict[str, torch.Tensor], hidden, starts: torch.Tensor):
+        """Each skill runs on the slots it acts for only (one policy's cost per step, not five).
+        A skill's LSTM state of the other slots is left as it was: it is reset when the skill
+        takes over a slot, and a plan never returns to a skill it left."""
         switched = self._advance(starts[0])
+        fresh_all = starts[0] | torch.tensor(switched, device=starts.device)
         current = self.current()
         actions = None
         new_hidden = {}
         for name, (model, onehot_id) in self.skills.items():
-            active = torch.tensor([c == name for c in current], device=starts.device)
-            fresh = starts[0] | (active & torch.tensor(switched, device=starts.device))
-            skill_obs = dict(obs)
+            rows = [b for b, c in enumerate(current) if c == name]
+            if not rows:
+                new_hidden[name] = hidden[name]
+                continue
+            idx = torch.tensor(rows, device=starts.device)
+            skill_obs = {k: v[:, idx] for k, v in obs.items()}
             if "task_onehot" in obs:  # the one-hot this skill was trained with
-                onehot = torch.zeros_like(obs["task_onehot"])
+                onehot = torch.zeros_like(skill_obs["task_onehot"])
                 onehot[..., onehot_id] = 1.0
                 skill_obs["task_onehot"] = onehot
-            feat, new_hidden[name] = model.forward_seq(skill_obs, hidden[name], fresh[None])
+            feat, sub_hidden = model.forward_seq(skill_obs, tuple(h[:, idx] for h in hidden[name]),
+                                                 fresh_all[idx][None])
+            new_hidden[name] = tuple(h.index_copy(1, idx, s) for h, s in zip(hidden[name], sub_hidden))
             mean = model.action_mean(feat[0])
-            actions = torch.zeros_like(mean) if actions is None else actions
-            actions[active] = mean[active]
+            if actions is None:
+                actions = mean.new_zeros(len(current), mean.shape[-1])
+            actions[idx] = mean
         for b in range(len(self.t_stage)):
             self.t_stage[b] += 1
         return actions[None], new_hidden

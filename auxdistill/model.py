@@ -157,7 +157,8 @@ class ActorCritic(nn.Module):
         T, B = starts.shape
         h, c = hidden
         # Run the LSTM in segments between the time steps at which some slot restarts.
-        cuts = [0] + [t for t in range(1, T) if bool(starts[t].any())] + [T]
+        # One host read for all the cut points, not one per time step.
+        cuts = [0] + (starts[1:].any(1).nonzero().flatten() + 1).tolist() + [T]
         outs = []
         for a, b in zip(cuts[:-1], cuts[1:]):
             keep = (~starts[a]).to(x.dtype).view(1, B, 1)

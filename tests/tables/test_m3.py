@@ -19,7 +19,8 @@ OPEN, FRIDGE, CABINET = (RECEPTACLE_IDS[k] for k in ("open", "fridge", "cabinet"
 
 
 class FakeSkill(torch.nn.Module):
-    """Acts with a constant action `code`; records the starts and one-hots it was given."""
+    """Acts with a constant action `code`; records the starts and one-hots of the slots it was
+    run on. Its hidden state ([1, B, 1], as an LSTM's) counts the steps it ran each slot."""
 
     def __init__(self, code: float):
         super().__init__()
@@ -27,13 +28,13 @@ class FakeSkill(torch.nn.Module):
         self.starts, self.onehots = [], []
 
     def initial_hidden(self, batch, device=None):
-        return torch.zeros(batch)
+        return (torch.zeros(1, batch, 1),)
 
     def forward_seq(self, obs, hidden, starts):
         self.starts.append(starts[0].clone())
         self.onehots.append(obs["task_onehot"][0].argmax(-1).clone())
         B = starts.shape[1]
-        return torch.full((1, B, 2), self.code), hidden + 1
+        return torch.full((1, B, 2), self.code), (hidden[0] + 1,)
 
     def action_mean(self, feat):
         return feat
@@ -83,14 +84,63 @@ def test_oracle_sequence_follows_the_plan_state():
     assert acting == ["pick_from_fridge", "open_cabinet", "pick"]  # slot 0: the fridge is open
     acting, h = _step(policy, env, h, rec, [True, False, True], [True, True, False], [False] * 3)
     assert acting == ["place", "pick", "place"]
-    # a skill taking over starts from a fresh LSTM state; a continuing one does not
-    assert skills["pick"][0].starts[-1].tolist() == [False, True, False]
-    assert skills["place"][0].starts[-1].tolist() == [True, False, True]
+    # each skill runs on the slots it acts for only; one taking over starts from a fresh state
+    assert skills["pick"][0].starts[-1].tolist() == [True]  # slot 1
+    assert skills["place"][0].starts[-1].tolist() == [True, True]  # slots 0 and 2
     # every skill sees the one-hot it was trained with
     assert all(int(x) == NAMES.index("place") + 1 for x in skills["place"][0].onehots[-1])
+    calls = {n: len(skills[n][0].starts) for n in NAMES}
+    acting, h = _step(policy, env, h, rec, [True, False, True], [True, True, False], [False] * 3)
+    assert acting == ["place", "pick", "place"]
+    # continuing skills keep their state; idle skills are not run
+    assert skills["pick"][0].starts[-1].tolist() == [False]
+    assert skills["place"][0].starts[-1].tolist() == [False, False]
+    assert {n: len(skills[n][0].starts) - calls[n] for n in NAMES} == {
+        "pick": 1, "place": 1, "open_fridge": 0, "open_cabinet": 0, "pick_from_fridge": 0}
+    # the hidden state counts the steps each skill ran each slot: pick ran slots 1 and 2 for 2
+    # steps each; open_cabinet ran slot 1 for its first 2
+    assert h["pick"][0].flatten().tolist() == [0.0, 2.0, 2.0]
+    assert h["open_cabinet"][0].flatten().tolist() == [0.0, 2.0, 0.0]
     # a new episode re-plans from its own start state
     acting, h = _step(policy, env, h, [OPEN, CABINET, FRIDGE], [False] * 3, [False] * 3, [False, False, True])
     assert acting == ["place", "pick", "open_fridge"]
+
+
+def test_batched_sequencing_equals_each_slot_alone():
+    """Real LSTM skills: a batch of slots that switch skills at different steps acts exactly as
+    each slot run on its own (the per-skill row selection and hidden-state scatter are right)."""
+    from auxdistill.config.schema import PolicyConfig
+    from auxdistill.model import ActorCritic
+
+    torch.manual_seed(0)
+    K = 8
+    skills = {n: (ActorCritic({"state": (3,), "task_onehot": (K,)}, 2, K,
+                              PolicyConfig(hidden_size=8, critic_hidden=8), 3e-4).eval(), i + 1)
+              for i, n in enumerate(NAMES)}
+    rec = [FRIDGE, CABINET, OPEN]
+    T = 6
+    opened = [[t >= 2, t >= 3, False] for t in range(T)]
+    picked = [[t >= 4, t >= 5, t >= 1] for t in range(T)]
+    states = torch.randn(T, 3, 3)
+
+    def run(slots):
+        env = FakeEnv(len(slots))
+        policy = SequencedPolicy(skills, oracle_plan, env)
+        h = policy.initial_hidden(len(slots))
+        out = []
+        for t in range(T):
+            env.set([rec[b] for b in slots], [picked[t][b] for b in slots], [opened[t][b] for b in slots])
+            obs = {"task_onehot": torch.zeros(1, len(slots), K), "state": states[t, slots][None]}
+            act, h = policy.forward_seq(obs, h, torch.tensor([t == 0] * len(slots))[None])
+            out.append(act[0])
+        return torch.stack(out), policy.history
+
+    batched, history = run([0, 1, 2])
+    assert history == [["open_fridge", "pick_from_fridge", "place"], ["open_cabinet", "pick", "place"],
+                       ["pick", "place"]]
+    for b in range(3):
+        alone, _ = run([b])
+        torch.testing.assert_close(batched[:, b], alone[:, 0], rtol=1e-5, atol=1e-6)
 
 
 def test_fixed_plan_never_opens_and_moves_on_after_the_budget():
