@@ -13,7 +13,7 @@ import torch
 from torch import nn
 
 from auxdistill.config.schema import PPOConfig
-from auxdistill.distill import distill_loss
+from auxdistill.distill import distill_loss, relevant_steps
 from auxdistill.distributed import SINGLE_PROCESS, DistributedContext, all_reduce_sum, average_gradients
 from auxdistill.model import ActorCritic
 from auxdistill.ppo import explained_variance, gae, ppo_terms
@@ -75,11 +75,21 @@ class AuxDistillPPO:
         storage.advantages.copy_(adv)
         storage.returns.copy_(ret)
 
-    def _distill(self, batch: Batch, x: torch.Tensor, mean: torch.Tensor) -> torch.Tensor:
-        """x, mean: the student's LSTM inputs and action means over the minibatch [T, B, ...]."""
+    def _distills(self) -> bool:
+        return self.relevance is not None and len(self.aux_onehot_ids) > 0 and self.distill_coef != 0.0
+
+    def _relevant_main_steps(self, storage: RolloutStorage, idx: torch.Tensor, is_main: torch.Tensor):
+        """Main-task steps of the env columns idx where some aux task is relevant."""
+        cols = idx[is_main[idx]]
+        return relevant_steps(self.relevance(storage.plan_receptacle[:, cols], storage.plan_picked[:, cols],
+                                             storage.plan_opened[:, cols]))
+
+    def _distill(self, batch: Batch, x: torch.Tensor, mean: torch.Tensor, num_relevant=None) -> torch.Tensor:
+        """x, mean: the student's LSTM inputs and action means over the minibatch [T, B, ...];
+        num_relevant: see distill_loss."""
         m = batch.is_main
         N = len(self.aux_onehot_ids)
-        if self.relevance is None or N == 0 or self.distill_coef == 0.0 or not bool(m.any()):
+        if not self._distills() or not bool(m.any()):
             return torch.zeros((), device=mean.device)
         w = self.relevance(batch.plan_receptacle[:, m], batch.plan_picked[:, m], batch.plan_opened[:, m])
         # Teacher: the same network under each aux task id, re-unrolled from the stored chunk
@@ -100,10 +110,13 @@ class AuxDistillPPO:
                 teacher_mean[:, col, aux] = self.model.action_mean(tfeat)
         log_std = self.model.log_std
         return distill_loss(mean[:, m], log_std.expand_as(mean[:, m]), teacher_mean,
-                            log_std.detach().expand_as(teacher_mean), w)
+                            log_std.detach().expand_as(teacher_mean), w, num_relevant)
 
-    def loss(self, batch: Batch):
-        """Named loss terms and diagnostics for one minibatch (no optimizer step)."""
+    def loss(self, batch: Batch, share: float = 1.0, num_relevant=None):
+        """Named loss terms and diagnostics for one minibatch (no optimizer step). When `batch`
+        is one part of a minibatch (share: its fraction of the minibatch's envs, num_relevant:
+        the minibatch's relevant main-task steps), every term and diagnostic is this part's
+        contribution: the parts' terms sum to the whole minibatch's."""
         c = self.cfg
         model = self.model
         x = model.embed_seq(batch.obs)
@@ -119,7 +132,10 @@ class AuxDistillPPO:
         old_vnorm = head.normalize(batch.values, ids)
         terms, diag = ppo_terms(new_logp, batch.log_probs, batch.advantages, vnorm, old_vnorm,
                                 targets, entropy, c.clip, c.clip_value_loss)
-        terms["distill"] = self._distill(batch, x, mean)
+        if share != 1.0:  # means over this part -> its share of the minibatch's means
+            terms = {k: v * share for k, v in terms.items()}
+            diag = {k: v * share for k, v in diag.items()}
+        terms["distill"] = self._distill(batch, x, mean, num_relevant)
         terms["total"] = (terms["policy"] + c.value_coef * terms["value"]
                           - c.entropy_coef * terms["entropy"] + self.distill_coef * terms["distill"])
         return terms, diag
@@ -133,6 +149,28 @@ class AuxDistillPPO:
                 problem = f"another rank hit a NaN/inf loss or value target at update {self.num_updates_done + 1}"
         if problem is not None:
             raise NonFiniteLossError(problem)
+
+    def _accumulate_gradients(self, storage: RolloutStorage, idx: torch.Tensor, onehot_index, is_main):
+        """Backward of the minibatch idx, in parts of ppo.micro_batch_envs envs (one part if
+        unset). Returns the minibatch's terms (detached) and diagnostics."""
+        parts = idx.split(self.cfg.micro_batch_envs) if self.cfg.micro_batch_envs else (idx,)
+        num_relevant = (self._relevant_main_steps(storage, idx, is_main)
+                        if len(parts) > 1 and self._distills() else None)
+        terms: Dict[str, torch.Tensor] = {}
+        diag: Dict[str, float] = defaultdict(float)
+        for part in parts:
+            share = len(part) / len(idx)
+            part_terms, part_diag = self.loss(storage.batch(part, onehot_index, is_main), share, num_relevant)
+            problem = next((f"loss term {name!r} is {float(val.detach())} at update "
+                            f"{self.num_updates_done + 1}" for name, val in part_terms.items()
+                            if not torch.isfinite(val)), None)
+            self._stop_if_any_rank(problem, part_terms["total"].device)
+            part_terms["total"].backward()
+            for name, val in part_terms.items():
+                terms[name] = terms[name] + val.detach() if name in terms else val.detach()
+            for name, val in part_diag.items():
+                diag[name] += val
+        return terms, dict(diag)
 
     def update(self, storage: RolloutStorage, onehot_index: torch.Tensor, is_main: torch.Tensor,
                gamma: torch.Tensor) -> Dict[str, float]:
@@ -165,14 +203,9 @@ class AuxDistillPPO:
         sums: Dict[str, float] = defaultdict(float)
         n = 0
         for _ in range(c.epochs):
-            for batch in storage.minibatches(c.num_minibatches, onehot_index, is_main, self.generator):
-                terms, diag = self.loss(batch)
-                problem = next((f"loss term {name!r} is {float(val.detach())} at update "
-                                f"{self.num_updates_done + 1}" for name, val in terms.items()
-                                if not torch.isfinite(val)), None)
-                self._stop_if_any_rank(problem, terms["total"].device)
+            for idx in storage.minibatch_indices(c.num_minibatches, self.generator):
                 self.optimizer.zero_grad(set_to_none=True)
-                terms["total"].backward()
+                terms, diag = self._accumulate_gradients(storage, idx, onehot_index, is_main)
                 average_gradients(self.model.parameters(), self.dist)  # no-op on one process
                 grad_norm = nn.utils.clip_grad_norm_(self.model.parameters(), c.max_grad_norm)
                 if not torch.isfinite(grad_norm):

@@ -18,13 +18,20 @@ def gaussian_kl(mean_p, log_std_p, mean_q, log_std_q) -> torch.Tensor:
     return kl.sum(-1)
 
 
-def distill_loss(student_mean, student_log_std, teacher_mean, teacher_log_std, weights):
+def relevant_steps(weights: torch.Tensor) -> torch.Tensor:
+    """The number of steps where some aux task is relevant (weights [..., N])."""
+    return (weights.sum(-1) > 0).sum()
+
+
+def distill_loss(student_mean, student_log_std, teacher_mean, teacher_log_std, weights,
+                 num_relevant=None):
     """student_*: [..., A] (main task id); teacher_*: [..., N, A] (one per aux task id), detached
     here; weights: [..., N] in {0, 1}. Returns the weighted KL averaged over relevant steps
-    (0 when no step is relevant)."""
+    (0 when no step is relevant). num_relevant: the count to average over when these steps are
+    one part of a larger batch (default: relevant_steps(weights))."""
     t_mean = teacher_mean.detach()
     t_log_std = teacher_log_std.detach()
     kl = gaussian_kl(student_mean.unsqueeze(-2), student_log_std.unsqueeze(-2), t_mean, t_log_std)
     w = weights.to(kl.dtype)
-    relevant = (w.sum(-1) > 0).to(kl.dtype)
-    return (w * kl).sum() / relevant.sum().clamp(min=1.0)
+    count = relevant_steps(w) if num_relevant is None else torch.as_tensor(num_relevant)
+    return (w * kl).sum() / count.to(kl.dtype).clamp(min=1.0)

@@ -71,22 +71,30 @@ class RolloutStorage:
         self.truncated[t].copy_(truncated)
         self.final_values[t].copy_(final_values)
 
+    def minibatch_indices(self, num_minibatches: int, generator: torch.Generator) -> Iterator[torch.Tensor]:
+        """A random split of the env columns into num_minibatches index sets."""
+        perm = torch.randperm(self.B, generator=generator).to(self.starts.device)
+        yield from perm.chunk(num_minibatches)
+
+    def batch(self, idx: torch.Tensor, onehot_index, is_main) -> Batch:
+        """The env columns idx (gathered: a copy)."""
+        return Batch(
+            obs={k: v[:, idx] for k, v in self.obs.items()},
+            starts=self.starts[:, idx],
+            hidden=(self.h0[:, idx], self.c0[:, idx]),
+            actions=self.actions[:, idx],
+            log_probs=self.log_probs[:, idx],
+            values=self.values[:, idx],
+            advantages=self.advantages[:, idx],
+            returns=self.returns[:, idx],
+            onehot_index=onehot_index[idx],
+            is_main=is_main[idx],
+            plan_receptacle=self.plan_receptacle[:, idx],
+            plan_picked=self.plan_picked[:, idx],
+            plan_opened=self.plan_opened[:, idx],
+        )
+
     def minibatches(self, num_minibatches: int, onehot_index, is_main,
                     generator: torch.Generator) -> Iterator[Batch]:
-        perm = torch.randperm(self.B, generator=generator).to(self.starts.device)
-        for idx in perm.chunk(num_minibatches):
-            yield Batch(
-                obs={k: v[:, idx] for k, v in self.obs.items()},
-                starts=self.starts[:, idx],
-                hidden=(self.h0[:, idx], self.c0[:, idx]),
-                actions=self.actions[:, idx],
-                log_probs=self.log_probs[:, idx],
-                values=self.values[:, idx],
-                advantages=self.advantages[:, idx],
-                returns=self.returns[:, idx],
-                onehot_index=onehot_index[idx],
-                is_main=is_main[idx],
-                plan_receptacle=self.plan_receptacle[:, idx],
-                plan_picked=self.plan_picked[:, idx],
-                plan_opened=self.plan_opened[:, idx],
-            )
+        for idx in self.minibatch_indices(num_minibatches, generator):
+            yield self.batch(idx, onehot_index, is_main)

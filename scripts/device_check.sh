@@ -4,7 +4,11 @@
 # loaders, see the device notes) carried along. Installs nothing from the network. Runs the
 # GPU-marked tests, then the benchmark at 6 tasks x 171 = 1,026 physx_cuda sub-scenes with
 # 128x128 depth, and prints the table last. Budget: under 8 minutes. Output also lands in $OUT
-# when that is set.
+# when that is set; results/bench/gpu.json is rewritten after every row, so a timeout keeps the rows
+# measured. Memory: the updates run in passes of 128 envs (ppo.micro_batch_envs) because a
+# 513-env minibatch of 32 steps of 128x128 depth keeps ~42 GB of activations (2.6 MiB per image
+# for the smoke ResNet, measured on CPU); the scale=cpu state update case (1,026 envs x 128 steps
+# of depth under these overrides) is dropped.
 set -uo pipefail
 out="${OUT:-/tmp/device_check}"; mkdir -p "$out"
 if [ -d .gl ]; then for f in .gl/*.deb; do dpkg -x "$f" /; done; ldconfig; fi
@@ -15,6 +19,6 @@ python3 scripts/check_render.py || export VK_DRIVER_FILES=/usr/local/nvidia/shar
 timeout 210 python3 -m pytest -q -m gpu -p no:cacheprovider tests 2>&1 | tee "$out/gpu_tests.log" | tail -15
 timeout 270 python3 -m auxdistill.bench.app sim=gpu name=gpu env_steps=30 depth_steps=30 camera_size=128 \
     gpu_batch=256 "tasks=[FetchRearrange-v0]" \
-    "train_overrides=['scale=smoke','scale.envs_per_task=171','obs=depth','obs.camera_size=128','ppo.rollout_steps=32']" \
-    multitask_steps=50 train_updates=3 update_repeats=3 2>&1 | tee "$out/bench.log" | tail -25
+    "train_overrides=['scale=smoke','scale.envs_per_task=171','obs=depth','obs.camera_size=128','ppo.rollout_steps=32','ppo.micro_batch_envs=128']" \
+    '~update_cases.cpu_state' multitask_steps=50 train_updates=3 update_repeats=3 2>&1 | tee "$out/bench.log" | tail -25
 cp results/bench/gpu.json "$out/" 2>/dev/null || true

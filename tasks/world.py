@@ -83,6 +83,7 @@ from mani_skill.sensors.camera import CameraConfig
 from mani_skill.utils import sapien_utils
 from mani_skill.utils.building.ground import build_ground
 from mani_skill.utils.structs import Actor, Articulation, Pose
+from mani_skill.utils.structs.base import BaseStruct
 from mani_skill.utils.structs.types import GPUMemoryConfig, SimConfig
 
 from tasks import episodes as E
@@ -220,6 +221,10 @@ class FetchHomeEnv(BaseEnv):
         self._pending = [None] * num_envs
         if reconfiguration_freq is None:  # CPU: a new layout every episode (a rebuild is ~0.1 s)
             reconfiguration_freq = 1 if num_envs == 1 else 0
+        # ManiSkill runs gc.collect() on every rebuild; its cost grows with the live Python objects
+        # (the episode lists hold ~10^5). Freezing them keeps a rebuild ~0.1 s. Frozen before the
+        # scene is built: a frozen scene would never be collected (close() could not free it).
+        gc.freeze()
         super().__init__(*args, robot_uids=robot_uids, num_envs=num_envs, reconfiguration_freq=reconfiguration_freq,
                          control_mode="suction_ctrl", obs_mode=obs_mode, **kwargs)
         import gymnasium as gym
@@ -227,9 +232,6 @@ class FetchHomeEnv(BaseEnv):
         self.single_action_space = gym.spaces.Box(-1.0, 1.0, (10,), np.float32)
         self.action_space = batch_space(self.single_action_space, n=self.num_envs) if self.num_envs > 1 \
             else self.single_action_space
-        # ManiSkill runs gc.collect() on every rebuild; its cost grows with the live Python objects
-        # (the episode lists hold ~10^5). Freezing what exists now keeps a rebuild ~0.1 s.
-        gc.freeze()
 
     # ------------------------------------------------------------------------------------------
     @property
@@ -274,7 +276,23 @@ class FetchHomeEnv(BaseEnv):
             return dict(eps[int(rng.randint(len(eps)))])
         return eps[idxs[int(rng.randint(len(idxs)))]]
 
+    def close(self):
+        """Frees the scene (and its GPU buffers) even while this object lives on: drops this
+        env's handles into the scene and its episode lists, and lets ManiSkill's gc.collect()
+        reach what __init__ froze."""
+        for name, value in list(vars(self).items()):  # obj, fridge, ..., segmentation_id_map
+            items = value.values() if isinstance(value, dict) else value
+            if isinstance(value, BaseStruct) or (isinstance(value, (list, tuple, dict)) and value
+                                                 and all(isinstance(v, BaseStruct) for v in items)):
+                setattr(self, name, None)
+        self._velocity_targets = None
+        self.episodes = {}
+        gc.unfreeze()
+        super().close()
+        gc.freeze()  # freeze again what the other live envs hold
+
     def _load_scene(self, options: dict):
+        self._velocity_targets = None  # a new scene: recomputed at the next reset
         forced = options.get("episodes")
         self.layouts, self.categories = [], []
         for i in range(self.num_envs):
@@ -740,6 +758,39 @@ class FetchHomeEnv(BaseEnv):
         self._update_grasp(a[:, 9])
         self._update_progress()
         return a
+
+    def velocity_reset_targets(self):
+        """(dynamic actors, articulations) whose velocities a reset zeroes: the merged views, plus
+        every registered entity that no view covers (the robot). Together they hold each dynamic
+        body of the scene once."""
+        if self._velocity_targets is None:
+            scene = self.scene
+            in_actor_view = {id(o) for v in scene.actor_views.values() for o in v._objs}
+            in_art_view = {id(o) for v in scene.articulation_views.values() for o in v._objs}
+            actors = [a for a in scene.actor_views.values() if a.px_body_type == "dynamic"] + [
+                a for a in scene.actors.values()
+                if a.px_body_type == "dynamic" and not all(id(o) in in_actor_view for o in a._objs)]
+            arts = list(scene.articulation_views.values()) + [
+                a for a in scene.articulations.values() if not all(id(o) in in_art_view for o in a._objs)]
+            self._velocity_targets = (actors, arts)
+        return self._velocity_targets
+
+    def _clear_sim_state(self):
+        """As ManiSkill's, through the merged views: its own goes through every per-sub-scene
+        object, fridge and cabinet, one masked GPU write each (about 8,000 per reset at 1,024
+        sub-scenes)."""
+        actors, arts = self.velocity_reset_targets()
+        zeros3 = torch.zeros(3, device=self.device)
+        for actor in actors:
+            actor.set_linear_velocity(zeros3)
+            actor.set_angular_velocity(zeros3)
+        for art in arts:
+            art.set_qvel(torch.zeros(art.max_dof, device=self.device))
+            art.set_root_linear_velocity(zeros3)
+            art.set_root_angular_velocity(zeros3)
+        if self.gpu_sim_enabled:
+            self.scene._gpu_apply_all()
+            self.scene._gpu_fetch_all()
 
     def _set_masked(self, mask: torch.Tensor, fn):
         """Run a setter on the sub-envs in `mask` only (GPU: through the scene reset mask)."""

@@ -13,7 +13,7 @@ import json
 import shutil
 from dataclasses import replace
 from pathlib import Path
-from typing import List
+from typing import List, Optional
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
@@ -75,10 +75,19 @@ def _batched_task_rows(cfg: DictConfig, add) -> dict:
     return refs
 
 
-def run_bench(cfg: DictConfig) -> dict:
+def write_result(result: dict, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(result, indent=2))
+    tmp.replace(path)
+
+
+def run_bench(cfg: DictConfig, path: Optional[Path] = None) -> dict:
+    """All measurements; with `path`, the JSON is rewritten after each row ("complete": false
+    until the end), so a run that is stopped or fails keeps what it measured."""
     from auxdistill.envs.factory import layouts_for, make_env
 
-    out: dict = {"name": cfg.name, "sim": OmegaConf.to_container(cfg.sim), "rows": []}
+    out: dict = {"name": cfg.name, "sim": OmegaConf.to_container(cfg.sim), "complete": False, "rows": []}
     rows = out["rows"]
 
     def add(what: str, value: float, unit: str, reference: str = "", ref_value=None, target=None):
@@ -87,6 +96,9 @@ def run_bench(cfg: DictConfig) -> dict:
                      "reference_value": ref_value, "ratio": r, "target": target})
         ratio_txt = "" if r is None else f"  ratio {r:.2f}" + (f" (target {target})" if target else "")
         print(f"{what}: {value:.4g} {unit}{ratio_txt}", flush=True)
+        if path is not None:
+            out["memory"] = measure.peak_memory_mb()
+            write_result(out, path)
 
     backend = cfg.sim.backend
     if backend == "physx_cpu":
@@ -156,6 +168,9 @@ def run_bench(cfg: DictConfig) -> dict:
     out["memory"] = measure.peak_memory_mb()
     for k, v in out["memory"].items():
         print(f"peak memory {k}: {v:.0f} MB")
+    out["complete"] = True
+    if path is not None:
+        write_result(out, path)
     return out
 
 
@@ -174,10 +189,8 @@ def format_table(result: dict) -> str:
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="bench")
 @report_config_errors
 def main(cfg: DictConfig) -> None:
-    result = run_bench(cfg)
-    BENCH_DIR.mkdir(parents=True, exist_ok=True)
     path = BENCH_DIR / f"{cfg.name}.json"
-    path.write_text(json.dumps(result, indent=2))
+    result = run_bench(cfg, path)
     print()
     print(format_table(result))
     print(f"written {path}")

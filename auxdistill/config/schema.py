@@ -82,6 +82,9 @@ class PPOConfig:
     rollout_steps: int = 128
     epochs: int = 2
     num_minibatches: int = 2
+    # Env sequences per forward/backward pass: a minibatch of more envs is run in parts whose
+    # gradients add up to the minibatch's (the same update; memory bounded by the part). None: one pass.
+    micro_batch_envs: Optional[int] = None
     clip: float = 0.2
     value_coef: float = 0.5
     entropy_coef: float = 0.001

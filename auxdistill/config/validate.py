@@ -72,6 +72,8 @@ def validate(cfg: DictConfig, known_env_ids: tuple[str, ...] | None = None) -> D
             f"{num_envs} envs ({cfg.scale.envs_per_task} per task) are not divisible by "
             f"ppo.num_minibatches={cfg.ppo.num_minibatches} (minibatches split whole envs)"
         )
+    if cfg.ppo.micro_batch_envs is not None and cfg.ppo.micro_batch_envs < 1:
+        raise ConfigError(f"ppo.micro_batch_envs={cfg.ppo.micro_batch_envs} must be >= 1 (or null: one pass)")
     if cfg.scale.total_steps < 1:
         raise ConfigError(f"scale.total_steps={cfg.scale.total_steps} must be >= 1")
     for key in ("rollout_steps", "epochs", "num_minibatches"):

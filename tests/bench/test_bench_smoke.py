@@ -21,6 +21,7 @@ def test_bench_runs_and_writes_every_measurement(tmp_path):
         capture_output=True, text=True, timeout=600, cwd=ROOT)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     result = json.loads(out.read_text())
+    assert result["complete"] is True  # rewritten after each row, marked complete at the end
     whats = [r["what"] for r in result["rows"]]
     assert whats[0].startswith("PickCube-v1 state")
     assert any(w.startswith("FetchRearrange-v0 state") for w in whats)

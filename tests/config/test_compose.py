@@ -109,6 +109,7 @@ def test_validated_config_is_read_only():
         (["obs.target_frame=ee"], "obs.target_frame='ee' is not one of start, base"),
         (["task.difficulty=medium"], "task.difficulty='medium' is not one of easy, hard, all"),
         (["ppo.gamma_aux=1.5"], "ppo.gamma_aux=1.5 must be in [0, 1]"),
+        (["ppo.micro_batch_envs=0"], "ppo.micro_batch_envs=0 must be >= 1 (or null: one pass)"),
         (["task.receptacles=[open,garage]"], "task.receptacles='garage'"),
         (["task=category_pick", "aux=coordinate_pick", "obs=depth"],
          "task.env_id=FetchCategoryPick-v0 names its target by category (colour, shape, size), "

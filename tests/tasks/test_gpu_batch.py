@@ -69,7 +69,10 @@ def test_goal_marker_stays_hidden_from_the_sensors():
         m = u.goal_marker
         assert m.hidden
         assert torch.allclose(m.before_hide_pose[:, :3], u.goal_pos, atol=1e-4)  # where a render shows it
-        assert (torch.linalg.norm(m.pose.p - u.goal_pos, dim=1) > 1000).all()  # where the sensors see it
+        # where the sensors see it: the simulator's own pose (Actor.pose of a hidden actor returns
+        # before_hide_pose instead)
+        sim_p = m.px.cuda_rigid_body_data.torch()[m._body_data_index, :3]
+        assert (torch.linalg.norm(sim_p - u.goal_pos, dim=1) > 1000).all()
     finally:
         e.close()
 

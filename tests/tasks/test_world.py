@@ -146,6 +146,45 @@ def test_articulations_stay_settled(env, eval_episodes):
     assert abs(u.fridge_qpos[0].item()) < 1e-3 and abs(u.drawer_qpos[0].item()) < 1e-3
 
 
+@pytest.mark.parametrize("env_id", ["FetchRearrange-v0", "FetchCategoryPick-v0"])
+def test_reset_zeroes_each_dynamic_body_once(env_id):
+    """The world's velocity reset goes through the merged views (one write per view on GPU, not
+    one per sub-scene entity); together with the unmerged robot they hold every dynamic body."""
+    e = gym.make(env_id, num_envs=1, obs_mode="state", split="eval", force_threshold=None)
+    try:
+        e.reset(seed=2)
+        u = e.unwrapped
+        actors, arts = u.velocity_reset_targets()
+        bodies = [id(o) for a in actors for o in a._objs]
+        links = [id(o) for a in arts for o in a._objs]
+        scene = u.scene
+        assert sorted(bodies) == sorted(id(o) for a in scene.actors.values()
+                                        if a.px_body_type == "dynamic" for o in a._objs)
+        assert sorted(links) == sorted(id(o) for a in scene.articulations.values() for o in a._objs)
+        assert len(actors) < len(scene.actors) or len(actors) == 1  # views, not one per entity
+        u.obj.set_linear_velocity(torch.tensor([[0.5, 0.0, 0.0]]))
+        u.obj.set_angular_velocity(torch.tensor([[0.0, 0.0, 2.0]]))
+        u.fridge.set_qvel(torch.tensor([[1.0]]))
+        u.agent.robot.set_qvel(torch.ones_like(u.agent.robot.get_qvel()))
+        e.reset(seed=3)
+        for v in (u.obj.linear_velocity, u.obj.angular_velocity, u.fridge.get_qvel(), u.agent.robot.get_qvel()):
+            assert torch.count_nonzero(v) == 0
+    finally:
+        e.close()
+
+
+def test_close_frees_the_scene():
+    import gc
+    import weakref
+
+    e = gym.make("FetchPick-v0", num_envs=1, obs_mode="state", split="eval", reconfiguration_freq=0)
+    e.reset(seed=0)
+    scene = weakref.ref(e.unwrapped.scene)
+    e.close()
+    gc.collect()
+    assert scene() is None
+
+
 def test_bad_input():
     with pytest.raises(TypeError, match="unknown keyword argument.*'colour'"):
         gym.make("FetchRearrange-v0", colour="red")

@@ -132,3 +132,29 @@ def test_lambda_changes_the_update(tmp_path):
         r.run()
         out[lam] = params(r.model)
     assert not same_params(out[0.0], out[1.0])
+
+
+@pytest.mark.parametrize("micro", [1, 4])
+def test_micro_batches_make_the_same_update(tmp_path, micro):
+    """ppo.micro_batch_envs splits each minibatch (6 envs here) into passes of that many envs;
+    the accumulated gradients, so the parameters after the update and the logged loss terms
+    (distillation included, averaged over the minibatch's relevant steps), match one pass."""
+    out = {}
+    for m in (None, micro):
+        cfg, r = _runner_with_rollout(tmp_path / str(m), 0.5, [f"ppo.micro_batch_envs={'null' if m is None else m}"])
+        r.storage.plan_picked[:, ::2] = True  # place relevant in half the envs
+        passes = []
+        loss = r.algo.loss
+        r.algo.loss = lambda batch, *a: passes.append(batch.starts.shape[1]) or loss(batch, *a)
+        metrics = r.algo.update(r.storage, r.onehot_index, r.is_main, r.gamma)
+        out[m] = (params(r.model), metrics, passes)
+    (p1, m1, passes1), (p2, m2, passes2) = out[None], out[micro]
+    per_minibatch = r.storage.B // cfg.ppo.num_minibatches
+    assert passes1 == [per_minibatch] * (cfg.ppo.epochs * cfg.ppo.num_minibatches)
+    parts = [micro] * (per_minibatch // micro) + ([per_minibatch % micro] if per_minibatch % micro else [])
+    assert passes2 == parts * (cfg.ppo.epochs * cfg.ppo.num_minibatches)
+    assert m1["distill"] > 0
+    for k in p1:
+        torch.testing.assert_close(p2[k], p1[k], rtol=1e-5, atol=1e-6)
+    for k in ("policy", "value", "entropy", "distill", "total", "approx_kl", "clip_fraction", "grad_norm"):
+        assert m2[k] == pytest.approx(m1[k], rel=1e-4, abs=1e-6), k
