@@ -57,6 +57,14 @@ def init_from_environment(backend: str | None = None) -> DistributedContext:
     return DistributedContext(rank=rank, world_size=world_size, local_rank=local_rank)
 
 
+def rank_device(device: str, ctx: DistributedContext) -> str:
+    """The torch device of this rank's learner and simulator: a bare "cuda" becomes the rank's
+    own GPU (cuda:<local rank>), so one node's ranks do not all land on GPU 0."""
+    if ctx.enabled and device == "cuda":
+        return f"cuda:{ctx.local_rank}"
+    return device
+
+
 def shutdown(ctx: DistributedContext) -> None:
     if ctx.enabled and dist.is_initialized():
         dist.destroy_process_group()

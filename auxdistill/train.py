@@ -4,6 +4,7 @@ small success table. Also `python -m auxdistill.train`."""
 from __future__ import annotations
 
 import contextlib
+from dataclasses import replace
 import signal
 import sys
 from pathlib import Path
@@ -57,7 +58,7 @@ def main(cfg: DictConfig) -> None:
 
     from auxdistill.algorithm import NonFiniteLossError
     from auxdistill.checkpoint import CheckpointError
-    from auxdistill.distributed import init_from_environment, shutdown
+    from auxdistill.distributed import init_from_environment, rank_device, shutdown
     from auxdistill.envs.factory import EnvBuildError
     from auxdistill.rundir import record_status
     from auxdistill.runlog import write_git
@@ -71,6 +72,7 @@ def main(cfg: DictConfig) -> None:
     # Under torchrun every rank runs this app; give them one shared hydra.run.dir so that they
     # resume from the same checkpoint. Only rank 0 writes the run directory's files.
     dist = init_from_environment()
+    typed = replace(typed, sim=replace(typed.sim, device=rank_device(typed.sim.device, dist)))
     if dist.is_main:
         write_git(run_dir)
     runner = build_runner(typed, run_dir, OmegaConf.to_container(cfg, resolve=True),

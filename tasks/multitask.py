@@ -1021,6 +1021,11 @@ def make_multitask_env(env_ids: list[str], envs_per_task: int, onehot_index: lis
     if sim_backend == "physx_cpu":
         return CpuPoolTaskEnv(env_ids, int(envs_per_task), onehot_index, num_tasks_max, kwargs,
                               num_workers=num_workers, seed=seed, device=device or "cpu")
+    gpu = torch.device(device).index if device is not None else None
+    if gpu is not None:  # simulate and render on that GPU (ManiSkill's "cuda" is SAPIEN's first GPU)
+        for kw in kwargs.values():
+            kw["sim_backend"] = f"physx_cuda:{gpu}"
+            kw.setdefault("render_backend", f"sapien_cuda:{gpu}")
     env = VectorTaskEnv(env_ids, int(envs_per_task), onehot_index, num_tasks_max, kwargs, seed=seed)
     if device is not None:
         want = torch.device(device)

@@ -94,3 +94,13 @@ def test_a_nan_on_one_rank_stops_every_rank(tmp_path):
     own, other = (tmp_path / "stop1.txt").read_text(), (tmp_path / "stop0.txt").read_text()
     assert own.startswith("update 1: value targets are NaN/inf at update 2 (non-finite rewards)"), own
     assert other.startswith("update 1: another rank hit a NaN/inf loss or value target at update 2"), other
+
+
+def test_each_rank_gets_its_own_gpu():
+    from auxdistill.distributed import SINGLE_PROCESS, DistributedContext, rank_device
+
+    rank3 = DistributedContext(rank=3, world_size=4, local_rank=3)
+    assert rank_device("cuda", rank3) == "cuda:3"
+    assert rank_device("cuda:0", rank3) == "cuda:0"  # an explicit GPU is kept
+    assert rank_device("cpu", rank3) == "cpu"
+    assert rank_device("cuda", SINGLE_PROCESS) == "cuda"

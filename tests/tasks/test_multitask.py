@@ -274,6 +274,29 @@ def test_world_envs_get_the_world_kwargs():
     assert kw["reward_mode"] == "normalized_dense"  # stated, not left to ManiSkill's default
 
 
+@pytest.mark.parametrize("device,sim,render", [("cuda:3", "physx_cuda:3", "sapien_cuda:3"),
+                                                ("cuda", "physx_cuda", None), (None, "physx_cuda", None)])
+def test_a_gpu_index_places_simulation_and_rendering_on_that_gpu(monkeypatch, device, sim, render):
+    """device="cuda:k" (a data-parallel rank's GPU) reaches ManiSkill as physx_cuda:k and
+    sapien_cuda:k; ManiSkill's bare "cuda" would put every rank's simulator on the first GPU."""
+    import tasks.multitask as MT
+
+    seen = {}
+
+    class Stop(Exception):
+        pass
+
+    def fake_vector_env(env_ids, m, onehot, k, kwargs, seed):
+        seen.update(kwargs)
+        raise Stop
+
+    monkeypatch.setattr(MT, "VectorTaskEnv", fake_vector_env)
+    with pytest.raises(Stop):
+        make_multitask_env(["FetchRearrange-v0", "FetchPick-v0"], 2, sim_backend="physx_cuda", device=device)
+    assert {kw["sim_backend"] for kw in seen.values()} == {sim}
+    assert {kw.get("render_backend") for kw in seen.values()} == {render}
+
+
 def test_the_learners_reward_is_the_dense_reward_over_ten():
     rewards = {}
     for mode in ("dense", "normalized_dense"):
