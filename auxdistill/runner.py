@@ -261,6 +261,25 @@ class Runner:
         p = Path(self.resume)
         return p / "checkpoints" / "last.pt" if p.is_dir() else p
 
+    # ---- one update, in parts (benchmarks time the phases separately) ---------------------------
+    def collect_rollout(self) -> None:
+        """One rollout into the storage, opening the first stage if no env is open yet."""
+        if self.env is None:
+            self._open_stage(0)
+        self._rollout()
+
+    def update_policy(self) -> Dict[str, float]:
+        """The update phase on the rollout in the storage; returns the loss metrics."""
+        return self.algo.update(self.storage, self.onehot_index, self.is_main, self.gamma)
+
+    def close_envs(self) -> None:
+        if self.env is not None:
+            self.env.close()
+            self.env = None
+        for env in self.eval_envs.values():
+            env.close()
+        self.eval_envs = {}
+
     # ---- rollout ---------------------------------------------------------------------------------
     def _rollout(self) -> None:
         env, algo, st = self.env, self.algo, self.storage
@@ -343,7 +362,7 @@ class Runner:
                 t0 = time.perf_counter()
                 self._rollout()
                 t1 = time.perf_counter()
-                losses = self.algo.update(self.storage, self.onehot_index, self.is_main, self.gamma)
+                losses = self.update_policy()
                 t2 = time.perf_counter()
                 self.update += 1
                 row = self._metrics_row(losses, t1 - t0, t2 - t1, self.ppo.lr * frac)
@@ -390,12 +409,7 @@ class Runner:
             if bar is not None:
                 bar.close()
             self.recorder.close()
-            if self.env is not None:
-                self.env.close()
-                self.env = None
-            for env in self.eval_envs.values():
-                env.close()
-            self.eval_envs = {}
+            self.close_envs()
 
     def _metrics_row(self, losses: Dict[str, float], t_roll: float, t_upd: float, lr: float) -> Dict:
         row = {"step": self.env_steps, "update": self.update, "train/stage": self.stage}

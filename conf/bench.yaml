@@ -4,7 +4,8 @@ name: ${hydra:runtime.choices.sim}
 baseline_env: PickCube-v1
 # Env steps/s of each task with state observations, and of the first task with a depth camera
 # (depth_steps: 0 skips it; it needs a Vulkan renderer), each beside baseline_env: on CPU one
-# physx_cpu process, with sim=gpu one physx_cuda batch of gpu_batch sub-scenes per task.
+# physx_cpu instance each, all built first and stepped in turn (6 rounds; the median round's
+# rate), with sim=gpu one physx_cuda batch of gpu_batch sub-scenes per task.
 env_steps: 600
 depth_steps: 40
 camera_size: 64
@@ -18,10 +19,11 @@ train_overrides: ['scale=smoke', 'ppo.rollout_steps=32']
 multitask_steps: 400
 train_updates: 4
 # Update-phase cost of AuxDistill (5 aux tasks) against No-Distill: both on the toy env with the
-# same layout and model (no simulation time), median over update_repeats updates, for each case
-# (a name and training overrides applied after train_overrides: model, batch and sensor sizes;
-# drop one with e.g. ~update_cases.depth_64).
-update_repeats: 5
+# same layout and model (no simulation time), each updating on one rollout of its own, the two
+# timed in turn; median over update_repeats updates each, for each case (a name and training
+# overrides applied after train_overrides: model, batch and sensor sizes; drop one with e.g.
+# ~update_cases.depth_64).
+update_repeats: 9
 update_cases:
   smoke: []
   cpu_state: ['scale=cpu', 'ppo.rollout_steps=128']

@@ -102,23 +102,23 @@ def run_bench(cfg: DictConfig, path: Optional[Path] = None) -> dict:
 
     backend = cfg.sim.backend
     if backend == "physx_cpu":
-        base = measure.single_env_steps_per_s(cfg.baseline_env, cfg.env_steps, obs_mode="state")
+        state = measure.single_env_rates(
+            {e: (e, dict(obs_mode="state")) for e in [cfg.baseline_env, *cfg.tasks]}, cfg.env_steps)
+        base = state[cfg.baseline_env]
         refs = {"state": base}
         add(f"{cfg.baseline_env} state (1 process)", base, "steps/s")
         for env_id in cfg.tasks:
-            v = measure.single_env_steps_per_s(env_id, cfg.env_steps, obs_mode="state")
             target = ">= 0.8" if env_id == "FetchRearrange-v0" else None
-            add(f"{env_id} state (1 process)", v, "steps/s", cfg.baseline_env, base, target)
+            add(f"{env_id} state (1 process)", state[env_id], "steps/s", cfg.baseline_env, base, target)
         cs = cfg.camera_size
         if cfg.depth_steps > 0:  # needs a Vulkan renderer (lavapipe on CPU)
-            base_d = measure.single_env_steps_per_s(cfg.baseline_env, cfg.depth_steps, obs_mode="depth",
-                                                    sensor_configs=dict(width=cs, height=cs))
-            refs["depth"] = base_d
-            add(f"{cfg.baseline_env} depth {cs}x{cs} (1 process)", base_d, "steps/s")
-            v = measure.single_env_steps_per_s(cfg.tasks[0], cfg.depth_steps, obs_mode="depth",
-                                               camera_size=cs)
-            add(f"{cfg.tasks[0]} depth {cs}x{cs} (1 process)", v, "steps/s", cfg.baseline_env,
-                base_d)
+            depth = measure.single_env_rates(
+                {"ref": (cfg.baseline_env, dict(obs_mode="depth", sensor_configs=dict(width=cs, height=cs))),
+                 "task": (cfg.tasks[0], dict(obs_mode="depth", camera_size=cs))}, cfg.depth_steps)
+            refs["depth"] = depth["ref"]
+            add(f"{cfg.baseline_env} depth {cs}x{cs} (1 process)", depth["ref"], "steps/s")
+            add(f"{cfg.tasks[0]} depth {cs}x{cs} (1 process)", depth["task"], "steps/s", cfg.baseline_env,
+                depth["ref"])
     else:
         refs = _batched_task_rows(cfg, add)
 
@@ -150,17 +150,15 @@ def run_bench(cfg: DictConfig, path: Optional[Path] = None) -> dict:
         "multi-task env raw", raw, ">= 0.6")
 
     # Update-phase cost on the toy env on the same device (same tensor shapes for both
-    # methods, no simulation time), at each configured model / batch size.
+    # methods, no simulation time), at each configured model / batch size: both methods'
+    # updates on one rollout each, timed in turn.
     for case, case_overrides in cfg.update_cases.items():
-        upd = {}
+        runners = {}
         for method in ("auxdistill", "no_distill"):
             c = compose_train(overrides + list(case_overrides) + [f"method={method}", "sim.toy_env=true"])
-            case_layout = layouts_for(names, ids, c.scale.envs_per_task, c.task.max_tasks, True, False)[0]
-            spu = case_layout.num_envs * c.ppo.rollout_steps
-            c = replace(c, record_rerun=False, scale=replace(
-                c.scale, **budget | {"total_steps": spu * (cfg.update_repeats + 1)}))
-            upd[method] = measure.training_timing(
-                lambda: _runner(c, BENCH_DIR / ".runs" / method)).update_s
+            runners[method] = _runner(replace(c, record_rerun=False, scale=replace(c.scale, **budget)),
+                                      BENCH_DIR / ".runs" / method)
+        upd = measure.interleaved_update_seconds(runners, cfg.update_repeats)
         add(f"update phase, AuxDistill (5 aux tasks), {case}", upd["auxdistill"], "s/update",
             "No-Distill", upd["no_distill"], "<= 1.3")
         add(f"update phase, No-Distill, {case}", upd["no_distill"], "s/update")

@@ -7,7 +7,7 @@ import resource
 import statistics
 import time
 from dataclasses import dataclass
-from typing import Callable, Optional
+from typing import Callable, Dict, Optional, Tuple
 
 import torch
 
@@ -16,34 +16,46 @@ def _done(term, trunc) -> bool:
     return bool(torch.as_tensor(term).any()) or bool(torch.as_tensor(trunc).any())
 
 
-def single_env_steps_per_s(env_id: str, steps: int, warmup: int = 20, sim_backend: str = "physx_cpu",
-                           **env_kwargs) -> float:
-    """Steps/s of one ManiSkill env instance (num_envs=1) under random actions, resetting when an
-    episode ends (resets count in the time, as they do in training)."""
+def single_env_rates(envs: Dict[str, Tuple[str, dict]], steps: int, rounds: int = 6, warmup: int = 20,
+                     sim_backend: str = "physx_cpu") -> Dict[str, float]:
+    """Steps/s of one ManiSkill env instance (num_envs=1) per entry {label: (env_id, kwargs)},
+    under random actions, resetting when an episode ends (resets count in the time, as they do
+    in training). All envs are built first and stepped in turn, steps/rounds at a time, so that
+    load drift on a shared machine hits them alike. Each rate is the median over the rounds."""
     import gymnasium as gym
     import mani_skill.envs  # noqa: F401  (registers the stock tasks)
 
     import tasks.envs  # noqa: F401  (registers ours)
 
-    env = gym.make(env_id, num_envs=1, sim_backend=sim_backend, **env_kwargs)
+    built = {}
     try:
-        env.reset(seed=0)
-        space = env.action_space
-        gen = torch.Generator().manual_seed(0)
+        for label, (env_id, kwargs) in envs.items():
+            env = gym.make(env_id, num_envs=1, sim_backend=sim_backend, **kwargs)
+            built[label] = env
+            env.reset(seed=0)
+        gens = {label: torch.Generator().manual_seed(0) for label in built}
 
-        def run(n: int) -> None:
+        def run(label: str, n: int) -> float:
+            env, space = built[label], built[label].action_space
+            t0 = time.perf_counter()
             for _ in range(n):
-                action = torch.rand(space.shape, generator=gen) * 2 - 1
-                _, _, term, trunc, _ = env.step(action)
+                _, _, term, trunc, _ = env.step(torch.rand(space.shape, generator=gens[label]) * 2 - 1)
                 if _done(term, trunc):
                     env.reset()
+            return time.perf_counter() - t0
 
-        run(warmup)
-        t0 = time.perf_counter()
-        run(steps)
-        return steps / (time.perf_counter() - t0)
+        for label in built:
+            run(label, warmup)
+        chunk = max(1, steps // rounds)
+        rates = {label: [] for label in built}
+        for _ in range(rounds):
+            for label in built:
+                rates[label].append(chunk / run(label, chunk))
+        # the median round: a burst of load from elsewhere decides no rate
+        return {label: statistics.median(r) for label, r in rates.items()}
     finally:
-        env.close()
+        for env in built.values():
+            env.close()
 
 
 def batched_env_steps_per_s(env, steps: int, warmup: int = 10) -> float:
@@ -88,6 +100,35 @@ def training_timing(make_runner: Callable[[], object], skip_first: int = 1) -> T
     steps = sum(r["time/steps_per_s"] * (r["time/rollout_s"] + r["time/update_s"]) for r in rows)
     seconds = sum(r["time/rollout_s"] + r["time/update_s"] for r in rows)
     return TrainingTiming(steps_per_s=steps / seconds, rollout_s=roll, update_s=upd)
+
+
+def interleaved_update_seconds(runners: Dict[str, object], repeats: int, warmup: int = 1) -> Dict[str, float]:
+    """Median update-phase seconds of each Runner on one rollout of its own, the runners timed
+    in turn (A, B, A, B, ...) so that load drift on a shared machine hits them alike. The
+    update is repeated on the same rollout (same tensor shapes each time); the first `warmup`
+    rounds are not timed."""
+    times: Dict[str, list] = {name: [] for name in runners}
+    try:
+        for r in runners.values():
+            r.collect_rollout()
+        for i in range(warmup + repeats):
+            for name, r in runners.items():
+                _sync(r.model)
+                t0 = time.perf_counter()
+                r.update_policy()
+                _sync(r.model)
+                if i >= warmup:
+                    times[name].append(time.perf_counter() - t0)
+    finally:
+        for r in runners.values():
+            r.close_envs()
+    return {name: statistics.median(ts) for name, ts in times.items()}
+
+
+def _sync(model) -> None:
+    device = next(model.parameters()).device
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
 
 
 def peak_memory_mb() -> dict:
