@@ -1,7 +1,10 @@
-"""Evaluation: the deterministic policy on the main task, success and stage-wise progress
-(picked, opened, placed) per split and difficulty, written to eval.json.
+"""Evaluation: the policy on the main task, success and stage-wise progress (picked, opened,
+placed) per split and difficulty. The deterministic policy (the action mean) writes eval.json,
+the file the tables read; deterministic=false samples actions from the policy's Gaussian (seeded)
+and writes eval_stochastic.json beside it.
 
 CLI: auxdistill-eval checkpoint=<file or run dir> split=train|eval difficulty=easy|hard|all episodes=N
+     [deterministic=true|false]
 """
 from __future__ import annotations
 
@@ -22,11 +25,13 @@ MAX_STEPS_PER_EPISODE = 20_000  # guard against an env that never finishes an ep
 
 @torch.no_grad()
 def run_episodes(model: ActorCritic, env, episodes: int, seed: int, recorder=None,
-                 record_episodes: int = 0) -> List[Dict]:
-    """Runs the deterministic policy until each slot finished its quota of episodes (quotas split
-    `episodes` over the slots, so short episodes are not over-represented)."""
+                 record_episodes: int = 0, deterministic: bool = True) -> List[Dict]:
+    """Runs the policy until each slot finished its quota of episodes (quotas split `episodes`
+    over the slots, so short episodes are not over-represented). deterministic: act with the
+    action mean; otherwise sample from the policy's Gaussian with a generator seeded by `seed`."""
     B = env.num_envs
     device = env.device
+    noise = None if deterministic else torch.Generator().manual_seed(seed)
     quota = torch.tensor([episodes // B + (1 if b < episodes % B else 0) for b in range(B)], device=device)
     done_count = torch.zeros(B, dtype=torch.long, device=device)
     obs, info = env.reset(seed=seed)
@@ -47,7 +52,10 @@ def run_episodes(model: ActorCritic, env, episodes: int, seed: int, recorder=Non
         if recorder is not None and slot0_episode < record_episodes and done_count[0] < quota[0]:
             recorder.eval_frame(slot0_episode, t, obs, 0)
         feat, hidden = model.forward_seq({k: v[None] for k, v in obs.items()}, hidden, starts[None])
-        action = model.action_mean(feat[0]).clamp(-1, 1)
+        action = model.action_mean(feat[0])
+        if noise is not None:
+            action = action + model.log_std.exp() * torch.randn(action.shape, generator=noise).to(device)
+        action = action.clamp(-1, 1)
         obs, _, term, trunc, info = env.step(action)
         t += 1
         ended = info["episode_done"]
@@ -105,13 +113,14 @@ def difficulty_quotas(difficulty: str, episodes: int) -> Dict[str, int]:
 
 
 def evaluate_policy(model, env_for: Callable[[str], object], difficulty: str, episodes: int,
-                    seed: int, recorder=None, record_episodes: int = 0) -> Dict[str, Dict]:
-    """Runs `episodes` deterministic episodes split over difficulties (env_for(d) gives the env of
-    difficulty d) and summarises them."""
+                    seed: int, recorder=None, record_episodes: int = 0,
+                    deterministic: bool = True) -> Dict[str, Dict]:
+    """Runs `episodes` episodes split over difficulties (env_for(d) gives the env of difficulty
+    d) and summarises them."""
     eps: List[Dict] = []
     for d, n in difficulty_quotas(difficulty, episodes).items():
         eps += run_episodes(model, env_for(d), n, seed, recorder=recorder,
-                            record_episodes=record_episodes)
+                            record_episodes=record_episodes, deterministic=deterministic)
         recorder, record_episodes = None, 0  # record from the first difficulty only
     return summarize(eps, difficulty)
 
@@ -129,15 +138,16 @@ def policy_from_checkpoint(ckpt: dict, cfg: TrainConfig, obs_shapes: dict, devic
     return model.eval()
 
 
-def write_eval_json(path: Path, step: int, checkpoint: str, split: str, results: Dict) -> dict:
+def write_eval_json(path: Path, step: int, checkpoint: str, split: str, results: Dict,
+                    policy: str = "deterministic") -> dict:
     """Merges one split's results into eval.json (other splits already there are kept when they
-    belong to the same checkpoint step)."""
+    belong to the same checkpoint step and policy mode)."""
     path = Path(path)
-    data = {"step": int(step), "checkpoint": str(checkpoint), "results": {}}
+    data = {"step": int(step), "checkpoint": str(checkpoint), "policy": policy, "results": {}}
     if path.exists():
         try:
             old = json.loads(path.read_text())
-            if old.get("step") == step:
+            if old.get("step") == step and old.get("policy", "deterministic") == policy:
                 data["results"] = old.get("results", {})
         except json.JSONDecodeError:
             pass
@@ -181,15 +191,17 @@ def main(argv: Optional[List[str]] = None) -> None:
     if ev.toy_env is not None:
         cfg.sim.toy_env = ev.toy_env
     results = evaluate_checkpoint(ckpt, cfg, ev.split, ev.difficulty, ev.episodes, ev.envs, ev.seed,
-                                  TaskLayout, make_env)
-    out = Path(ev.out) if ev.out else ckpt_path.parent.parent / "eval.json"
-    data = write_eval_json(out, ckpt["env_steps"], str(ckpt_path), ev.split, results)
+                                  TaskLayout, make_env, ev.deterministic)
+    default_name = "eval.json" if ev.deterministic else "eval_stochastic.json"
+    out = Path(ev.out) if ev.out else ckpt_path.parent.parent / default_name
+    data = write_eval_json(out, ckpt["env_steps"], str(ckpt_path), ev.split, results,
+                           "deterministic" if ev.deterministic else "stochastic")
     print(json.dumps(data["results"], indent=2))
     print(f"wrote {out}")
 
 
 def evaluate_checkpoint(ckpt, cfg: TrainConfig, split, difficulty, episodes, envs, seed,
-                        TaskLayout, make_env):
+                        TaskLayout, make_env, deterministic: bool = True):
     layout = TaskLayout((cfg.task.name,), (cfg.task.env_id,), (0,), (ckpt["eval_onehot"],), envs,
                         cfg.task.max_tasks)
     envs = {}
@@ -203,7 +215,7 @@ def evaluate_checkpoint(ckpt, cfg: TrainConfig, split, difficulty, episodes, env
     try:
         first = env_for(next(iter(difficulty_quotas(difficulty, episodes))))
         model = policy_from_checkpoint(ckpt, cfg, first.obs_shapes, first.device)
-        return evaluate_policy(model, env_for, difficulty, episodes, seed)
+        return evaluate_policy(model, env_for, difficulty, episodes, seed, deterministic=deterministic)
     finally:
         for env in envs.values():
             env.close()

@@ -163,3 +163,6 @@ class EvalConfig:
     seed: int = 12345
     out: Optional[str] = None  # eval.json path; default: the run directory of the checkpoint
     toy_env: Optional[bool] = None  # None: as in the training config
+    # false: actions sampled from the policy's Gaussian (seeded by `seed`), written to
+    # eval_stochastic.json; the tables read eval.json (the deterministic policy)
+    deterministic: bool = True

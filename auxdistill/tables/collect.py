@@ -102,6 +102,8 @@ def _load_eval(run_dir: Path) -> dict:
         isinstance(v, dict) and all(isinstance(c, dict) for c in v.values()) for v in results.values()
     ):
         raise SkipRun("malformed eval.json (no results.<split>.<difficulty> objects)")
+    if data.get("policy", "deterministic") != "deterministic":  # the paper's rows are one policy mode
+        raise SkipRun(f"eval.json holds a {data.get('policy')!r} evaluation (tables use the deterministic policy)")
     return results
 
 

@@ -2,6 +2,7 @@
 numbers, skipping of bad run directories, restriction to one sweep, idempotency, figures."""
 from __future__ import annotations
 
+import json
 import math
 import subprocess
 import sys
@@ -52,6 +53,9 @@ def results(tmp_path: Path) -> Path:
     (bad_cfg / ".hydra" / "config.yaml").write_text("sweep: [unclosed\n  variant: {")
     bad_status = make_run(root, T4, "lambda0.01", 2, eval_results({"all": 0.9}))
     (bad_status / "status.json").write_bytes(b"\x00\xff{")
+    stochastic = make_run(root, T4, "lambda0.01", 3, eval_results({"all": 0.9}))
+    data = json.loads((stochastic / "eval.json").read_text())
+    (stochastic / "eval.json").write_text(json.dumps(dict(data, policy="stochastic")))
     # Table 3: Train / Eval only
     for seed, (tr, ev) in enumerate([(0.10, 0.10), (0.14, 0.12)]):
         make_run(root, T3, "auxdistill", seed, eval_results({"all": tr}, {"all": ev}),
@@ -69,6 +73,7 @@ BAD = {
     f"{T4}/lambda0.01/seed0": "corrupt eval.json",
     f"{T4}/lambda0.01/seed1": "corrupt .hydra/config.yaml",
     f"{T4}/lambda0.01/seed2": "corrupt status.json",
+    f"{T4}/lambda0.01/seed3": "holds a 'stochastic' evaluation",
     f"{T3}/no_distill/seed0": "failed (ValueError: nan)",
 }
 

@@ -52,6 +52,16 @@ def test_train_then_eval_cli(tmp_path):
     data = json.loads(out.read_text())
     assert data["results"]["train"]["easy"]["episodes"] == 3
     assert set(data["results"]["train"]["easy"]) == {"success", "picked", "opened", "placed", "episodes"}
+    assert data["policy"] == "deterministic"
+    # sampled actions go to their own file beside eval.json, which the tables read
+    before = (run / "eval.json").read_text()
+    e = subprocess.run(EVAL + [f"checkpoint={run}", "split=train", "difficulty=easy", "episodes=3",
+                               "deterministic=false"], cwd=REPO, env=ENV, capture_output=True, text=True,
+                       timeout=120)
+    assert e.returncode == 0, e.stderr[-2000:]
+    stochastic = json.loads((run / "eval_stochastic.json").read_text())
+    assert stochastic["policy"] == "stochastic" and stochastic["results"]["train"]["easy"]["episodes"] == 3
+    assert (run / "eval.json").read_text() == before
 
 
 def test_bad_config_is_one_line_exit_2(tmp_path):

@@ -69,3 +69,43 @@ def test_run_episodes_takes_each_slots_first_quota_of_episodes():
     assert sorted(e["return"] for e in out) == pytest.approx(expected)
     again = run_episodes(model, _EpisodeLog(env.env), episodes=7, seed=3)
     assert again == out  # deterministic for a seed
+
+
+def test_stochastic_evaluation_samples_the_policys_gaussian_reproducibly():
+    import math
+
+    import torch
+
+    from auxdistill.config.schema import PolicyConfig
+    from auxdistill.envs.toy import ToyTaskEnv
+    from auxdistill.evaluate import run_episodes
+    from auxdistill.model import ActorCritic
+
+    class ActionLog(_EpisodeLog):
+        def step(self, action):
+            self.actions.append(action.clone())
+            return super().step(action)
+
+    def run(deterministic, seed):
+        env = ActionLog(ToyTaskEnv(["FetchRearrange-v0"], [0, 0], [0, 0], 4))
+        env.actions = []
+        out = run_episodes(model, env, episodes=6, seed=seed, deterministic=deterministic)
+        return out, torch.cat(env.actions)
+
+    torch.manual_seed(0)
+    model = ActorCritic(ToyTaskEnv(["FetchRearrange-v0"], [0], [0], 4).obs_shapes, 10, 4,
+                        PolicyConfig(hidden_size=8, critic_hidden=8), 3e-4).eval()
+    with torch.no_grad():  # mean 0, std 0.3: the sampled actions are N(0, 0.09) (clamped at 3.3 sigma)
+        model.actor_mean.weight.zero_()
+        model.actor_mean.bias.zero_()
+        model.log_std.fill_(math.log(0.3))
+    _, mean_actions = run(True, 3)
+    assert torch.count_nonzero(mean_actions) == 0
+    out, actions = run(False, 3)
+    assert actions.numel() > 2000
+    assert actions.std().item() == pytest.approx(0.3, rel=0.05)
+    assert actions.mean().item() == pytest.approx(0.0, abs=0.02)
+    again, actions_again = run(False, 3)
+    assert again == out and torch.equal(actions, actions_again)  # seeded
+    _, other = run(False, 4)
+    assert not torch.equal(other[:10], actions[:10])
