@@ -158,18 +158,21 @@ class AuxDistillPPO:
                         if len(parts) > 1 and self._distills() else None)
         terms: Dict[str, torch.Tensor] = {}
         diag: Dict[str, float] = defaultdict(float)
+        problem = None
         for part in parts:
             share = len(part) / len(idx)
             part_terms, part_diag = self.loss(storage.batch(part, onehot_index, is_main), share, num_relevant)
-            problem = next((f"loss term {name!r} is {float(val.detach())} at update "
-                            f"{self.num_updates_done + 1}" for name, val in part_terms.items()
-                            if not torch.isfinite(val)), None)
-            self._stop_if_any_rank(problem, part_terms["total"].device)
-            part_terms["total"].backward()
+            problem = problem or next((f"loss term {name!r} is {float(val.detach())} at update "
+                                       f"{self.num_updates_done + 1}" for name, val in part_terms.items()
+                                       if not torch.isfinite(val)), None)
+            if problem is None:  # no optimizer step follows a problem, so its backward is skipped
+                part_terms["total"].backward()
             for name, val in part_terms.items():
                 terms[name] = terms[name] + val.detach() if name in terms else val.detach()
             for name, val in part_diag.items():
                 diag[name] += val
+        # one collective per minibatch, however many parts: every rank stops or none does
+        self._stop_if_any_rank(problem, terms["total"].device)
         return terms, dict(diag)
 
     def update(self, storage: RolloutStorage, onehot_index: torch.Tensor, is_main: torch.Tensor,

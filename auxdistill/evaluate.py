@@ -25,13 +25,15 @@ MAX_STEPS_PER_EPISODE = 20_000  # guard against an env that never finishes an ep
 
 @torch.no_grad()
 def run_episodes(model: ActorCritic, env, episodes: int, seed: int, recorder=None,
-                 record_episodes: int = 0, deterministic: bool = True) -> List[Dict]:
+                 record_episodes: int = 0, deterministic: bool = True,
+                 noise_seed: Optional[int] = None) -> List[Dict]:
     """Runs the policy until each slot finished its quota of episodes (quotas split `episodes`
     over the slots, so short episodes are not over-represented). deterministic: act with the
-    action mean; otherwise sample from the policy's Gaussian with a generator seeded by `seed`."""
+    action mean; otherwise sample from the policy's Gaussian with a generator seeded by
+    noise_seed (default: seed)."""
     B = env.num_envs
     device = env.device
-    noise = None if deterministic else torch.Generator().manual_seed(seed)
+    noise = None if deterministic else torch.Generator().manual_seed(seed if noise_seed is None else noise_seed)
     quota = torch.tensor([episodes // B + (1 if b < episodes % B else 0) for b in range(B)], device=device)
     done_count = torch.zeros(B, dtype=torch.long, device=device)
     obs, info = env.reset(seed=seed)
@@ -118,9 +120,9 @@ def evaluate_policy(model, env_for: Callable[[str], object], difficulty: str, ep
     """Runs `episodes` episodes split over difficulties (env_for(d) gives the env of difficulty
     d) and summarises them."""
     eps: List[Dict] = []
-    for d, n in difficulty_quotas(difficulty, episodes).items():
-        eps += run_episodes(model, env_for(d), n, seed, recorder=recorder,
-                            record_episodes=record_episodes, deterministic=deterministic)
+    for i, (d, n) in enumerate(difficulty_quotas(difficulty, episodes).items()):
+        eps += run_episodes(model, env_for(d), n, seed, recorder=recorder, record_episodes=record_episodes,
+                            deterministic=deterministic, noise_seed=seed + 7919 * i)  # own noise per difficulty
         recorder, record_episodes = None, 0  # record from the first difficulty only
     return summarize(eps, difficulty)
 

@@ -37,6 +37,13 @@ def build_runner(cfg: TrainConfig, run_dir: Path, config_dict: dict, with_eval: 
                   record_rerun=cfg.record_rerun, **kwargs)
 
 
+def config_for_rank(cfg: TrainConfig, dist) -> TrainConfig:
+    """This data-parallel rank's config: its learner and simulator on its own GPU."""
+    from auxdistill.distributed import rank_device
+
+    return replace(cfg, sim=replace(cfg.sim, device=rank_device(cfg.sim.device, dist)))
+
+
 def format_table(results: dict) -> str:
     lines = [f"{'split':<6} {'difficulty':<10} {'success':>8} {'picked':>7} {'opened':>7} "
              f"{'placed':>7} {'episodes':>8}"]
@@ -58,7 +65,7 @@ def main(cfg: DictConfig) -> None:
 
     from auxdistill.algorithm import NonFiniteLossError
     from auxdistill.checkpoint import CheckpointError
-    from auxdistill.distributed import init_from_environment, rank_device, shutdown
+    from auxdistill.distributed import init_from_environment, shutdown
     from auxdistill.envs.factory import EnvBuildError
     from auxdistill.rundir import record_status
     from auxdistill.runlog import write_git
@@ -72,7 +79,7 @@ def main(cfg: DictConfig) -> None:
     # Under torchrun every rank runs this app; give them one shared hydra.run.dir so that they
     # resume from the same checkpoint. Only rank 0 writes the run directory's files.
     dist = init_from_environment()
-    typed = replace(typed, sim=replace(typed.sim, device=rank_device(typed.sim.device, dist)))
+    typed = config_for_rank(typed, dist)
     if dist.is_main:
         write_git(run_dir)
     runner = build_runner(typed, run_dir, OmegaConf.to_container(cfg, resolve=True),

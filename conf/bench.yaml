@@ -4,8 +4,9 @@ name: ${hydra:runtime.choices.sim}
 baseline_env: PickCube-v1
 # Env steps/s of each task with state observations, and of the first task with a depth camera
 # (depth_steps: 0 skips it; it needs a Vulkan renderer), each beside baseline_env: on CPU one
-# physx_cpu instance each, all built first and stepped in turn (6 rounds; the median round's
-# rate), with sim=gpu one physx_cuda batch of gpu_batch sub-scenes per task.
+# physx_cpu instance each, all built first and stepped in turn (6 rounds, the order reversed
+# every other round; resets count in the time), with sim=gpu one physx_cuda batch of gpu_batch
+# sub-scenes per task.
 env_steps: 600
 depth_steps: 40
 camera_size: 64
@@ -13,16 +14,17 @@ gpu_batch: 256
 tasks: [FetchRearrange-v0, FetchPick-v0, FetchPlace-v0, FetchOpenFridge-v0, FetchOpenCabinet-v0,
         FetchPickFromFridge-v0]
 # The multi-task env (main + 5 aux) and end-to-end training use these training overrides. On a GPU,
-# e.g. sim=gpu "train_overrides=['scale=smoke','scale.envs_per_task=171','obs=depth','obs.camera_size=128']"
+# e.g. sim=gpu "train_overrides=['scale=smoke','scale.envs_per_task=171','obs=depth','obs.camera_size=128','ppo.micro_batch_envs=128']"
 # gives 6 x 171 = 1,026 sub-scenes with 128x128 depth.
 train_overrides: ['scale=smoke', 'ppo.rollout_steps=32']
-multitask_steps: 400
-train_updates: 4
+# The raw multi-task env and training (rollout + update) are timed in turn for train_rounds
+# rounds of one rollout each, after one untimed round.
+train_rounds: 6
 # Update-phase cost of AuxDistill (5 aux tasks) against No-Distill: both on the toy env with the
 # same layout and model (no simulation time), each updating on one rollout of its own, the two
-# timed in turn; median over update_repeats updates each, for each case (a name and training
-# overrides applied after train_overrides: model, batch and sensor sizes; drop one with e.g.
-# ~update_cases.depth_64).
+# timed in turn (the order reversed every other round); median over update_repeats updates each,
+# for each case (a name and training overrides applied after train_overrides: model, batch and
+# sensor sizes; drop one with e.g. ~update_cases.depth_64).
 update_repeats: 9
 update_cases:
   smoke: []

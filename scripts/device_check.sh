@@ -20,5 +20,5 @@ timeout 210 python3 -m pytest -q -m gpu -p no:cacheprovider tests 2>&1 | tee "$o
 timeout 270 python3 -m auxdistill.bench.app sim=gpu name=gpu env_steps=30 depth_steps=30 camera_size=128 \
     gpu_batch=256 "tasks=[FetchRearrange-v0]" \
     "train_overrides=['scale=smoke','scale.envs_per_task=171','obs=depth','obs.camera_size=128','ppo.rollout_steps=32','ppo.micro_batch_envs=128']" \
-    '~update_cases.cpu_state' multitask_steps=50 train_updates=3 update_repeats=3 2>&1 | tee "$out/bench.log" | tail -25
+    '~update_cases.cpu_state' train_rounds=3 update_repeats=3 2>&1 | tee "$out/bench.log" | tail -25
 cp results/bench/gpu.json "$out/" 2>/dev/null || true

@@ -279,7 +279,10 @@ class FetchHomeEnv(BaseEnv):
     def close(self):
         """Frees the scene (and its GPU buffers) even while this object lives on: drops this
         env's handles into the scene and its episode lists, and lets ManiSkill's gc.collect()
-        reach what __init__ froze."""
+        reach what __init__ froze. gc.freeze() cannot pick objects: the re-freeze also pins the
+        current scene of any other live world env in this process, which then outlives that
+        env's next rebuild: at most one scene per other env per construction or close (a CPU
+        worker builds its envs once, so a few single-sub-scene scenes at start-up)."""
         for name, value in list(vars(self).items()):  # obj, fridge, ..., segmentation_id_map
             items = value.values() if isinstance(value, dict) else value
             if isinstance(value, BaseStruct) or (isinstance(value, (list, tuple, dict)) and value
@@ -288,8 +291,10 @@ class FetchHomeEnv(BaseEnv):
         self._velocity_targets = None
         self.episodes = {}
         gc.unfreeze()
-        super().close()
-        gc.freeze()  # freeze again what the other live envs hold
+        try:
+            super().close()
+        finally:
+            gc.freeze()  # freeze again what the other live envs hold
 
     def _load_scene(self, options: dict):
         self._velocity_targets = None  # a new scene: recomputed at the next reset

@@ -131,22 +131,23 @@ def run_bench(cfg: DictConfig, path: Optional[Path] = None) -> dict:
     ids = [train_cfg.task.env_id] + [t.env_id for t in train_cfg.aux.tasks]
     layout = layouts_for(names, ids, train_cfg.scale.envs_per_task, train_cfg.task.max_tasks,
                          True, False)[0]
+    steps_per_update = layout.num_envs * train_cfg.ppo.rollout_steps
+    budget = dict(total_steps=steps_per_update * (cfg.train_rounds + 1), checkpoint_every=10**9,
+                  eval_every=0)
+    train_cfg = replace(train_cfg, scale=replace(train_cfg.scale, **budget), record_rerun=False)
+    # The raw multi-task env and end-to-end training (rollout + update, its own env of the same
+    # layout), measured in turn.
     env = make_env(layout, train_cfg.task, train_cfg.obs, train_cfg.sim, seed=0)
     try:
-        raw = measure.batched_env_steps_per_s(env, cfg.multitask_steps)
+        raw, trained = measure.interleaved_training_rates(
+            env, _runner(train_cfg, BENCH_DIR / ".runs" / "train"), cfg.train_rounds)
     finally:
         env.close()
     ref = refs.get(train_cfg.obs.mode)  # the reference in the same observation mode, if measured
     where = f"{train_cfg.sim.num_workers} workers" if backend == "physx_cpu" else "one physx_cuda batch"
     add(f"multi-task env, {len(ids)} tasks x {train_cfg.scale.envs_per_task} "
         f"({train_cfg.obs.mode}, {where})", raw, "steps/s", cfg.baseline_env if ref else "", ref)
-
-    steps_per_update = layout.num_envs * train_cfg.ppo.rollout_steps
-    budget = dict(total_steps=steps_per_update * cfg.train_updates, checkpoint_every=10**9,
-                  eval_every=0)
-    train_cfg = replace(train_cfg, scale=replace(train_cfg.scale, **budget), record_rerun=False)
-    timing = measure.training_timing(lambda: _runner(train_cfg, BENCH_DIR / ".runs" / "train"))
-    add("training end to end (rollout + update)", timing.steps_per_s, "steps/s",
+    add("training end to end (rollout + update)", trained, "steps/s",
         "multi-task env raw", raw, ">= 0.6")
 
     # Update-phase cost on the toy env on the same device (same tensor shapes for both

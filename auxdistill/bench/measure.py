@@ -20,8 +20,10 @@ def single_env_rates(envs: Dict[str, Tuple[str, dict]], steps: int, rounds: int 
                      sim_backend: str = "physx_cpu") -> Dict[str, float]:
     """Steps/s of one ManiSkill env instance (num_envs=1) per entry {label: (env_id, kwargs)},
     under random actions, resetting when an episode ends (resets count in the time, as they do
-    in training). All envs are built first and stepped in turn, steps/rounds at a time, so that
-    load drift on a shared machine hits them alike. Each rate is the median over the rounds."""
+    in training). All envs are built first and stepped in turn, steps/rounds at a time, the
+    order reversed every other round (A B, B A, ...), so that load drift on a shared machine
+    hits them alike. Each rate is steps over the summed time of its rounds (a reset, rare in a
+    long-horizon task, is not dropped as an outlier)."""
     import gymnasium as gym
     import mani_skill.envs  # noqa: F401  (registers the stock tasks)
 
@@ -47,12 +49,11 @@ def single_env_rates(envs: Dict[str, Tuple[str, dict]], steps: int, rounds: int 
         for label in built:
             run(label, warmup)
         chunk = max(1, steps // rounds)
-        rates = {label: [] for label in built}
-        for _ in range(rounds):
-            for label in built:
-                rates[label].append(chunk / run(label, chunk))
-        # the median round: a burst of load from elsewhere decides no rate
-        return {label: statistics.median(r) for label, r in rates.items()}
+        seconds = {label: 0.0 for label in built}
+        for i in range(rounds):
+            for label in alternating(list(built), i):
+                seconds[label] += run(label, chunk)
+        return {label: chunk * rounds / seconds[label] for label in built}
     finally:
         for env in built.values():
             env.close()
@@ -76,35 +77,44 @@ def batched_env_steps_per_s(env, steps: int, warmup: int = 10) -> float:
     return steps * env.num_envs / (time.perf_counter() - t0)
 
 
-@dataclass
-class TrainingTiming:
-    steps_per_s: float  # env steps / (rollout + update) time, first update excluded
-    rollout_s: float  # median rollout-phase seconds per update
-    update_s: float  # median update-phase seconds per update
+def interleaved_training_rates(env, runner, rounds: int, warmup: int = 1) -> Tuple[float, float]:
+    """(raw env steps/s, training steps/s) on the same task layout: `env` under random actions
+    and the Runner's rollout + update (its own env), in turn, the order reversed every other
+    round. A round steps each by one rollout (num_envs x rollout_steps sub-env steps); the first
+    `warmup` rounds (allocation, worker start-up) are not timed."""
+    T = runner.ppo.rollout_steps
+    env.reset(seed=0)
+    gen = torch.Generator().manual_seed(0)
 
+    def raw_round() -> None:
+        for _ in range(T):
+            env.step((torch.rand(env.num_envs, 10, generator=gen) * 2 - 1).to(env.device))
 
-def training_timing(make_runner: Callable[[], object], skip_first: int = 1) -> TrainingTiming:
-    """Runs a Runner to completion and averages its per-update timings from metrics.jsonl,
-    skipping the first update(s) (allocation and warm-up)."""
-    import json
+    def train_round() -> None:
+        runner.collect_rollout()
+        runner.update_policy()
 
-    runner = make_runner()
-    runner.run()
-    rows = [json.loads(line) for line in (runner.run_dir / "metrics.jsonl").read_text().splitlines()]
-    rows = [r for r in rows if "time/update_s" in r][skip_first:]
-    if not rows:
-        raise ValueError("the benchmark run made too few updates to time; raise its budget")
-    # Medians: on a shared machine a single slow update should not decide a ratio.
-    roll = statistics.median(r["time/rollout_s"] for r in rows)
-    upd = statistics.median(r["time/update_s"] for r in rows)
-    steps = sum(r["time/steps_per_s"] * (r["time/rollout_s"] + r["time/update_s"]) for r in rows)
-    seconds = sum(r["time/rollout_s"] + r["time/update_s"] for r in rows)
-    return TrainingTiming(steps_per_s=steps / seconds, rollout_s=roll, update_s=upd)
+    rounds_of = {"raw": raw_round, "train": train_round}
+    seconds = {name: 0.0 for name in rounds_of}
+    try:
+        for i in range(warmup + rounds):
+            for name in alternating(list(rounds_of), i):
+                t0 = time.perf_counter()
+                rounds_of[name]()
+                if env.device.type == "cuda":
+                    torch.cuda.synchronize(env.device)
+                if i >= warmup:
+                    seconds[name] += time.perf_counter() - t0
+    finally:
+        runner.close_envs()
+    steps = rounds * T * env.num_envs
+    return steps / seconds["raw"], steps / seconds["train"]
 
 
 def interleaved_update_seconds(runners: Dict[str, object], repeats: int, warmup: int = 1) -> Dict[str, float]:
     """Median update-phase seconds of each Runner on one rollout of its own, the runners timed
-    in turn (A, B, A, B, ...) so that load drift on a shared machine hits them alike. The
+    in turn, the order reversed every other round (A B, B A, ...), so that load drift on a
+    shared machine hits them alike. The
     update is repeated on the same rollout (same tensor shapes each time); the first `warmup`
     rounds are not timed."""
     times: Dict[str, list] = {name: [] for name in runners}
@@ -112,7 +122,8 @@ def interleaved_update_seconds(runners: Dict[str, object], repeats: int, warmup:
         for r in runners.values():
             r.collect_rollout()
         for i in range(warmup + repeats):
-            for name, r in runners.items():
+            for name in alternating(list(runners), i):
+                r = runners[name]
                 _sync(r.model)
                 t0 = time.perf_counter()
                 r.update_policy()
@@ -123,6 +134,11 @@ def interleaved_update_seconds(runners: Dict[str, object], repeats: int, warmup:
         for r in runners.values():
             r.close_envs()
     return {name: statistics.median(ts) for name, ts in times.items()}
+
+
+def alternating(items: list, round_index: int) -> list:
+    """items in order on even rounds, reversed on odd ones (no side always goes first)."""
+    return items if round_index % 2 == 0 else items[::-1]
 
 
 def _sync(model) -> None:

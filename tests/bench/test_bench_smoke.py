@@ -14,7 +14,7 @@ def test_bench_runs_and_writes_every_measurement(tmp_path):
     out.unlink(missing_ok=True)
     proc = subprocess.run(
         [sys.executable, "-m", "auxdistill.bench.app", f"name={name}", "env_steps=5",
-         "depth_steps=0", "tasks=[FetchRearrange-v0]", "multitask_steps=3", "train_updates=2",
+         "depth_steps=0", "tasks=[FetchRearrange-v0]", "train_rounds=2",
          "update_repeats=1", "~update_cases.cpu_state", "~update_cases.depth_64",
          "train_overrides=['scale=smoke','ppo.rollout_steps=8','scale.envs_per_task=1',"
          "'ppo.num_minibatches=1']"],

@@ -97,10 +97,19 @@ def test_a_nan_on_one_rank_stops_every_rank(tmp_path):
 
 
 def test_each_rank_gets_its_own_gpu():
+    from dataclasses import replace
+
+    from auxdistill.config.schema import TrainConfig
     from auxdistill.distributed import SINGLE_PROCESS, DistributedContext, rank_device
+    from auxdistill.train import config_for_rank
 
     rank3 = DistributedContext(rank=3, world_size=4, local_rank=3)
     assert rank_device("cuda", rank3) == "cuda:3"
     assert rank_device("cuda:0", rank3) == "cuda:0"  # an explicit GPU is kept
     assert rank_device("cpu", rank3) == "cpu"
     assert rank_device("cuda", SINGLE_PROCESS) == "cuda"
+    cfg = TrainConfig()
+    cfg = replace(cfg, sim=replace(cfg.sim, backend="physx_cuda", device="cuda"))
+    ranked = config_for_rank(cfg, rank3)  # what auxdistill-train runs under torchrun
+    assert ranked.sim.device == "cuda:3" and ranked.sim.backend == "physx_cuda"
+    assert replace(ranked, sim=cfg.sim) == cfg  # nothing else changes

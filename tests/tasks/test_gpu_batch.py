@@ -104,3 +104,26 @@ def test_partial_resets_draw_from_each_subscenes_rng(mixed):
 
     assert abs(yaw_after_reset(0) - yaw_after_reset(6)) > 1e-3
     assert abs(yaw_after_reset(0) - yaw_after_reset(0)) < 1e-6  # still seeded
+
+
+def test_velocity_reset_zeroes_only_the_masked_sub_scenes(mixed):
+    """The world's _clear_sim_state writes through the merged views under the scene's reset mask:
+    the sub-scenes being reset stop, the others keep their velocities."""
+    u = mixed.unwrapped
+    B = len(MIX)
+    scene = u.scene
+    scene._reset_mask = torch.ones(B, dtype=torch.bool, device=u.device)
+    u.obj.set_linear_velocity(torch.ones(B, 3, device=u.device))
+    u.fridge.set_qvel(torch.ones(B, 1, device=u.device))
+    u.agent.robot.set_qvel(torch.ones_like(u.agent.robot.get_qvel()))
+    scene._gpu_apply_all()
+    scene._gpu_fetch_all()
+    mask = torch.zeros(B, dtype=torch.bool, device=u.device)
+    mask[[0, 2, 5]] = True
+    scene._reset_mask = mask
+    u._clear_sim_state()
+    scene._reset_mask = torch.ones(B, dtype=torch.bool, device=u.device)
+    for v in (u.obj.linear_velocity, u.fridge.get_qvel(), u.agent.robot.get_qvel()):
+        assert torch.count_nonzero(v[mask]) == 0
+        assert (v[~mask] != 0).all()
+    mixed.reset(seed=1)  # leave the shared env as the other tests expect it

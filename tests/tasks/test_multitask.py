@@ -391,5 +391,8 @@ def test_gpu_determinism():
         outs = [[o.cpu() for o in _rollout(env, seed=3, steps=5)] for _ in range(2)]
     finally:
         env.close()
-    for x, y in zip(*outs):  # PhysX GPU keeps contact caches across a reset: float-level drift
+    # Same seed, same episodes and trajectories up to float noise: not bit equality, which
+    # PhysX GPU does not promise across resets of one scene (contact caches persist). This
+    # tolerance is a choice, not yet checked on a GPU.
+    for x, y in zip(*outs):
         torch.testing.assert_close(x, y, rtol=1e-4, atol=1e-4)

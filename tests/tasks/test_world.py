@@ -166,9 +166,12 @@ def test_reset_zeroes_each_dynamic_body_once(env_id):
         u.obj.set_angular_velocity(torch.tensor([[0.0, 0.0, 2.0]]))
         u.fridge.set_qvel(torch.tensor([[1.0]]))
         u.agent.robot.set_qvel(torch.ones_like(u.agent.robot.get_qvel()))
-        e.reset(seed=3)
-        for v in (u.obj.linear_velocity, u.obj.angular_velocity, u.fridge.get_qvel(), u.agent.robot.get_qvel()):
-            assert torch.count_nonzero(v) == 0
+
+        def velocities():
+            return (u.obj.linear_velocity, u.obj.angular_velocity, u.fridge.get_qvel(), u.agent.robot.get_qvel())
+        assert all(torch.count_nonzero(v) > 0 for v in velocities())
+        u._clear_sim_state()  # what a reset runs first (a CPU reset also rebuilds the scene)
+        assert all(torch.count_nonzero(v) == 0 for v in velocities())
     finally:
         e.close()
 

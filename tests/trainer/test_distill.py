@@ -158,3 +158,15 @@ def test_micro_batches_make_the_same_update(tmp_path, micro):
         torch.testing.assert_close(p2[k], p1[k], rtol=1e-5, atol=1e-6)
     for k in ("policy", "value", "entropy", "distill", "total", "approx_kl", "clip_fraction", "grad_norm"):
         assert m2[k] == pytest.approx(m1[k], rel=1e-4, abs=1e-6), k
+
+
+def test_a_non_finite_part_stops_the_update_before_its_step(tmp_path):
+    """A NaN in one part of a micro-batched minibatch is reported as such, and that minibatch's
+    gradients never reach the parameters (earlier minibatches may have stepped)."""
+    from auxdistill.algorithm import NonFiniteLossError
+
+    _, r = _runner_with_rollout(tmp_path, 0.5, ["ppo.micro_batch_envs=2"])
+    r.storage.log_probs[:, 5] = float("nan")  # one env column: one part of one minibatch
+    with pytest.raises(NonFiniteLossError, match="loss term .* is nan at update 1"):
+        r.algo.update(r.storage, r.onehot_index, r.is_main, r.gamma)
+    assert all(torch.isfinite(v).all() for v in params(r.model).values())
