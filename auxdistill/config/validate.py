@@ -4,7 +4,10 @@ Errors are raised as ConfigError with one line naming the bad key and value; ent
 that line and exit with status 2 (no traceback)."""
 from __future__ import annotations
 
-from omegaconf import DictConfig, OmegaConf
+import dataclasses
+import typing
+
+from omegaconf import DictConfig, ListConfig, OmegaConf
 
 from auxdistill.config import schema
 
@@ -25,6 +28,38 @@ def total_envs(cfg: DictConfig) -> int:
     return cfg.scale.envs_per_task * (1 + len(cfg.aux.tasks))
 
 
+def _check_known_keys(node, schema_type, path: str = "") -> None:
+    """Every key is a field of the schema dataclass (Hydra's `+key=value` adds keys that the
+    schema would otherwise silently carry and ignore)."""
+    hints = typing.get_type_hints(schema_type)
+    for key in node.keys():
+        full = f"{path}{key}"
+        if key not in hints:
+            raise ConfigError(f"{full} is not a config key (known under {path.rstrip('.') or 'the root'}: "
+                              f"{', '.join(sorted(hints))})")
+        child = _dataclass_in(hints[key])
+        value = node[key]
+        if child is not None and isinstance(value, DictConfig):
+            _check_known_keys(value, child, f"{full}.")
+        elif child is not None and isinstance(value, ListConfig):
+            for i, item in enumerate(value):
+                if isinstance(item, DictConfig):
+                    _check_known_keys(item, child, f"{full}[{i}].")
+
+
+def _dataclass_in(tp):
+    """The dataclass a field holds (directly, in a list or as Optional), or None."""
+    if typing.get_origin(tp) in (list, typing.Union):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        tp = args[0] if len(args) == 1 else None
+    return tp if dataclasses.is_dataclass(tp) else None
+
+
+def _at_least(key: str, value, low, what: str = "") -> None:
+    if value < low:
+        raise ConfigError(f"{key}={value} must be >= {low}{what}")
+
+
 def validate(cfg: DictConfig, known_env_ids: tuple[str, ...] | None = None) -> DictConfig:
     """Checks cross-field rules and freezes cfg. known_env_ids defaults to the tasks catalog."""
     from tasks.catalog import RGB_ONLY_TASK_IDS, TASK_IDS
@@ -32,9 +67,13 @@ def validate(cfg: DictConfig, known_env_ids: tuple[str, ...] | None = None) -> D
     if known_env_ids is None:
         known_env_ids = TASK_IDS
 
+    _check_known_keys(cfg, schema.TrainConfig)
     _check_choice("method.name", cfg.method.name, schema.METHODS)
     if cfg.method.distill_coef < 0:
         raise ConfigError(f"method.distill_coef={cfg.method.distill_coef} must be >= 0 (lambda)")
+    if cfg.method.name != "auxdistill" and cfg.method.distill_coef != 0:
+        raise ConfigError(f"method={cfg.method.name} does not distil: method.distill_coef must be 0 "
+                          f"(got {cfg.method.distill_coef}); lambda applies to method=auxdistill")
     if not 0.0 <= cfg.method.curriculum_aux_fraction < 1.0:
         raise ConfigError(
             f"method.curriculum_aux_fraction={cfg.method.curriculum_aux_fraction} must be in [0, 1)"
@@ -96,8 +135,18 @@ def validate(cfg: DictConfig, known_env_ids: tuple[str, ...] | None = None) -> D
         raise ConfigError(f"sim.num_workers={cfg.sim.num_workers} must be >= 1")
     _check_choice("policy.visual_encoder", cfg.policy.visual_encoder,
                   ("resnet_small", "resnet18", "resnet50"))
-    if cfg.policy.num_layers < 1 or cfg.policy.hidden_size < 1:
-        raise ConfigError("policy.num_layers and policy.hidden_size must be >= 1")
+    for key in ("num_layers", "hidden_size", "critic_hidden", "visual_base_width", "visual_feature_dim"):
+        _at_least(f"policy.{key}", getattr(cfg.policy, key), 1)
+    if cfg.ppo.clip <= 0:
+        raise ConfigError(f"ppo.clip={cfg.ppo.clip} must be > 0")
+    if cfg.ppo.max_grad_norm <= 0:
+        raise ConfigError(f"ppo.max_grad_norm={cfg.ppo.max_grad_norm} must be > 0")
+    for key in ("value_coef", "entropy_coef"):
+        _at_least(f"ppo.{key}", getattr(cfg.ppo, key), 0)
+    for key in ("checkpoint_every", "eval_envs", "eval_episodes"):
+        _at_least(f"scale.{key}", getattr(cfg.scale, key), 1)
+    for key in ("eval_every", "eval_record_episodes"):
+        _at_least(f"scale.{key}", getattr(cfg.scale, key), 0, " (0: off)" if key == "eval_every" else "")
 
     OmegaConf.set_readonly(cfg, True)
     return cfg

@@ -22,6 +22,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import List, Sequence
 
+import torch
+
 from auxdistill.config.schema import ObsConfig, SimConfig, TaskConfig
 
 
@@ -64,6 +66,9 @@ def make_env(layout: TaskLayout, task: TaskConfig, obs: ObsConfig, sim: SimConfi
     difficulty = difficulty or task.difficulty
     m = envs_per_task or layout.envs_per_task
     used_env_ids = [layout.env_ids[t] for t in layout.tasks]
+    if (sim.device.startswith("cuda") or sim.backend == "physx_cuda") and not torch.cuda.is_available():
+        raise EnvBuildError(f"sim.device={sim.device}, sim.backend={sim.backend} need a CUDA GPU, and this "
+                            f"torch build sees none (torch {torch.__version__}); use sim=cpu")
     if sim.toy_env:
         from auxdistill.envs.toy import ToyTaskEnv
 

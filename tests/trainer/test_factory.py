@@ -55,3 +55,17 @@ def test_toy_switch_builds_the_toy_twin():
     assert obs["task_onehot"].argmax(-1).tolist() == layout.onehot_index
     for k in ("plan_receptacle", "plan_picked", "plan_opened", "plan_holding", "plan_stage"):
         assert info[k].shape == (12,)
+
+
+def test_a_gpu_config_without_cuda_is_one_clear_error():
+    import pytest
+    import torch
+
+    from auxdistill.envs.factory import EnvBuildError
+
+    if torch.cuda.is_available():
+        pytest.skip("this machine has CUDA")
+    cfg = typed_cfg(["sim=gpu"])
+    layout = layouts_for([cfg.task.name], [cfg.task.env_id], 1, cfg.task.max_tasks, True, False)[0]
+    with pytest.raises(EnvBuildError, match="need a CUDA GPU, and this torch build sees none"):
+        make_env(layout, cfg.task, cfg.obs, cfg.sim, seed=0)
