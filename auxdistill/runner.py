@@ -59,6 +59,31 @@ def lr_fraction(stages: List[Stage], stage: int, k: int) -> float:
     return 1.0 - k * stages[stage].layout.num_envs / max(steps)
 
 
+# What a resumed run must share with its checkpoint (scale.*, logging and worker counts may change).
+RESUME_KEYS = ("task", "aux", "method", "policy", "ppo", "obs", "seed", "sim.backend", "sim.toy_env")
+
+
+def _flatten(d, prefix: str = "") -> Dict[str, object]:
+    out: Dict[str, object] = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def config_changes(old: dict, new: dict, keys=RESUME_KEYS) -> List[str]:
+    """'key: old -> new' for each dotted key under `keys` that differs (none when either config
+    is empty, e.g. a runner built without one)."""
+    if not old or not new:
+        return []
+    a, b = _flatten(old), _flatten(new)
+    under = lambda k: any(k == p or k.startswith(p + ".") for p in keys)  # noqa: E731
+    return [f"{k}: {a.get(k)!r} -> {b.get(k)!r}" for k in sorted(set(a) | set(b))
+            if under(k) and a.get(k) != b.get(k)]
+
+
 class Runner:
     def __init__(self, *, task: TaskConfig, aux: AuxConfig, method: MethodConfig,
                  policy: PolicyConfig, ppo: PPOConfig, scale: ScaleConfig, seed: int,
@@ -231,6 +256,12 @@ class Runner:
         if ck.get("task_names") != self.task_names:
             raise CheckpointError(f"checkpoint {path} was trained on tasks {ck.get('task_names')}, "
                                   f"this run has {self.task_names}")
+        changed = config_changes(ck.get("config") or {}, self.config_dict)
+        if changed:
+            raise CheckpointError(
+                f"checkpoint {path} was trained with other settings ({'; '.join(changed[:3])}"
+                f"{'; ...' if len(changed) > 3 else ''}): resuming would mix them; use a new run "
+                f"directory or resume=never (budgets and logging under scale.* may change)")
         self.update, self.env_steps = ck["update"], ck["env_steps"]
         own = ck if self.dist.is_main else self._rank_state_of(path, ck["update"])
         stage, _ = self._stage_of(self.update)

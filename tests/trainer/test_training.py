@@ -193,6 +193,19 @@ def test_corrupt_checkpoint_is_a_clear_error(tmp_path):
         load_checkpoint(ck)
 
 
+def test_resume_refuses_changed_settings_but_takes_a_longer_budget(tmp_path):
+    run = tmp_path / "run"
+    make_runner(tiny_cfg([STEPS3]), run).run()
+    for extra, change in ((["ppo.lr=0.01"], "ppo.lr: 0.0003 -> 0.01"),
+                          (["method=no_distill"], "method.name: 'auxdistill' -> 'no_distill'")):
+        with pytest.raises(CheckpointError, match="trained with other settings") as err:
+            make_runner(tiny_cfg([STEPS3, *extra]), run).run()
+        assert change in str(err.value) and "resume=never" in str(err.value)
+    longer = make_runner(tiny_cfg(["scale.total_steps=480"]), run)  # 3 -> 5 updates: a budget change
+    longer.run()
+    assert longer.update == 5
+
+
 @pytest.mark.gpu
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
 def test_tiny_run_on_cuda(tmp_path):
