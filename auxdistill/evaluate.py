@@ -154,6 +154,7 @@ def write_eval_json(path: Path, step: int, checkpoint: str, split: str, results:
         except json.JSONDecodeError:
             pass
     data["results"].setdefault(split, {}).update(results)
+    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(json.dumps(data, indent=2))
     os.replace(tmp, path)

@@ -205,8 +205,8 @@ def evaluate_planner(planner: str, skills_dir: Path, run_dir: Path, seed: int, e
     if toy_env is not None:
         sim.toy_env = toy_env
     task = TaskConfig(max_tasks=ref.task.max_tasks)  # Rearrange, easy + hard, as in Table 1
-    episodes = episodes or scale.eval_episodes
-    envs = envs or scale.eval_envs
+    episodes = scale.eval_episodes if episodes is None else episodes
+    envs = scale.eval_envs if envs is None else envs
     layout = TaskLayout((task.name,), (task.env_id,), (0,), (0,), envs, task.max_tasks)
     config = {"sweep": "table1_methods", "variant": planner, "seed": seed,
               "task": {"name": task.name, "env_id": task.env_id}, "aux": {"name": "none", "tasks": []},
@@ -237,10 +237,9 @@ def evaluate_planner(planner: str, skills_dir: Path, run_dir: Path, seed: int, e
 def run(cfg: M3Config) -> int:
     """Evaluates every (planner, seed); a failure is recorded in that run's status.json and the
     others go on. Returns the number of failures."""
+    check_config(cfg)
     failures = 0
     for planner in cfg.planners:
-        if planner not in PLANNERS:
-            raise ValueError(f"planner {planner!r} is not one of {', '.join(PLANNERS)}")
         for seed in cfg.seeds:
             run_dir = Path(cfg.out) / planner / f"seed{seed}"
             with record_status(run_dir, reraise=False) as status:
@@ -261,9 +260,30 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         cfg = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(M3Config),
                                                   OmegaConf.from_dotlist(argv)))
     except Exception as exc:  # unknown key or wrong type
-        print(f"config error: {str(exc).splitlines()[0]}", file=sys.stderr)
+        key = getattr(exc, "full_key", None)
+        hint = " (a list, e.g. seeds=[0,1])" if key in ("seeds", "planners") else ""
+        print(f"config error: {f'{key}: ' if key else ''}{str(exc).splitlines()[0]}{hint}", file=sys.stderr)
         return 2
-    return 1 if run(cfg) else 0
+    try:
+        failures = run(cfg)
+    except ValueError as exc:  # check_config: nothing was written
+        print(f"config error: {exc}", file=sys.stderr)
+        return 2
+    return 1 if failures else 0
+
+
+def check_config(cfg: M3Config) -> None:
+    """Values checked before anything is written (ValueError)."""
+    for name in ("episodes", "envs"):
+        value = getattr(cfg, name)
+        if value is not None and value < 1:
+            raise ValueError(f"{name}={value} must be >= 1")
+    unknown = [p for p in cfg.planners if p not in PLANNERS]
+    if unknown:
+        raise ValueError(f"planners {unknown} are not among {', '.join(PLANNERS)}")
+    if not Path(cfg.skills).is_dir():
+        raise ValueError(f"skills={cfg.skills} is not a directory (the table1_m3_skills sweep: "
+                         f"<skills>/<skill>/seed<k>/ run directories)")
 
 
 if __name__ == "__main__":

@@ -68,7 +68,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     import gymnasium as gym
 
     import tasks.envs  # noqa: F401  (registers the env ids)
-    from auxdistill.checkpoint import load_checkpoint, resolve_checkpoint
+    from auxdistill.checkpoint import CheckpointError, load_checkpoint, resolve_checkpoint
     from auxdistill.evaluate import policy_from_checkpoint, train_config_of
     from tasks.observations import obs_shapes
     from tasks.world import GRASP_DIST
@@ -82,7 +82,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     args = ap.parse_args(argv)
     if args.episodes < 1:
         ap.error(f"--episodes must be >= 1, got {args.episodes}")
-    ck = load_checkpoint(resolve_checkpoint(args.checkpoint))
+    try:
+        ck = load_checkpoint(resolve_checkpoint(args.checkpoint))
+    except CheckpointError as exc:
+        print(f"checkpoint error: {exc}", file=sys.stderr)
+        return 2
     cfg = train_config_of(ck)
     if cfg.obs.mode != "state":
         ap.error(f"the checkpoint was trained on obs.mode={cfg.obs.mode!r}; this script runs state only")

@@ -21,19 +21,61 @@ from omegaconf import DictConfig, OmegaConf
 
 from auxdistill.bench import measure
 from auxdistill.cli import CONFIG_PATH, report_config_errors
+from auxdistill.config import ConfigError
 
 BENCH_DIR = Path("results/bench")
 
 
 def compose_train(overrides: List[str]):
-    """A validated, typed training config (the bench runs the real training code path)."""
+    """A validated, typed training config (the bench runs the real training code path). A bad
+    override is a ConfigError naming it."""
     from hydra import compose
 
     from auxdistill.config import validate
 
-    cfg = compose(config_name="config", overrides=list(overrides))
+    try:
+        cfg = compose(config_name="config", overrides=list(overrides))
+    except Exception as exc:  # Hydra's override / composition errors
+        raise ConfigError(f"training overrides: {str(exc).splitlines()[0]}") from None
     validate(cfg)
     return OmegaConf.to_object(cfg)
+
+
+def training_overrides(cfg: DictConfig) -> List[str]:
+    """cfg.train_overrides plus the bench's sim group choice and any sim.* values set on it."""
+    overrides = list(cfg.train_overrides) + [f"sim={HydraConfig.get().runtime.choices['sim']}"]
+    for key, val in OmegaConf.to_container(cfg.sim).items():
+        overrides.append(f"sim.{key}={'null' if val is None else val}")
+    return overrides
+
+
+def update_case_overrides(overrides: List[str], case_overrides, method: str) -> List[str]:
+    return overrides + list(case_overrides) + [f"method={method}", "sim.toy_env=true"]
+
+
+def check_bench_config(cfg: DictConfig) -> None:
+    """Everything the bench will use, checked before the first measurement: counts, env ids,
+    and every training config it composes (a typo in an update case would otherwise surface
+    only after the env measurements)."""
+    import gymnasium as gym
+    import mani_skill.envs  # noqa: F401  (registers the stock tasks)
+
+    import tasks.envs  # noqa: F401  (registers ours)
+
+    for key, low in (("env_steps", 1), ("depth_steps", 0), ("train_rounds", 1), ("update_repeats", 1),
+                     ("gpu_batch", 1), ("camera_size", 16)):
+        if cfg[key] < low:
+            raise ConfigError(f"{key}={cfg[key]} must be >= {low}")
+    if not cfg.tasks:
+        raise ConfigError("tasks is empty: name at least one env id")
+    unknown = [e for e in [cfg.baseline_env, *cfg.tasks] if e not in gym.registry]
+    if unknown:
+        raise ConfigError(f"unknown env ids {unknown} (baseline_env / tasks)")
+    overrides = training_overrides(cfg)
+    compose_train(overrides)
+    for case, case_overrides in cfg.update_cases.items():
+        for method in ("auxdistill", "no_distill"):
+            compose_train(update_case_overrides(overrides, case_overrides, method))
 
 
 def _runner(cfg, run_dir: Path):
@@ -87,6 +129,7 @@ def run_bench(cfg: DictConfig, path: Optional[Path] = None) -> dict:
     until the end), so a run that is stopped or fails keeps what it measured."""
     from auxdistill.envs.factory import layouts_for, make_env
 
+    check_bench_config(cfg)
     out: dict = {"name": cfg.name, "sim": OmegaConf.to_container(cfg.sim), "complete": False, "rows": []}
     rows = out["rows"]
 
@@ -122,10 +165,7 @@ def run_bench(cfg: DictConfig, path: Optional[Path] = None) -> dict:
     else:
         refs = _batched_task_rows(cfg, add)
 
-    # The training config gets the bench's sim group choice and any sim.* values set on it.
-    overrides = list(cfg.train_overrides) + [f"sim={HydraConfig.get().runtime.choices['sim']}"]
-    for key, val in OmegaConf.to_container(cfg.sim).items():
-        overrides.append(f"sim.{key}={'null' if val is None else val}")
+    overrides = training_overrides(cfg)
     train_cfg = compose_train(overrides)
     names = [train_cfg.task.name] + [t.name for t in train_cfg.aux.tasks]
     ids = [train_cfg.task.env_id] + [t.env_id for t in train_cfg.aux.tasks]
@@ -156,7 +196,7 @@ def run_bench(cfg: DictConfig, path: Optional[Path] = None) -> dict:
     for case, case_overrides in cfg.update_cases.items():
         runners = {}
         for method in ("auxdistill", "no_distill"):
-            c = compose_train(overrides + list(case_overrides) + [f"method={method}", "sim.toy_env=true"])
+            c = compose_train(update_case_overrides(overrides, case_overrides, method))
             runners[method] = _runner(replace(c, record_rerun=False, scale=replace(c.scale, **budget)),
                                       BENCH_DIR / ".runs" / method)
         upd = measure.interleaved_update_seconds(runners, cfg.update_repeats)

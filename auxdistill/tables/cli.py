@@ -114,6 +114,9 @@ def main(argv: Optional[List[str]] = None) -> int:
     except UsageError as exc:
         print(f"auxdistill-tables: {exc}", file=sys.stderr)
         return 2
+    if not Path(cfg.results).is_dir():
+        print(f"auxdistill-tables: no results directory {cfg.results}", file=sys.stderr)
+        return 2
     run(cfg)
     return 0
 

@@ -5,6 +5,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).parents[2]
 
 
@@ -56,3 +58,17 @@ def test_gpu_rows_put_each_task_beside_the_reference_batch():
     assert set(refs) == {"state", "depth"} and all(v > 0 for v in refs.values())
     assert rows[1][3] == refs["state"] and rows[4][3] == refs["depth"]
     assert all(r[2] == T.TEST_ENV_ID for r in rows[1:3] + rows[4:])
+
+
+
+@pytest.mark.parametrize("override,message", [
+    ("train_rounds=0", "config error: train_rounds=0 must be >= 1"),
+    ("tasks=[FetchRearange-v0]", "config error: unknown env ids ['FetchRearange-v0']"),
+    ("+update_cases.bad=['ppo.lrr=1']", "config error: training overrides: Could not override 'ppo.lrr'"),
+])
+def test_bad_settings_stop_before_the_first_measurement(override, message):
+    proc = subprocess.run([sys.executable, "-m", "auxdistill.bench.app", "name=pytest_bad", override],
+                          capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert proc.returncode == 2 and message in proc.stderr
+    assert "steps/s" not in proc.stdout  # nothing was measured
+    assert not (ROOT / "results" / "bench" / "pytest_bad.json").exists()

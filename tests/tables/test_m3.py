@@ -196,3 +196,20 @@ def test_m3_evaluation_writes_table1_rows(tmp_path):
     assert tables_main([f"results={tmp_path / 'results'}", "sweep=table1_methods"]) == 0
     md = (tmp_path / "results" / "tables" / "table1.md").read_text()
     assert "| M3 (Oracle) |" in md and "| M3 |" in md
+
+
+@pytest.mark.parametrize("args,message", [
+    (["seeds=0"], "seeds: Invalid value assigned"),
+    (["planners=[m4]"], "planners ['m4'] are not among m3, m3_oracle"),
+    (["skills=/nonexistent/skills"], "skills=/nonexistent/skills is not a directory"),
+    (["episodes=0"], "episodes=0 must be >= 1"),
+    (["envs=-1"], "envs=-1 must be >= 1"),
+])
+def test_bad_arguments_are_one_line_before_anything_is_written(tmp_path, capsys, args, message):
+    from auxdistill.m3 import main
+
+    out = tmp_path / "out"
+    assert main(args + [f"out={out}"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("config error:") and message in err and err.count("\n") == 1
+    assert not out.exists()

@@ -203,7 +203,8 @@ def test_aggregate_is_mean_and_sample_std_on_common_steps():
 
 
 def test_empty_or_missing_results_do_not_crash(tmp_path, capsys):
-    assert main([f"results={tmp_path / 'nope'}"]) == 0
+    assert main([f"results={tmp_path / 'nope'}"]) == 2  # a mistyped path is an error, not success
+    assert "no results directory" in capsys.readouterr().err
     (tmp_path / "empty").mkdir()
     assert main([f"results={tmp_path / 'empty'}"]) == 0
     assert "nothing written" in capsys.readouterr().out

@@ -44,7 +44,7 @@ def test_train_then_eval_cli(tmp_path):
         assert any(k.startswith(prefix) for k in keys), prefix
     assert (run / "recording.rrd").stat().st_size > 1000
 
-    out = tmp_path / "eval.json"
+    out = tmp_path / "new_dir" / "eval.json"  # a folder that does not exist yet is created
     e = subprocess.run(EVAL + [f"checkpoint={run}", "split=train", "difficulty=easy", "episodes=3",
                                f"out={out}"], cwd=REPO, env=ENV, capture_output=True, text=True,
                        timeout=120)

@@ -95,3 +95,9 @@ def test_zero_episodes_is_refused(pick_run, capsys):
     with pytest.raises(SystemExit) as exc:
         closest_approach.main([str(pick_run), "--episodes", "0"])
     assert exc.value.code == 2 and "--episodes must be >= 1" in capsys.readouterr().err
+
+
+def test_a_missing_checkpoint_is_one_line(tmp_path, capsys):
+    assert closest_approach.main([str(tmp_path / "no_run")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("checkpoint error:") and err.count("\n") == 1
