@@ -39,6 +39,14 @@ def parse_args(argv):
     except ValueError as exc:
         raise SystemExit(f"auxdistill-oracle: episodes and seed must be integers ({exc})")
     args["record"] = args["record"].lower() in ("true", "1")
+    if args["episodes"] < 1:
+        raise SystemExit(f"auxdistill-oracle: episodes must be >= 1, got {args['episodes']}")
+    from auxdistill.config.schema import DIFFICULTIES, SPLITS
+    from tasks.catalog import TASK_IDS
+
+    for key, choices in (("split", SPLITS), ("difficulty", DIFFICULTIES), ("env_id", TASK_IDS)):
+        if args[key] not in choices:
+            raise SystemExit(f"auxdistill-oracle: {key}={args[key]!r} is not one of {', '.join(choices)}")
     return args
 
 

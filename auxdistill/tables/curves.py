@@ -136,6 +136,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except FileNotFoundError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    # A name that matches in no run is a typo, even when the others match.
+    shown = {tuple(k.split("/", 2)[1:]) for r in runs for k in r.curves}  # (metric, task)
+    for flag, names, seen in (("--metrics", metrics, {m for m, _ in shown}),
+                              ("--tasks", tasks or [], {t for _, t in shown})):
+        missing = [n for n in names if n not in seen]
+        if missing and seen:
+            print(f"error: {flag} {','.join(missing)} not found in any run (found: {', '.join(sorted(seen))})",
+                  file=sys.stderr)
+            return 2
     empty = [r.label for r in runs if not r.curves]
     if empty:
         which = f"train/{{{','.join(metrics)}}}/{{{args.tasks or '<task>'}}}"

@@ -65,6 +65,11 @@ def test_cli_errors_name_the_problem(tmp_path, capsys):
     ok = _write_run(tmp_path / "ok", ROWS)
     assert main([str(ok), "--out", str(tmp_path / "o"), "--tasks", "place"]) == 2
     assert "no train/{success,return}/{place} metrics in run(s) ['ok']" in capsys.readouterr().err
+    # one misspelt name among good ones is not silently dropped
+    assert main([str(ok), "--out", str(tmp_path / "o"), "--tasks", "pick,plcae"]) == 2
+    assert "--tasks plcae not found in any run (found: pick" in capsys.readouterr().err
+    assert main([str(ok), "--out", str(tmp_path / "o"), "--metrics", "success,retrun"]) == 2
+    assert "--metrics retrun not found in any run (found: " in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main([str(run), "--out", str(tmp_path / "o"), "--labels", "x,y"])
     assert "--labels has 2 entries for 1 runs" in capsys.readouterr().err

@@ -84,3 +84,16 @@ def test_oracle_cli_last_line(capsys):
     assert last.startswith("success_rate=") and last.endswith("episodes=1")
     with pytest.raises(SystemExit, match="unknown argument 'bogus'"):
         main(["bogus=1"])
+
+
+@pytest.mark.parametrize("arg,message", [
+    ("episodes=0", "episodes must be >= 1, got 0"),
+    ("split=test", "split='test' is not one of train, eval"),
+    ("difficulty=medium", "difficulty='medium' is not one of easy, hard, all"),
+    ("env_id=FetchRearange-v0", "env_id='FetchRearange-v0' is not one of FetchRearrange-v0"),
+])
+def test_oracle_cli_refuses_bad_values_in_one_line(arg, message):
+    from auxdistill.oracle import parse_args
+
+    with pytest.raises(SystemExit, match=message.replace("(", r"\(")):
+        parse_args([arg])
