@@ -68,6 +68,11 @@ def check_bench_config(cfg: DictConfig) -> None:
             raise ConfigError(f"{key}={cfg[key]} must be >= {low}")
     if not cfg.tasks:
         raise ConfigError("tasks is empty: name at least one env id")
+    import torch
+
+    if cfg.sim.backend == "physx_cuda" and not torch.cuda.is_available():
+        raise ConfigError(f"sim.backend=physx_cuda needs a CUDA GPU, and this torch build sees none "
+                          f"(torch {torch.__version__}); use sim=cpu")
     unknown = [e for e in [cfg.baseline_env, *cfg.tasks] if e not in gym.registry]
     if unknown:
         raise ConfigError(f"unknown env ids {unknown} (baseline_env / tasks)")

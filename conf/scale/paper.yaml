@@ -15,6 +15,6 @@ obs:
   camera_size: 256
 ppo:
   # A minibatch here is 576 envs x 128 steps of 256x256 depth. Backprop through ResNet-50 keeps
-  # 58.6 MiB of activations per image (measured on CPU with saved-tensor hooks), ~7.3 GiB per env
+  # 58.6 MiB of activations per image (scripts/activation_memory.py scale=paper), ~7.3 GiB per env
   # sequence, so the update runs in passes of 2 envs (~15 GiB) beside the ~39 GB float32 rollout.
   micro_batch_envs: 2

@@ -65,6 +65,8 @@ def test_gpu_rows_put_each_task_beside_the_reference_batch():
     ("train_rounds=0", "config error: train_rounds=0 must be >= 1"),
     ("tasks=[FetchRearange-v0]", "config error: unknown env ids ['FetchRearange-v0']"),
     ("+update_cases.bad=['ppo.lrr=1']", "config error: training overrides: Could not override 'ppo.lrr'"),
+    pytest.param("sim=gpu", "config error: sim.backend=physx_cuda needs a CUDA GPU",
+                 marks=pytest.mark.skipif(__import__("torch").cuda.is_available(), reason="has CUDA")),
 ])
 def test_bad_settings_stop_before_the_first_measurement(override, message):
     proc = subprocess.run([sys.executable, "-m", "auxdistill.bench.app", "name=pytest_bad", override],
