@@ -22,3 +22,15 @@ timeout 270 python3 -m auxdistill.bench.app sim=gpu name=gpu env_steps=30 depth_
     "train_overrides=['scale=smoke','scale.envs_per_task=171','obs=depth','obs.camera_size=128','ppo.rollout_steps=32','ppo.micro_batch_envs=128']" \
     '~update_cases.cpu_state' train_rounds=3 update_repeats=3 2>&1 | tee "$out/bench.log" | tail -25
 cp results/bench/gpu.json "$out/" 2>/dev/null || true
+# The short table last, also after a timeout (the JSON holds every row measured so far).
+echo "== $(cat "$out/gpu.txt" 2>/dev/null); GPU tests: $(tail -1 "$out/gpu_tests.log" 2>/dev/null)"
+python3 -c '
+import json, sys
+from auxdistill.bench.app import format_table
+try:
+    r = json.load(open("results/bench/gpu.json"))
+except (OSError, ValueError) as exc:
+    sys.exit(f"no benchmark rows: {exc}")
+print("benchmark " + ("complete" if r.get("complete") else "PARTIAL (stopped early)"))
+print(format_table(r))
+' | tee "$out/table.txt"
