@@ -79,9 +79,12 @@ def config_changes(old: dict, new: dict, keys=RESUME_KEYS) -> List[str]:
     if not old or not new:
         return []
     a, b = _flatten(old), _flatten(new)
-    under = lambda k: any(k == p or k.startswith(p + ".") for p in keys)  # noqa: E731
+
+    def compared(key: str) -> bool:
+        return any(key == k or key.startswith(k + ".") for k in keys)
+
     return [f"{k}: {a.get(k)!r} -> {b.get(k)!r}" for k in sorted(set(a) | set(b))
-            if under(k) and a.get(k) != b.get(k)]
+            if compared(k) and a.get(k) != b.get(k)]
 
 
 class Runner:
@@ -115,6 +118,10 @@ class Runner:
         # The step budget counts every rank's env steps.
         self.stages = plan_stages(layouts, scale.total_steps // dist.world_size, ppo.rollout_steps,
                                   method.curriculum_aux_fraction)
+        planned = sum(st.updates * st.layout.num_envs for st in self.stages) * ppo.rollout_steps * dist.world_size
+        if planned > scale.total_steps and dist.is_main:  # every stage runs at least one update
+            print(f"note: scale.total_steps={scale.total_steps} is less than whole updates allow; "
+                  f"running {planned} env steps")
         last = self.stages[-1].layout
         self.eval_onehot = last.onehot_indices[last.tasks.index(0)]
         self.relevance = Relevance([t.relevant_when for t in aux.tasks]) if aux.tasks else None

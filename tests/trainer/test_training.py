@@ -193,6 +193,13 @@ def test_corrupt_checkpoint_is_a_clear_error(tmp_path):
         load_checkpoint(ck)
 
 
+def test_a_budget_below_one_update_says_what_it_runs(tmp_path, capsys):
+    r = make_runner(tiny_cfg(["scale.total_steps=1"]), tmp_path / "one")
+    assert [st.updates for st in r.stages] == [1]
+    assert "note: scale.total_steps=1 is less than whole updates allow; running 96 env steps" \
+        in capsys.readouterr().out  # 12 envs x 8 steps
+
+
 def test_resume_refuses_changed_settings_but_takes_a_longer_budget(tmp_path):
     run = tmp_path / "run"
     make_runner(tiny_cfg([STEPS3]), run).run()
