@@ -37,16 +37,12 @@ def saved_bytes_per_image(model, obs_shapes: dict, steps: int = 4, envs: int = 2
 
 def compose(overrides: Sequence[str]):
     """The validated, typed training config for auxdistill-train overrides."""
-    from hydra import compose as hydra_compose
-    from hydra import initialize_config_dir
     from omegaconf import OmegaConf
 
     from auxdistill.config import validate
-    from auxdistill.config.store import CONF_DIR
+    from auxdistill.config.store import compose_config
 
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = hydra_compose(config_name="config", overrides=list(overrides))
-    return OmegaConf.to_object(validate(cfg))
+    return OmegaConf.to_object(validate(compose_config(overrides)))
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:

@@ -2,8 +2,10 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Sequence
 
 from hydra.core.config_store import ConfigStore
+from omegaconf import DictConfig
 
 from auxdistill.config import schema
 
@@ -31,3 +33,12 @@ def register_schemas() -> None:
 
 
 register_schemas()
+
+
+def compose_config(overrides: Sequence[str], return_hydra_config: bool = False) -> DictConfig:
+    """The training config for auxdistill-train overrides, composed outside a Hydra app (scripts,
+    tests); not validated."""
+    from hydra import compose, initialize_config_dir
+
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose(config_name="config", overrides=list(overrides), return_hydra_config=return_hydra_config)

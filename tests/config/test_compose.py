@@ -6,12 +6,11 @@ import sys
 from pathlib import Path
 
 import pytest
-from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 from omegaconf.errors import ReadonlyConfigError
 
 from auxdistill.config import ConfigError, validate
-from auxdistill.config.store import CONF_DIR, GROUP_SCHEMAS, SWEEPS_DIR
+from auxdistill.config.store import CONF_DIR, GROUP_SCHEMAS, SWEEPS_DIR, compose_config
 
 GROUP_FILES = sorted(
     (p.parent.name, p.stem)
@@ -22,8 +21,7 @@ SWEEP_FILES = sorted(p.stem for p in SWEEPS_DIR.glob("*.yaml"))
 
 
 def compose_train(overrides: list[str]):
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        return compose(config_name="config", overrides=overrides)
+    return compose_config(overrides)
 
 
 def test_every_config_group_is_covered():

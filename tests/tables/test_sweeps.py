@@ -9,12 +9,11 @@ import sys
 from pathlib import Path
 
 import pytest
-from hydra import compose, initialize_config_dir
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import OmegaConf
 
 from auxdistill.config import validate
-from auxdistill.config.store import CONF_DIR, SWEEPS_DIR
+from auxdistill.config.store import CONF_DIR, SWEEPS_DIR, compose_config
 from auxdistill.tables.specs import TABLES
 
 SWEEPS = sorted(p.stem for p in SWEEPS_DIR.glob("*.yaml"))
@@ -24,8 +23,7 @@ SCALE_OWNED = ("scale", "policy", "obs", "sim")
 
 
 def _compose(overrides, hydra_cfg=False):
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        return compose(config_name="config", overrides=list(overrides), return_hydra_config=hydra_cfg)
+    return compose_config(overrides, return_hydra_config=hydra_cfg)
 
 
 def sweep_jobs(name: str, scale: str):

@@ -6,12 +6,11 @@ from typing import List
 
 import pytest
 import torch
-from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 from auxdistill.config import validate
 from auxdistill.config.schema import TrainConfig
-from auxdistill.config.store import CONF_DIR
+from auxdistill.config.store import compose_config
 
 # A tiny but complete run: toy twins of the real tasks, 8-step rollouts, small model.
 TINY = [
@@ -23,9 +22,7 @@ TINY = [
 
 
 def compose_cfg(overrides: List[str]):
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=overrides)
-    return validate(cfg)
+    return validate(compose_config(overrides))
 
 
 def typed_cfg(overrides: List[str]) -> TrainConfig:
