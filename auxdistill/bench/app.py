@@ -49,14 +49,11 @@ def training_overrides(cfg: DictConfig) -> List[str]:
     return overrides
 
 
-def update_case_overrides(overrides: List[str], case_overrides, method: str) -> List[str]:
-    return overrides + list(case_overrides) + [f"method={method}", "sim.toy_env=true"]
-
-
-def check_bench_config(cfg: DictConfig) -> None:
+def compose_bench_configs(cfg: DictConfig):
     """Everything the bench will use, checked before the first measurement: counts, env ids,
-    and every training config it composes (a typo in an update case would otherwise surface
-    only after the env measurements)."""
+    and every training config, composed here once (a typo in an update case would otherwise
+    surface only after the env measurements). Returns (the training config,
+    {update case: {method: its config}})."""
     import gymnasium as gym
     import mani_skill.envs  # noqa: F401  (registers the stock tasks)
 
@@ -77,10 +74,10 @@ def check_bench_config(cfg: DictConfig) -> None:
     if unknown:
         raise ConfigError(f"unknown env ids {unknown} (baseline_env / tasks)")
     overrides = training_overrides(cfg)
-    compose_train(overrides)
-    for case, case_overrides in cfg.update_cases.items():
-        for method in ("auxdistill", "no_distill"):
-            compose_train(update_case_overrides(overrides, case_overrides, method))
+    cases = {case: {method: compose_train([*overrides, *case_overrides, f"method={method}", "sim.toy_env=true"])
+                    for method in ("auxdistill", "no_distill")}
+             for case, case_overrides in cfg.update_cases.items()}
+    return compose_train(overrides), cases
 
 
 def _runner(cfg, run_dir: Path):
@@ -134,7 +131,7 @@ def run_bench(cfg: DictConfig, path: Optional[Path] = None) -> dict:
     until the end), so a run that is stopped or fails keeps what it measured."""
     from auxdistill.envs.factory import layouts_for, make_env
 
-    check_bench_config(cfg)
+    train_cfg, case_cfgs = compose_bench_configs(cfg)
     out: dict = {"name": cfg.name, "sim": OmegaConf.to_container(cfg.sim), "complete": False, "rows": []}
     rows = out["rows"]
 
@@ -170,8 +167,6 @@ def run_bench(cfg: DictConfig, path: Optional[Path] = None) -> dict:
     else:
         refs = _batched_task_rows(cfg, add)
 
-    overrides = training_overrides(cfg)
-    train_cfg = compose_train(overrides)
     names = [train_cfg.task.name] + [t.name for t in train_cfg.aux.tasks]
     ids = [train_cfg.task.env_id] + [t.env_id for t in train_cfg.aux.tasks]
     layout = layouts_for(names, ids, train_cfg.scale.envs_per_task, train_cfg.task.max_tasks,
@@ -198,12 +193,9 @@ def run_bench(cfg: DictConfig, path: Optional[Path] = None) -> dict:
     # Update-phase cost on the toy env on the same device (same tensor shapes for both
     # methods, no simulation time), at each configured model / batch size: both methods'
     # updates on one rollout each, timed in turn.
-    for case, case_overrides in cfg.update_cases.items():
-        runners = {}
-        for method in ("auxdistill", "no_distill"):
-            c = compose_train(update_case_overrides(overrides, case_overrides, method))
-            runners[method] = _runner(replace(c, record_rerun=False, scale=replace(c.scale, **budget)),
-                                      BENCH_DIR / ".runs" / method)
+    for case, by_method in case_cfgs.items():
+        runners = {method: _runner(replace(c, record_rerun=False, scale=replace(c.scale, **budget)),
+                                   BENCH_DIR / ".runs" / method) for method, c in by_method.items()}
         upd = measure.interleaved_update_seconds(runners, cfg.update_repeats)
         add(f"update phase, AuxDistill (5 aux tasks), {case}", upd["auxdistill"], "s/update",
             "No-Distill", upd["no_distill"], "<= 1.3")

@@ -3,11 +3,11 @@ training steps/s, update-phase time, and peak memory. Each function measures one
 returns plain numbers; auxdistill/bench/app.py puts them side by side."""
 from __future__ import annotations
 
+import functools
 import resource
 import statistics
 import time
-from dataclasses import dataclass
-from typing import Callable, Dict, Optional, Tuple
+from typing import Callable, Dict, List, Optional, Tuple
 
 import torch
 
@@ -37,23 +37,18 @@ def single_env_rates(envs: Dict[str, Tuple[str, dict]], steps: int, rounds: int 
             env.reset(seed=0)
         gens = {label: torch.Generator().manual_seed(0) for label in built}
 
-        def run(label: str, n: int) -> float:
+        def run(label: str, n: int) -> None:
             env, space = built[label], built[label].action_space
-            t0 = time.perf_counter()
             for _ in range(n):
                 _, _, term, trunc, _ = env.step(torch.rand(space.shape, generator=gens[label]) * 2 - 1)
                 if _done(term, trunc):
                     env.reset()
-            return time.perf_counter() - t0
 
         for label in built:
             run(label, warmup)
         chunk = max(1, steps // rounds)
-        seconds = {label: 0.0 for label in built}
-        for i in range(rounds):
-            for label in alternating(list(built), i):
-                seconds[label] += run(label, chunk)
-        return {label: chunk * rounds / seconds[label] for label in built}
+        seconds = seconds_in_turn({label: functools.partial(run, label, chunk) for label in built}, rounds)
+        return {label: chunk * rounds / sum(ts) for label, ts in seconds.items()}
     finally:
         for env in built.values():
             env.close()
@@ -94,57 +89,50 @@ def interleaved_training_rates(env, runner, rounds: int, warmup: int = 1) -> Tup
         runner.collect_rollout()
         runner.update_policy()
 
-    rounds_of = {"raw": raw_round, "train": train_round}
-    seconds = {name: 0.0 for name in rounds_of}
+    sync = (lambda: torch.cuda.synchronize(env.device)) if env.device.type == "cuda" else None
     try:
-        for i in range(warmup + rounds):
-            for name in alternating(list(rounds_of), i):
-                t0 = time.perf_counter()
-                rounds_of[name]()
-                if env.device.type == "cuda":
-                    torch.cuda.synchronize(env.device)
-                if i >= warmup:
-                    seconds[name] += time.perf_counter() - t0
+        seconds = seconds_in_turn({"raw": raw_round, "train": train_round}, rounds, warmup, sync)
     finally:
         runner.close_envs()
     steps = rounds * T * env.num_envs
-    return steps / seconds["raw"], steps / seconds["train"]
+    return steps / sum(seconds["raw"]), steps / sum(seconds["train"])
 
 
 def interleaved_update_seconds(runners: Dict[str, object], repeats: int, warmup: int = 1) -> Dict[str, float]:
     """Median update-phase seconds of each Runner on one rollout of its own, the runners timed
-    in turn, the order reversed every other round (A B, B A, ...), so that load drift on a
-    shared machine hits them alike. The
-    update is repeated on the same rollout (same tensor shapes each time); the first `warmup`
-    rounds are not timed."""
-    times: Dict[str, list] = {name: [] for name in runners}
+    in turn (see seconds_in_turn). The update is repeated on the same rollout (same tensor
+    shapes each time); the first `warmup` rounds are not timed."""
     try:
         for r in runners.values():
-            r.collect_rollout()
-        for i in range(warmup + repeats):
-            for name in alternating(list(runners), i):
-                r = runners[name]
-                _sync(r.model)
-                t0 = time.perf_counter()
-                r.update_policy()
-                _sync(r.model)
-                if i >= warmup:
-                    times[name].append(time.perf_counter() - t0)
+            r.collect_rollout()  # builds each runner's model on its env's device
+        device = next(next(iter(runners.values())).model.parameters()).device
+        sync = (lambda: torch.cuda.synchronize(device)) if device.type == "cuda" else None
+        seconds = seconds_in_turn({name: r.update_policy for name, r in runners.items()}, repeats, warmup, sync)
     finally:
         for r in runners.values():
             r.close_envs()
-    return {name: statistics.median(ts) for name, ts in times.items()}
+    return {name: statistics.median(ts) for name, ts in seconds.items()}
 
 
-def alternating(items: list, round_index: int) -> list:
-    """items in order on even rounds, reversed on odd ones (no side always goes first)."""
-    return items if round_index % 2 == 0 else items[::-1]
-
-
-def _sync(model) -> None:
-    device = next(model.parameters()).device
-    if device.type == "cuda":
-        torch.cuda.synchronize(device)
+def seconds_in_turn(calls: Dict[str, Callable[[], object]], rounds: int, warmup: int = 0,
+                    sync: Optional[Callable[[], None]] = None) -> Dict[str, List[float]]:
+    """Each call's seconds in each of `rounds` timed rounds. The calls run in turn, the order
+    reversed every other round (A B, B A, ...), so that load drift on a shared machine hits them
+    alike and no side always goes first; the first `warmup` rounds are not timed. sync (e.g. a
+    CUDA synchronize) runs before and after each call, so a call's time holds all its work."""
+    seconds: Dict[str, List[float]] = {name: [] for name in calls}
+    names = list(calls)
+    for i in range(warmup + rounds):
+        for name in (names if i % 2 == 0 else names[::-1]):
+            if sync is not None:
+                sync()
+            t0 = time.perf_counter()
+            calls[name]()
+            if sync is not None:
+                sync()
+            if i >= warmup:
+                seconds[name].append(time.perf_counter() - t0)
+    return seconds
 
 
 def peak_memory_mb() -> dict:
