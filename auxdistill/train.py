@@ -4,9 +4,9 @@ small success table. Also `python -m auxdistill.train`."""
 from __future__ import annotations
 
 import contextlib
-from dataclasses import replace
 import signal
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import hydra

@@ -148,6 +148,12 @@ def _wrap(a: torch.Tensor) -> torch.Tensor:
     return torch.remainder(a + math.pi, 2 * math.pi) - math.pi
 
 
+def _views_and_the_rest(views: dict, registered: dict) -> list:
+    """The merged views, then each registered struct whose objects no view holds."""
+    in_view = {id(o) for v in views.values() for o in v._objs}
+    return list(views.values()) + [r for r in registered.values() if not all(id(o) in in_view for o in r._objs)]
+
+
 class FetchHomeEnv(BaseEnv):
     """Base env of the home world; see the module docstring. Tasks come from tasks.specs."""
 
@@ -770,14 +776,9 @@ class FetchHomeEnv(BaseEnv):
         body of the scene once."""
         if self._velocity_targets is None:
             scene = self.scene
-            in_actor_view = {id(o) for v in scene.actor_views.values() for o in v._objs}
-            in_art_view = {id(o) for v in scene.articulation_views.values() for o in v._objs}
-            actors = [a for a in scene.actor_views.values() if a.px_body_type == "dynamic"] + [
-                a for a in scene.actors.values()
-                if a.px_body_type == "dynamic" and not all(id(o) in in_actor_view for o in a._objs)]
-            arts = list(scene.articulation_views.values()) + [
-                a for a in scene.articulations.values() if not all(id(o) in in_art_view for o in a._objs)]
-            self._velocity_targets = (actors, arts)
+            actors = _views_and_the_rest(scene.actor_views, scene.actors)
+            self._velocity_targets = ([a for a in actors if a.px_body_type == "dynamic"],
+                                      _views_and_the_rest(scene.articulation_views, scene.articulations))
         return self._velocity_targets
 
     def _clear_sim_state(self):
