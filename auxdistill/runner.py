@@ -61,6 +61,9 @@ def lr_fraction(stages: List[Stage], stage: int, k: int) -> float:
 
 # What a resumed run must share with its checkpoint (scale.*, logging and worker counts may change).
 RESUME_KEYS = ("task", "aux", "method", "policy", "ppo", "obs", "seed", "sim.backend", "sim.toy_env")
+# ...except how the update is laid out in memory, which gives the same update: a resumed run may
+# move to a GPU with less memory.
+RESUME_FREE_KEYS = ("ppo.micro_batch_envs", "ppo.depth_storage")
 
 
 def _flatten(d, prefix: str = "") -> Dict[str, object]:
@@ -81,7 +84,7 @@ def config_changes(old: dict, new: dict, keys=RESUME_KEYS) -> List[str]:
     a, b = _flatten(old), _flatten(new)
 
     def compared(key: str) -> bool:
-        return any(key == k or key.startswith(k + ".") for k in keys)
+        return key not in RESUME_FREE_KEYS and any(key == k or key.startswith(k + ".") for k in keys)
 
     return [f"{k}: {a.get(k)!r} -> {b.get(k)!r}" for k in sorted(set(a) | set(b))
             if compared(k) and a.get(k) != b.get(k)]
@@ -195,7 +198,8 @@ class Runner:
             self.hidden = self.model.initial_hidden(env.num_envs, dev)
         self.storage = RolloutStorage(self.ppo.rollout_steps, env.num_envs, env.obs_shapes,
                                       {k: v.dtype for k, v in self.obs.items()}, ACTION_DIM,
-                                      self.policy.num_layers, self.policy.hidden_size, dev)
+                                      self.policy.num_layers, self.policy.hidden_size, dev,
+                                      self.ppo.depth_storage)
         self.stage = i
 
     # ---- checkpoints ---------------------------------------------------------------------------

@@ -1,13 +1,26 @@
 """Rollout storage with a recurrent minibatch generator over whole-env sequence chunks.
 
 One chunk is one env's full rollout (ppo.rollout_steps steps) with the LSTM state stored at its
-start; minibatches split the envs, so every sequence is re-unrolled from its stored state."""
+start; minibatches split the envs, so every sequence is re-unrolled from its stored state.
+
+With depth_storage="int16_mm" (ppo.depth_storage's default) depth is kept as int16 millimetres:
+half the bytes of float32 (~19 GB instead of ~39 GB at scale=paper) and lossless, because
+ManiSkill's cameras (minimal shader) render depth as int16 millimetres, which the contract turns
+into float metres. Depth that is not whole millimetres would be rounded, so the storage refuses it
+(checked on the first step of each rollout) and names depth_storage="float32" as the fix."""
 from __future__ import annotations
 
 from dataclasses import dataclass
 from typing import Dict, Iterator
 
 import torch
+
+from auxdistill.config.schema import DEPTH_STORAGE
+from tasks.observations import depth_m_to_mm, depth_mm_to_m
+
+
+class DepthStorageError(ValueError):
+    """The rollout's depth cannot be kept as int16 millimetres without changing it."""
 
 
 @dataclass
@@ -29,10 +42,14 @@ class Batch:
 
 class RolloutStorage:
     def __init__(self, T: int, B: int, obs_shapes: dict, obs_dtypes: dict, action_dim: int,
-                 num_layers: int, hidden: int, device):
+                 num_layers: int, hidden: int, device, depth_storage: str):
+        if depth_storage not in DEPTH_STORAGE:
+            raise ValueError(f"depth_storage={depth_storage!r} is not one of {DEPTH_STORAGE}")
         self.T, self.B = T, B
+        self.depth_in_mm = depth_storage == "int16_mm" and "depth" in obs_shapes
         z = lambda *s, dtype=torch.float32: torch.zeros(*s, dtype=dtype, device=device)  # noqa: E731
-        self.obs = {k: z(T, B, *shape, dtype=obs_dtypes[k]) for k, shape in obs_shapes.items()}
+        stored_dtype = dict(obs_dtypes, **({"depth": torch.int16} if self.depth_in_mm else {}))
+        self.obs = {k: z(T, B, *shape, dtype=stored_dtype[k]) for k, shape in obs_shapes.items()}
         self.starts = z(T, B, dtype=torch.bool)
         self.actions = z(T, B, action_dim)
         self.log_probs = z(T, B)
@@ -50,13 +67,22 @@ class RolloutStorage:
         self.advantages = z(T, B)
         self.returns = z(T, B)
 
+    def nbytes(self) -> int:
+        """Bytes of all the buffers (exact also for a storage on the "meta" device, which allocates
+        nothing: how scripts/activation_memory.py sizes a config's rollout)."""
+        tensors = [v for v in vars(self).values() if isinstance(v, torch.Tensor)] + list(self.obs.values())
+        return sum(t.numel() * t.element_size() for t in tensors)
+
     def set_initial_hidden(self, hidden) -> None:
         self.h0.copy_(hidden[0])
         self.c0.copy_(hidden[1])
 
     def insert(self, t: int, obs: dict, starts, plan: dict, actions, log_probs, values) -> None:
         for k in self.obs:
-            self.obs[k][t].copy_(obs[k])
+            if k == "depth" and self.depth_in_mm:
+                self._insert_depth_mm(t, obs[k])
+            else:
+                self.obs[k][t].copy_(obs[k])
         self.starts[t].copy_(starts)
         self.plan_receptacle[t].copy_(plan["plan_receptacle"])
         self.plan_picked[t].copy_(plan["plan_picked"])
@@ -64,6 +90,20 @@ class RolloutStorage:
         self.actions[t].copy_(actions)
         self.log_probs[t].copy_(log_probs)
         self.values[t].copy_(values)
+
+    def _insert_depth_mm(self, t: int, depth: torch.Tensor) -> None:
+        self.obs["depth"][t].copy_(depth_m_to_mm(depth))
+        # one host read per rollout: the update must see exactly what the policy acted on
+        if t == 0 and not torch.equal(depth_mm_to_m(self.obs["depth"][t]), depth.float()):
+            err = (depth_mm_to_m(self.obs["depth"][t]) - depth).abs().max()
+            raise DepthStorageError(
+                f"depth is not whole millimetres in the int16 range (int16 storage would change it "
+                f"by up to {float(err):.2g} m); set ppo.depth_storage=float32 for this env")
+
+    def stored_obs(self, key: str, cols) -> torch.Tensor:
+        """Observation `key` [T, len(cols), ...] of the env columns cols, in the contract's dtype."""
+        v = self.obs[key][:, cols]
+        return depth_mm_to_m(v) if key == "depth" and self.depth_in_mm else v
 
     def insert_outcome(self, t: int, rewards, terminated, truncated, final_values) -> None:
         self.rewards[t].copy_(rewards)
@@ -79,7 +119,7 @@ class RolloutStorage:
     def batch(self, idx: torch.Tensor, onehot_index, is_main) -> Batch:
         """The env columns idx (gathered: a copy)."""
         return Batch(
-            obs={k: v[:, idx] for k, v in self.obs.items()},
+            obs={k: self.stored_obs(k, idx) for k in self.obs},
             starts=self.starts[:, idx],
             hidden=(self.h0[:, idx], self.c0[:, idx]),
             actions=self.actions[:, idx],

@@ -1,12 +1,14 @@
-"""How much memory backprop keeps per image for a policy, to size ppo.micro_batch_envs.
+"""How much memory backprop keeps per image for a policy, to size ppo.micro_batch_envs, and how
+much the rollout storage takes.
 
     python scripts/activation_memory.py [overrides ...]      e.g. scale=paper, or policy=resnet50 obs=depth obs.camera_size=256
 
 Composes the training config (any auxdistill-train overrides), builds its policy on CPU, runs one
 forward pass over a few depth/RGB sequences with saved-tensor hooks and prints the bytes autograd
 keeps per image (each tensor storage counted once). Backprop over a pass of N env sequences of
-ppo.rollout_steps steps then keeps about N x rollout_steps x that, on top of the rollout storage.
-The numbers are the same on a GPU (same tensors); cuDNN workspaces come on top.
+ppo.rollout_steps steps then keeps about N x rollout_steps x that, on top of the rollout storage,
+whose exact size for the config's env count (ppo.depth_storage included) is printed last. The
+numbers are the same on a GPU (same tensors); cuDNN workspaces come on top.
 """
 from __future__ import annotations
 
@@ -35,6 +37,17 @@ def saved_bytes_per_image(model, obs_shapes: dict, steps: int = 4, envs: int = 2
     return total[0] / (steps * envs)
 
 
+def rollout_storage_bytes(obs_shapes: dict, num_envs: int, rollout_steps: int, policy, depth_storage: str) -> int:
+    """Exact bytes of the trainer's rollout storage, built on the meta device (nothing allocated)."""
+    from auxdistill.storage import RolloutStorage
+    from tasks.api import ACTION_DIM
+
+    dtypes = {k: torch.uint8 if k == "rgb" else torch.float32 for k in obs_shapes}
+    st = RolloutStorage(rollout_steps, num_envs, obs_shapes, dtypes, ACTION_DIM, policy.num_layers,
+                        policy.hidden_size, "meta", depth_storage)
+    return st.nbytes()
+
+
 def compose(overrides: Sequence[str]):
     """The validated, typed training config for auxdistill-train overrides."""
     from omegaconf import OmegaConf
@@ -46,6 +59,7 @@ def compose(overrides: Sequence[str]):
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
+    from auxdistill.config.validate import total_envs
     from auxdistill.model import ActorCritic
     from tasks.observations import obs_shapes
 
@@ -71,6 +85,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     micro = cfg.ppo.micro_batch_envs
     if micro:
         print(f"ppo.micro_batch_envs={micro}: about {micro * per_env / 2**30:.1f} GiB per pass")
+    num_envs = total_envs(cfg)
+    rollout = rollout_storage_bytes(shapes, num_envs, cfg.ppo.rollout_steps, cfg.policy, cfg.ppo.depth_storage)
+    print(f"rollout storage: {rollout / 2**30:.2f} GiB for {num_envs} envs x {cfg.ppo.rollout_steps} steps "
+          f"(ppo.depth_storage={cfg.ppo.depth_storage})")
     return 0
 
 

@@ -17,7 +17,8 @@ obs keys:
   "state"        float32 [B, S]       paper sensors: ee->object-start (3), ee->goal (3), holding (1),
                                        ee->rest (3), arm joints (7), base egomotion (3: dx, dy, dyaw)
   "task_onehot"  float32 [B, K]
-  "depth"        float32 [B, 1, H, W] metres, only in depth / rgbd mode
+  "depth"        float32 [B, 1, H, W] metres in whole millimetres (the cameras' int16 mm), only in
+                                       depth / rgbd mode
   "rgb"          uint8   [B, 3, H, W] only in rgb / rgbd mode
   "target_onehot" float32 [B, C]      object category (Category Pick only)
 

@@ -65,12 +65,12 @@ What the world env (tasks/, FetchRearrange-v0 and friends) is expected to provid
    height=)`` for camera modes instead.
 3. Observation adapter, looked up per env in this order (:func:`resolve_obs_adapter`):
    ``env.unwrapped.contract_obs(raw_obs) -> dict`` (a method of the world env); an adapter
-   registered with :func:`register_obs_adapter(env_id, fn)`; for world envs, ``tasks.observations.to_contract_obs(raw_obs)`` (until that exists, an interim
-   adapter that drops the trailing task one-hot from the flat state / takes ``extra``); else
-   :func:`generic_contract_obs` (flatten state, first camera's depth / rgb). The adapter maps
-   the raw batched obs to the contract keys ("state" [n, S], "depth" [n, 1, H, W] float metres,
-   "rgb" [n, 3, H, W] uint8, "target_onehot" [n, C]) with the batch dim first; a "task_onehot"
-   it returns is dropped (the multi-task env adds its own, from ``onehot_index``).
+   registered with :func:`register_obs_adapter(env_id, fn)`; for world envs,
+   ``tasks.observations.to_contract_obs(raw_obs)``; else :func:`generic_contract_obs` (flatten
+   state, first camera's depth / rgb). The adapter maps the raw batched obs to the contract keys
+   ("state" [n, S], "depth" [n, 1, H, W] float metres, "rgb" [n, 3, H, W] uint8,
+   "target_onehot" [n, C]) with the batch dim first; a "task_onehot" it returns is dropped (the
+   multi-task env adds its own, from ``onehot_index``).
 4. ``info`` from ``reset`` and ``step`` carries ``success`` and the ``plan_*`` keys of tasks/api.py
    as [num_envs] tensors. Missing keys default to False / 0 (so stock ManiSkill envs work).
 5. Actions: [B, 10] in [-1, 1]. An env with a smaller action space gets the first dims, a larger
@@ -98,6 +98,7 @@ import torch
 
 from tasks.api import ACTION_DIM
 from tasks.catalog import TASK_IDS
+from tasks.observations import depth_mm_to_m, to_contract_obs
 
 MULTITASK_ENV_ID = "FetchMultiTask-v0"
 # The world env that hosts any mix of task specs, one per sub-scene (task_names=[...]).
@@ -238,29 +239,10 @@ def generic_contract_obs(raw) -> dict:
     if cams:
         cam = cams[next(iter(cams))]
         if "depth" in cam:
-            out["depth"] = torch.as_tensor(cam["depth"]).permute(0, 3, 1, 2).float() / 1000.0
+            out["depth"] = depth_mm_to_m(torch.as_tensor(cam["depth"]).permute(0, 3, 1, 2))
         if "rgb" in cam:
             out["rgb"] = torch.as_tensor(cam["rgb"]).permute(0, 3, 1, 2).to(torch.uint8)
     return out
-
-
-def _world_fallback_adapter(env) -> Callable:
-    """Interim adapter for the world env until tasks.observations lands: its "state" obs is
-    ManiSkill's flat [extra.state, extra.task_onehot]; camera modes give a dict."""
-    width = int(getattr(env.unwrapped, "num_tasks_max", 0))
-
-    def adapt(raw):
-        if isinstance(raw, dict):
-            out = generic_contract_obs({k: v for k, v in raw.items() if k != "extra"})
-            out.pop("state", None)
-            for k, v in raw.get("extra", {}).items():
-                if k != "task_onehot":
-                    out[k] = torch.as_tensor(v).float()
-            return out
-        t = torch.as_tensor(raw).float()
-        return {"state": t[:, : t.shape[1] - width] if width else t}
-
-    return adapt
 
 
 def resolve_obs_adapter(env, env_id: str) -> Callable:
@@ -270,10 +252,7 @@ def resolve_obs_adapter(env, env_id: str) -> Callable:
     if not callable(fn):
         fn = _OBS_ADAPTERS.get(env_id)
     if fn is None and _is_world(env_id):
-        try:
-            from tasks.observations import to_contract_obs as fn  # provided by the world env
-        except ImportError:
-            fn = _world_fallback_adapter(env)
+        fn = to_contract_obs
     if fn is None:
         fn = generic_contract_obs
 

@@ -18,6 +18,18 @@ import torch
 
 STATE_DIM = 20
 CAMERA = "fetch_head"
+INT16_MM = (-32768, 32767)  # the cameras' int16 depth range in millimetres (+-32.8 m)
+
+
+def depth_mm_to_m(depth_mm: torch.Tensor) -> torch.Tensor:
+    """Camera depth (integer millimetres) -> the contract's float32 metres."""
+    return depth_mm.float() / 1000.0
+
+
+def depth_m_to_mm(depth: torch.Tensor) -> torch.Tensor:
+    """float metres -> int16 millimetres (rounded, clipped to the int16 range). Exact inverse of
+    depth_mm_to_m on its outputs, so a camera's depth survives the round trip unchanged."""
+    return torch.round(depth * 1000.0).clamp(*INT16_MM).to(torch.int16)
 
 
 def _t(x):
@@ -47,7 +59,7 @@ def to_contract_obs(raw_obs, num_tasks_max: int | None = None) -> dict:
     if cam is not None:
         if "depth" in cam:
             d = _t(cam["depth"]) if cam["depth"].ndim == 4 else _t(cam["depth"])[None]
-            d = d.float() / 1000.0 if not torch.is_floating_point(d) else d.float()
+            d = depth_mm_to_m(d) if not torch.is_floating_point(d) else d.float()
             out["depth"] = d.permute(0, 3, 1, 2).contiguous()
         if "rgb" in cam:
             r = _t(cam["rgb"]) if cam["rgb"].ndim == 4 else _t(cam["rgb"])[None]

@@ -13,6 +13,7 @@ SPLITS = ("train", "eval")
 DIFFICULTIES = ("easy", "hard", "all")
 OBS_MODES = ("state", "depth", "rgb", "rgbd")
 TARGET_FRAMES = ("start", "base")
+DEPTH_STORAGE = ("int16_mm", "float32")
 SIM_BACKENDS = ("physx_cpu", "physx_cuda")
 METHODS = ("auxdistill", "no_distill", "monolithic", "rl_curriculum")
 
@@ -85,6 +86,9 @@ class PPOConfig:
     # Env sequences per forward/backward pass: a minibatch of more envs is run in parts whose
     # gradients add up to the minibatch's (the same update; memory bounded by the part). None: one pass.
     micro_batch_envs: Optional[int] = None
+    # How the rollout keeps depth: "int16_mm" (half of float32's bytes; lossless for ManiSkill's
+    # int16-millimetre cameras, refused for depth that is not whole mm) or "float32".
+    depth_storage: str = "int16_mm"
     clip: float = 0.2
     value_coef: float = 0.5
     entropy_coef: float = 0.001

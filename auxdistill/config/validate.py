@@ -125,6 +125,7 @@ def validate(cfg: DictConfig, known_env_ids: tuple[str, ...] | None = None) -> D
         raise ConfigError(f"ppo.lr={cfg.ppo.lr} must be > 0")
     _check_choice("obs.mode", cfg.obs.mode, schema.OBS_MODES)
     _check_choice("obs.target_frame", cfg.obs.target_frame, schema.TARGET_FRAMES)
+    _check_choice("ppo.depth_storage", cfg.ppo.depth_storage, schema.DEPTH_STORAGE)
     if cfg.task.env_id in RGB_ONLY_TASK_IDS and cfg.obs.mode not in ("rgb", "rgbd"):
         raise ConfigError(f"task.env_id={cfg.task.env_id} names its target by category (colour, shape, "
                           f"size), which obs.mode={cfg.obs.mode!r} cannot show: use obs=rgb")

@@ -16,6 +16,7 @@ from typing import Sequence
 import torch
 
 from tasks.api import ACTION_DIM, RECEPTACLE_IDS
+from tasks.observations import depth_m_to_mm, depth_mm_to_m
 
 STATE_DIM = 20
 NUM_CATEGORIES = 4
@@ -190,7 +191,8 @@ class ToyTaskEnv:
             blob = torch.exp(-((gx - off[:, 0, None, None]) ** 2 + (gy - off[:, 1, None, None]) ** 2) / 0.1)
             depth = (2.0 + off[:, 2, None, None] * 0.5) - blob
             if "depth" in self.obs_shapes:
-                obs["depth"] = depth[:, None].float()
+                # whole millimetres, as ManiSkill's int16 cameras give
+                obs["depth"] = depth_mm_to_m(depth_m_to_mm(depth[:, None]))
             if "rgb" in self.obs_shapes:
                 obs["rgb"] = (blob[:, None].expand(B, 3, H, H) * 255).to(torch.uint8)
         if "target_onehot" in self.obs_shapes:

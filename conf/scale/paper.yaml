@@ -16,5 +16,6 @@ obs:
 ppo:
   # A minibatch here is 576 envs x 128 steps of 256x256 depth. Backprop through ResNet-50 keeps
   # 58.6 MiB of activations per image (scripts/activation_memory.py scale=paper), ~7.3 GiB per env
-  # sequence, so the update runs in passes of 2 envs (~15 GiB) beside the ~39 GB float32 rollout.
+  # sequence, so the update runs in passes of 2 envs (~15 GiB) beside the 18 GiB rollout
+  # (depth as int16 mm; ppo.depth_storage).
   micro_batch_envs: 2

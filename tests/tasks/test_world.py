@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from tasks import world as W
-from tasks.observations import STATE_DIM, obs_shapes, to_contract_obs
+from tasks.observations import STATE_DIM, depth_m_to_mm, depth_mm_to_m, obs_shapes, to_contract_obs
 
 
 def test_seeded_reset_determinism(env):
@@ -246,9 +246,12 @@ def test_record_episode_wrapper(tmp_path):
 def test_depth_observation(needs_render):
     e = gym.make("FetchRearrange-v0", num_envs=1, obs_mode="depth", camera_size=16, split="eval")
     o, _ = e.reset(seed=0)
+    assert o["sensor_data"]["fetch_head"]["depth"].dtype == torch.int16  # millimetres
     c = to_contract_obs(o)
     assert c["depth"].shape == (1, 1, 16, 16) and c["depth"].dtype == torch.float32
     assert 0.0 <= c["depth"].min() and c["depth"].max() < 20.0
+    # whole millimetres, so the rollout storage keeps it as int16 without change
+    assert torch.equal(depth_mm_to_m(depth_m_to_mm(c["depth"])), c["depth"])
     e.close()
 
 

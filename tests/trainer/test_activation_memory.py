@@ -35,7 +35,21 @@ def test_cli_prints_per_image_and_per_pass_memory(capsys):
     out = capsys.readouterr().out
     assert "resnet_small (width 16) on 32x32 depth:" in out and "MiB per image" in out
     assert "ppo.micro_batch_envs=2: about" in out
+    assert "rollout storage: " in out and "(ppo.depth_storage=int16_mm)" in out
     assert activation_memory.main(["obs=state"]) == 2
     assert "has no images" in capsys.readouterr().err
     assert activation_memory.main(["+ppo.lrr=1"]) == 2
     assert "ppo.lrr is not a config key" in capsys.readouterr().err
+
+
+def test_rollout_storage_size_matches_a_hand_count():
+    """Per env and step: state 20 + one-hot 6 float32, 8x8 depth as int16 (2 bytes each, or 4 as
+    float32), 10 float32 action dims, 6 float32 scalars (log-prob, value, reward, final value,
+    advantage, return), the long receptacle id, 5 bools; per env: h0, c0 (1 layer x 16) and the
+    last value."""
+    shapes = obs_shapes("depth", 6, 8)
+    policy = PolicyConfig(hidden_size=16, num_layers=1)
+    per_step = {"int16_mm": 26 * 4 + 64 * 2, "float32": 26 * 4 + 64 * 4}
+    for storage, obs_bytes in per_step.items():
+        expected = 5 * 3 * (obs_bytes + 10 * 4 + 6 * 4 + 8 + 5) + 3 * (2 * 16 * 4 + 4)
+        assert activation_memory.rollout_storage_bytes(shapes, 3, 5, policy, storage) == expected

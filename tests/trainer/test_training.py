@@ -208,7 +208,8 @@ def test_resume_refuses_changed_settings_but_takes_a_longer_budget(tmp_path):
         with pytest.raises(CheckpointError, match="trained with other settings") as err:
             make_runner(tiny_cfg([STEPS3, *extra]), run).run()
         assert change in str(err.value) and "resume=never" in str(err.value)
-    longer = make_runner(tiny_cfg(["scale.total_steps=480"]), run)  # 3 -> 5 updates: a budget change
+    # 3 -> 5 updates (a budget change) in passes of 2 envs (the same update in less memory)
+    longer = make_runner(tiny_cfg(["scale.total_steps=480", "ppo.micro_batch_envs=2"]), run)
     longer.run()
     assert longer.update == 5
 
