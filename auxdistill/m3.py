@@ -27,6 +27,7 @@ from typing import Callable, Dict, List, Optional, Sequence, Tuple
 import torch
 from omegaconf import OmegaConf
 
+from auxdistill.checkpoint import CheckpointError
 from auxdistill.rundir import record_status
 from tasks.api import RECEPTACLE_IDS
 
@@ -242,7 +243,8 @@ def run(cfg: M3Config) -> int:
     for planner in cfg.planners:
         for seed in cfg.seeds:
             run_dir = Path(cfg.out) / planner / f"seed{seed}"
-            with record_status(run_dir, reraise=False) as status:
+            # a seed without its skills is an expected gap in a sweep: its one line is enough
+            with record_status(run_dir, reraise=False, explained=(CheckpointError,)) as status:
                 results = evaluate_planner(planner, Path(cfg.skills), run_dir, seed, cfg.episodes,
                                            cfg.envs, cfg.toy_env)
                 print(f"{planner} seed {seed}: " + ", ".join(

@@ -21,7 +21,7 @@ import traceback
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterator, Optional, Union
+from typing import Any, Iterator, Optional, Tuple, Type, Union
 
 STATUS_FILE = "status.json"
 RUNNING, COMPLETED, FAILED = "running", "completed", "failed"
@@ -98,11 +98,13 @@ def format_error(exc: BaseException) -> str:
 
 
 @contextmanager
-def record_status(run_dir: PathLike, reraise: Optional[bool] = None) -> Iterator[RunStatus]:
+def record_status(run_dir: PathLike, reraise: Optional[bool] = None,
+                  explained: Tuple[Type[BaseException], ...] = ()) -> Iterator[RunStatus]:
     """Marks the run running, then completed, or failed with the error on an exception.
 
     reraise=None re-raises only outside a Hydra multirun, so one failing job never stops a sweep
-    while a single run still exits non-zero. The traceback goes to the log (the job's .log file).
+    while a single run still exits non-zero. The traceback goes to the log (the job's .log file),
+    except for the `explained` exception types, whose message says it all (a missing checkpoint).
     SystemExit / KeyboardInterrupt are recorded as failed and always propagate.
     """
     handle = RunStatus(Path(run_dir))
@@ -114,8 +116,9 @@ def record_status(run_dir: PathLike, reraise: Optional[bool] = None) -> Iterator
         write_status(handle.run_dir, FAILED, handle.error, handle.steps)
         if reraise if reraise is not None else not _is_multirun():
             raise
-        log.error("run failed, recorded in %s:\n%s", handle.run_dir / STATUS_FILE,
-                  "".join(traceback.format_exception(exc)))
+        if not isinstance(exc, explained):
+            log.error("run failed, recorded in %s:\n%s", handle.run_dir / STATUS_FILE,
+                      "".join(traceback.format_exception(exc)))
         print(f"run {handle.run_dir} failed: {handle.error}", file=sys.stderr)
     except BaseException as exc:
         write_status(handle.run_dir, FAILED, format_error(exc) or type(exc).__name__, handle.steps)

@@ -114,6 +114,16 @@ def test_record_status(tmp_path):
     assert read_status(tmp_path / "exit")["status"] == FAILED
 
 
+def test_an_explained_failure_is_logged_without_its_traceback(tmp_path, caplog, capsys):
+    for name, explained in (("unexpected", ()), ("explained", (FileNotFoundError,))):
+        caplog.clear()
+        with record_status(tmp_path / name, reraise=False, explained=explained) as status:
+            raise FileNotFoundError(f"no skills for {name}")
+        assert status.failed and read_status(tmp_path / name)["error"] == f"FileNotFoundError: no skills for {name}"
+        assert f"failed: FileNotFoundError: no skills for {name}" in capsys.readouterr().err
+        assert ("Traceback" in caplog.text) == (not explained)
+
+
 def test_read_status_rejects_bad_files(tmp_path):
     with pytest.raises(StatusError, match="no status.json"):
         read_status(tmp_path)
