@@ -206,7 +206,7 @@ class AuxDistillPPO:
         sums: Dict[str, float] = defaultdict(float)
         n = 0
         for _ in range(c.epochs):
-            for idx in storage.minibatch_indices(c.num_minibatches, self.generator):
+            for idx in storage.minibatch_indices(c.num_minibatches, self.generator, onehot_index):
                 self.optimizer.zero_grad(set_to_none=True)
                 terms, diag = self._accumulate_gradients(storage, idx, onehot_index, is_main)
                 average_gradients(self.model.parameters(), self.dist)  # no-op on one process

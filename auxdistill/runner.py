@@ -50,13 +50,14 @@ def plan_stages(layouts: List[TaskLayout], total_steps: int, rollout_steps: int,
     return [Stage(layouts[0], u1), Stage(layouts[1], u2)]
 
 
-def lr_fraction(stages: List[Stage], stage: int, k: int) -> float:
+def lr_fraction(stages: List[Stage], stage: int, k: int, decay_horizon: float = 1.0) -> float:
     """Learning-rate factor at update k of `stage`. Every stage starts at the full rate and decays
-    linearly over as many env steps as the longest stage has (the paper's RL Curriculum: each
-    stage starts at 3e-4 and decays over 300M steps, so its 200M-step first stage ends at a third
-    of the rate and its 300M-step second stage at 0). With one stage: linear decay to 0."""
+    linearly over decay_horizon x as many env steps as the longest stage has (the paper's RL
+    Curriculum: each stage starts at 3e-4 and decays over 300M steps, so its 200M-step first stage
+    ends at a third of the rate and its 300M-step second stage at 0). With one stage and
+    decay_horizon 1: linear decay to 0."""
     steps = [st.updates * st.layout.num_envs for st in stages]  # per rollout step; the ratio is what counts
-    return 1.0 - k * stages[stage].layout.num_envs / max(steps)
+    return 1.0 - k * stages[stage].layout.num_envs / (decay_horizon * max(steps))
 
 
 # What a resumed run must share with its checkpoint (scale.*, logging and worker counts may change).
@@ -399,7 +400,7 @@ class Runner:
                 stage, k = self._stage_of(self.update)
                 if stage != self.stage:
                     self._open_stage(stage)
-                frac = lr_fraction(self.stages, stage, k)
+                frac = lr_fraction(self.stages, stage, k, self.ppo.lr_decay_horizon)
                 self.algo.set_lr(self.ppo.lr * frac)
                 t0 = time.perf_counter()
                 self._rollout()

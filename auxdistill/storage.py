@@ -111,10 +111,17 @@ class RolloutStorage:
         self.truncated[t].copy_(truncated)
         self.final_values[t].copy_(final_values)
 
-    def minibatch_indices(self, num_minibatches: int, generator: torch.Generator) -> Iterator[torch.Tensor]:
-        """A random split of the env columns into num_minibatches index sets."""
-        perm = torch.randperm(self.B, generator=generator).to(self.starts.device)
-        yield from perm.chunk(num_minibatches)
+    def minibatch_indices(self, num_minibatches: int, generator: torch.Generator,
+                          task_ids: torch.Tensor) -> Iterator[torch.Tensor]:
+        """A random split of the env columns into num_minibatches index sets, stratified by task:
+        each set holds the same share of every task's envs (to within one env), so every gradient
+        step averages over all tasks, as the paper's loss does. (An unstratified split of 6 tasks
+        x 2 envs into 2 halves puts both main-task envs in one half 45% of the time.)"""
+        perm = torch.randperm(self.B, generator=generator)
+        grouped = perm[torch.argsort(task_ids.cpu()[perm], stable=True)]  # each task's envs shuffled
+        dealt = [grouped[j::num_minibatches] for j in range(num_minibatches)]  # equal sizes
+        for j in torch.randperm(num_minibatches, generator=generator).tolist():  # no set always first
+            yield dealt[j].to(self.starts.device)
 
     def batch(self, idx: torch.Tensor, onehot_index, is_main) -> Batch:
         """The env columns idx (gathered: a copy)."""
@@ -136,5 +143,5 @@ class RolloutStorage:
 
     def minibatches(self, num_minibatches: int, onehot_index, is_main,
                     generator: torch.Generator) -> Iterator[Batch]:
-        for idx in self.minibatch_indices(num_minibatches, generator):
+        for idx in self.minibatch_indices(num_minibatches, generator, onehot_index):
             yield self.batch(idx, onehot_index, is_main)

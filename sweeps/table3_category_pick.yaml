@@ -11,8 +11,10 @@
 # Seeds: 0, 1, 2. Budget: set by `scale`, not here (the paper: 140M steps over both tasks).
 # Observations: RGB at every scale, as in the paper (this file's obs override beats the depth of
 # scale=paper): Category Pick names its target only by category, which state or depth cannot
-# show, and validation refuses those modes for it. The paper's starting learning rate for this
-# task, 2e-4, is a method setting, so it is set here for every method.
+# show, and validation refuses those modes for it. The paper's learning rate for this task, 2e-4
+# decayed linearly over 200M steps of a 140M-step run (so it ends at 0.3 x 2e-4), is a method
+# setting, so it is set here for every method; the decay horizon is relative (200 / 140 of the
+# budget), so it holds at every scale.
 # Per-method settings (lambda) are the variant files in sweeps/table3_category_pick/.
 defaults:
   - override /task: category_pick
@@ -23,6 +25,7 @@ sweep: table3_category_pick
 variant: ${method.name}
 ppo:
   lr: 2.0e-4
+  lr_decay_horizon: 1.4285714  # 200M / 140M
 
 hydra:
   sweeper:

@@ -96,6 +96,10 @@ class PPOConfig:
     gamma_aux: float = 0.99
     gae_lambda: float = 0.95
     lr: float = 3e-4
+    # The linear lr decay reaches 0 after this multiple of the run's env steps (of the longest
+    # stage's, for the RL Curriculum): 1.0 ends the run at 0; the paper's Category Pick decays over
+    # 200M steps while training 140M (sweeps/table3_category_pick.yaml), so it ends at 0.3 x lr.
+    lr_decay_horizon: float = 1.0
     max_grad_norm: float = 0.2
     normalize_advantage: bool = True
     clip_value_loss: bool = True

@@ -123,6 +123,9 @@ def validate(cfg: DictConfig, known_env_ids: tuple[str, ...] | None = None) -> D
             raise ConfigError(f"ppo.{key}={getattr(cfg.ppo, key)} must be in [0, 1]")
     if cfg.ppo.lr <= 0:
         raise ConfigError(f"ppo.lr={cfg.ppo.lr} must be > 0")
+    if cfg.ppo.lr_decay_horizon < 1.0:
+        raise ConfigError(f"ppo.lr_decay_horizon={cfg.ppo.lr_decay_horizon} must be >= 1 (below 1 the rate "
+                          f"would reach 0 before the run ends)")
     _check_choice("obs.mode", cfg.obs.mode, schema.OBS_MODES)
     _check_choice("obs.target_frame", cfg.obs.target_frame, schema.TARGET_FRAMES)
     _check_choice("ppo.depth_storage", cfg.ppo.depth_storage, schema.DEPTH_STORAGE)

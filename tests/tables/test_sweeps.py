@@ -96,6 +96,8 @@ def test_sweep_settings_follow_the_paper():
     assert {by_variant[v].method.distill_coef for v in ("no_distill", "monolithic", "rl_curriculum")} == {0.0}
     assert all(c.task.name == "category_pick" and c.aux.name == "coordinate_pick" for c in by_variant.values())
     assert {c.obs.mode for c in by_variant.values()} == {"rgb"}  # the paper's RGB; the target is a category
+    # 2e-4 decayed over 200M steps of a 140M-step run
+    assert {(c.ppo.lr, round(c.ppo.lr_decay_horizon * 140)) for c in by_variant.values()} == {(2e-4, 200)}
     assert {_compose(j).obs.mode for j in sweep_jobs("table3_category_pick", "paper")} == {"rgb"}  # beats scale's depth
     t2 = [_compose(j) for j in sweep_jobs("table2_aux_sets", "cpu")]
     assert {c.task.name for c in t2} == {"rearrange_fridge"} and {c.method.name for c in t2} == {"auxdistill"}

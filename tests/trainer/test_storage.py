@@ -73,3 +73,20 @@ def test_int16_and_float32_depth_storage_make_the_same_update(tmp_path):
         out[storage] = params(r.model)
         r.close_envs()
     assert same_params(out["int16_mm"], out["float32"])
+
+
+@pytest.mark.parametrize("per_task,num_tasks,num_minibatches", [(2, 6, 2), (3, 4, 2), (4, 3, 4), (5, 2, 5)])
+def test_minibatches_hold_every_task_in_equal_shares(per_task, num_tasks, num_minibatches):
+    B = per_task * num_tasks
+    task_ids = torch.arange(num_tasks).repeat_interleave(per_task)[torch.randperm(B, generator=torch.Generator().manual_seed(1))]
+    st = RolloutStorage(2, B, {"state": (20,)}, {"state": torch.float32}, 10, 1, 4, "cpu", "int16_mm")
+    splits = set()
+    for seed in range(20):
+        sets = list(st.minibatch_indices(num_minibatches, torch.Generator().manual_seed(seed), task_ids))
+        assert sorted(torch.cat(sets).tolist()) == list(range(B))  # a partition of the env columns
+        assert all(len(idx) == B // num_minibatches for idx in sets)
+        counts = torch.stack([torch.bincount(task_ids[idx], minlength=num_tasks) for idx in sets])
+        # each task's envs spread over the minibatches as evenly as they divide
+        assert ((counts == per_task // num_minibatches) | (counts == -(-per_task // num_minibatches))).all()
+        splits.add(tuple(sorted(tuple(sorted(i.tolist())) for i in sets)))
+    assert len(splits) > 1  # still random

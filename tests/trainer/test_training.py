@@ -97,6 +97,9 @@ def test_curriculum_stages_each_restart_the_rate_and_decay_over_the_longer_stage
     # the paper's budget: 200M steps on 5 aux tasks then 300M on the main task (same env count)
     paper = [Stage(SimpleNamespace(num_envs=1), 200), Stage(SimpleNamespace(num_envs=1), 300)]
     assert lr_fraction(paper, 0, 200) == pytest.approx(1 / 3)  # stage 1 ends at 1e-4 of 3e-4
+    # Category Pick: 140M steps of a decay over 200M end at 0.3 of the rate
+    one = [Stage(SimpleNamespace(num_envs=1), 140)]
+    assert lr_fraction(one, 0, 140, decay_horizon=200 / 140) == pytest.approx(0.3)
 
     cfg = tiny_cfg(["method=rl_curriculum", "scale.total_steps=960"])
     r = make_runner(cfg, tmp_path / "curr")
