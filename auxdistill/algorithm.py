@@ -28,11 +28,12 @@ class NonFiniteLossError(RuntimeError):
 class AuxDistillPPO:
     def __init__(self, model: ActorCritic, ppo: PPOConfig, distill_coef: float,
                  relevance: Optional[Relevance], aux_onehot_ids: List[int], seed: int,
-                 dist: DistributedContext = SINGLE_PROCESS):
+                 distill_kl_reduction: str, dist: DistributedContext = SINGLE_PROCESS):
         self.model = model
         self.dist = dist
         self.cfg = ppo
         self.distill_coef = float(distill_coef)
+        self.distill_kl_reduction = distill_kl_reduction
         self.relevance = relevance
         self.aux_onehot_ids = list(aux_onehot_ids)
         self.optimizer = torch.optim.Adam(model.parameters(), lr=ppo.lr, eps=1e-5)
@@ -110,7 +111,8 @@ class AuxDistillPPO:
                 teacher_mean[:, col, aux] = self.model.action_mean(tfeat)
         log_std = self.model.log_std
         return distill_loss(mean[:, m], log_std.expand_as(mean[:, m]), teacher_mean,
-                            log_std.detach().expand_as(teacher_mean), w, num_relevant)
+                            log_std.detach().expand_as(teacher_mean), w, num_relevant,
+                            self.distill_kl_reduction)
 
     def loss(self, batch: Batch, share: float = 1.0, num_relevant=None):
         """Named loss terms and diagnostics for one minibatch (no optimizer step). When `batch`

@@ -3,7 +3,8 @@
     sum_i w_i(s_t) KL( pi(.|o_t, T_main) || stopgrad pi(.|o_t, T_i) )
 
 averaged over the main-task steps where at least one aux task is relevant. The KL is that of the
-full diagonal Gaussian over the action (summed over action dimensions), not a per-dimension mean.
+full diagonal Gaussian over the action (summed over action dimensions) or, with
+kl_reduction="mean", its mean over the dimensions (the public reference's normalisation).
 The caller multiplies it by lambda (method.distill_coef)."""
 from __future__ import annotations
 
@@ -24,14 +25,19 @@ def relevant_steps(weights: torch.Tensor) -> torch.Tensor:
 
 
 def distill_loss(student_mean, student_log_std, teacher_mean, teacher_log_std, weights,
-                 num_relevant=None):
+                 num_relevant=None, kl_reduction: str = "sum"):
     """student_*: [..., A] (main task id); teacher_*: [..., N, A] (one per aux task id), detached
     here; weights: [..., N] in {0, 1}. Returns the weighted KL averaged over relevant steps
     (0 when no step is relevant). num_relevant: the count to average over when these steps are
-    one part of a larger batch (default: relevant_steps(weights))."""
+    one part of a larger batch (default: relevant_steps(weights)). kl_reduction: "sum" or "mean"
+    over the A action dimensions."""
+    if kl_reduction not in ("sum", "mean"):
+        raise ValueError(f"kl_reduction={kl_reduction!r} is not 'sum' or 'mean'")
     t_mean = teacher_mean.detach()
     t_log_std = teacher_log_std.detach()
     kl = gaussian_kl(student_mean.unsqueeze(-2), student_log_std.unsqueeze(-2), t_mean, t_log_std)
+    if kl_reduction == "mean":
+        kl = kl / student_mean.shape[-1]
     w = weights.to(kl.dtype)
     count = relevant_steps(w) if num_relevant is None else torch.as_tensor(num_relevant)
     return (w * kl).sum() / count.to(kl.dtype).clamp(min=1.0)

@@ -194,6 +194,7 @@ class Runner:
             broadcast_module(self.model, self.dist)
             self.algo = AuxDistillPPO(self.model, self.ppo, self.method.distill_coef, self.relevance,
                                       self.aux_onehot_ids, seed=self.seed + self.rank_seed,
+                                      distill_kl_reduction=self.method.distill_kl_reduction,
                                       dist=self.dist)
         if fresh:
             self.hidden = self.model.initial_hidden(env.num_envs, dev)

@@ -15,8 +15,8 @@
 # A skill hands over when its goal holds in the plan state or its stage budget (the aux task's
 # horizon) runs out. The evaluator (python -m auxdistill.m3) writes
 # results/table1_methods/{m3,m3_oracle}/seed<k>/ (seed k uses skill seed k) in the run-directory
-# format of docs/run_directory.md, so auxdistill-tables shows them as Table 1 rows. See
-# docs/reproducing.md.
+# format of docs/run_directory.md, so auxdistill-tables shows them as Table 1 rows. See the
+# README's "M3 and M3 (Oracle)" section.
 defaults:
   - override /task: rearrange
   - override /aux: none

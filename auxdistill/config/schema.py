@@ -14,6 +14,7 @@ DIFFICULTIES = ("easy", "hard", "all")
 OBS_MODES = ("state", "depth", "rgb", "rgbd")
 TARGET_FRAMES = ("start", "base")
 DEPTH_STORAGE = ("int16_mm", "float32")
+KL_REDUCTIONS = ("sum", "mean")
 SIM_BACKENDS = ("physx_cpu", "physx_cuda")
 METHODS = ("auxdistill", "no_distill", "monolithic", "rl_curriculum")
 
@@ -61,6 +62,9 @@ class AuxConfig:
 class MethodConfig:
     name: str = "auxdistill"
     distill_coef: float = 0.1  # lambda in the paper's Eq. 1
+    # The KL over the action: "sum" (the full diagonal-Gaussian KL, Eq. 1 as written) or "mean"
+    # over the action dimensions (the public reference's normalisation: lambda acts 1/10 as strongly).
+    distill_kl_reduction: str = "sum"
     train_aux_tasks: bool = True  # False: monolithic RL, every env on the main task
     # RL Curriculum: fraction of the step budget spent on the aux tasks alone before the main
     # task is trained alone under a new task id with a restarted lr schedule. 0 disables it.

@@ -71,6 +71,7 @@ def validate(cfg: DictConfig, known_env_ids: tuple[str, ...] | None = None) -> D
     _check_choice("method.name", cfg.method.name, schema.METHODS)
     if cfg.method.distill_coef < 0:
         raise ConfigError(f"method.distill_coef={cfg.method.distill_coef} must be >= 0 (lambda)")
+    _check_choice("method.distill_kl_reduction", cfg.method.distill_kl_reduction, schema.KL_REDUCTIONS)
     if cfg.method.name != "auxdistill" and cfg.method.distill_coef != 0:
         raise ConfigError(f"method={cfg.method.name} does not distil: method.distill_coef must be 0 "
                           f"(got {cfg.method.distill_coef}); lambda applies to method=auxdistill")

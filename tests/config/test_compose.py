@@ -105,6 +105,7 @@ def test_validated_config_is_read_only():
         (["method=rl_curriculum", "task.max_tasks=6"], "smaller than the 7 task ids needed"),
         (["obs.mode=lidar"], "obs.mode='lidar' is not one of state, depth, rgb, rgbd"),
         (["obs.target_frame=ee"], "obs.target_frame='ee' is not one of start, base"),
+        (["method.distill_kl_reduction=max"], "method.distill_kl_reduction='max' is not one of sum, mean"),
         (["ppo.lr_decay_horizon=0.5"], "ppo.lr_decay_horizon=0.5 must be >= 1"),
         (["ppo.depth_storage=float16"], "ppo.depth_storage='float16' is not one of int16_mm, float32"),
         (["task.difficulty=medium"], "task.difficulty='medium' is not one of easy, hard, all"),

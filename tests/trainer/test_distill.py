@@ -123,6 +123,26 @@ def test_lambda_from_config_is_applied_in_the_loss(tmp_path, lam):
     torch.testing.assert_close(terms["total"], rl + lam * terms["distill"])
 
 
+def test_mean_reduction_divides_the_kl_by_the_action_size():
+    """Equal per-dimension KL k on every relevant step: the full KL is A k, its mean k."""
+    A, k = 10, 0.125  # means 0.5 apart at unit std: KL per dimension 0.5^2 / 2
+    sm, tm = torch.zeros(4, A), torch.full((4, 2, A), 0.5)
+    w = torch.tensor([[1.0, 0.0], [0.0, 1.0], [0.0, 0.0], [1.0, 0.0]])
+    full = distill_loss(sm, torch.zeros(4, A), tm, torch.zeros(4, 2, A), w)
+    mean = distill_loss(sm, torch.zeros(4, A), tm, torch.zeros(4, 2, A), w, kl_reduction="mean")
+    assert full.item() == pytest.approx(A * k) and mean.item() == pytest.approx(k)
+
+
+def test_the_configured_kl_reduction_reaches_the_loss(tmp_path):
+    terms = {}
+    for reduction in ("sum", "mean"):
+        _, r = _runner_with_rollout(tmp_path / reduction, 0.5, [f"method.distill_kl_reduction={reduction}"])
+        batch = _first_batch(r)
+        batch.plan_picked[:] = True
+        terms[reduction] = r.algo.loss(batch)[0]["distill"].item()
+    assert terms["sum"] > 0 and terms["mean"] == pytest.approx(terms["sum"] / 10, rel=1e-5)
+
+
 def test_lambda_changes_the_update(tmp_path):
     """Same seed, same data: one update with lambda = 0 and one with lambda = 1 differ."""
     out = {}
