@@ -6,7 +6,8 @@ defaults:
   - override /sim: gpu
 scale:
   name: paper
-  total_steps: 475_000_000
+  total_steps: 475_000_000  # lr decays to 0 at the end, as the main text says (the appendix decays
+                            # over 500M steps: add ppo.lr_decay_horizon=1.0526 for that reading)
   envs_per_task: 192
   eval_episodes: 300
   eval_every: 200
