@@ -157,8 +157,9 @@ class ActorCritic(nn.Module):
         T, B = starts.shape
         h, c = hidden
         # Run the LSTM in segments between the time steps at which some slot restarts.
-        # One host read for all the cut points, not one per time step.
-        cuts = [0] + (starts[1:].any(1).nonzero().flatten() + 1).tolist() + [T]
+        # One host read for all the cut points, not one per time step (none for one step: acting).
+        inner = (starts[1:].any(1).nonzero().flatten() + 1).tolist() if T > 1 else []
+        cuts = [0] + inner + [T]
         outs = []
         for a, b in zip(cuts[:-1], cuts[1:]):
             keep = (~starts[a]).to(x.dtype).view(1, B, 1)

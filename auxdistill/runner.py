@@ -332,23 +332,31 @@ class Runner:
             action, logp, value, hidden = algo.act(self.obs, self.hidden, self.starts, self.onehot_index)
             st.insert(t, self.obs, self.starts, self.plan, action, logp, value)
             obs, reward, term, trunc, info = env.step(action.clamp(-1.0, 1.0))
+            done = info["episode_done"]
+            any_trunc, any_done = torch.stack([trunc.any(), done.any()]).tolist()  # one host read a step
             final_values = torch.zeros_like(reward)
-            if bool(trunc.any()):
+            if any_trunc:
                 fv = algo.value_after(info["final_obs"], hidden, self.onehot_index)
                 final_values = torch.where(trunc, fv, final_values)
             st.insert_outcome(t, reward, term, trunc, final_values)
-            done = info["episode_done"]
-            if bool(done.any()):
-                for b in done.nonzero(as_tuple=True)[0].tolist():
-                    name = self.task_names[int(self.task_index[b])]
-                    self.windows[name]["success"].append(float(info["episode_success"][b]))
-                    self.windows[name]["return"].append(float(info["episode_return"][b]))
-                    self.windows[name]["picked"].append(float(info["episode_picked"][b]))
+            if any_done:
+                self._record_episodes(done, info)
             self.obs, self.hidden = obs, hidden
             self.plan = {k: info[k] for k in ("plan_receptacle", "plan_picked", "plan_opened")}
             self.starts = term | trunc
         st.last_values.copy_(algo.value_after(self.obs, self.hidden, self.onehot_index, self.starts))
         self.env_steps += self.ppo.rollout_steps * env.num_envs * self.dist.world_size
+
+    def _record_episodes(self, done: torch.Tensor, info: dict) -> None:
+        """Adds the finished episodes' outcomes to their task's windows (one host read)."""
+        b = done.nonzero(as_tuple=True)[0]
+        rows = torch.stack([self.task_index[b].to(torch.float64)] + [
+            info[f"episode_{k}"][b].to(torch.float64) for k in ("success", "return", "picked")], 1)
+        for task, success, ret, picked in rows.cpu().tolist():
+            window = self.windows[self.task_names[int(task)]]
+            window["success"].append(success)
+            window["return"].append(ret)
+            window["picked"].append(picked)
 
     # ---- evaluation ------------------------------------------------------------------------------
     def evaluate(self, splits=("eval",), record: bool = False) -> Dict:
