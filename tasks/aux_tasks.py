@@ -29,6 +29,7 @@ Rewards (d(.) = a distance delta, previous - current, positive when closing in):
   place: 10 succ + 2 d(obj,goal) [holding] + 2 d(ee,rest) [not holding] + 5 place_event
   open_fridge:  10 succ + d(ee,handle) [not open] + d(ee,rest) [open] + 5 open_event + 5 grasp_event
   open_cabinet: 10 succ + d(ee,handle) [not open] + 10 d(ee,rest) [open] + 5 open_event + 5 grasp_event
+      ([open] = opened at some step of the episode, so the shaping cannot be farmed by toggling)
 
 Episodes: each aux task derives its episodes from the main task's versioned episode cache of the
 same split (so the eval split's layouts stay unseen): the source episodes above, adapted as
@@ -370,7 +371,10 @@ class OpenSpec(AuxSpec):
         return S.is_open(env) & S.ee_at_rest(env)
 
     def reward(self, env, info):
-        op = S.is_open(env)
+        # gated on "opened once" (sticky), not on the current joint: with the current state, moving
+        # the ee away from rest while closed is free and back while open pays, so pushing the
+        # joint back and forth across the threshold would farm reward
+        op = env.opened
         r = S.delta(env, "ee_handle") * ~op + self.rest_weight * S.delta(env, "ee_rest") * op
         return r + 5.0 * self.open_event(env) + 5.0 * self.grasp_event(env) + 10.0 * info["success"]
 

@@ -17,7 +17,11 @@ yaw rate (x 1.5 rad/s), grip. It is expanded to the 13-D `suction_ctrl` controll
 
 Suction grasp (batched tensors, no per-sub-env loop): after each control step, where grip > 0 and
 nothing is held, the ee (gripper_link) attaches to the object if within GRASP_DIST (0.15 m), else to
-the fridge or drawer handle if within GRASP_DIST; grip <= 0 releases. A held object follows the ee
+the fridge or drawer handle if within GRASP_DIST; grip <= 0 releases. The object cannot be grasped
+while it is enclosed: inside the fridge with the door below FRIDGE_OPEN_THRESHOLD, or inside the
+cabinet carcass (the drawer not pulled out far enough to bring it out); the gripper passes through
+the door and drawer panels (it ignores their collisions so that it can hold a handle), so without
+this rule it could take the object through a closed door. A held object follows the ee
 kinematically (its grasp-time pose relative to the ee is kept; velocities zeroed). A held handle
 drives its joint: the ee's motion since the last step is projected onto the handle's direction of
 motion (drawer: its slide axis, the grip breaks when the ee is more than HANDLE_BREAK_DIST from
@@ -484,7 +488,11 @@ class FetchHomeEnv(BaseEnv):
         dev = self.device
         f_hinge, f_sign, f_handle, c_axis, c_handle, hh = [], [], [], [], [], []
         f_bear, f_rad, c_closed = [], [], []
+        boxes = {"fridge": [], "cabinet": []}  # x, y, cos yaw, sin yaw, half depth, half width, height
         for lay, cat in zip(self.layouts, self.categories):
+            for kind, rows in boxes.items():
+                q = lay.pieces[kind]
+                rows.append([q.x, q.y, math.cos(q.yaw), math.sin(q.yaw), q.size[0] / 2, q.size[1] / 2, q.size[2]])
             p = lay.pieces["fridge"]
             d, w, h = p.size
             hw = p.to_world(np.array([d / 2 + 0.003, p.hinge_side * w / 2]))
@@ -506,6 +514,7 @@ class FetchHomeEnv(BaseEnv):
         self.obj_half_height = t(hh)
         self.fridge_handle_bearing, self.fridge_handle_radius = t(f_bear), t(f_rad)
         self.drawer_handle_closed = t(c_closed)
+        self.fridge_box, self.cabinet_box = t(boxes["fridge"]), t(boxes["cabinet"])
         self.ee_rest_base = t(list(EE_REST_BASE))
         self._snap = {}
 
@@ -740,6 +749,22 @@ class FetchHomeEnv(BaseEnv):
     def holding(self) -> torch.Tensor:
         return self.holding_obj
 
+    @staticmethod
+    def _inside(box: torch.Tensor, pos: torch.Tensor) -> torch.Tensor:
+        """pos [B, 3] within the footprint and height of the layout piece box [B, 7]."""
+        dx, dy = pos[:, 0] - box[:, 0], pos[:, 1] - box[:, 1]
+        lx = box[:, 2] * dx + box[:, 3] * dy  # the piece's local frame (front = +x)
+        ly = -box[:, 3] * dx + box[:, 2] * dy
+        return (lx.abs() < box[:, 4]) & (ly.abs() < box[:, 5]) & (pos[:, 2] > 0.0) & (pos[:, 2] < box[:, 6])
+
+    def obj_enclosed(self) -> torch.Tensor:
+        """The object is out of the gripper's reach behind a panel: in the fridge with the door
+        closed (below the open threshold), or in the cabinet carcass (a drawer object leaves it as
+        the drawer is pulled out)."""
+        p = self.obj_pos
+        in_fridge = self._inside(self.fridge_box, p) & (self.fridge_qpos < FRIDGE_OPEN_THRESHOLD)
+        return in_fridge | self._inside(self.cabinet_box, p)
+
     def receptacle_open(self) -> torch.Tensor:
         fo = self.fridge_qpos >= FRIDGE_OPEN_THRESHOLD
         do = self.drawer_qpos >= DRAWER_OPEN_THRESHOLD
@@ -839,7 +864,7 @@ class FetchHomeEnv(BaseEnv):
             d_obj = torch.linalg.norm(self.obj_pos - ee, dim=1)
             fh, dh = self.fridge_handle_pos(), self.drawer_handle_pos()
             d_f, d_d = torch.linalg.norm(fh - ee, dim=1), torch.linalg.norm(dh - ee, dim=1)
-            new_obj = free & (d_obj < GRASP_DIST)
+            new_obj = free & (d_obj < GRASP_DIST) & ~self.obj_enclosed()
             new_f = free & ~new_obj & (d_f < GRASP_DIST) & (d_f <= d_d)
             new_d = free & ~new_obj & ~new_f & (d_d < GRASP_DIST)
             self.grasp_event = new_obj

@@ -187,6 +187,33 @@ def test_open_events_paid_once(envs):
     assert bool(info["success"][0]) and opens == 1 and grasps >= 1
 
 
+def test_open_shaping_follows_opened_once_not_the_joint(envs):
+    """Once the drawer has been open, the shaping is the rest term (10 d(ee, rest)) even if the
+    drawer closes again, so toggling it across the threshold cannot farm the two terms."""
+    env = envs("FetchOpenCabinet-v0")
+    u = env.unwrapped
+    env.reset(seed=0, options={"episodes": [_episodes(env)[0]]})
+    oracle = make_oracle(env)
+    while not bool(u.opened[0]):
+        env.step(oracle.act())
+    u.holding_drawer[:] = False  # let go and shut the drawer
+    u.cabinet.set_qpos(torch.zeros(1, 1))
+    u.drawer_target[:] = 0.0
+    u._apply_joint_targets()
+    u._invalidate()
+    a = np.zeros(10, dtype=np.float32)
+    a[0], a[9] = 0.6, -1.0  # swing the arm away from rest, grip released
+    for _ in range(5):
+        _, r, *_ = env.step(a)
+        assert not bool(u.receptacle_open()[0]) and not bool(_success(u))
+        assert float(r[0]) == pytest.approx(10.0 * float(u.dist_delta["ee_rest"][0]), abs=1e-6)
+        assert float(u.dist_delta["ee_rest"][0]) < 0  # moving away from rest is charged
+
+
+def _success(u):
+    return u.unique_specs[0].success(u)[0]
+
+
 # ---------------------------------------------------------------------------------------------
 # bad input: one clear error each
 

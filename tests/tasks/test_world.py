@@ -138,6 +138,51 @@ def test_suction_attach_carry_release(env):
     assert torch.linalg.norm(u.obj.pose.p - u.ee_pos - rel) > 0.1
 
 
+def test_an_enclosed_object_cannot_be_grasped(env):
+    """The gripper passes through the drawer and door panels; an object inside a closed
+    receptacle must still be out of its reach."""
+    env.reset(seed=5)
+    u = env.unwrapped
+    a = np.zeros(10, dtype=np.float32)
+    a[9] = 1.0
+    saved = u.cabinet_box.clone()
+    _put_object_at_ee(u)
+    u.cabinet_box[0, :2] = u.obj_pos[0, :2]  # a carcass around the object, as if it sat inside
+    u.cabinet_box[0, 6] = 3.0
+    assert u.obj_enclosed()[0]
+    env.step(a)
+    assert not u.holding_obj[0]
+    env.reset(seed=5)  # the same again outside the carcass: attached
+    u.cabinet_box.copy_(saved)
+    _put_object_at_ee(u)
+    env.step(a)
+    assert u.holding_obj[0]
+
+
+def test_objects_in_closed_receptacles_are_enclosed(env, eval_episodes):
+    by_kind = {}
+    for ep in eval_episodes.values():
+        by_kind.setdefault(ep["kind"], []).append(ep)
+    u = env.unwrapped
+    for kind, eps in sorted(by_kind.items()):
+        for ep in eps[:2]:
+            env.reset(seed=0, options={"episodes": [ep]})
+            assert bool(u.obj_enclosed()[0]) == (kind in ("closed_fridge", "closed_cabinet")), (kind, ep["id"])
+    # pulling the drawer out brings its object out of the carcass; opening the door frees a fridge object
+    for kind, joint in (("closed_cabinet", "drawer"), ("closed_fridge", "fridge")):
+        env.reset(seed=0, options={"episodes": [by_kind[kind][0]]})
+        art = u.cabinet if joint == "drawer" else u.fridge
+        art.set_qpos(torch.tensor([[0.45 if joint == "drawer" else 1.3]]))
+        u._invalidate()
+        if joint == "drawer":  # the object rides in the drawer
+            from mani_skill.utils.structs import Pose
+
+            p = u.obj.pose.p + 0.45 * u.cabinet_axis
+            u.obj.set_pose(Pose.create_from_pq(p, u.obj.pose.q))
+            u._invalidate()
+        assert not u.obj_enclosed()[0], kind
+
+
 def test_articulations_stay_settled(env, eval_episodes):
     env.reset(seed=0, options={"episodes": [eval_episodes[9]]})  # closed fridge
     u = env.unwrapped
