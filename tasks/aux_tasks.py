@@ -10,10 +10,10 @@ own registered env id. Each spec names its scripted oracle (tasks/aux_oracle.py)
                                                       goal (always an open surface: counter,
                                                       table, side table), goal at its start
   FetchPlace-v0           place              700      any; object starts held, arm at rest        >= 3 m from the goal
-  FetchOpenFridge-v0      open_fridge        600      any with the fridge closed; the target      anywhere (navigable floor)
-                                                      receptacle is the fridge
-  FetchOpenCabinet-v0     open_cabinet       600      any with the drawer closed; the target      anywhere (navigable floor)
-                                                      receptacle is the drawer
+  FetchOpenFridge-v0      open_fridge        600      closed_fridge: the object in the closed     anywhere (navigable floor)
+                                                      fridge, the target receptacle
+  FetchOpenCabinet-v0     open_cabinet       600      closed_cabinet: the object in the closed    anywhere (navigable floor)
+                                                      drawer, the target receptacle
   FetchPickFromFridge-v0  pick_from_fridge   700      object in the open fridge                   < 2 m from the object
   FetchCategoryPick-v0 / FetchCoordinatePick-v0: tasks/category_pick.py (specs defined here).
 
@@ -33,9 +33,8 @@ Rewards (d(.) = a distance delta, previous - current, positive when closing in):
 
 Episodes: each aux task derives its episodes from the main task's versioned episode cache of the
 same split (so the eval split's layouts stay unseen): the source episodes above, adapted as
-described (so that every task covers every layout of the split where its source allows: the
-rearrange generator ties episode kinds to layouts, e.g. closed-fridge episodes exist on a quarter of
-them), with the robot spawn re-drawn (deterministically, from the task name and episode id) on the navigable
+described (every layout of a split holds every episode kind, so every task covers every layout),
+with the robot spawn re-drawn (deterministically, from the task name and episode id) on the navigable
 floor, clear of every piece, until the task's distance bound holds; an episode whose layout has no
 such spawn is dropped. Aux tasks ignore `difficulty` and `receptacles` (they select main-task
 episodes; each aux task has one fixed distribution), so a run can pass the same kwargs to all.
@@ -57,10 +56,11 @@ Where ManiSkill / this world forces a difference from the paper:
     ends on success through the env's termination).
   * No per-task failure: episodes end on success or at the horizon (truncation, so they can be
     bootstrapped); the training-time force threshold of the world still applies.
-  * Habitat draws each skill's episodes from its own dataset over all scenes; here Pick, Place and
-    the Open tasks cover every layout of a split, Pick from Fridge only the half of the layouts
-    that have open-fridge episodes (the generator's kind/layout pattern). In the Open tasks the
-    object may be anywhere (its position does not enter their reward or success).
+  * Habitat draws each skill's episodes from its own dataset over all scenes; here every task
+    covers every layout of a split. The Open tasks use the main task's closed-fridge / closed-
+    cabinet episodes, so the object is behind the door they open (its position does not enter
+    their reward or success, but the ee->object-start sensor points at the receptacle, as on the
+    main-task steps where they are relevant).
   * Habitat's marker for the handle is the handle's centre; the world's `ee_handle` distance is
     to the analytic handle point of the receptacle's door / drawer.
 """
@@ -353,14 +353,16 @@ class OpenSpec(AuxSpec):
     rest_weight: float = 1.0
 
     def source_episode(self, ep):
-        if ep["fridge_qpos" if self.receptacle == "fridge" else "drawer_qpos"] != 0.0:
+        # the main task's closed-receptacle episodes: the object is behind this task's door, as on
+        # the main-task steps where this task is relevant (ee->object-start points at it)
+        if ep["kind"] != f"closed_{self.receptacle}":
             return None
         e = dict(ep)
         e["source_kind"] = ep["kind"]
         return e
 
     def initialize(self, env, env_idx, eps):
-        """The target receptacle is this task's (wherever the object is), closed."""
+        """The target receptacle is this task's (the object's), closed."""
         env.receptacle[env_idx] = 1 if self.receptacle == "fridge" else 2
         env.opened[env_idx] = False
 

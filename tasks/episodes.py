@@ -35,7 +35,7 @@ import numpy as np
 from tasks import layout as L
 from tasks.objects import CATEGORIES, NUM_CATEGORIES
 
-EPISODES_VERSION = 1
+EPISODES_VERSION = 2  # 2: every layout holds every kind (1 tied kinds to layouts)
 TRAIN_LAYOUTS = tuple(range(0, 64))
 EVAL_LAYOUTS = tuple(range(1000, 1020))
 SPLITS = ("train", "eval")
@@ -174,18 +174,28 @@ def generate(split: str) -> list:
     n = SPLIT_SIZES[split]
     layouts = [L.make_layout(s) for s in seeds]
     rng = np.random.default_rng([EPISODES_VERSION, 7, SPLITS.index(split)])
-    plan = []
-    for i in range(n):
-        half = i % 2  # alternate easy / hard
-        j = i // 2
-        kind = EASY_KINDS[j % 3] if half == 0 else HARD_KINDS[j % 2]
-        plan.append(kind)
     episodes = []
-    for i, kind in enumerate(plan):
-        lay = layouts[i % len(layouts)]
+    for i, (layout_index, kind) in enumerate(episode_plan(n, len(layouts))):
         category = (i * 7 + i // NUM_CATEGORIES) % NUM_CATEGORIES
-        episodes.append(_one_episode(lay, kind, category, rng, i))
+        episodes.append(_one_episode(layouts[layout_index], kind, category, rng, i))
     return episodes
+
+
+def episode_plan(num_episodes: int, num_layouts: int) -> list:
+    """(layout index, kind) of each episode. Episode i is on layout i % num_layouts, in round
+    r = i // num_layouts; a layout alternates easy and hard rounds, and cycles through the easy
+    kinds over its easy rounds and the hard kinds over its hard rounds, starting at an offset
+    that differs between neighbouring layouts. So every layout holds every kind (the difficulty
+    cannot be read off the room), each prefix of the episodes is balanced between easy and hard
+    and over the kinds of each, and the whole split nearly exactly so."""
+    plan = []
+    for i in range(num_episodes):
+        layout, r = i % num_layouts, i // num_layouts
+        hard = (layout + r) % 2 == 1
+        m = r // 2  # earlier rounds of this layout with the same difficulty
+        kinds = HARD_KINDS if hard else EASY_KINDS
+        plan.append((layout, kinds[(m + layout // 2) % len(kinds)]))
+    return plan
 
 
 def _checksum(episodes) -> str:

@@ -35,10 +35,36 @@ def test_balance(split):
     diff = collections.Counter(e["difficulty"] for e in eps)
     assert diff["easy"] == diff["hard"]
     kinds = collections.Counter(e["kind"] for e in eps)
-    assert kinds["plain"] == kinds["open_cabinet"] == kinds["open_fridge"]
-    assert kinds["closed_fridge"] == kinds["closed_cabinet"]
+    for group in (E.EASY_KINDS, E.HARD_KINDS):
+        counts = [kinds[k] for k in group]
+        assert max(counts) - min(counts) <= 2, kinds
     cats = collections.Counter(e["category"] for e in eps)
     assert len(cats) == NUM_CATEGORIES and max(cats.values()) - min(cats.values()) <= len(eps) // NUM_CATEGORIES // 5 + 1
+
+
+@pytest.mark.parametrize("split", ["train", "eval"])
+def test_every_layout_holds_every_kind_in_equal_shares(split):
+    """The room must not give the difficulty away: each layout cycles through all five kinds
+    (within each difficulty its kinds differ by at most one episode)."""
+    by_layout = collections.defaultdict(collections.Counter)
+    for e in E.load_episodes(split):
+        by_layout[e["layout"]][e["kind"]] += 1
+    assert len(by_layout) == len(E.layout_seeds(split))
+    for layout, kinds in by_layout.items():
+        assert set(kinds) == set(E.KINDS), layout
+        for group in (E.EASY_KINDS, E.HARD_KINDS):
+            counts = [kinds[k] for k in group]
+            assert max(counts) - min(counts) <= 1, (layout, kinds)
+
+
+def test_every_prefix_of_the_plan_is_balanced():
+    """Taking the first N episodes of a difficulty (as evaluation does) gives its kinds in turn."""
+    plan = E.episode_plan(600, 20)
+    for group in (E.EASY_KINDS, E.HARD_KINDS):
+        kinds = [k for _, k in plan if k in group]
+        for n in range(len(group), 60):
+            counts = collections.Counter(kinds[:n])
+            assert max(counts.values()) - min(counts[k] for k in group) <= 2, (group, n)
 
 
 def test_episode_feasibility_geometry():

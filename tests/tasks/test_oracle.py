@@ -7,9 +7,10 @@ import torch
 
 from tasks.oracle import run_episode
 
-# eval episodes the oracle solves (checked when these tests were written)
-EASY_IDS = (180, 490, 8)  # plain, open_fridge, open_cabinet
-HARD_IDS = (491, 9)  # closed_cabinet, closed_fridge
+# eval episodes (episode cache v2) the oracle solves, checked when these tests were written: it
+# solved the first 4 of each kind but one (closed cabinet 7, whose pick stage runs out)
+EASY_IDS = (0, 4, 2)  # plain, open_fridge, open_cabinet
+HARD_IDS = (3, 1)  # closed_cabinet, closed_fridge
 
 
 @pytest.mark.parametrize("ep_id", EASY_IDS)

@@ -99,7 +99,9 @@ def test_built_scene_keeps_its_layout_and_object():
         e.close()
 
 
-def _put_object_at_ee(u, offset=(0.0, 0.0, -0.08)):
+def _put_object_at_ee(u, offset=(0.0, 0.0, 0.1)):
+    """Teleports the object next to the ee: by default just above the gripper (below it the object
+    can hit the fingers and be knocked out of grasp range during the step)."""
     from mani_skill.utils.structs import Pose
 
     p = u.ee_pos.clone() + torch.tensor([offset])
@@ -184,7 +186,8 @@ def test_objects_in_closed_receptacles_are_enclosed(env, eval_episodes):
 
 
 def test_articulations_stay_settled(env, eval_episodes):
-    env.reset(seed=0, options={"episodes": [eval_episodes[9]]})  # closed fridge
+    closed_fridge = next(e for e in eval_episodes.values() if e["kind"] == "closed_fridge")
+    env.reset(seed=0, options={"episodes": [closed_fridge]})
     u = env.unwrapped
     for _ in range(30):
         env.step(np.zeros(10, dtype=np.float32))
