@@ -54,8 +54,10 @@ Where ManiSkill / this world forces a difference from the paper:
     subtracts 0.005 per step in its aux tasks (and adds 0.005 in the main task, which we copy).
   * Success needs no explicit "stop" action (Habitat's skills end on success; here the episode
     ends on success through the env's termination).
-  * No per-task failure: episodes end on success or at the horizon (truncation, so they can be
-    bootstrapped); the training-time force threshold of the world still applies.
+  * Episodes end on success, at the horizon (truncation, so they can be bootstrapped) or, in the
+    pick tasks, when the object is dropped before success (a failure, as in Habitat's pick skill;
+    the paper's formula alone would pay a drop-and-regrasp loop); the training-time force
+    threshold of the world still applies.
   * Habitat draws each skill's episodes from its own dataset over all scenes; here every task
     covers every layout of a split. The Open tasks use the main task's closed-fridge / closed-
     cabinet episodes, so the object is behind the door they open (its position does not enter
@@ -247,6 +249,11 @@ class PickSpec(AuxSpec):
 
     def success(self, env):
         return S.holding(env) & S.ee_at_rest(env)
+
+    def fail(self, env):
+        # Dropping the object ends the episode, as in Habitat's pick skill: otherwise the shaping
+        # could be farmed (lift toward rest, paid; drop, free; reach down to it again, paid; ...)
+        return env.release_event
 
     def reward(self, env, info):
         hold = S.holding(env)

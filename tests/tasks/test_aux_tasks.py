@@ -210,6 +210,31 @@ def test_open_shaping_follows_opened_once_not_the_joint(envs):
         assert float(u.dist_delta["ee_rest"][0]) < 0  # moving away from rest is charged
 
 
+@pytest.mark.parametrize("env_id", ["FetchPick-v0", "FetchPickFromFridge-v0"])
+def test_dropping_the_object_ends_a_pick_episode_as_a_failure(envs, env_id):
+    from mani_skill.utils.structs import Pose
+
+    env = envs(env_id)
+    u = env.unwrapped
+    env.reset(seed=0)
+    a = np.zeros(10, dtype=np.float32)
+    a[4] = 1.0  # move the arm away from rest (joint 4 moves the ee fastest), so holding is no success yet
+    for _ in range(100):
+        env.step(a)
+        if float(torch.linalg.norm(u.ee_pos - u.ee_rest_world())) > 0.25:
+            break
+    a[:] = 0.0
+    a[9] = 1.0
+    u.obj.set_pose(Pose.create_from_pq(u.ee_pos.clone() + torch.tensor([[0.0, 0.0, 0.1]])))
+    u.obj.set_linear_velocity(torch.zeros(1, 3))
+    u._invalidate()
+    _, _, term, _, info = env.step(a)
+    assert u.holding_obj[0] and not term[0] and not info["fail"][0]
+    a[9] = -1.0  # let go
+    _, _, term, _, info = env.step(a)
+    assert info["fail"][0] and term[0] and not info["success"][0]
+
+
 def _success(u):
     return u.unique_specs[0].success(u)[0]
 
