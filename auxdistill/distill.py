@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import torch
 
+from auxdistill.config.schema import KL_REDUCTIONS
+
 
 def gaussian_kl(mean_p, log_std_p, mean_q, log_std_q) -> torch.Tensor:
     """KL(N(mean_p, std_p) || N(mean_q, std_q)) for diagonal Gaussians, summed over the last dim."""
@@ -31,8 +33,8 @@ def distill_loss(student_mean, student_log_std, teacher_mean, teacher_log_std, w
     (0 when no step is relevant). num_relevant: the count to average over when these steps are
     one part of a larger batch (default: relevant_steps(weights)). kl_reduction: "sum" or "mean"
     over the A action dimensions."""
-    if kl_reduction not in ("sum", "mean"):
-        raise ValueError(f"kl_reduction={kl_reduction!r} is not 'sum' or 'mean'")
+    if kl_reduction not in KL_REDUCTIONS:
+        raise ValueError(f"kl_reduction={kl_reduction!r} is not one of {KL_REDUCTIONS}")
     t_mean = teacher_mean.detach()
     t_log_std = teacher_log_std.detach()
     kl = gaussian_kl(student_mean.unsqueeze(-2), student_log_std.unsqueeze(-2), t_mean, t_log_std)

@@ -358,14 +358,14 @@ class OpenSpec(AuxSpec):
     distances: tuple = ("ee_handle", "ee_rest")
     receptacle: str = "fridge"
     rest_weight: float = 1.0
+    # the main task's closed-receptacle episodes: the object is behind this task's door, as on the
+    # main-task steps where this task is relevant (ee->object-start points at it)
+    kinds: tuple | None = ("closed_fridge",)
 
     def source_episode(self, ep):
-        # the main task's closed-receptacle episodes: the object is behind this task's door, as on
-        # the main-task steps where this task is relevant (ee->object-start points at it)
-        if ep["kind"] != f"closed_{self.receptacle}":
-            return None
-        e = dict(ep)
-        e["source_kind"] = ep["kind"]
+        e = super().source_episode(ep)
+        if e is not None:
+            e["source_kind"] = ep["kind"]
         return e
 
     def initialize(self, env, env_idx, eps):
@@ -415,7 +415,7 @@ class CoordinatePickSpec(CategoryPickSpec):
 
 AUX_SPECS = {s.name: s for s in (
     PickSpec(), PlaceSpec(), OpenSpec(),
-    OpenSpec(name="open_cabinet", receptacle="cabinet", rest_weight=10.0),
+    OpenSpec(name="open_cabinet", receptacle="cabinet", rest_weight=10.0, kinds=("closed_cabinet",)),
     PickFromFridgeSpec(), CategoryPickSpec(), CoordinatePickSpec())}
 S.TASK_SPECS.update(AUX_SPECS)
 
