@@ -3,8 +3,12 @@ placed) per split and difficulty. The deterministic policy (the action mean) wri
 the file the tables read; deterministic=false samples actions from the policy's Gaussian (seeded)
 and writes eval_stochastic.json beside it.
 
-CLI: auxdistill-eval checkpoint=<file or run dir> split=train|eval difficulty=easy|hard|all episodes=N
-     [deterministic=true|false]
+CLI: auxdistill-eval checkpoint=<file or run dir> split=train|eval difficulty=easy|hard|all
+     [episodes=N] [envs=N] [deterministic=true|false]
+
+Episodes come from fixed, ordered lists per split and difficulty (run_episodes), so every policy,
+seed and eval-env count sees the same ones; without episodes= / envs= the run's own
+scale.eval_episodes / scale.eval_envs are used, which reproduces its final evaluation.
 """
 from __future__ import annotations
 
@@ -12,13 +16,14 @@ import json
 import os
 import sys
 from pathlib import Path
-from typing import Callable, Dict, List, Optional
+from typing import Callable, Dict, List, Optional, Sequence
 
 import torch
 from omegaconf import OmegaConf
 
-from auxdistill.config.schema import DIFFICULTIES, SPLITS, EvalConfig, TrainConfig
+from auxdistill.config.schema import DIFFICULTIES, SPLITS, EvalConfig, TaskConfig, TrainConfig
 from auxdistill.model import ActorCritic
+from tasks.catalog import EASY_HARD_TASK_IDS
 
 MAX_STEPS_PER_EPISODE = 20_000  # guard against an env that never finishes an episode
 
@@ -27,17 +32,27 @@ MAX_STEPS_PER_EPISODE = 20_000  # guard against an env that never finishes an ep
 def run_episodes(model: ActorCritic, env, episodes: int, seed: int, recorder=None,
                  record_episodes: int = 0, deterministic: bool = True,
                  noise_seed: Optional[int] = None) -> List[Dict]:
-    """Runs the policy until each slot finished its quota of episodes (quotas split `episodes`
-    over the slots, so short episodes are not over-represented). deterministic: act with the
-    action mean; otherwise sample from the policy's Gaussian with a generator seeded by
-    noise_seed (default: seed)."""
+    """Plays episodes 0 .. episodes-1 of the env's fixed episode list (its split and difficulty:
+    the same episodes for every policy, seed and number of eval envs) and returns one record per
+    episode, in list order. They run in waves of B = env.num_envs: wave w starts episodes
+    wB .. wB+B-1 on the slots through an indexed reset and steps until each of them has ended; a
+    slot whose episode ended steps on with the batch, uncounted (so are slots past the last
+    episode, which replay earlier ones). deterministic: act with the action mean; otherwise sample
+    from the policy's Gaussian with a generator seeded by noise_seed (default: seed)."""
     B = env.num_envs
-    device = env.device
     noise = None if deterministic else torch.Generator().manual_seed(seed if noise_seed is None else noise_seed)
-    quota = torch.tensor([episodes // B + (1 if b < episodes % B else 0) for b in range(B)], device=device)
-    done_count = torch.zeros(B, dtype=torch.long, device=device)
-    obs, info = env.reset(seed=seed)
-    onehot = env.onehot_index.to(device)
+    out: List[Dict] = []
+    for wave, first in enumerate(range(0, episodes, B)):
+        index = [(first + b) % episodes for b in range(B)]
+        out += _run_wave(model, env, index, min(B, episodes - first), seed + wave, noise,
+                         recorder if wave < record_episodes else None, wave)
+    return out
+
+
+def _run_wave(model, env, index: List[int], count: int, seed: int, noise, recorder, wave: int) -> List[Dict]:
+    """One wave of run_episodes: slot b plays episode index[b]; slots 0 .. count-1 are counted."""
+    B, device = env.num_envs, env.device
+    obs, info = env.reset(seed=seed, options={"episode_index": index})
     hidden = model.initial_hidden(B, device)
     starts = torch.ones(B, dtype=torch.bool, device=device)
     rec = info["plan_receptacle"].clone()
@@ -46,55 +61,54 @@ def run_episodes(model: ActorCritic, env, episodes: int, seed: int, recorder=Non
     start_open = info["plan_opened"].clone()
     picked = info["plan_picked"].clone()
     opened = info["plan_opened"].clone()
-    out: List[Dict] = []
-    slot0_episode, t = 0, 0
-    for _ in range(MAX_STEPS_PER_EPISODE * max(1, int(quota.max()))):
-        if bool((done_count >= quota).all()):
+    pending = torch.arange(B, device=device) < count
+    records: List[Optional[Dict]] = [None] * count
+    for t in range(MAX_STEPS_PER_EPISODE):
+        if not bool(pending.any()):
             break
-        if recorder is not None and slot0_episode < record_episodes and done_count[0] < quota[0]:
-            recorder.eval_frame(slot0_episode, t, obs, 0)
+        if recorder is not None and bool(pending[0]):
+            recorder.eval_frame(wave, t, obs, 0)
         feat, hidden = model.forward_seq({k: v[None] for k, v in obs.items()}, hidden, starts[None])
         action = model.action_mean(feat[0])
         if noise is not None:
             action = action + model.log_std.exp() * torch.randn(action.shape, generator=noise).to(device)
-        action = action.clamp(-1, 1)
-        obs, _, term, trunc, info = env.step(action)
-        t += 1
-        ended = info["episode_done"]
+        obs, _, term, trunc, info = env.step(action.clamp(-1, 1))
+        ended = info["episode_done"] & pending
         succ = info["episode_success"]
         ep_picked = info.get("episode_picked", picked | succ)
         ep_opened = info.get("episode_opened", opened | succ)
         for b in ended.nonzero(as_tuple=True)[0].tolist():
-            if done_count[b] < quota[b]:
-                out.append({
-                    "receptacle": int(rec[b]), "hard": not bool(start_open[b]),
-                    "success": bool(succ[b]),
-                    "picked": bool(ep_picked[b] or picked[b] or succ[b]),
-                    "opened": bool(ep_opened[b] or opened[b] or succ[b]),
-                    "placed": bool(succ[b]),
-                    "return": float(info["episode_return"][b]), "length": int(info["episode_length"][b]),
-                })
-            done_count[b] += 1
-            if b == 0:
-                slot0_episode += 1
-                t = 0
-        # plan_* describe the returned obs: the new episode where a slot just reset.
-        rec = torch.where(ended, info["plan_receptacle"], rec)
-        start_open = torch.where(ended, info["plan_opened"], start_open)
-        picked = torch.where(ended, info["plan_picked"], picked | info["plan_picked"])
-        opened = torch.where(ended, info["plan_opened"], opened | info["plan_opened"])
+            records[b] = {
+                "episode_index": index[b], "receptacle": int(rec[b]), "hard": not bool(start_open[b]),
+                "success": bool(succ[b]),
+                "picked": bool(ep_picked[b] or picked[b] or succ[b]),
+                "opened": bool(ep_opened[b] or opened[b] or succ[b]),
+                "placed": bool(succ[b]),
+                "return": float(info["episode_return"][b]), "length": int(info["episode_length"][b]),
+            }
+        pending &= ~ended
+        # after an auto-reset plan_* describe the slot's next, uncounted episode: never read again
+        picked |= info["plan_picked"]
+        opened |= info["plan_opened"]
         starts = term | trunc
-    return out
+    if bool(pending.any()):
+        raise RuntimeError(f"episodes {[index[b] for b in pending.nonzero(as_tuple=True)[0].tolist()]} did not "
+                           f"end within {MAX_STEPS_PER_EPISODE} steps")
+    return records
 
 
-def summarize(episodes: List[Dict], difficulty: str) -> Dict[str, Dict]:
-    """Success and stage-wise rates per difficulty (and pooled over both for 'all')."""
-    groups = {"easy": [e for e in episodes if not e["hard"]],
-              "hard": [e for e in episodes if e["hard"]]}
-    if difficulty == "all":
-        groups["all"] = episodes
+def summarize(episodes: List[Dict], difficulty: str, by_difficulty: bool = True) -> Dict[str, Dict]:
+    """Success and stage-wise rates per difficulty (and pooled over both for 'all'). A task
+    without easy and hard episodes (by_difficulty false) has the 'all' group only."""
+    if not by_difficulty:
+        groups = {"all": episodes}
     else:
-        groups = {difficulty: groups[difficulty]}
+        groups = {"easy": [e for e in episodes if not e["hard"]],
+                  "hard": [e for e in episodes if e["hard"]]}
+        if difficulty == "all":
+            groups["all"] = episodes
+        else:
+            groups = {difficulty: groups[difficulty]}
     res = {}
     for name, eps in groups.items():
         if not eps and name != difficulty:
@@ -105,26 +119,60 @@ def summarize(episodes: List[Dict], difficulty: str) -> Dict[str, Dict]:
     return res
 
 
-def difficulty_quotas(difficulty: str, episodes: int) -> Dict[str, int]:
-    """Episodes per difficulty. 'all' evaluates easy and hard episodes separately, 1 : 2 as the
-    paper's 100 easy + 200 hard, at least one of each, so neither column is left empty."""
-    if difficulty != "all":
+def difficulty_quotas(difficulty: str, episodes: int, easy_hard: Sequence[int] = (1, 2),
+                      by_difficulty: bool = True) -> Dict[str, int]:
+    """Episodes per difficulty. 'all' on a task with easy and hard episodes evaluates them
+    separately in the ratio easy_hard (the paper's 100 easy : 200 hard in Table 1; 1 : 1 in
+    Tables 2 and 4, whose All column is the mean of Easy and Hard), at least one of each, so
+    neither column is left empty; its All column pools them. A task without them (by_difficulty
+    false) plays one list."""
+    if difficulty != "all" or not by_difficulty:
         return {difficulty: episodes}
-    easy = max(1, round(episodes / 3))
+    e, h = (int(x) for x in easy_hard)
+    easy = min(max(1, round(episodes * e / (e + h))), max(1, episodes - 1))
     return {"easy": easy, "hard": max(1, episodes - easy)}
 
 
-def evaluate_policy(model, env_for: Callable[[str], object], difficulty: str, episodes: int,
-                    seed: int, recorder=None, record_episodes: int = 0,
-                    deterministic: bool = True) -> Dict[str, Dict]:
-    """Runs `episodes` episodes split over difficulties (env_for(d) gives the env of difficulty
-    d) and summarises them."""
+def evaluate_policy(model, env_for: Callable[[str], object], quotas: Dict[str, int], seed: int,
+                    recorder=None, record_episodes: int = 0, deterministic: bool = True) -> Dict[str, Dict]:
+    """Runs quotas[d] episodes of each difficulty d (env_for(d) gives the env of difficulty d;
+    see difficulty_quotas) and summarises them."""
     eps: List[Dict] = []
-    for i, (d, n) in enumerate(difficulty_quotas(difficulty, episodes).items()):
+    for i, (d, n) in enumerate(quotas.items()):
         eps += run_episodes(model, env_for(d), n, seed, recorder=recorder, record_episodes=record_episodes,
                             deterministic=deterministic, noise_seed=seed + 7919 * i)  # own noise per difficulty
         recorder, record_episodes = None, 0  # record from the first difficulty only
-    return summarize(eps, difficulty)
+    return summarize_quotas(eps, quotas)
+
+
+def summarize_quotas(episodes: List[Dict], quotas: Dict[str, int]) -> Dict[str, Dict]:
+    """summarize() for the episodes of a difficulty_quotas evaluation."""
+    return summarize(episodes, "all" if len(quotas) > 1 else next(iter(quotas)), set(quotas) != {"all"})
+
+
+def task_quotas(task: TaskConfig, difficulty: str, episodes: int) -> Dict[str, int]:
+    """difficulty_quotas for the main task of a run: its easy : hard ratio, and one list where
+    the task has no easy and hard episodes (tasks.catalog.EASY_HARD_TASK_IDS)."""
+    return difficulty_quotas(difficulty, episodes, task.eval_easy_hard, task.env_id in EASY_HARD_TASK_IDS)
+
+
+def check_episode_lists(task: TaskConfig, difficulty: str, episodes: int, splits: Sequence[str] = SPLITS,
+                        toy_env: bool = False) -> None:
+    """ConfigError when an evaluation would ask a fixed episode list for more episodes than it
+    holds (checked before anything runs; the toy env's lists are unbounded)."""
+    from auxdistill.config import ConfigError
+
+    if toy_env:
+        return
+    from tasks.envs import episode_list_size
+
+    for split in splits:
+        for d, n in task_quotas(task, difficulty, episodes).items():
+            size = episode_list_size(task.env_id, split, d, list(task.receptacles), list(task.kinds))
+            if n > size:
+                raise ConfigError(f"evaluating {episodes} episodes asks for {n} {split}-split {d} episodes of "
+                                  f"{task.env_id}, whose list holds {size} (task.kinds / task.receptacles "
+                                  f"applied): evaluate fewer episodes")
 
 
 def train_config_of(ckpt: dict) -> TrainConfig:
@@ -180,8 +228,9 @@ def main(argv: Optional[List[str]] = None) -> None:
             raise ConfigError(f"split={ev.split!r} is not one of {', '.join(SPLITS)}")
         if ev.difficulty not in DIFFICULTIES:
             raise ConfigError(f"difficulty={ev.difficulty!r} is not one of {', '.join(DIFFICULTIES)}")
-        if ev.episodes < 1 or ev.envs < 1:
-            raise ConfigError("episodes and envs must be >= 1")
+        for name in ("episodes", "envs"):
+            if getattr(ev, name) is not None and getattr(ev, name) < 1:
+                raise ConfigError(f"{name}={getattr(ev, name)} must be >= 1")
         ckpt_path = resolve_checkpoint(ev.checkpoint)
         ckpt = load_checkpoint(ckpt_path)
     except ConfigError as exc:
@@ -193,7 +242,14 @@ def main(argv: Optional[List[str]] = None) -> None:
     cfg = train_config_of(ckpt)
     if ev.toy_env is not None:
         cfg.sim.toy_env = ev.toy_env
-    results = evaluate_checkpoint(ckpt, cfg, ev.split, ev.difficulty, ev.episodes, ev.envs, ev.seed,
+    episodes = cfg.scale.eval_episodes if ev.episodes is None else ev.episodes
+    envs = cfg.scale.eval_envs if ev.envs is None else ev.envs
+    try:
+        check_episode_lists(cfg.task, ev.difficulty, episodes, (ev.split,), cfg.sim.toy_env)
+    except ConfigError as exc:
+        print(f"config error: {exc}", file=sys.stderr)
+        sys.exit(2)
+    results = evaluate_checkpoint(ckpt, cfg, ev.split, ev.difficulty, episodes, envs, ev.seed,
                                   TaskLayout, make_env, ev.deterministic)
     default_name = "eval.json" if ev.deterministic else "eval_stochastic.json"
     out = Path(ev.out) if ev.out else ckpt_path.parent.parent / default_name
@@ -215,10 +271,11 @@ def evaluate_checkpoint(ckpt, cfg: TrainConfig, split, difficulty, episodes, env
                                training=False)
         return envs[d]
 
+    quotas = task_quotas(cfg.task, difficulty, episodes)
     try:
-        first = env_for(next(iter(difficulty_quotas(difficulty, episodes))))
+        first = env_for(next(iter(quotas)))
         model = policy_from_checkpoint(ckpt, cfg, first.obs_shapes, first.device)
-        return evaluate_policy(model, env_for, difficulty, episodes, seed, deterministic=deterministic)
+        return evaluate_policy(model, env_for, quotas, seed, deterministic=deterministic)
     finally:
         for env in envs.values():
             env.close()

@@ -7,11 +7,12 @@
              open_cabinet -> pick -> place; in the open fridge: pick_from_fridge -> place;
              otherwise pick -> place.
 
-A skill hands over to the next one when its goal holds in the plan state (receptacle opened, object
-picked) or when its stage budget (the aux task's horizon in the paper) runs out; the last skill runs
-until the episode ends. Each skill sees the task one-hot it was trained with. The episodes, the
-per-split/difficulty summary and eval.json are those of auxdistill.evaluate, so the rows are
-comparable with the RL methods' rows. Output: <out>/<planner>/seed<k>/ run directories
+A skill hands over to the next one when it succeeds as it was trained to (an open skill: the
+receptacle opened and the arm back at rest; a pick skill: the object held and the arm back at rest,
+where the place skill's episodes start) or when its stage budget (the aux task's horizon in the
+paper) runs out; the last skill runs until the episode ends. Each skill sees the task one-hot it was trained with. The episodes, the
+per-split/difficulty summary and eval.json are those of auxdistill.evaluate (the same fixed easy
+and hard episode lists, in the same numbers), so the rows are comparable with the RL methods' rows. Output: <out>/<planner>/seed<k>/ run directories
 (docs/run_directory.md) that auxdistill-tables shows as Table 1 rows.
 
   python -m auxdistill.m3 [skills=results/table1_m3_skills] [out=results/table1_methods]
@@ -65,8 +66,8 @@ class InfoTap:
         self.env = env
         self.last_info: Optional[dict] = None
 
-    def reset(self, seed: Optional[int] = None):
-        obs, info = self.env.reset(seed=seed)
+    def reset(self, seed: Optional[int] = None, options: Optional[dict] = None):
+        obs, info = self.env.reset(seed=seed, options=options)
         self.last_info = info
         return obs, info
 
@@ -107,8 +108,9 @@ class SequencedPolicy:
 
     def _advance(self, starts: torch.Tensor) -> List[bool]:
         info = self.env.last_info
-        rec, picked, opened = (info["plan_receptacle"].tolist(), info["plan_picked"].tolist(),
-                               info["plan_opened"].tolist())
+        rec, holding, opened = (info["plan_receptacle"].tolist(), info["plan_holding"].tolist(),
+                                info["plan_opened"].tolist())
+        at_rest = info["ee_at_rest"].tolist()
         switched = []
         for b in range(len(self.plans)):
             if bool(starts[b]) or not self.plans[b]:
@@ -118,7 +120,8 @@ class SequencedPolicy:
                 switched.append(True)
                 continue
             skill = self.plans[b][self.stage[b]]
-            done = (skill in OPEN_SKILLS and bool(opened[b])) or (skill in PICK_SKILLS and bool(picked[b]))
+            done = bool(at_rest[b]) and ((skill in OPEN_SKILLS and bool(opened[b]))
+                                         or (skill in PICK_SKILLS and bool(holding[b])))
             out_of_budget = self.t_stage[b] >= self.budgets[skill]
             if (done or out_of_budget) and self.stage[b] < len(self.plans[b]) - 1:
                 self.stage[b] += 1
@@ -198,7 +201,8 @@ def evaluate_planner(planner: str, skills_dir: Path, run_dir: Path, seed: int, e
                      envs=None, toy_env=None) -> Dict:
     from auxdistill.config.schema import TaskConfig
     from auxdistill.envs.factory import TaskLayout, make_env
-    from auxdistill.evaluate import policy_from_checkpoint, run_episodes, summarize, write_eval_json
+    from auxdistill.evaluate import (policy_from_checkpoint, run_episodes, summarize_quotas, task_quotas,
+                                     write_eval_json)
 
     loaded = load_skills(skills_dir, seed)
     _, ref, _ = loaded["pick"]
@@ -218,19 +222,21 @@ def evaluate_planner(planner: str, skills_dir: Path, run_dir: Path, seed: int, e
     steps = sum(int(c["env_steps"]) for c, _, _ in loaded.values())
     checkpoints = ", ".join(str(p) for _, _, p in loaded.values())
     results = {}
+    quotas = task_quotas(task, task.difficulty, episodes)  # the RL rows' easy and hard episodes
     for split in ("train", "eval"):
-        env = InfoTap(make_env(layout, task, obs_cfg, sim, 10_000 + seed, split=split,
-                               difficulty=task.difficulty, training=False))
-        try:
-            models = {}
-            for name, (ckpt, cfg, _) in loaded.items():
-                models[name] = (policy_from_checkpoint(ckpt, cfg, env.obs_shapes, env.device),
-                                int(ckpt["eval_onehot"]))
-            policy = SequencedPolicy(models, PLANNERS[planner], env)
-            eps = run_episodes(policy, env, episodes, seed=10_000 + seed)
-        finally:
-            env.close()
-        results[split] = summarize(eps, task.difficulty)
+        eps = []
+        for difficulty, n in quotas.items():
+            env = InfoTap(make_env(layout, task, obs_cfg, sim, 10_000 + seed, split=split,
+                                   difficulty=difficulty, training=False))
+            try:
+                models = {}
+                for name, (ckpt, cfg, _) in loaded.items():
+                    models[name] = (policy_from_checkpoint(ckpt, cfg, env.obs_shapes, env.device),
+                                    int(ckpt["eval_onehot"]))
+                eps += run_episodes(SequencedPolicy(models, PLANNERS[planner], env), env, n, seed=10_000 + seed)
+            finally:
+                env.close()
+        results[split] = summarize_quotas(eps, quotas)
         write_eval_json(run_dir / "eval.json", steps, checkpoints, split, results[split])
     return results
 

@@ -20,7 +20,7 @@ from auxdistill.distributed import (SINGLE_PROCESS, DistributedContext, aggregat
 from auxdistill.config.schema import (AuxConfig, MethodConfig, PolicyConfig, PPOConfig,
                                       ScaleConfig, TaskConfig)
 from auxdistill.envs.factory import TaskLayout, layouts_for
-from auxdistill.evaluate import evaluate_policy, write_eval_json
+from auxdistill.evaluate import evaluate_policy, task_quotas, write_eval_json
 from auxdistill.model import ActorCritic
 from auxdistill.relevance import Relevance
 from auxdistill.rundir import COMPLETED, FAILED, RUNNING, write_status
@@ -62,9 +62,9 @@ def lr_fraction(stages: List[Stage], stage: int, k: int, decay_horizon: float = 
 
 # What a resumed run must share with its checkpoint (scale.*, logging and worker counts may change).
 RESUME_KEYS = ("task", "aux", "method", "policy", "ppo", "obs", "seed", "sim.backend", "sim.toy_env")
-# ...except how the update is laid out in memory, which gives the same update: a resumed run may
-# move to a GPU with less memory.
-RESUME_FREE_KEYS = ("ppo.micro_batch_envs", "ppo.depth_storage")
+# ...except how the update is laid out in memory, which gives the same update (a resumed run may
+# move to a GPU with less memory), and how evaluation splits its episodes, which training ignores.
+RESUME_FREE_KEYS = ("ppo.micro_batch_envs", "ppo.depth_storage", "task.eval_easy_hard")
 
 
 def _flatten(d, prefix: str = "") -> Dict[str, object]:
@@ -375,8 +375,9 @@ class Runner:
                         main, 10_000 + self.seed, split, difficulty)
                 return self.eval_envs[(split, difficulty)]
 
-            res = evaluate_policy(self.model, env_for, self.task.difficulty,
-                                  self.scale.eval_episodes, seed=10_000 + self.seed,
+            res = evaluate_policy(self.model, env_for, task_quotas(self.task, self.task.difficulty,
+                                                                  self.scale.eval_episodes),
+                                  seed=10_000 + self.seed,
                                   recorder=self.recorder if record else None,
                                   record_episodes=self.scale.eval_record_episodes)
             write_eval_json(self.run_dir / "eval.json", self.env_steps, str(self.ckpt_path), split, res)

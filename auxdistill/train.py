@@ -75,6 +75,9 @@ def main(cfg: DictConfig) -> None:
     # worker processes are closed, and the last checkpoint stays for resume=auto.
     signal.signal(signal.SIGTERM, _terminate)
     typed: TrainConfig = OmegaConf.to_object(cfg)
+    from auxdistill.evaluate import check_episode_lists
+
+    check_episode_lists(typed.task, typed.task.difficulty, typed.scale.eval_episodes, toy_env=typed.sim.toy_env)
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     # Under torchrun every rank runs this app; give them one shared hydra.run.dir so that they
     # resume from the same checkpoint. Only rank 0 writes the run directory's files.

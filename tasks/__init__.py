@@ -5,5 +5,6 @@ registers the env ids with ManiSkill/gymnasium. Map: world.py (FetchHomeEnv: sce
 grasp, observations, info), layout.py (procedural apartments), objects.py (20 categories),
 episodes.py (episode generator + cache), specs.py (task specs: Rearrange; reward terms),
 aux_tasks.py / category_pick.py (aux task specs), observations.py (to_contract_obs), oracle.py
-(scripted privileged controller), multitask.py (worker pool), api.py (learner contract).
+(scripted privileged controller), multitask/ (the batched multi-task env: a CPU worker pool or
+one GPU batch), api.py (learner contract).
 """

@@ -29,8 +29,10 @@ info keys (tensors [B]):
   "plan_opened"      bool   the receptacle is open or has been opened once (sticky; True for open)
   "plan_holding"     bool
   "plan_stage"       long   current oracle plan stage index
-  The plan_* entries describe the state of the returned obs (after any auto-reset). They are a
-  training signal only and never part of obs.
+  "ee_at_rest"       bool   the end-effector is at its resting position (with plan_holding or
+                            plan_opened: a pick or open skill's success; M3 hands over on it)
+  The plan_* entries and ee_at_rest describe the state of the returned obs (after any
+  auto-reset). They are a training / evaluation signal only and never part of obs.
   "episode_done"     bool   slot finished an episode in this step
   "episode_return"   float  return of that episode (valid where episode_done)
   "episode_length"   long

@@ -176,7 +176,9 @@ class AuxSpec(S.TaskSpec):
     spawn_max: float = math.inf
     oracle: str = "tasks.aux_oracle:AuxOracle"  # scripted oracle (tasks.oracle.make_oracle)
 
-    def filter_episodes(self, episodes, difficulty, receptacles):
+    def filter_episodes(self, episodes, difficulty, receptacles, kinds=None):
+        """Derived from every main-task episode: an aux task keeps its own distribution (its
+        `kinds`) whatever the main task's difficulty, receptacles and kinds."""
         E.check_difficulty(difficulty)
         return derive_episodes(self, episodes)
 

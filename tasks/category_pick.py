@@ -33,7 +33,7 @@ Where ManiSkill / this world forces a difference from the paper:
     20; on CPU a layout (and the target category) is rebuilt every 10 episodes (the world's
     reconfiguration), the target is the built object's category (the one-hot follows it).
   * FetchHome-v0 has no distractors: a "category_pick" / "coordinate_pick" sub-scene there raises
-    a clear error. The GPU multi-task path (tasks/multitask.py) hosts a Category Pick +
+    a clear error. The GPU multi-task path (tasks/multitask/) hosts a Category Pick +
     Coordinate Pick mix in this env instead (class attribute `mix_env_id`); a mix of these with
     other tasks in one GPU batch is not supported.
 """
@@ -81,7 +81,7 @@ class FetchCategoryPickEnv(FetchHomeEnv):
     """Category Pick / Coordinate Pick host (see the module docstring)."""
 
     default_task = "category_pick"
-    mix_env_id = "FetchCategoryPick-v0"  # hosts category/coordinate pick mixes (tasks/multitask.py, GPU)
+    mix_env_id = "FetchCategoryPick-v0"  # hosts category/coordinate pick mixes (tasks/multitask/, GPU)
 
     def __init__(self, *args, categories: Optional[Sequence[int]] = None, num_distractors: int = NUM_DISTRACTORS,
                  task_names: Optional[Sequence[str]] = None, obs_mode: Optional[str] = None, **kwargs):

@@ -4,8 +4,9 @@ Kept out of tasks/__init__.py so that `tasks.catalog` stays import-light.
 """
 from __future__ import annotations
 
-from mani_skill.utils.registration import register_env
+from mani_skill.utils.registration import REGISTERED_ENVS, register_env
 
+from tasks import episodes as E
 from tasks.world import FetchHomeEnv
 
 
@@ -30,3 +31,15 @@ class FetchHomeMixEnv(FetchHomeEnv):
 # the aux tasks of issue 4 register their own ids (FetchPick-v0, FetchPlace-v0, ...) on import
 import tasks.aux_tasks  # noqa: E402,F401
 import tasks.category_pick  # noqa: E402,F401  (FetchCategoryPick-v0, FetchCoordinatePick-v0)
+
+
+def episode_list_size(env_id: str, split: str, difficulty: str = "all", receptacles=None, kinds=None,
+                      data_dir=None) -> int:
+    """How many episodes env_id's fixed list holds for a split and difficulty (the indices that
+    reset(options={"episode_index": ...}) accepts), without building the env."""
+    from tasks import specs as S
+
+    task = getattr(REGISTERED_ENVS[env_id].cls, "default_task", None) if env_id in REGISTERED_ENVS else None
+    if task is None:
+        raise ValueError(f"{env_id} is not a world env (no fixed episode list)")
+    return len(S.TASK_SPECS[task].filter_episodes(E.load_episodes(split, data_dir), difficulty, receptacles, kinds))

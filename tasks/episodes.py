@@ -242,9 +242,15 @@ def load_episodes(split: str, data_dir=None) -> list:
     return eps
 
 
-def filter_episodes(episodes: list, difficulty: str = "all", receptacles=None) -> list:
+def filter_episodes(episodes: list, difficulty: str = "all", receptacles=None, kinds=None) -> list:
+    """The episodes of a difficulty, object receptacles and episode kinds (None: all of them)."""
     check_difficulty(difficulty)
     out = [e for e in episodes if difficulty == "all" or e["difficulty"] == difficulty]
+    if kinds is not None:
+        bad = sorted(set(kinds) - set(KINDS))
+        if bad:
+            raise ValueError(f"unknown episode kinds {bad}: expected some of {KINDS}")
+        out = [e for e in out if e["kind"] in kinds]
     if receptacles is not None:
         # "open" is the category of every open receptacle (the paper's relevance table and the
         # config speak in categories: open / fridge / cabinet); specific names also work.
@@ -258,5 +264,6 @@ def filter_episodes(episodes: list, difficulty: str = "all", receptacles=None) -
                 raise ValueError(f"unknown receptacle {r!r}: expected 'open' or one of {L.ALL_RECEPTACLES}")
         out = [e for e in out if e["obj_receptacle"] in allowed]
     if not out:
-        raise ValueError(f"no episodes left for difficulty={difficulty!r} receptacles={receptacles!r}")
+        raise ValueError(f"no episodes left for difficulty={difficulty!r} receptacles={receptacles!r} "
+                         f"kinds={kinds!r}")
     return out

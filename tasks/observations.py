@@ -9,7 +9,7 @@
 It returns {"state": float32 [B, 20], "task_onehot": float32 [B, K]} plus "depth" float32
 [B, 1, H, W] in metres and/or "rgb" uint8 [B, 3, H, W] when the camera provides them. Works on
 batched tensors of any device; numpy arrays (e.g. from CPUGymWrapper) are converted to torch.
-The CPU worker pool (tasks/multitask.py) calls it on every observation it forwards.
+The CPU worker pool (tasks/multitask/) calls it on every observation it forwards.
 """
 from __future__ import annotations
 

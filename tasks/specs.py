@@ -86,8 +86,8 @@ class TaskSpec:
     slack: float = 0.0  # per-step reward the world adds to `reward` every step
 
     # --- episodes -------------------------------------------------------------------------
-    def filter_episodes(self, episodes, difficulty, receptacles):
-        return E.filter_episodes(episodes, difficulty, receptacles)
+    def filter_episodes(self, episodes, difficulty, receptacles, kinds=None):
+        return E.filter_episodes(episodes, difficulty, receptacles, kinds)
 
     def initialize(self, env, env_idx, eps) -> None:
         """Task-specific start state after the common reset (robot, object, receptacles)."""

@@ -9,7 +9,8 @@ partial resets) and provides the hook the multi-task env looks for on a world en
 Dynamics (per sub-scene, hand-computable): ``t`` counts the steps of the episode (0 after reset);
 ``x0`` ~ U(0, 1) is drawn from the episode seed. On step with action ``a``:
 ``t += 1``; ``reward = scale * (t + a[0])``; ``terminated = success = a[1] > 0.5``;
-``truncated = t >= horizon``. Raw obs is ``[x0, t, scale, horizon]`` (float32); the contract
+``truncated = t >= horizon``. ``reset(options={"episode_index": [i per sub-scene]})`` starts
+episode i of a fixed list instead: ``x0 = i / 1000``. Raw obs is ``[x0, t, scale, horizon]`` (float32); the contract
 "state" is that vector, "depth" (if asked) is an image filled with ``x0 + t``.
 
 Two registered variants play two different tasks: ``AuxDistillTestEnv-v0`` (horizon 5, scale 1)
@@ -35,9 +36,10 @@ STATE_DIM = 4
 
 class AuxDistillTestEnv(gym.Env):
     metadata = {"render_modes": []}
-    # Hooks the multi-task env reads (see tasks/multitask.py).
+    # Hooks the multi-task env reads (see tasks/multitask/).
     accepts_world_kwargs = True  # takes split / difficulty / receptacles / camera_size / force_threshold
     accepts_scene_tasks = True  # takes scene_tasks=[env id per sub-scene]
+    accepts_episode_index = True  # takes reset(options={"episode_index": [...]})
 
     def __init__(
         self,
@@ -118,8 +120,14 @@ class AuxDistillTestEnv(gym.Env):
             self._main_rng = np.random.RandomState(int(seeds[0]))
         else:
             seeds = list(self._main_rng.randint(2**31, size=self.num_envs))
+        index = options.get("episode_index")
+        if index is not None and len(index) != self.num_envs:
+            raise ValueError(f"options['episode_index'] needs {self.num_envs} indices, got {len(index)}")
         for i in idx.tolist():
-            self.x0[i] = float(np.random.RandomState(int(seeds[i]) % 2**32).uniform())
+            if index is not None:
+                self.x0[i] = int(index[i]) / 1000
+            else:
+                self.x0[i] = float(np.random.RandomState(int(seeds[i]) % 2**32).uniform())
             self.t[i] = 0
         return self._obs(), self._info(torch.zeros(self.num_envs, dtype=torch.bool))
 
@@ -147,6 +155,7 @@ def _make_b(**kwargs):
 
 _make_b.accepts_world_kwargs = True
 _make_b.accepts_scene_tasks = True
+_make_b.accepts_episode_index = True
 
 
 for _id, _entry in ((TEST_ENV_ID, "tasks.testing:AuxDistillTestEnv"), (TEST_ENV_B_ID, "tasks.testing:_make_b")):

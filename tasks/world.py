@@ -39,7 +39,8 @@ has them, of that object category (placements are checked per object size). On C
 the default reconfiguration_freq is 1 (a new layout every episode; a rebuild costs ~0.1 s); a
 seeded reset rebuilds (unless options["reconfigure"] is given), so `reset(seed=s)` fully
 determines the episode; `reset(options=
-{"episodes": [ep, ...]})` runs given episodes (rebuilding when the layout or category differs). On
+{"episodes": [ep, ...]})` runs given episodes (rebuilding when the layout or category differs),
+`reset(options={"episode_index": [i, ...]})` the i-th episodes of each sub-env's `episode_list`. On
 GPU (num_envs > 1) the default is 0 (layouts fixed for the run, one per sub-scene).
 
 Physics: sim 60 Hz, control 20 Hz (3 substeps; SIM_FREQ / CONTROL_FREQ).
@@ -47,7 +48,7 @@ Physics: sim 60 Hz, control 20 Hz (3 substeps; SIM_FREQ / CONTROL_FREQ).
 kwargs (besides ManiSkill's num_envs, obs_mode, control_mode (only "suction_ctrl"), reward_mode,
 render_mode, sim_backend, reconfiguration_freq, sensor_configs, ...): task_names, split ("train" |
 "eval"), difficulty ("easy" | "hard" | "all"), receptacles (subset of the object receptacles, or
-None), camera_size (head camera resolution, default 64), force_threshold (newtons; "auto" = 30 kN
+None), kinds (subset of the episode kinds of tasks.episodes.KINDS, or None), camera_size (head camera resolution, default 64), force_threshold (newtons; "auto" = 30 kN
 on the train split and none on eval, as in the paper; None disables), target_frame ("start" |
 "base", the frame of the target vectors in the state, see Observations), num_tasks_max (one-hot
 width), onehot_index (int or one per sub-scene), data_dir (episode cache root). Unknown kwargs, an
@@ -65,7 +66,8 @@ raw observations to the learner's contract keys (tasks/api.py).
 
 info (every step and at reset; tensors [B]): success, fail, picked, opened, placed, holding,
 plan_receptacle (0 open, 1 fridge, 2 cabinet: where the object started), plan_picked (sticky),
-plan_opened (sticky; True when the receptacle started open), plan_holding, plan_stage, task_id,
+plan_opened (sticky; True when the receptacle started open), plan_holding, plan_stage, ee_at_rest
+(the end-effector within the rest tolerance: with holding / opened, a skill's success), task_id,
 stage_steps, force (max contact force on the robot, when a force threshold is set).
 """
 from __future__ import annotations
@@ -169,7 +171,7 @@ class FetchHomeEnv(BaseEnv):
 
     def __init__(self, *args, robot_uids="fetch_suction", task_names: Optional[Sequence[str]] = None,
                  split: str = "train", difficulty: str = "all", receptacles: Optional[Sequence[str]] = None,
-                 camera_size: int = 64, force_threshold: Any = "auto", target_frame: str = "start",
+                 kinds: Optional[Sequence[str]] = None, camera_size: int = 64, force_threshold: Any = "auto", target_frame: str = "start",
                  num_tasks_max: int = 1, onehot_index: Any = 0, data_dir: Optional[str] = None, num_envs: int = 1,
                  reconfiguration_freq: Optional[int] = None, control_mode: Optional[str] = None,
                  obs_mode: Optional[str] = None, **kwargs):
@@ -207,6 +209,7 @@ class FetchHomeEnv(BaseEnv):
         self.unique_specs = [S.TASK_SPECS[n] for n in dict.fromkeys(names)]
         self._task_of_env = np.array([[s.name for s in self.unique_specs].index(n) for n in names])
         self._distance_fns = {d: S.DISTANCES[d] for s in self.unique_specs for d in s.distances}
+        self._ee_at_rest = S.ee_at_rest  # the skills' success condition, reported in info (M3 hands over on it)
         if isinstance(onehot_index, int):
             onehot_index = [onehot_index] * num_envs
         onehot_index = list(onehot_index)
@@ -223,7 +226,7 @@ class FetchHomeEnv(BaseEnv):
         all_eps = E.load_episodes(split, data_dir)
         self.episodes = {}  # spec name -> filtered list
         for spec in self.unique_specs:
-            self.episodes[spec.name] = spec.filter_episodes(all_eps, difficulty, receptacles)
+            self.episodes[spec.name] = spec.filter_episodes(all_eps, difficulty, receptacles, kinds)
         self._index_episodes()
         self.camera_size = camera_size
         sc = kwargs.pop("sensor_configs", None) or {}
@@ -544,8 +547,33 @@ class FetchHomeEnv(BaseEnv):
         self.dist_delta = {}
         self.current_episodes = [None] * B
 
+    def episode_list(self, env: int) -> list:
+        """The ordered episodes of sub-env `env`'s task for this env's split and difficulty (cache
+        order: round-robin over the layouts, balanced over the episode kinds; see
+        tasks.episodes.episode_plan). options={"episode_index": [...]} indexes into it."""
+        return self.episodes[self.unique_specs[self._task_of_env[env]].name]
+
+    def _indexed_episodes(self, index) -> list:
+        """The episode dicts of options["episode_index"] (one index per sub-env)."""
+        index = [int(i) for i in np.asarray(index).reshape(-1)]
+        if len(index) != self.num_envs:
+            raise ValueError(f"options['episode_index'] needs {self.num_envs} indices, got {len(index)}")
+        out = []
+        for env, i in enumerate(index):
+            eps = self.episode_list(env)
+            if not 0 <= i < len(eps):
+                spec = self.unique_specs[self._task_of_env[env]].name
+                raise ValueError(f"episode_index {i} is out of range: task {spec} has {len(eps)} "
+                                 f"{self.split} episodes of difficulty {self.difficulty}")
+            out.append(eps[i])
+        return out
+
     def reset(self, seed=None, options=None):
         options = dict(options) if options else {}
+        if "episode_index" in options:  # positions in episode_list(): a fixed, ordered episode set
+            if "episodes" in options:
+                raise ValueError("options take 'episodes' or 'episode_index', not both")
+            options["episodes"] = self._indexed_episodes(options.pop("episode_index"))
         if "episodes" in options:  # explicit episodes (one per sub-env): rebuild when a layout differs
             eps = options["episodes"]
             if len(eps) != self.num_envs:
@@ -972,7 +1000,8 @@ class FetchHomeEnv(BaseEnv):
                     placed=self.placed.clone(), holding=self.holding_obj.clone(),
                     plan_receptacle=self.receptacle.clone(), plan_picked=self.picked.clone(),
                     plan_opened=self.opened.clone(), plan_holding=self.holding_obj.clone(),
-                    plan_stage=self.stage.clone(), stage_steps=self.stage_steps.clone(),
+                    plan_stage=self.stage.clone(), ee_at_rest=self._ee_at_rest(self),
+                    stage_steps=self.stage_steps.clone(),
                     task_id=self.task_id.clone(), force=self.max_force.clone())
 
     def compute_dense_reward(self, obs: Any, action: torch.Tensor, info: dict):

@@ -9,6 +9,7 @@ from typing import List, Optional
 from omegaconf import MISSING
 
 RECEPTACLES = ("open", "fridge", "cabinet")
+EPISODE_KINDS = ("plain", "open_cabinet", "open_fridge", "closed_fridge", "closed_cabinet")  # tasks.episodes.KINDS
 SPLITS = ("train", "eval")
 DIFFICULTIES = ("easy", "hard", "all")
 OBS_MODES = ("state", "depth", "rgb", "rgbd")
@@ -44,8 +45,15 @@ class TaskConfig:
     env_id: str = "FetchRearrange-v0"
     split: str = "train"
     difficulty: str = "all"
-    # Restrict the episode distribution to these object receptacles (Table 2 uses open + fridge).
+    # Restrict the episode distribution to these object receptacles...
     receptacles: List[str] = field(default_factory=lambda: list(RECEPTACLES))
+    # ...and to these episode kinds (Table 2: every easy kind and closed_fridge): plain (an open
+    # surface), open_cabinet / open_fridge (easy: the receptacle starts open), closed_fridge /
+    # closed_cabinet (hard).
+    kinds: List[str] = field(default_factory=lambda: list(EPISODE_KINDS))
+    # Easy : hard episodes of an evaluation over both difficulties (Table 1: 100 : 200, its All
+    # column pools them; Tables 2 and 4 average easy and hard equally, hence 1 : 1 there).
+    eval_easy_hard: List[int] = field(default_factory=lambda: [1, 2])
     # Width of the task one-hot: the maximum number of tasks, as in the paper.
     max_tasks: int = 8
 
@@ -170,8 +178,10 @@ class EvalConfig:
     checkpoint: str = MISSING  # a checkpoint file or a run directory (uses checkpoints/last.pt)
     split: str = "eval"
     difficulty: str = "all"
-    episodes: int = 20
-    envs: int = 2  # parallel sub-envs
+    # None: the run's scale.eval_episodes / scale.eval_envs, i.e. the evaluation the run wrote at
+    # its end (the episode lists are fixed, so it is reproduced exactly)
+    episodes: Optional[int] = None
+    envs: Optional[int] = None  # parallel sub-envs
     seed: int = 12345
     out: Optional[str] = None  # eval.json path; default: the run directory of the checkpoint
     toy_env: Optional[bool] = None  # None: as in the training config

@@ -62,7 +62,7 @@ def _at_least(key: str, value, low, what: str = "") -> None:
 
 def validate(cfg: DictConfig, known_env_ids: tuple[str, ...] | None = None) -> DictConfig:
     """Checks cross-field rules and freezes cfg. known_env_ids defaults to the tasks catalog."""
-    from tasks.catalog import RGB_ONLY_TASK_IDS, TASK_IDS
+    from tasks.catalog import EASY_HARD_TASK_IDS, RGB_ONLY_TASK_IDS, TASK_IDS
 
     if known_env_ids is None:
         known_env_ids = TASK_IDS
@@ -82,10 +82,20 @@ def validate(cfg: DictConfig, known_env_ids: tuple[str, ...] | None = None) -> D
     _check_choice("task.env_id", cfg.task.env_id, known_env_ids)
     _check_choice("task.split", cfg.task.split, schema.SPLITS)
     _check_choice("task.difficulty", cfg.task.difficulty, schema.DIFFICULTIES)
+    if cfg.task.difficulty != "all" and cfg.task.env_id not in EASY_HARD_TASK_IDS:
+        raise ConfigError(f"task.difficulty={cfg.task.difficulty}: {cfg.task.env_id} has no easy and hard "
+                          f"episodes (only {', '.join(EASY_HARD_TASK_IDS)}); use task.difficulty=all")
+    ratio = list(cfg.task.eval_easy_hard)
+    if len(ratio) != 2 or min(ratio) < 1:
+        raise ConfigError(f"task.eval_easy_hard={ratio} must be two integers >= 1 (easy : hard episodes)")
     if not cfg.task.receptacles:
         raise ConfigError("task.receptacles is empty: name at least one of open, fridge, cabinet")
     for r in cfg.task.receptacles:
         _check_choice("task.receptacles", r, schema.RECEPTACLES)
+    if not cfg.task.kinds:
+        raise ConfigError(f"task.kinds is empty: name at least one of {', '.join(schema.EPISODE_KINDS)}")
+    for k in cfg.task.kinds:
+        _check_choice("task.kinds", k, schema.EPISODE_KINDS)
 
     names = [t.name for t in cfg.aux.tasks]
     if len(set(names)) != len(names):

@@ -9,7 +9,7 @@ The real env is asked for with these keyword arguments:
                    under the fresh id N + 1)
   num_tasks_max    one-hot width (task.max_tasks)
   obs_mode, camera_size, target_frame     obs.mode / obs.camera_size / obs.target_frame
-  split, difficulty, receptacles          task.split / task.difficulty / task.receptacles
+  split, difficulty, receptacles, kinds   task.split / task.difficulty / task.receptacles / task.kinds
                                           (evaluation overrides split and difficulty)
   sim_backend, num_workers                sim.backend / sim.num_workers
   seed             base seed (the runner derives one per stage and per evaluation)
@@ -80,7 +80,9 @@ def make_env(layout: TaskLayout, task: TaskConfig, obs: ObsConfig, sim: SimConfi
             obs_mode=obs.mode,
             camera_size=obs.camera_size,
             receptacles=list(task.receptacles),
+            kinds=list(task.kinds),
             difficulty=difficulty,
+            split=split,
             seed=seed,
             device=sim.device,
         )
@@ -101,6 +103,7 @@ def make_env(layout: TaskLayout, task: TaskConfig, obs: ObsConfig, sim: SimConfi
         split=split,
         difficulty=difficulty,
         receptacles=list(task.receptacles),
+        kinds=list(task.kinds),
         sim_backend=sim.backend,
         num_workers=sim.num_workers,
         seed=seed,

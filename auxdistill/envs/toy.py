@@ -4,7 +4,9 @@ It stands in for each catalog env id with a toy twin of the same plan structure:
 "end-effector" moves in a unit box; rearrange-like tasks open a receptacle (reach its handle and
 grip), pick the object (reach it and grip) and place it (carry it to the goal). Each task has its
 own reward scale and horizon; success terminates, the horizon truncates; finished slots reset
-inside step() and info["final_obs"] holds their last observation. Optional fake depth / RGB images
+inside step() and info["final_obs"] holds their last observation. reset(options={"episode_index":
+[i per slot]}) starts episode i of a fixed list, drawn from a generator seeded by (split, i) only,
+as the world's ordered episode lists. Optional fake depth / RGB images
 are rendered from the end-effector-to-target offset. state_dict()/load_state_dict() snapshot the
 whole env (including its RNG) so a resumed run continues bit-identically.
 """
@@ -45,6 +47,10 @@ TOY_KINDS = {
 }
 
 
+# The world's episode kinds (tasks.episodes.KINDS) as toy receptacles: easy kinds start open.
+TOY_KIND_RECEPTACLE = {"plain": 0, "open_cabinet": 0, "open_fridge": 0, "closed_fridge": 1, "closed_cabinet": 2}
+
+
 class ToyTaskEnv:
     """Batched toy multi-task env. task_index[b] selects env_ids[task_index[b]] for slot b."""
 
@@ -57,7 +63,9 @@ class ToyTaskEnv:
         obs_mode: str = "state",
         camera_size: int = 16,
         receptacles: Sequence[str] = ("open", "fridge", "cabinet"),
+        kinds: Sequence[str] | None = None,
         difficulty: str = "all",
+        split: str = "train",
         seed: int = 0,
         device: str | torch.device = "cpu",
         horizon_scale: float = 1.0,
@@ -75,13 +83,21 @@ class ToyTaskEnv:
         self.onehot_index = torch.as_tensor(list(onehot_index), dtype=torch.long, device=self.device)
         self.obs_mode = obs_mode
         self.camera_size = camera_size
+        if split not in ("train", "eval"):
+            raise ValueError(f"split={split!r} is not one of train, eval")
+        self._list_seed = 0 if split == "train" else 1_000_000  # the two splits' episode lists differ
         rec = [RECEPTACLE_IDS[r] for r in receptacles]
         if difficulty == "easy":
             rec = [r for r in rec if r == 0]
         elif difficulty == "hard":
             rec = [r for r in rec if r != 0]
+        if kinds is not None:  # the toy's receptacle 0 stands for every easy kind (it starts open)
+            bad = sorted(set(kinds) - set(TOY_KIND_RECEPTACLE))
+            if bad:
+                raise ValueError(f"unknown episode kinds {bad}: expected some of {sorted(TOY_KIND_RECEPTACLE)}")
+            rec = [r for r in rec if r in {TOY_KIND_RECEPTACLE[k] for k in kinds}]
         if not rec:
-            raise ValueError(f"no receptacle left for difficulty={difficulty} in {list(receptacles)}")
+            raise ValueError(f"no receptacle left for difficulty={difficulty} in {list(receptacles)}, kinds {kinds}")
         self._allowed_rec = torch.tensor(rec, dtype=torch.long)
         kinds = [TOY_KINDS[self.env_ids[int(i)]] for i in task_index]
         d = self.device
@@ -208,12 +224,33 @@ class ToyTaskEnv:
             "plan_opened": s["opened"].clone(),
             "plan_holding": s["holding"].clone(),
             "plan_stage": stage.long(),
+            "ee_at_rest": s["ee"].norm(dim=-1) < REACH,  # the ee starts at the origin
         }
 
-    def reset(self, seed: int | None = None):
+    def _reset_listed(self, index) -> None:
+        """Slot b starts episode index[b] of the fixed list (the run's generator is kept)."""
+        index = [int(i) for i in torch.as_tensor(index).reshape(-1).tolist()]
+        if len(index) != self.num_envs or min(index) < 0:
+            raise ValueError(f"episode_index needs {self.num_envs} indices >= 0, got {index}")
+        kept = self._gen.get_state()
+        for b, i in enumerate(index):
+            self._gen.manual_seed(self._list_seed + i)
+            mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
+            mask[b] = True
+            self._reset_slots(mask)
+        self._gen.set_state(kept)
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        options = dict(options or {})
+        unknown = sorted(set(options) - {"episode_index"})
+        if unknown:
+            raise ValueError(f"unknown reset options {unknown}: the toy env takes only 'episode_index'")
         if seed is not None:
             self._gen.manual_seed(seed)
-        self._reset_slots(torch.ones(self.num_envs, dtype=torch.bool, device=self.device))
+        if options.get("episode_index") is not None:
+            self._reset_listed(options["episode_index"])
+        else:
+            self._reset_slots(torch.ones(self.num_envs, dtype=torch.bool, device=self.device))
         info = self._plan_info()
         B = self.num_envs
         info.update(

@@ -21,7 +21,7 @@ from typing import List, Optional
 from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from auxdistill.tables.collect import scan
+from auxdistill.tables.collect import episode_count_warnings, scan
 from auxdistill.tables.figures import aux_success_figure, main_success_figure
 from auxdistill.tables.render import build_rows, latex, markdown
 from auxdistill.tables.specs import TABLES
@@ -79,6 +79,8 @@ def run(cfg: TablesConfig, out=None, err=None) -> List[Path]:
         if not runs:
             print(f"table {spec.number} ({spec.sweep}): no completed runs, nothing written", file=out)
             continue
+        for line in episode_count_warnings(f"table {spec.number}", spec.columns, runs):
+            print(f"warning: {line}", file=err)
         rows = build_rows(spec, runs, with_paper=cfg.with_paper)
         for suffix, text in (("md", markdown(spec, rows, runs, cfg.with_paper)),
                              ("tex", latex(spec, rows, runs, cfg.with_paper))):

@@ -45,6 +45,23 @@ class Run:
         return float(value)
 
 
+def episode_count_warnings(label: str, columns, runs: List[Run]) -> List[str]:
+    """One line per column whose runs were evaluated on different numbers of episodes. The
+    evaluation lists are fixed, so equal counts mean the same episodes; different counts usually
+    mean a run was re-evaluated with another episodes= (its eval.json cells were replaced)."""
+    lines = []
+    for split, difficulty in columns:
+        counts: Dict[int, List[str]] = {}
+        for r in runs:
+            n = r.results.get(split, {}).get(difficulty, {}).get("episodes")
+            if isinstance(n, int) and not isinstance(n, bool) and n > 0:
+                counts.setdefault(n, []).append(f"{r.variant}/seed{r.seed}")
+        if len(counts) > 1:
+            parts = "; ".join(f"{n} episodes: {', '.join(names)}" for n, names in sorted(counts.items()))
+            lines.append(f"{label} column {split}/{difficulty} mixes evaluations of different sizes ({parts})")
+    return lines
+
+
 @dataclass
 class Scan:
     runs: List[Run]

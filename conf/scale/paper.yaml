@@ -10,6 +10,7 @@ scale:
                             # over 500M steps: add ppo.lr_decay_horizon=1.0526 for that reading)
   envs_per_task: 192
   eval_episodes: 300
+  eval_envs: 50  # 300 episodes in waves of 50 (evaluation runs fixed episode lists in waves)
   eval_every: 200
   checkpoint_every: 50
 obs:

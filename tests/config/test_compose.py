@@ -122,6 +122,12 @@ def test_validated_config_is_read_only():
         (["ppo.entropy_coef=-1"], "ppo.entropy_coef=-1.0 must be >= 0"),
         (["obs=depth", "policy.visual_base_width=0"], "policy.visual_base_width=0 must be >= 1"),
         (["task.receptacles=[open,garage]"], "task.receptacles='garage'"),
+        (["task.kinds=[plain,ajar]"], "task.kinds='ajar' is not one of plain, open_cabinet,"),
+        (["task.kinds=[]"], "task.kinds is empty"),
+        (["task.eval_easy_hard=[1,0]"], "task.eval_easy_hard=[1, 0] must be two integers >= 1"),
+        (["task.eval_easy_hard=[1,2,3]"], "must be two integers >= 1"),
+        (["task=category_pick", "aux=coordinate_pick", "obs=rgb", "task.difficulty=hard"],
+         "task.difficulty=hard: FetchCategoryPick-v0 has no easy and hard episodes"),
         (["task=category_pick", "aux=coordinate_pick", "obs=depth"],
          "task.env_id=FetchCategoryPick-v0 names its target by category (colour, shape, size), "
          "which obs.mode='depth' cannot show: use obs=rgb"),
@@ -148,6 +154,17 @@ def test_cli_reports_bad_value_in_one_line_and_exits_2():
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert lines == ["config error: method.distill_coef=-1.0 must be >= 0 (lambda)"]
     assert "Traceback" not in proc.stderr
+
+
+def test_cli_refuses_more_eval_episodes_than_the_fixed_lists_hold():
+    """The eval split holds 300 hard Rearrange episodes: 600 episodes at 1 : 2 would need 400. The
+    run stops before training, in one line."""
+    proc = run_cli("scale.eval_episodes=600")
+    assert proc.returncode == 2
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert lines == ["config error: evaluating 600 episodes asks for 400 eval-split hard episodes of "
+                     "FetchRearrange-v0, whose list holds 300 (task.kinds / task.receptacles applied): "
+                     "evaluate fewer episodes"]
 
 
 def test_cli_names_a_misspelled_key():

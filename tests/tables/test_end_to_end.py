@@ -29,7 +29,7 @@ def _require_world_envs():
 
     import tasks.multitask as mt
 
-    mt._import_registrations()
+    mt.import_registrations()
     missing = [e for e in ("FetchRearrange-v0", "FetchPick-v0", "FetchPlace-v0", "FetchOpenFridge-v0",
                            "FetchPickFromFridge-v0") if e not in gym.registry]
     if missing:

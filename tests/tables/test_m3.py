@@ -1,5 +1,5 @@
-"""M3 / M3 (Oracle) sequencing: which skill acts when (plans, hand-over on the plan state or the
-stage budget, a fresh LSTM state for a skill taking over, each skill's own task one-hot), and a
+"""M3 / M3 (Oracle) sequencing: which skill acts when (plans, hand-over on a skill's success or
+the stage budget, a fresh LSTM state for a skill taking over, each skill's own task one-hot), and a
 toy-env evaluation that writes Table 1 rows."""
 from __future__ import annotations
 
@@ -45,9 +45,11 @@ class FakeEnv:
         self.last_info = None
         self.B = B
 
-    def set(self, rec, picked, opened):
-        self.last_info = {"plan_receptacle": torch.tensor(rec), "plan_picked": torch.tensor(picked),
-                          "plan_opened": torch.tensor(opened)}
+    def set(self, rec, holding, opened, at_rest=None):
+        """The plan state a skill hands over on; the arm is at rest unless at_rest says otherwise."""
+        self.last_info = {"plan_receptacle": torch.tensor(rec), "plan_holding": torch.tensor(holding),
+                          "plan_opened": torch.tensor(opened),
+                          "ee_at_rest": torch.tensor([True] * len(rec) if at_rest is None else at_rest)}
 
 
 NAMES = ("pick", "place", "open_fridge", "open_cabinet", "pick_from_fridge")
@@ -59,8 +61,8 @@ def _policy(plan, B, budgets=None):
     return SequencedPolicy(skills, plan, env, budgets), env, skills
 
 
-def _step(policy, env, hidden, rec, picked, opened, starts):
-    env.set(rec, picked, opened)
+def _step(policy, env, hidden, rec, holding, opened, starts, at_rest=None):
+    env.set(rec, holding, opened, at_rest)
     obs = {"task_onehot": torch.zeros(1, len(rec), 8), "state": torch.zeros(1, len(rec), 3)}
     act, hidden = policy.forward_seq(obs, hidden, torch.tensor(starts)[None])
     return [NAMES[int(a)] for a in act[0, :, 0]], hidden
@@ -104,6 +106,22 @@ def test_oracle_sequence_follows_the_plan_state():
     # a new episode re-plans from its own start state
     acting, h = _step(policy, env, h, [OPEN, CABINET, FRIDGE], [False] * 3, [False] * 3, [False, False, True])
     assert acting == ["place", "pick", "open_fridge"]
+
+
+def test_a_skill_hands_over_when_it_succeeds_with_the_arm_back_at_rest():
+    """As the skills were trained: pick succeeds holding with the arm at rest (where place starts),
+    open with the receptacle open and the arm at rest; a grasp or an open alone is not enough."""
+    policy, env, _ = _policy(oracle_plan, 2)
+    h = policy.initial_hidden(2)
+    rec = [CABINET, OPEN]
+    acting, h = _step(policy, env, h, rec, [False, False], [False, True], [True, True])
+    assert acting == ["open_cabinet", "pick"]
+    acting, h = _step(policy, env, h, rec, [False, True], [True, True], [False] * 2, at_rest=[False, False])
+    assert acting == ["open_cabinet", "pick"]  # opened / grasped, the arm still out
+    acting, h = _step(policy, env, h, rec, [False, True], [True, True], [False] * 2, at_rest=[True, True])
+    assert acting == ["pick", "place"]
+    acting, h = _step(policy, env, h, rec, [False, True], [True, True], [False] * 2, at_rest=[True, False])
+    assert acting == ["pick", "place"]  # the cabinet's pick has not grasped yet: it stays
 
 
 def test_batched_sequencing_equals_each_slot_alone():
@@ -157,7 +175,7 @@ def test_info_tap_keeps_the_latest_info():
     class Env:
         num_envs = 2
 
-        def reset(self, seed=None):
+        def reset(self, seed=None, options=None):
             return {"o": 0}, {"i": "reset"}
 
         def step(self, a):

@@ -101,8 +101,13 @@ def test_sweep_settings_follow_the_paper():
     assert {_compose(j).obs.mode for j in sweep_jobs("table3_category_pick", "paper")} == {"rgb"}  # beats scale's depth
     t2 = [_compose(j) for j in sweep_jobs("table2_aux_sets", "cpu")]
     assert {c.task.name for c in t2} == {"rearrange_fridge"} and {c.method.name for c in t2} == {"auxdistill"}
+    # the section's distribution (every easy kind + the closed fridge), All = the mean of Easy and Hard
+    for c in t2 + [_compose(j) for j in sweep_jobs("table4_lambda", "cpu")]:
+        assert c.task.kinds == ["plain", "open_cabinet", "open_fridge", "closed_fridge"]
+        assert c.task.eval_easy_hard == [1, 1] and c.task.receptacles == ["open", "fridge", "cabinet"]
     t1 = [_compose(j) for j in sweep_jobs("table1_methods", "cpu")]
     assert {c.task.name for c in t1} == {"rearrange"} and {c.aux.name for c in t1} == {"rearrange_all"}
+    assert {tuple(c.task.eval_easy_hard) for c in t1} == {(1, 2)}  # 100 easy : 200 hard
     assert {c.seed for c in t1} == {0, 1, 2}
     m3 = {c.variant: c for c in map(_compose, sweep_jobs("table1_m3_skills", "cpu"))}
     assert m3["open_fridge"].task.env_id == "FetchOpenFridge-v0" and m3["place"].method.name == "monolithic"

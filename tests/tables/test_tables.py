@@ -232,3 +232,16 @@ def test_a_cell_without_episodes_is_missing_not_zero(tmp_path):
     (run,) = scan(tmp_path).runs
     assert run.success("train", "hard") is None and run.success("eval", "hard") == 0.0
     assert run.success("train", "all") == 0.5 and run.success("nope", "all") is None
+
+
+def test_columns_mixing_evaluation_sizes_are_warned_about(tmp_path, capsys):
+    """A run re-evaluated with another episodes= has cells of a different size than its table
+    neighbours: the table command names the column, the counts and the runs."""
+    make_run(tmp_path, T4, "lambda0.1", 0, eval_results({"all": 0.5, "easy": 0.5, "hard": 0.5}))
+    small = eval_results({"all": 0.2, "easy": 0.2, "hard": 0.2})
+    small["eval"]["hard"]["episodes"] = 3
+    make_run(tmp_path, T4, "lambda0.5", 0, small)
+    run(TablesConfig(results=str(tmp_path), figures=False))
+    warned = [l for l in capsys.readouterr().err.splitlines() if "mixes evaluations" in l]
+    assert warned == ["warning: table 4 column eval/hard mixes evaluations of different sizes "
+                      "(3 episodes: lambda0.5/seed0; 10 episodes: lambda0.1/seed0)"]

@@ -106,6 +106,22 @@ def test_bad_split_and_difficulty():
         E.filter_episodes(E.load_episodes("eval"), "medium")
     with pytest.raises(ValueError, match="unknown receptacle 'sofa'"):
         E.filter_episodes(E.load_episodes("eval"), "all", ["sofa"])
+    with pytest.raises(ValueError, match=r"unknown episode kinds \['ajar'\]"):
+        E.filter_episodes(E.load_episodes("eval"), "all", None, ["plain", "ajar"])
+
+
+def test_table2_kinds_keep_every_easy_episode_and_the_closed_fridge():
+    """The paper's Table 2 distribution: all easy episodes (the open drawer included) and the
+    hard ones with the object in the closed fridge."""
+    from auxdistill.config.schema import EPISODE_KINDS
+
+    assert EPISODE_KINDS == E.KINDS  # the config's names are the world's
+    eps = E.load_episodes("eval")
+    table2 = E.filter_episodes(eps, "all", None, ["plain", "open_cabinet", "open_fridge", "closed_fridge"])
+    easy = [e for e in eps if e["difficulty"] == "easy"]
+    assert [e["id"] for e in table2 if e["difficulty"] == "easy"] == [e["id"] for e in easy]
+    assert {e["kind"] for e in table2 if e["difficulty"] == "hard"} == {"closed_fridge"}
+    assert E.filter_episodes(eps, "hard", None, ["closed_fridge"]) == [e for e in table2 if e["difficulty"] == "hard"]
 
 
 def test_open_receptacle_category_selects_every_open_surface():

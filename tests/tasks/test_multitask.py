@@ -1,4 +1,4 @@
-"""The batched multi-task env (tasks/multitask.py) on CPU, with the deterministic test env of
+"""The batched multi-task env (tasks/multitask/) on CPU, with the deterministic test env of
 tasks/testing.py (horizon 5 / reward scale 1 for variant A, 3 / 2 for variant B) and, for a real
 ManiSkill env, PickCube-v1. GPU checks are marked `gpu` and skip without CUDA."""
 from __future__ import annotations
@@ -11,7 +11,7 @@ import pytest
 import torch
 
 import tasks.testing  # noqa: F401  (registers the test env ids)
-from tasks.multitask import VectorTaskEnv, WorkerError, _make_kwargs, episode_seed, make_multitask_env
+from tasks.multitask import VectorTaskEnv, WorkerError, env_make_kwargs, episode_seed, make_multitask_env
 from tasks.testing import TEST_ENV_B_ID, TEST_ENV_ID
 
 A, Bv = TEST_ENV_ID, TEST_ENV_B_ID
@@ -183,6 +183,39 @@ def test_vector_backend_matches_pool(pool):
         vec.close()
 
 
+def test_episode_index_starts_the_listed_episodes_on_both_backends(pool):
+    """reset(options={"episode_index": ...}) starts episode i of each slot's fixed list (the test
+    env's x0 = i / 1000) on every worker and on the single batch; later episodes auto-reset as
+    usual."""
+    index = [7, 0, 3, 12, 5, 999]
+    vec = make_multitask_env(TASKS, M, sim_backend="physx_cuda", seed=0)
+    try:
+        for env in (pool, vec):
+            obs, _ = env.reset(seed=3, options={"episode_index": index})
+            assert obs["state"][:, 0].tolist() == pytest.approx([i / 1000 for i in index])
+            for _ in range(3):  # past the horizon of Bv: its slots auto-reset to seeded episodes
+                obs, *_ = env.step(_actions(6))
+            assert obs["state"][2, 0].item() != pytest.approx(index[2] / 1000)
+            assert obs["state"][0, 0].item() == pytest.approx(index[0] / 1000)  # still episode 7
+    finally:
+        vec.close()
+
+
+def test_episode_index_bad_input(pool):
+    with pytest.raises(ValueError, match="6 slots"):
+        pool.reset(options={"episode_index": [0, 1]})
+    with pytest.raises(ValueError, match="negative"):
+        pool.reset(options={"episode_index": [0, 1, 2, 3, 4, -1]})
+    with pytest.raises(ValueError, match="unknown reset options.*'env_idx'"):
+        pool.reset(options={"env_idx": [0]})
+    stock = make_multitask_env(["PickCube-v1"], 1, num_workers=1, seed=0)
+    try:
+        with pytest.raises(ValueError, match="PickCube-v1.*no episode_index"):
+            stock.reset(options={"episode_index": [0]})
+    finally:
+        stock.close()
+
+
 def test_bad_input():
     with pytest.raises(ValueError, match="unknown env ids.*NoSuchTask-v0"):
         make_multitask_env([A, "NoSuchTask-v0"], 1)
@@ -267,7 +300,7 @@ def test_maniskill_pickcube_pool():
 
 
 def test_world_envs_get_the_world_kwargs():
-    kw = _make_kwargs("FetchPick-v0", 1, "physx_cpu", "depth", 32, "eval", "easy", ["open"], None, "base",
+    kw = env_make_kwargs("FetchPick-v0", 1, "physx_cpu", "depth", 32, "eval", "easy", ["open"], None, "base",
                       {"FetchPick-v0": {"data_dir": "/x"}, "FetchPlace-v0": {"data_dir": "/y"}})
     assert (kw["target_frame"], kw["camera_size"], kw["split"], kw["difficulty"]) == ("base", 32, "eval", "easy")
     assert kw["receptacles"] == ["open"] and kw["force_threshold"] is None and kw["data_dir"] == "/x"
@@ -315,7 +348,7 @@ def test_the_learners_reward_is_the_dense_reward_over_ten():
 def test_vector_backend_with_maniskill_env_on_cpu():
     """The GPU-path wrapper around a real ManiSkill env (physx_cpu, one sub-scene): per-slot
     horizon from the registry, partial reset through env_idx, seeds through reset(seed=[...])."""
-    kw = {"PickCube-v1": _make_kwargs("PickCube-v1", 1, "physx_cpu", "state", 64, "train", "all",
+    kw = {"PickCube-v1": env_make_kwargs("PickCube-v1", 1, "physx_cpu", "state", 64, "train", "all",
                                       None, None, "start", {})}
     assert "target_frame" not in kw["PickCube-v1"]  # stock envs get no world kwargs
     env = VectorTaskEnv(["PickCube-v1"], 1, [0], 8, kw, seed=0)
@@ -350,7 +383,7 @@ def test_world_env_in_pool():
     """The real world env (tasks/envs.py), when it is registered: contract state, plan info."""
     import tasks.multitask as mt
 
-    mt._import_registrations()
+    mt.import_registrations()
     if "FetchRearrange-v0" not in gym.registry:
         pytest.skip("the world env is not registered")
     env = make_multitask_env(["FetchRearrange-v0"], 1, num_workers=1, seed=0)

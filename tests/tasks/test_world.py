@@ -26,6 +26,33 @@ def test_seeded_reset_determinism(env):
     assert not torch.allclose(o1, o3)
 
 
+def test_episode_index_plays_the_fixed_episode_list(env, eval_episodes):
+    """options={"episode_index": [i]} starts the i-th episode of the task's ordered list (the
+    eval split's cache order), the same one whatever the seed; an index past the list is refused."""
+    u = env.unwrapped
+    eps = u.episode_list(0)
+    assert [e["id"] for e in eps] == [e["id"] for e in eval_episodes.values()]  # "all": the whole split
+    for i in (0, 17, len(eps) - 1):
+        for seed in (0, 9):
+            env.reset(seed=seed, options={"episode_index": [i]})
+            assert u.current_episodes[0]["id"] == eps[i]["id"]
+            assert u.layouts[0].seed == eps[i]["layout"]
+    with pytest.raises(ValueError, match=f"episode_index {len(eps)} is out of range.*{len(eps)} eval episodes"):
+        env.reset(options={"episode_index": [len(eps)]})
+    with pytest.raises(ValueError, match="not both"):
+        env.reset(options={"episode_index": [0], "episodes": [eps[0]]})
+
+
+def test_kinds_restrict_the_episode_list():
+    e = gym.make("FetchRearrange-v0", num_envs=1, obs_mode="state", split="eval", force_threshold=None,
+                 difficulty="hard", kinds=["closed_fridge"])
+    try:
+        eps = e.unwrapped.episode_list(0)
+        assert eps and {ep["kind"] for ep in eps} == {"closed_fridge"}
+    finally:
+        e.close()
+
+
 def test_obs_info_contract(env):
     obs, info = env.reset(seed=3)
     assert env.action_space.shape == (10,)
@@ -33,8 +60,9 @@ def test_obs_info_contract(env):
     assert c["state"].shape == (1, STATE_DIM) and c["task_onehot"].shape == (1, 1)
     assert env.unwrapped.contract_obs(obs)["state"].shape == (1, STATE_DIM)
     assert obs_shapes("depth", 6, 32) == {"state": (20,), "task_onehot": (6,), "depth": (1, 32, 32)}
-    for k in ("success", "plan_receptacle", "plan_picked", "plan_opened", "plan_holding", "plan_stage"):
+    for k in ("success", "plan_receptacle", "plan_picked", "plan_opened", "plan_holding", "plan_stage", "ee_at_rest"):
         assert info[k].shape == (1,), k
+    assert info["ee_at_rest"].all()  # every episode starts with the arm at rest
     u = env.unwrapped
     # state layout: ee->object-start, ee->goal in the start frame; holding; ee->rest; arm; egomotion
     s = c["state"][0]

@@ -20,15 +20,34 @@ def test_open_fridge_episode_counts_as_easy():
     assert set(summarize(eps, "hard")) == {"hard"}
 
 
-@pytest.mark.parametrize("difficulty,n,expected", [
-    ("all", 300, {"easy": 100, "hard": 200}),  # the paper's 100 easy + 200 hard
-    ("all", 2, {"easy": 1, "hard": 1}),
-    ("all", 1, {"easy": 1, "hard": 1}),
-    ("easy", 5, {"easy": 5}),
-    ("hard", 7, {"hard": 7}),
+def test_a_task_without_difficulties_has_the_all_group_only():
+    eps = [ep(0, False, True), ep(0, False, False)]
+    assert summarize(eps, "all", by_difficulty=False) == {
+        "all": {"success": 0.5, "picked": 0.5, "opened": 0.5, "placed": 0.5, "episodes": 2}}
+
+
+@pytest.mark.parametrize("difficulty,n,ratio,by_difficulty,expected", [
+    ("all", 300, (1, 2), True, {"easy": 100, "hard": 200}),  # the paper's 100 easy + 200 hard
+    ("all", 100, (1, 1), True, {"easy": 50, "hard": 50}),  # Tables 2 and 4: All = (Easy + Hard) / 2
+    ("all", 10, (1, 2), True, {"easy": 3, "hard": 7}),
+    ("all", 2, (1, 2), True, {"easy": 1, "hard": 1}),
+    ("all", 1, (1, 2), True, {"easy": 1, "hard": 1}),
+    ("all", 2, (5, 1), True, {"easy": 1, "hard": 1}),
+    ("easy", 5, (1, 2), True, {"easy": 5}),
+    ("hard", 7, (1, 2), True, {"hard": 7}),
+    ("all", 300, (1, 2), False, {"all": 300}),  # Category Pick: one episode list, no duplicates
 ])
-def test_difficulty_quotas(difficulty, n, expected):
-    assert difficulty_quotas(difficulty, n) == expected
+def test_difficulty_quotas(difficulty, n, ratio, by_difficulty, expected):
+    assert difficulty_quotas(difficulty, n, ratio, by_difficulty) == expected
+
+
+def test_task_quotas_read_the_task():
+    from auxdistill.config.schema import TaskConfig
+    from auxdistill.evaluate import task_quotas
+
+    assert task_quotas(TaskConfig(), "all", 300) == {"easy": 100, "hard": 200}
+    assert task_quotas(TaskConfig(eval_easy_hard=[1, 1]), "all", 300) == {"easy": 150, "hard": 150}
+    assert task_quotas(TaskConfig(env_id="FetchCategoryPick-v0"), "all", 300) == {"all": 300}
 
 
 class _EpisodeLog:
@@ -48,27 +67,39 @@ class _EpisodeLog:
         return getattr(self.env, name)
 
 
-def test_run_episodes_takes_each_slots_first_quota_of_episodes():
+def _policy(obs_shapes):
     import torch
 
     from auxdistill.config.schema import PolicyConfig
-    from auxdistill.envs.toy import ToyTaskEnv
-    from auxdistill.evaluate import run_episodes
     from auxdistill.model import ActorCritic
 
-    # 3 slots, 7 episodes: quotas 3, 2, 2. Slot 2 runs the aux task of half the horizon and finishes
-    # episodes fastest; it must not fill the quota of the others.
-    env = _EpisodeLog(ToyTaskEnv(["FetchRearrange-v0", "FetchPick-v0"], [0, 0, 1],
-                                 [0, 0, 1], 4, horizon_scale=0.2))
     torch.manual_seed(0)
-    model = ActorCritic(env.obs_shapes, 10, 4, PolicyConfig(hidden_size=8, critic_hidden=8), 3e-4).eval()
-    out = run_episodes(model, env, episodes=7, seed=3)
-    first = {b: [r for s, r in env.finished if s == b] for b in range(3)}
-    assert len(out) == 7 and len(first[2]) >= 4  # slot 2 finished twice its quota meanwhile
-    expected = sorted(first[0][:3] + first[1][:2] + first[2][:2])
-    assert sorted(e["return"] for e in out) == pytest.approx(expected)
-    again = run_episodes(model, _EpisodeLog(env.env), episodes=7, seed=3)
-    assert again == out  # deterministic for a seed
+    return ActorCritic(obs_shapes, 10, 4, PolicyConfig(hidden_size=8, critic_hidden=8), 3e-4).eval()
+
+
+def test_run_episodes_plays_the_fixed_list_whatever_the_number_of_envs():
+    """Episodes 0 .. n-1 of the list, each once and in order, with the same outcome on 1, 2 or 3
+    eval envs (waves of 3, 3, 1 on three envs): what a slot plays after its episode ended is not
+    counted, however fast it finishes."""
+    from auxdistill.envs.toy import ToyTaskEnv
+    from auxdistill.evaluate import run_episodes
+
+    def toy(n, split="eval"):
+        return _EpisodeLog(ToyTaskEnv(["FetchRearrange-v0"], [0] * n, [0] * n, 4, horizon_scale=0.5, split=split))
+
+    model = _policy(toy(1).obs_shapes)
+    three = toy(3)
+    out = run_episodes(model, three, episodes=7, seed=3)
+    assert [e["episode_index"] for e in out] == list(range(7))
+    assert len(three.finished) > 7  # slots stepped on after their episode ended, uncounted
+    for n in (1, 2):
+        other = run_episodes(model, toy(n), episodes=7, seed=11)
+        assert [(e["length"], e["success"], e["hard"]) for e in other] == \
+            [(e["length"], e["success"], e["hard"]) for e in out]
+        assert [e["return"] for e in other] == pytest.approx([e["return"] for e in out], abs=1e-5)
+    train = run_episodes(model, toy(3, "train"), episodes=7, seed=3)
+    assert [e["return"] for e in train] != [e["return"] for e in out]  # the splits' lists differ
+    assert run_episodes(model, toy(3), episodes=7, seed=3) == out
 
 
 def test_stochastic_evaluation_samples_the_policys_gaussian_reproducibly():

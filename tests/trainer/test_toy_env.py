@@ -65,3 +65,30 @@ def test_snapshot_restores_identically():
     b.load_state_dict(snap)
     out2 = [b.step(act)[1] for _ in range(40)]
     assert all(torch.equal(x, y) for x, y in zip(out1, out2))
+
+
+def test_kinds_restrict_the_receptacles_as_the_worlds_do():
+    """Easy kinds start open (toy receptacle 0); closed_fridge / closed_cabinet are 1 / 2."""
+    def receptacles(**kw):
+        env = ToyTaskEnv(["FetchRearrange-v0"], [0] * 64, [0] * 64, 4, **kw)
+        return set(env.reset(seed=0)[1]["plan_receptacle"].tolist())
+
+    assert receptacles() == {0, 1, 2}
+    assert receptacles(kinds=["plain", "open_cabinet", "open_fridge", "closed_fridge"]) == {0, 1}
+    assert receptacles(kinds=["closed_cabinet"], difficulty="hard") == {2}
+    import pytest
+
+    with pytest.raises(ValueError, match="unknown episode kinds"):
+        ToyTaskEnv(["FetchRearrange-v0"], [0], [0], 4, kinds=["ajar"])
+    with pytest.raises(ValueError, match="no receptacle left"):
+        ToyTaskEnv(["FetchRearrange-v0"], [0], [0], 4, kinds=["closed_fridge"], difficulty="easy")
+
+
+def test_indexed_reset_plays_a_fixed_episode_per_index_and_split():
+    env = ToyTaskEnv(["FetchRearrange-v0"], [0] * 3, [0] * 3, 4)
+    obs, _ = env.reset(seed=1, options={"episode_index": [4, 0, 4]})
+    assert torch.equal(obs["state"][0], obs["state"][2]) and not torch.equal(obs["state"][0], obs["state"][1])
+    again, _ = env.reset(seed=9, options={"episode_index": [0, 4, 1]})
+    assert torch.equal(again["state"][1], obs["state"][0]) and torch.equal(again["state"][0], obs["state"][1])
+    other = ToyTaskEnv(["FetchRearrange-v0"], [0] * 3, [0] * 3, 4, split="eval")
+    assert not torch.equal(other.reset(options={"episode_index": [4, 0, 4]})[0]["state"], obs["state"])
