@@ -164,11 +164,16 @@ def check_episode_lists(task: TaskConfig, difficulty: str, episodes: int, splits
 
     if toy_env:
         return
-    from tasks.envs import episode_list_size
+    from tasks.envs import episode_list_sizes
 
+    quotas = task_quotas(task, difficulty, episodes)
     for split in splits:
-        for d, n in task_quotas(task, difficulty, episodes).items():
-            size = episode_list_size(task.env_id, split, d, list(task.receptacles), list(task.kinds))
+        try:
+            sizes = episode_list_sizes(task.env_id, split, tuple(quotas), list(task.receptacles), list(task.kinds))
+        except ValueError as exc:  # e.g. no episodes left under these filters
+            raise ConfigError(f"{split} split: {exc}") from exc
+        for d, n in quotas.items():
+            size = sizes[d]
             if n > size:
                 raise ConfigError(f"evaluating {episodes} episodes asks for {n} {split}-split {d} episodes of "
                                   f"{task.env_id}, whose list holds {size} (task.kinds / task.receptacles "
@@ -245,6 +250,9 @@ def main(argv: Optional[List[str]] = None) -> None:
     episodes = cfg.scale.eval_episodes if ev.episodes is None else ev.episodes
     envs = cfg.scale.eval_envs if ev.envs is None else ev.envs
     try:
+        if ev.difficulty != "all" and cfg.task.env_id not in EASY_HARD_TASK_IDS:
+            raise ConfigError(f"difficulty={ev.difficulty}: {cfg.task.env_id} has no easy and hard episodes; "
+                              f"use difficulty=all")
         check_episode_lists(cfg.task, ev.difficulty, episodes, (ev.split,), cfg.sim.toy_env)
     except ConfigError as exc:
         print(f"config error: {exc}", file=sys.stderr)

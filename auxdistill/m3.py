@@ -8,7 +8,7 @@
              otherwise pick -> place.
 
 A skill hands over to the next one when it succeeds as it was trained to (an open skill: the
-receptacle opened and the arm back at rest; a pick skill: the object held and the arm back at rest,
+receptacle open (now, not once) and the arm back at rest; a pick skill: the object held and the arm back at rest,
 where the place skill's episodes start) or when its stage budget (the aux task's horizon in the
 paper) runs out; the last skill runs until the episode ends. Each skill sees the task one-hot it was trained with. The episodes, the
 per-split/difficulty summary and eval.json are those of auxdistill.evaluate (the same fixed easy
@@ -108,8 +108,8 @@ class SequencedPolicy:
 
     def _advance(self, starts: torch.Tensor) -> List[bool]:
         info = self.env.last_info
-        rec, holding, opened = (info["plan_receptacle"].tolist(), info["plan_holding"].tolist(),
-                                info["plan_opened"].tolist())
+        rec, opened = info["plan_receptacle"].tolist(), info["plan_opened"].tolist()
+        holding, is_open = info["plan_holding"].tolist(), info["receptacle_open"].tolist()
         at_rest = info["ee_at_rest"].tolist()
         switched = []
         for b in range(len(self.plans)):
@@ -120,7 +120,7 @@ class SequencedPolicy:
                 switched.append(True)
                 continue
             skill = self.plans[b][self.stage[b]]
-            done = bool(at_rest[b]) and ((skill in OPEN_SKILLS and bool(opened[b]))
+            done = bool(at_rest[b]) and ((skill in OPEN_SKILLS and bool(is_open[b]))
                                          or (skill in PICK_SKILLS and bool(holding[b])))
             out_of_budget = self.t_stage[b] >= self.budgets[skill]
             if (done or out_of_budget) and self.stage[b] < len(self.plans[b]) - 1:
@@ -201,8 +201,8 @@ def evaluate_planner(planner: str, skills_dir: Path, run_dir: Path, seed: int, e
                      envs=None, toy_env=None) -> Dict:
     from auxdistill.config.schema import TaskConfig
     from auxdistill.envs.factory import TaskLayout, make_env
-    from auxdistill.evaluate import (policy_from_checkpoint, run_episodes, summarize_quotas, task_quotas,
-                                     write_eval_json)
+    from auxdistill.evaluate import (check_episode_lists, policy_from_checkpoint, run_episodes, summarize_quotas,
+                                     task_quotas, write_eval_json)
 
     loaded = load_skills(skills_dir, seed)
     _, ref, _ = loaded["pick"]
@@ -223,6 +223,7 @@ def evaluate_planner(planner: str, skills_dir: Path, run_dir: Path, seed: int, e
     checkpoints = ", ".join(str(p) for _, _, p in loaded.values())
     results = {}
     quotas = task_quotas(task, task.difficulty, episodes)  # the RL rows' easy and hard episodes
+    check_episode_lists(task, task.difficulty, episodes, toy_env=sim.toy_env)
     for split in ("train", "eval"):
         eps = []
         for difficulty, n in quotas.items():

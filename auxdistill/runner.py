@@ -12,13 +12,14 @@ from typing import Callable, Dict, List, Optional
 
 import numpy as np
 import torch
+from omegaconf import OmegaConf
 
 from auxdistill.algorithm import AuxDistillPPO, NonFiniteLossError
 from auxdistill.checkpoint import RANK_STATE_KEYS, CheckpointError, load_checkpoint, save_checkpoint
 from auxdistill.distributed import (SINGLE_PROCESS, DistributedContext, aggregate_metrics, all_reduce_sum,
                                     broadcast_module)
 from auxdistill.config.schema import (AuxConfig, MethodConfig, PolicyConfig, PPOConfig,
-                                      ScaleConfig, TaskConfig)
+                                      ScaleConfig, TaskConfig, TrainConfig)
 from auxdistill.envs.factory import TaskLayout, layouts_for
 from auxdistill.evaluate import evaluate_policy, task_quotas, write_eval_json
 from auxdistill.model import ActorCritic
@@ -89,6 +90,17 @@ def config_changes(old: dict, new: dict, keys=RESUME_KEYS) -> List[str]:
 
     return [f"{k}: {a.get(k)!r} -> {b.get(k)!r}" for k in sorted(set(a) | set(b))
             if compared(k) and a.get(k) != b.get(k)]
+
+
+def with_schema_defaults(config: dict) -> dict:
+    """A checkpoint's config with the keys that later versions added filled in with their schema
+    defaults (a default that keeps the old behaviour is no change)."""
+    if not config:
+        return config
+    try:
+        return OmegaConf.to_container(OmegaConf.merge(OmegaConf.structured(TrainConfig), config))
+    except Exception:  # noqa: BLE001 - keys the schema no longer has: compare as stored
+        return config
 
 
 class Runner:
@@ -269,7 +281,8 @@ class Runner:
         if ck.get("task_names") != self.task_names:
             raise CheckpointError(f"checkpoint {path} was trained on tasks {ck.get('task_names')}, "
                                   f"this run has {self.task_names}")
-        changed = config_changes(ck.get("config") or {}, self.config_dict)
+        changed = config_changes(with_schema_defaults(ck.get("config") or {}),
+                                 with_schema_defaults(self.config_dict))
         if changed:
             raise CheckpointError(
                 f"checkpoint {path} was trained with other settings ({'; '.join(changed[:3])}"

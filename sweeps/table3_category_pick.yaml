@@ -15,6 +15,9 @@
 # decayed linearly over 200M steps of a 140M-step run (so it ends at 0.3 x 2e-4), is a method
 # setting, so it is set here for every method; the decay horizon is relative (200 / 140 of the
 # budget), so it holds at every scale.
+# Evaluation: the paper uses 1,000 train and 1,000 held-out episodes; our eval split holds 600
+# Category Pick episodes, so scale.eval_episodes=600 is the most it takes (more is refused before
+# training). Category Pick has no easy/hard split: one list per split, the table's All column.
 # Per-method settings (lambda) are the variant files in sweeps/table3_category_pick/.
 defaults:
   - override /task: category_pick

@@ -29,9 +29,11 @@ info keys (tensors [B]):
   "plan_opened"      bool   the receptacle is open or has been opened once (sticky; True for open)
   "plan_holding"     bool
   "plan_stage"       long   current oracle plan stage index
-  "ee_at_rest"       bool   the end-effector is at its resting position (with plan_holding or
-                            plan_opened: a pick or open skill's success; M3 hands over on it)
-  The plan_* entries and ee_at_rest describe the state of the returned obs (after any
+  "ee_at_rest"       bool   the end-effector is at its resting position
+  "receptacle_open"  bool   the object's receptacle is open now (not sticky; True for open
+                            surfaces). With ee_at_rest: an open skill's success; plan_holding with
+                            ee_at_rest: a pick skill's (M3 hands over on them)
+  The plan_* entries, ee_at_rest and receptacle_open describe the state of the returned obs (after any
   auto-reset). They are a training / evaluation signal only and never part of obs.
   "episode_done"     bool   slot finished an episode in this step
   "episode_return"   float  return of that episode (valid where episode_done)

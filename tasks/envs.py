@@ -33,13 +33,14 @@ import tasks.aux_tasks  # noqa: E402,F401
 import tasks.category_pick  # noqa: E402,F401  (FetchCategoryPick-v0, FetchCoordinatePick-v0)
 
 
-def episode_list_size(env_id: str, split: str, difficulty: str = "all", receptacles=None, kinds=None,
-                      data_dir=None) -> int:
-    """How many episodes env_id's fixed list holds for a split and difficulty (the indices that
+def episode_list_sizes(env_id: str, split: str, difficulties=("all",), receptacles=None, kinds=None,
+                       data_dir=None) -> dict:
+    """difficulty -> how many episodes env_id's fixed list holds for the split (the indices that
     reset(options={"episode_index": ...}) accepts), without building the env."""
     from tasks import specs as S
 
     task = getattr(REGISTERED_ENVS[env_id].cls, "default_task", None) if env_id in REGISTERED_ENVS else None
     if task is None:
         raise ValueError(f"{env_id} is not a world env (no fixed episode list)")
-    return len(S.TASK_SPECS[task].filter_episodes(E.load_episodes(split, data_dir), difficulty, receptacles, kinds))
+    episodes = E.load_episodes(split, data_dir)  # read once for every difficulty
+    return {d: len(S.TASK_SPECS[task].filter_episodes(episodes, d, receptacles, kinds)) for d in difficulties}

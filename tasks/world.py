@@ -67,13 +67,15 @@ raw observations to the learner's contract keys (tasks/api.py).
 info (every step and at reset; tensors [B]): success, fail, picked, opened, placed, holding,
 plan_receptacle (0 open, 1 fridge, 2 cabinet: where the object started), plan_picked (sticky),
 plan_opened (sticky; True when the receptacle started open), plan_holding, plan_stage, ee_at_rest
-(the end-effector within the rest tolerance: with holding / opened, a skill's success), task_id,
+(the end-effector within the rest tolerance), receptacle_open (the object's receptacle open now, not
+sticky; True for open surfaces; with ee_at_rest and holding, the skills' success), task_id,
 stage_steps, force (max contact force on the robot, when a force threshold is set).
 """
 from __future__ import annotations
 
 import gc
 import math
+import zlib
 from typing import Any, Optional, Sequence
 
 import numpy as np
@@ -237,7 +239,11 @@ class FetchHomeEnv(BaseEnv):
         # ManiSkill runs gc.collect() on every rebuild; its cost grows with the live Python objects
         # (the episode lists hold ~10^5). Freezing them keeps a rebuild ~0.1 s. Frozen before the
         # scene is built: a frozen scene would never be collected (close() could not free it).
-        gc.freeze()
+        # Only an env that rebuilds every episode freezes: a batch (GPU) rebuilds for evaluation
+        # waves only, and its freeze would pin other live envs' scenes (see close()).
+        self._freezes_gc = reconfiguration_freq != 0
+        if self._freezes_gc:
+            gc.freeze()
         super().__init__(*args, robot_uids=robot_uids, num_envs=num_envs, reconfiguration_freq=reconfiguration_freq,
                          control_mode="suction_ctrl", obs_mode=obs_mode, **kwargs)
         import gymnasium as gym
@@ -294,8 +300,12 @@ class FetchHomeEnv(BaseEnv):
         env's handles into the scene and its episode lists, and lets ManiSkill's gc.collect()
         reach what __init__ froze. gc.freeze() cannot pick objects: the re-freeze also pins the
         current scene of any other live world env in this process, which then outlives that
-        env's next rebuild: at most one scene per other env per construction or close (a CPU
-        worker builds its envs once, so a few single-sub-scene scenes at start-up)."""
+        env's next rebuild: at most one scene per other env per construction or close of an env
+        that freezes (a CPU worker builds its envs once, so a few single-sub-scene scenes at
+        start-up; batched envs do not freeze). Measured: an env that freezes (reconfiguration_freq
+        1) keeps its last scene alive after close() while the env object lives (its objects stay
+        reachable through frozen ones); a CPU worker exits right after closing, so only a process
+        that builds many such envs in turn (the test suite) holds them."""
         for name, value in list(vars(self).items()):  # obj, fridge, ..., segmentation_id_map
             items = value.values() if isinstance(value, dict) else value
             if isinstance(value, BaseStruct) or (isinstance(value, (list, tuple, dict)) and value
@@ -303,6 +313,9 @@ class FetchHomeEnv(BaseEnv):
                 setattr(self, name, None)
         self._velocity_targets = None
         self.episodes = {}
+        if not getattr(self, "_freezes_gc", False):
+            super().close()
+            return
         gc.unfreeze()
         try:
             super().close()
@@ -568,12 +581,20 @@ class FetchHomeEnv(BaseEnv):
             out.append(eps[i])
         return out
 
+    def _listed_episode_seed(self, env: int, ep: dict) -> int:
+        name = self.unique_specs[self._task_of_env[env]].name
+        return zlib.crc32(f"{self.split}/{name}/{ep['id']}".encode()) % 2**31
+
     def reset(self, seed=None, options=None):
         options = dict(options) if options else {}
         if "episode_index" in options:  # positions in episode_list(): a fixed, ordered episode set
             if "episodes" in options:
                 raise ValueError("options take 'episodes' or 'episode_index', not both")
             options["episodes"] = self._indexed_episodes(options.pop("episode_index"))
+            # what the episode leaves to chance (object yaw, distractors, aux spawns) is drawn from
+            # a seed of the episode itself, so a listed episode is the same whatever the reset seed,
+            # the slot or the batch it runs in
+            seed = [self._listed_episode_seed(env, ep) for env, ep in enumerate(options["episodes"])]
         if "episodes" in options:  # explicit episodes (one per sub-env): rebuild when a layout differs
             eps = options["episodes"]
             if len(eps) != self.num_envs:
@@ -1001,6 +1022,7 @@ class FetchHomeEnv(BaseEnv):
                     plan_receptacle=self.receptacle.clone(), plan_picked=self.picked.clone(),
                     plan_opened=self.opened.clone(), plan_holding=self.holding_obj.clone(),
                     plan_stage=self.stage.clone(), ee_at_rest=self._ee_at_rest(self),
+                    receptacle_open=self.receptacle_open(),
                     stage_steps=self.stage_steps.clone(),
                     task_id=self.task_id.clone(), force=self.max_force.clone())
 

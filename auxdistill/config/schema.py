@@ -9,7 +9,10 @@ from typing import List, Optional
 from omegaconf import MISSING
 
 RECEPTACLES = ("open", "fridge", "cabinet")
-EPISODE_KINDS = ("plain", "open_cabinet", "open_fridge", "closed_fridge", "closed_cabinet")  # tasks.episodes.KINDS
+# tasks.episodes.EASY_KINDS / HARD_KINDS
+EASY_EPISODE_KINDS = ("plain", "open_cabinet", "open_fridge")
+HARD_EPISODE_KINDS = ("closed_fridge", "closed_cabinet")
+EPISODE_KINDS = EASY_EPISODE_KINDS + HARD_EPISODE_KINDS
 SPLITS = ("train", "eval")
 DIFFICULTIES = ("easy", "hard", "all")
 OBS_MODES = ("state", "depth", "rgb", "rgbd")

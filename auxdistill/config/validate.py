@@ -96,6 +96,12 @@ def validate(cfg: DictConfig, known_env_ids: tuple[str, ...] | None = None) -> D
         raise ConfigError(f"task.kinds is empty: name at least one of {', '.join(schema.EPISODE_KINDS)}")
     for k in cfg.task.kinds:
         _check_choice("task.kinds", k, schema.EPISODE_KINDS)
+    if cfg.task.env_id in EASY_HARD_TASK_IDS:  # each difficulty trained or evaluated needs a kind
+        needed = {"easy": schema.EASY_EPISODE_KINDS, "hard": schema.HARD_EPISODE_KINDS}
+        for d, kinds in needed.items():
+            if cfg.task.difficulty in ("all", d) and not set(kinds) & set(cfg.task.kinds):
+                raise ConfigError(f"task.kinds={list(cfg.task.kinds)} holds no {d} kind ({', '.join(kinds)}), "
+                                  f"but task.difficulty={cfg.task.difficulty} trains or evaluates {d} episodes")
 
     names = [t.name for t in cfg.aux.tasks]
     if len(set(names)) != len(names):

@@ -224,7 +224,9 @@ class ToyTaskEnv:
             "plan_opened": s["opened"].clone(),
             "plan_holding": s["holding"].clone(),
             "plan_stage": stage.long(),
-            "ee_at_rest": s["ee"].norm(dim=-1) < REACH,  # the ee starts at the origin
+            # the toy has no rest pose and its skills succeed without one: "at rest" always
+            "ee_at_rest": torch.ones_like(s["holding"]),
+            "receptacle_open": s["opened"].clone(),  # a toy receptacle never closes again
         }
 
     def _reset_listed(self, index) -> None:

@@ -18,6 +18,7 @@ PLAN_KEYS = {
     "plan_holding": (np.bool_, False),
     "plan_stage": (np.int64, 0),
     "ee_at_rest": (np.bool_, False),
+    "receptacle_open": (np.bool_, False),
 }
 
 

@@ -124,6 +124,8 @@ def test_validated_config_is_read_only():
         (["task.receptacles=[open,garage]"], "task.receptacles='garage'"),
         (["task.kinds=[plain,ajar]"], "task.kinds='ajar' is not one of plain, open_cabinet,"),
         (["task.kinds=[]"], "task.kinds is empty"),
+        (["task.kinds=[closed_fridge]"], "task.kinds=['closed_fridge'] holds no easy kind (plain, open_cabinet, "
+                                         "open_fridge), but task.difficulty=all trains or evaluates easy episodes"),
         (["task.eval_easy_hard=[1,0]"], "task.eval_easy_hard=[1, 0] must be two integers >= 1"),
         (["task.eval_easy_hard=[1,2,3]"], "must be two integers >= 1"),
         (["task=category_pick", "aux=coordinate_pick", "obs=rgb", "task.difficulty=hard"],

@@ -45,10 +45,12 @@ class FakeEnv:
         self.last_info = None
         self.B = B
 
-    def set(self, rec, holding, opened, at_rest=None):
-        """The plan state a skill hands over on; the arm is at rest unless at_rest says otherwise."""
+    def set(self, rec, holding, opened, at_rest=None, is_open=None):
+        """The plan state a skill hands over on; the arm is at rest unless at_rest says otherwise,
+        the receptacle open now where it was opened unless is_open says otherwise."""
         self.last_info = {"plan_receptacle": torch.tensor(rec), "plan_holding": torch.tensor(holding),
                           "plan_opened": torch.tensor(opened),
+                          "receptacle_open": torch.tensor(opened if is_open is None else is_open),
                           "ee_at_rest": torch.tensor([True] * len(rec) if at_rest is None else at_rest)}
 
 
@@ -61,8 +63,8 @@ def _policy(plan, B, budgets=None):
     return SequencedPolicy(skills, plan, env, budgets), env, skills
 
 
-def _step(policy, env, hidden, rec, holding, opened, starts, at_rest=None):
-    env.set(rec, holding, opened, at_rest)
+def _step(policy, env, hidden, rec, holding, opened, starts, at_rest=None, is_open=None):
+    env.set(rec, holding, opened, at_rest, is_open)
     obs = {"task_onehot": torch.zeros(1, len(rec), 8), "state": torch.zeros(1, len(rec), 3)}
     act, hidden = policy.forward_seq(obs, hidden, torch.tensor(starts)[None])
     return [NAMES[int(a)] for a in act[0, :, 0]], hidden
@@ -118,6 +120,8 @@ def test_a_skill_hands_over_when_it_succeeds_with_the_arm_back_at_rest():
     assert acting == ["open_cabinet", "pick"]
     acting, h = _step(policy, env, h, rec, [False, True], [True, True], [False] * 2, at_rest=[False, False])
     assert acting == ["open_cabinet", "pick"]  # opened / grasped, the arm still out
+    acting, h = _step(policy, env, h, rec, [False, True], [True, True], [False] * 2, is_open=[False, True])
+    assert acting == ["open_cabinet", "place"]  # the drawer was opened once but slid shut again
     acting, h = _step(policy, env, h, rec, [False, True], [True, True], [False] * 2, at_rest=[True, True])
     assert acting == ["pick", "place"]
     acting, h = _step(policy, env, h, rec, [False, True], [True, True], [False] * 2, at_rest=[True, False])

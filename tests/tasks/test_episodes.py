@@ -115,7 +115,9 @@ def test_table2_kinds_keep_every_easy_episode_and_the_closed_fridge():
     hard ones with the object in the closed fridge."""
     from auxdistill.config.schema import EPISODE_KINDS
 
-    assert EPISODE_KINDS == E.KINDS  # the config's names are the world's
+    from auxdistill.config.schema import EASY_EPISODE_KINDS, HARD_EPISODE_KINDS
+
+    assert (EASY_EPISODE_KINDS, HARD_EPISODE_KINDS, EPISODE_KINDS) == (E.EASY_KINDS, E.HARD_KINDS, E.KINDS)
     eps = E.load_episodes("eval")
     table2 = E.filter_episodes(eps, "all", None, ["plain", "open_cabinet", "open_fridge", "closed_fridge"])
     easy = [e for e in eps if e["difficulty"] == "easy"]

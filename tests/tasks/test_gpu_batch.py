@@ -127,3 +127,27 @@ def test_velocity_reset_zeroes_only_the_masked_sub_scenes(mixed):
         assert torch.count_nonzero(v[mask]) == 0
         assert (v[~mask] != 0).all()
     mixed.reset(seed=1)  # leave the shared env as the other tests expect it
+
+
+def test_indexed_resets_rebuild_the_listed_episodes_without_growing_memory():
+    """Evaluation waves on the GPU: each indexed reset rebuilds the batch with the listed episodes
+    (other layouts), a partial auto-reset still works after it, and repeating waves does not grow
+    the GPU memory in use (ManiSkill issue 1157 reports a leak with eval reconfiguration)."""
+    e = gym.make("FetchRearrange-v0", num_envs=4, obs_mode="state", sim_backend="physx_cuda", split="eval",
+                 difficulty="hard", force_threshold=None)
+    try:
+        u = e.unwrapped
+        eps = u.episode_list(0)
+        used = []
+        for wave in range(6):
+            index = [4 * wave + b for b in range(4)]
+            e.reset(seed=wave, options={"episode_index": index})
+            assert [ep["id"] for ep in u.current_episodes] == [eps[i]["id"] for i in index]
+            for _ in range(3):
+                e.step(torch.zeros(4, 10, device=u.device))
+            e.reset(options={"env_idx": torch.tensor([1], device=u.device)})  # an auto-reset
+            torch.cuda.synchronize()
+            used.append(torch.cuda.mem_get_info()[1] - torch.cuda.mem_get_info()[0])
+        assert used[-1] - used[1] < 256 * 2**20, [u // 2**20 for u in used]  # MiB: no growth per wave
+    finally:
+        e.close()

@@ -33,10 +33,14 @@ def test_episode_index_plays_the_fixed_episode_list(env, eval_episodes):
     eps = u.episode_list(0)
     assert [e["id"] for e in eps] == [e["id"] for e in eval_episodes.values()]  # "all": the whole split
     for i in (0, 17, len(eps) - 1):
-        for seed in (0, 9):
+        poses = []
+        for seed in (0, 9, None):
             env.reset(seed=seed, options={"episode_index": [i]})
             assert u.current_episodes[0]["id"] == eps[i]["id"]
             assert u.layouts[0].seed == eps[i]["layout"]
+            poses.append(torch.cat([u.obj.pose.raw_pose[0], u.agent.robot.pose.raw_pose[0]]))
+        # what the episode leaves to chance (the object's yaw, ...) does not follow the reset seed
+        assert all(torch.equal(p, poses[0]) for p in poses)
     with pytest.raises(ValueError, match=f"episode_index {len(eps)} is out of range.*{len(eps)} eval episodes"):
         env.reset(options={"episode_index": [len(eps)]})
     with pytest.raises(ValueError, match="not both"):
@@ -196,8 +200,10 @@ def test_objects_in_closed_receptacles_are_enclosed(env, eval_episodes):
     u = env.unwrapped
     for kind, eps in sorted(by_kind.items()):
         for ep in eps[:2]:
-            env.reset(seed=0, options={"episodes": [ep]})
-            assert bool(u.obj_enclosed()[0]) == (kind in ("closed_fridge", "closed_cabinet")), (kind, ep["id"])
+            _, info = env.reset(seed=0, options={"episodes": [ep]})
+            closed = kind in ("closed_fridge", "closed_cabinet")
+            assert bool(u.obj_enclosed()[0]) == closed, (kind, ep["id"])
+            assert bool(info["receptacle_open"][0]) == (not closed), kind  # open surfaces count as open
     # pulling the drawer out brings its object out of the carcass; opening the door frees a fridge object
     for kind, joint in (("closed_cabinet", "drawer"), ("closed_fridge", "fridge")):
         env.reset(seed=0, options={"episodes": [by_kind[kind][0]]})

@@ -217,6 +217,21 @@ def test_resume_refuses_changed_settings_but_takes_a_longer_budget(tmp_path):
     assert longer.update == 5
 
 
+def test_a_checkpoint_from_before_a_new_config_key_resumes_under_its_default():
+    """A key added to the schema later (task.kinds, say) is missing from older checkpoints: it
+    compares as its default, which keeps the old behaviour, while a real change is still seen."""
+    from auxdistill.runner import config_changes, with_schema_defaults
+
+    new = with_schema_defaults({"task": {"name": "rearrange"}})
+    old = {k: v for k, v in new.items()}
+    old["task"] = {k: v for k, v in new["task"].items() if k not in ("kinds", "eval_easy_hard")}
+    assert config_changes(old, new) != []  # as stored, the missing keys look like changes
+    assert config_changes(with_schema_defaults(old), new) == []
+    old["task"]["receptacles"] = ["open", "fridge"]
+    assert config_changes(with_schema_defaults(old), new) == [
+        "task.receptacles: ['open', 'fridge'] -> ['open', 'fridge', 'cabinet']"]
+
+
 @pytest.mark.gpu
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
 def test_tiny_run_on_cuda(tmp_path):
