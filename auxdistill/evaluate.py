@@ -217,6 +217,7 @@ def write_eval_json(path: Path, step: int, checkpoint: str, split: str, results:
 def main(argv: Optional[List[str]] = None) -> None:
     from auxdistill.checkpoint import CheckpointError, load_checkpoint, resolve_checkpoint
     from auxdistill.config import ConfigError
+    from auxdistill.config.validate import check_task_difficulty
     from auxdistill.envs.factory import TaskLayout, make_env
 
     argv = sys.argv[1:] if argv is None else argv
@@ -250,9 +251,7 @@ def main(argv: Optional[List[str]] = None) -> None:
     episodes = cfg.scale.eval_episodes if ev.episodes is None else ev.episodes
     envs = cfg.scale.eval_envs if ev.envs is None else ev.envs
     try:
-        if ev.difficulty != "all" and cfg.task.env_id not in EASY_HARD_TASK_IDS:
-            raise ConfigError(f"difficulty={ev.difficulty}: {cfg.task.env_id} has no easy and hard episodes; "
-                              f"use difficulty=all")
+        check_task_difficulty("difficulty", cfg.task.env_id, ev.difficulty)
         check_episode_lists(cfg.task, ev.difficulty, episodes, (ev.split,), cfg.sim.toy_env)
     except ConfigError as exc:
         print(f"config error: {exc}", file=sys.stderr)

@@ -8,12 +8,13 @@
              otherwise pick -> place.
 
 A skill hands over to the next one when it succeeds as it was trained to (an open skill: the
-receptacle open (now, not once) and the arm back at rest; a pick skill: the object held and the arm back at rest,
-where the place skill's episodes start) or when its stage budget (the aux task's horizon in the
-paper) runs out; the last skill runs until the episode ends. Each skill sees the task one-hot it was trained with. The episodes, the
-per-split/difficulty summary and eval.json are those of auxdistill.evaluate (the same fixed easy
-and hard episode lists, in the same numbers), so the rows are comparable with the RL methods' rows. Output: <out>/<planner>/seed<k>/ run directories
-(docs/run_directory.md) that auxdistill-tables shows as Table 1 rows.
+receptacle open now, not once, and the arm back at rest; a pick skill: the object held and the
+arm back at rest, where the place skill's episodes start) or when its stage budget (the aux task's
+horizon in the paper) runs out; the last skill runs until the episode ends. Each skill sees the
+task one-hot it was trained with. The episodes, the per-split/difficulty summary and eval.json are
+those of auxdistill.evaluate (the same fixed easy and hard episode lists, in the same numbers), so
+the rows are comparable with the RL methods' rows. Output: <out>/<planner>/seed<k>/ run
+directories (docs/run_directory.md) that auxdistill-tables shows as Table 1 rows.
 
   python -m auxdistill.m3 [skills=results/table1_m3_skills] [out=results/table1_methods]
       [seeds=[0,1,2]] [planners=[m3,m3_oracle]] [episodes=N] [envs=N] [toy_env=true|false]

@@ -7,8 +7,9 @@ Task ids: the run lists its tasks [main, aux_1, ..., aux_N]; slot b runs task `t
 of that list and shows the one-hot index `onehot_index[b]` (normally equal; the RL Curriculum's
 second stage shows the main task under a fresh id). The one-hot width is `num_tasks_max`.
 
-reset(seed) -> (obs, info); step(action [B, 10] in [-1, 1]) -> (obs, reward, terminated,
-truncated, info). Finished slots reset automatically inside step(): the returned obs is the first
+reset(seed, options=None) -> (obs, info), where options={"episode_index": [i per slot]} starts
+the i-th episode of each slot's fixed episode list (episode_index_option checks it);
+step(action [B, 10] in [-1, 1]) -> (obs, reward, terminated, truncated, info). Finished slots reset automatically inside step(): the returned obs is the first
 observation of the new episode and `info["final_obs"]` holds the last observation of the finished
 one (same keys as obs; rows of unfinished slots are unspecified), so truncated episodes can be
 bootstrapped.
@@ -50,6 +51,25 @@ import torch
 
 RECEPTACLE_IDS = {"open": 0, "fridge": 1, "cabinet": 2}
 ACTION_DIM = 10  # 7 arm joint deltas, base forward velocity, base yaw rate, grip
+
+
+def episode_index_option(options: dict | None, num_envs: int, owner: str) -> list[int] | None:
+    """options["episode_index"] of a batched env's reset (one index >= 0 per slot: the position
+    of the episode to start in that slot's fixed episode list), checked; None when not given.
+    Any other option is refused, naming `owner`."""
+    options = dict(options or {})
+    unknown = sorted(set(options) - {"episode_index"})
+    if unknown:
+        raise ValueError(f"unknown reset options {unknown}: {owner} takes only 'episode_index'")
+    index = options.get("episode_index")
+    if index is None:
+        return None
+    index = [int(i) for i in torch.as_tensor(index).reshape(-1).tolist()]
+    if len(index) != num_envs:
+        raise ValueError(f"episode_index has {len(index)} entries for {num_envs} slots")
+    if min(index) < 0:
+        raise ValueError(f"episode_index holds a negative index ({min(index)})")
+    return index
 
 
 class BatchedTaskEnv(Protocol):

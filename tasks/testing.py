@@ -10,7 +10,8 @@ Dynamics (per sub-scene, hand-computable): ``t`` counts the steps of the episode
 ``x0`` ~ U(0, 1) is drawn from the episode seed. On step with action ``a``:
 ``t += 1``; ``reward = scale * (t + a[0])``; ``terminated = success = a[1] > 0.5``;
 ``truncated = t >= horizon``. ``reset(options={"episode_index": [i per sub-scene]})`` starts
-episode i of a fixed list instead: ``x0 = i / 1000``. Raw obs is ``[x0, t, scale, horizon]`` (float32); the contract
+episode i of a fixed list instead: ``x0 = i / 1000``. Raw obs is ``[x0, t, scale, horizon]``
+(float32); the contract
 "state" is that vector, "depth" (if asked) is an image filled with ``x0 + t``.
 
 Two registered variants play two different tasks: ``AuxDistillTestEnv-v0`` (horizon 5, scale 1)

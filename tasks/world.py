@@ -48,8 +48,9 @@ Physics: sim 60 Hz, control 20 Hz (3 substeps; SIM_FREQ / CONTROL_FREQ).
 kwargs (besides ManiSkill's num_envs, obs_mode, control_mode (only "suction_ctrl"), reward_mode,
 render_mode, sim_backend, reconfiguration_freq, sensor_configs, ...): task_names, split ("train" |
 "eval"), difficulty ("easy" | "hard" | "all"), receptacles (subset of the object receptacles, or
-None), kinds (subset of the episode kinds of tasks.episodes.KINDS, or None), camera_size (head camera resolution, default 64), force_threshold (newtons; "auto" = 30 kN
-on the train split and none on eval, as in the paper; None disables), target_frame ("start" |
+None), kinds (subset of the episode kinds of tasks.episodes.KINDS, or None), camera_size (head
+camera resolution, default 64), force_threshold (newtons; "auto" = 30 kN on the train split and
+none on eval, as in the paper; None disables), target_frame ("start" |
 "base", the frame of the target vectors in the state, see Observations), num_tasks_max (one-hot
 width), onehot_index (int or one per sub-scene), data_dir (episode cache root). Unknown kwargs, an
 unknown split / difficulty / task / obs_mode raise one clear error naming the problem.
@@ -173,7 +174,8 @@ class FetchHomeEnv(BaseEnv):
 
     def __init__(self, *args, robot_uids="fetch_suction", task_names: Optional[Sequence[str]] = None,
                  split: str = "train", difficulty: str = "all", receptacles: Optional[Sequence[str]] = None,
-                 kinds: Optional[Sequence[str]] = None, camera_size: int = 64, force_threshold: Any = "auto", target_frame: str = "start",
+                 kinds: Optional[Sequence[str]] = None, camera_size: int = 64, force_threshold: Any = "auto",
+                 target_frame: str = "start",
                  num_tasks_max: int = 1, onehot_index: Any = 0, data_dir: Optional[str] = None, num_envs: int = 1,
                  reconfiguration_freq: Optional[int] = None, control_mode: Optional[str] = None,
                  obs_mode: Optional[str] = None, **kwargs):
@@ -280,12 +282,16 @@ class FetchHomeEnv(BaseEnv):
                 self._by_layout[name].setdefault(e["layout"], []).append(i)
                 self._by_layout_category[name].setdefault((e["layout"], e["category"]), []).append(i)
 
+    def _spec_of(self, env: int):
+        """The task spec sub-env `env` runs."""
+        return self.unique_specs[self._task_of_env[env]]
+
     def _choose_episode(self, env: int, rng: np.random.RandomState, layout: Optional[int] = None,
                         category: Optional[int] = None):
         """An episode for sub-env `env`; on a built scene (layout and the built object's category
         given) one of that layout with that object where the task has one, since the episode's
         placement was checked for its object's size."""
-        spec = self.unique_specs[self._task_of_env[env]]
+        spec = self._spec_of(env)
         eps = self.episodes[spec.name]
         if layout is None:
             return eps[int(rng.randint(len(eps)))]
@@ -564,7 +570,7 @@ class FetchHomeEnv(BaseEnv):
         """The ordered episodes of sub-env `env`'s task for this env's split and difficulty (cache
         order: round-robin over the layouts, balanced over the episode kinds; see
         tasks.episodes.episode_plan). options={"episode_index": [...]} indexes into it."""
-        return self.episodes[self.unique_specs[self._task_of_env[env]].name]
+        return self.episodes[self._spec_of(env).name]
 
     def _indexed_episodes(self, index) -> list:
         """The episode dicts of options["episode_index"] (one index per sub-env)."""
@@ -575,15 +581,13 @@ class FetchHomeEnv(BaseEnv):
         for env, i in enumerate(index):
             eps = self.episode_list(env)
             if not 0 <= i < len(eps):
-                spec = self.unique_specs[self._task_of_env[env]].name
-                raise ValueError(f"episode_index {i} is out of range: task {spec} has {len(eps)} "
-                                 f"{self.split} episodes of difficulty {self.difficulty}")
+                raise ValueError(f"episode_index {i} is out of range: task {self._spec_of(env).name} has "
+                                 f"{len(eps)} {self.split} episodes of difficulty {self.difficulty}")
             out.append(eps[i])
         return out
 
     def _listed_episode_seed(self, env: int, ep: dict) -> int:
-        name = self.unique_specs[self._task_of_env[env]].name
-        return zlib.crc32(f"{self.split}/{name}/{ep['id']}".encode()) % 2**31
+        return zlib.crc32(f"{self.split}/{self._spec_of(env).name}/{ep['id']}".encode()) % 2**31
 
     def reset(self, seed=None, options=None):
         options = dict(options) if options else {}

@@ -60,6 +60,15 @@ def _at_least(key: str, value, low, what: str = "") -> None:
         raise ConfigError(f"{key}={value} must be >= {low}{what}")
 
 
+def check_task_difficulty(key: str, env_id: str, difficulty: str) -> None:
+    """ConfigError for difficulty easy / hard on a task without easy and hard episodes."""
+    from tasks.catalog import EASY_HARD_TASK_IDS
+
+    if difficulty != "all" and env_id not in EASY_HARD_TASK_IDS:
+        raise ConfigError(f"{key}={difficulty}: {env_id} has no easy and hard episodes "
+                          f"(only {', '.join(EASY_HARD_TASK_IDS)}); use {key}=all")
+
+
 def validate(cfg: DictConfig, known_env_ids: tuple[str, ...] | None = None) -> DictConfig:
     """Checks cross-field rules and freezes cfg. known_env_ids defaults to the tasks catalog."""
     from tasks.catalog import EASY_HARD_TASK_IDS, RGB_ONLY_TASK_IDS, TASK_IDS
@@ -82,9 +91,7 @@ def validate(cfg: DictConfig, known_env_ids: tuple[str, ...] | None = None) -> D
     _check_choice("task.env_id", cfg.task.env_id, known_env_ids)
     _check_choice("task.split", cfg.task.split, schema.SPLITS)
     _check_choice("task.difficulty", cfg.task.difficulty, schema.DIFFICULTIES)
-    if cfg.task.difficulty != "all" and cfg.task.env_id not in EASY_HARD_TASK_IDS:
-        raise ConfigError(f"task.difficulty={cfg.task.difficulty}: {cfg.task.env_id} has no easy and hard "
-                          f"episodes (only {', '.join(EASY_HARD_TASK_IDS)}); use task.difficulty=all")
+    check_task_difficulty("task.difficulty", cfg.task.env_id, cfg.task.difficulty)
     ratio = list(cfg.task.eval_easy_hard)
     if len(ratio) != 2 or min(ratio) < 1:
         raise ConfigError(f"task.eval_easy_hard={ratio} must be two integers >= 1 (easy : hard episodes)")

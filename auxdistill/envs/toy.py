@@ -17,7 +17,7 @@ from typing import Sequence
 
 import torch
 
-from tasks.api import ACTION_DIM, RECEPTACLE_IDS
+from tasks.api import ACTION_DIM, RECEPTACLE_IDS, episode_index_option
 from tasks.observations import depth_m_to_mm, depth_mm_to_m
 
 STATE_DIM = 20
@@ -229,11 +229,8 @@ class ToyTaskEnv:
             "receptacle_open": s["opened"].clone(),  # a toy receptacle never closes again
         }
 
-    def _reset_listed(self, index) -> None:
+    def _reset_listed(self, index: list) -> None:
         """Slot b starts episode index[b] of the fixed list (the run's generator is kept)."""
-        index = [int(i) for i in torch.as_tensor(index).reshape(-1).tolist()]
-        if len(index) != self.num_envs or min(index) < 0:
-            raise ValueError(f"episode_index needs {self.num_envs} indices >= 0, got {index}")
         kept = self._gen.get_state()
         for b, i in enumerate(index):
             self._gen.manual_seed(self._list_seed + i)
@@ -243,14 +240,11 @@ class ToyTaskEnv:
         self._gen.set_state(kept)
 
     def reset(self, seed: int | None = None, options: dict | None = None):
-        options = dict(options or {})
-        unknown = sorted(set(options) - {"episode_index"})
-        if unknown:
-            raise ValueError(f"unknown reset options {unknown}: the toy env takes only 'episode_index'")
+        index = episode_index_option(options, self.num_envs, "the toy env")
         if seed is not None:
             self._gen.manual_seed(seed)
-        if options.get("episode_index") is not None:
-            self._reset_listed(options["episode_index"])
+        if index is not None:
+            self._reset_listed(index)
         else:
             self._reset_slots(torch.ones(self.num_envs, dtype=torch.bool, device=self.device))
         info = self._plan_info()

@@ -6,7 +6,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from tasks.api import ACTION_DIM
+from tasks.api import ACTION_DIM, episode_index_option
 from tasks.multitask.envspec import env_flag
 
 # info keys copied from the world env, with their dtype and the default where an env lacks them.
@@ -108,20 +108,10 @@ class BatchedBase(gym.Env):
         return seeds
 
     def _episode_index(self, options: dict | None) -> list[int] | None:
-        """options["episode_index"] of a reset (one index >= 0 per slot: the position of the
-        episode to start in that slot's fixed episode list), checked; None when not given."""
-        options = dict(options or {})
-        unknown = sorted(set(options) - {"episode_index"})
-        if unknown:
-            raise ValueError(f"unknown reset options {unknown}: the multi-task env takes only 'episode_index'")
-        index = options.get("episode_index")
+        """tasks.api.episode_index_option, and every slot's env must keep a fixed episode list."""
+        index = episode_index_option(options, self.num_envs, "the multi-task env")
         if index is None:
             return None
-        index = [int(i) for i in torch.as_tensor(index).reshape(-1).tolist()]
-        if len(index) != self.num_envs:
-            raise ValueError(f"episode_index has {len(index)} entries for {self.num_envs} slots")
-        if min(index) < 0:
-            raise ValueError(f"episode_index holds a negative index ({min(index)})")
         refusing = sorted({e for e in self.slot_env_ids if not env_flag(e, "accepts_episode_index")})
         if refusing:
             raise ValueError(f"{refusing} take no episode_index (only world envs keep a fixed episode list)")
