@@ -111,8 +111,8 @@ class AuxDistillPPO:
                 teacher_mean[:, col, aux] = self.model.action_mean(tfeat)
         log_std = self.model.log_std
         return distill_loss(mean[:, m], log_std.expand_as(mean[:, m]), teacher_mean,
-                            log_std.detach().expand_as(teacher_mean), w, num_relevant,
-                            self.distill_kl_reduction)
+                            log_std.detach().expand_as(teacher_mean), w,
+                            kl_reduction=self.distill_kl_reduction, num_relevant=num_relevant)
 
     def loss(self, batch: Batch, share: float = 1.0, num_relevant=None):
         """Named loss terms and diagnostics for one minibatch (no optimizer step). When `batch`

@@ -3,8 +3,9 @@
     sum_i w_i(s_t) KL( pi(.|o_t, T_main) || stopgrad pi(.|o_t, T_i) )
 
 averaged over the main-task steps where at least one aux task is relevant. The KL is that of the
-full diagonal Gaussian over the action (summed over action dimensions) or, with
-kl_reduction="mean", its mean over the dimensions (the public reference's normalisation).
+full diagonal Gaussian over the action (kl_reduction="sum": summed over the action dimensions,
+Eq. 1 as written) or its mean over the dimensions ("mean": the public reference's normalisation,
+in which the paper's lambda values were chosen; method.distill_kl_reduction's default).
 The caller multiplies it by lambda (method.distill_coef)."""
 from __future__ import annotations
 
@@ -27,7 +28,7 @@ def relevant_steps(weights: torch.Tensor) -> torch.Tensor:
 
 
 def distill_loss(student_mean, student_log_std, teacher_mean, teacher_log_std, weights,
-                 num_relevant=None, kl_reduction: str = "sum"):
+                 *, kl_reduction: str, num_relevant=None):
     """student_*: [..., A] (main task id); teacher_*: [..., N, A] (one per aux task id), detached
     here; weights: [..., N] in {0, 1}. Returns the weighted KL averaged over relevant steps
     (0 when no step is relevant). num_relevant: the count to average over when these steps are

@@ -4,7 +4,7 @@ One chunk is one env's full rollout (ppo.rollout_steps steps) with the LSTM stat
 start; minibatches split the envs, so every sequence is re-unrolled from its stored state.
 
 With depth_storage="int16_mm" (ppo.depth_storage's default) depth is kept as int16 millimetres:
-half the bytes of float32 (18 GiB instead of 36 GiB at scale=paper) and lossless, because
+half the bytes of float32 (3 GiB instead of 6 GiB at scale=paper) and lossless, because
 ManiSkill's cameras (minimal shader) render depth as int16 millimetres, which the contract turns
 into float metres. Depth that is not whole millimetres would be rounded, so the storage refuses it
 (checked on the first step of each rollout) and names depth_storage="float32" as the fix."""

@@ -50,8 +50,10 @@ Where ManiSkill / this world forces a difference from the paper:
   * The appendix's indicator terms I_pick, I_place, I_open, I_grasp are paid once, on the step
     the event first happens (the world's pick_event / place_event convention). Paid every step,
     5 I_open would out-pay the success bonus and reward never returning the arm to rest.
-  * No per-step reward (`slack` 0): the paper gives none; the reference implementation
-    subtracts 0.005 per step in its aux tasks (and adds 0.005 in the main task, which we copy).
+  * No per-step reward (`slack` 0): the appendix writes each aux task's reward out in full, with
+    none; the reference implementation subtracts 0.005 per step in its aux tasks. The main task,
+    whose reward the paper does not write out, follows the reference, +0.005 per step included
+    (tasks/specs.py).
   * Success needs no explicit "stop" action (Habitat's skills end on success; here the episode
     ends on success through the env's termination).
   * Episodes end on success, at the horizon (truncation, so they can be bootstrapped) or, in the
@@ -399,6 +401,9 @@ class CategoryPickSpec(PickSpec):
     spawn_min: float = 0.0
     spawn_max: float = 2.0
     coordinate_sensor: bool = False
+
+    def fail(self, env):
+        return super().fail(env) | env.wrong_pick  # a grip at a distractor (tasks/category_pick.py)
 
     def initialize(self, env, env_idx, eps):
         if not hasattr(env, "distractors"):

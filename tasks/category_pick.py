@@ -18,8 +18,13 @@ Distractors: distractor j of a sub-scene whose target has category c has categor
 (c + 1 + 6 j) mod 20 (distinct, never c; fixed per built scene, like the target's). At every
 episode start one distractor goes on the target's receptacle and the others on random plain
 receptacles, at least 0.3 m (xy) from the target and from each other, resting upright at a random
-yaw. They are ordinary dynamic bodies (they can be pushed) but the suction grasp attaches only to
-the target, so picking "the wrong object" is impossible rather than penalised.
+yaw. They are ordinary dynamic bodies (they can be pushed). Gripping at a distractor is a wrong
+pick and ends the episode as a failure, as a wrong pick does in Habitat's pick task: on a step where
+nothing was held, grip > 0, the target did not attach and a distractor's centre is within the
+grasp distance (tasks.world.GRASP_DIST) of the ee. Without this the policy could try every object
+until the holding flag turns on, and the task would not need the category at all. info
+"wrong_pick" reports it. No reward term is added (the paper gives Category Pick Pick's reward);
+ending the episode forfeits the rest of it.
 
 kwargs besides the world's: `categories` (target category ids to keep, each in [0, 20); default
 all), `num_distractors` (0..19).
@@ -51,7 +56,7 @@ from mani_skill.utils.structs import Actor, Pose
 import tasks.aux_tasks  # noqa: F401  (the category / coordinate pick specs)
 from tasks import layout as L
 from tasks.objects import CATEGORIES, NUM_CATEGORIES
-from tasks.world import FetchHomeEnv, STATE_DIM
+from tasks.world import GRASP_DIST, FetchHomeEnv, STATE_DIM
 
 CATEGORY_TASKS = ("category_pick", "coordinate_pick")
 NUM_DISTRACTORS = 3
@@ -134,6 +139,7 @@ class FetchCategoryPickEnv(FetchHomeEnv):
         self._coord_mask = torch.tensor([self.unique_specs[k].coordinate_sensor for k in self._task_of_env],
                                         dtype=torch.bool, device=self.device)
         self.distractor_pos = torch.zeros(self.num_envs, self.num_distractors, 3, device=self.device)
+        self.wrong_pick = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
 
     # ------------------------------------------------------------------------------------------
     def _distractor_layout(self, i: int, rng) -> list:
@@ -164,6 +170,7 @@ class FetchCategoryPickEnv(FetchHomeEnv):
 
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
         super()._initialize_episode(env_idx, options)
+        self.wrong_pick[env_idx] = False
         if not self.num_distractors:
             return
         idx = env_idx.cpu().numpy().tolist()
@@ -182,6 +189,24 @@ class FetchCategoryPickEnv(FetchHomeEnv):
         self._invalidate()  # (on GPU, ManiSkill's reset applies these poses after this hook)
 
     # ------------------------------------------------------------------------------------------
+    def _holding_anything(self) -> torch.Tensor:
+        return self.holding_obj | self.holding_fridge | self.holding_drawer
+
+    def _step_action(self, action):
+        free = ~self._holding_anything()  # before this step's grasp update
+        a = super()._step_action(action)
+        if action is None or not self.num_distractors:
+            return a
+        d = torch.stack([actor.pose.p for actor in self.distractors], 1) - self.ee_pos[:, None]  # [B, K, 3]
+        at_distractor = (torch.linalg.norm(d, dim=2) < GRASP_DIST).any(1)
+        self.wrong_pick = free & (a[:, 9] > 0) & ~self._holding_anything() & at_distractor
+        return a
+
+    def evaluate(self) -> dict:
+        info = super().evaluate()
+        info["wrong_pick"] = self.wrong_pick.clone()
+        return info
+
     def _get_obs_extra(self, info: dict):
         extra = super()._get_obs_extra(info)
         state = extra["state"].clone()

@@ -73,9 +73,10 @@ class AuxConfig:
 class MethodConfig:
     name: str = "auxdistill"
     distill_coef: float = 0.1  # lambda in the paper's Eq. 1
-    # The KL over the action: "sum" (the full diagonal-Gaussian KL, Eq. 1 as written) or "mean"
-    # over the action dimensions (the public reference's normalisation: lambda acts 1/10 as strongly).
-    distill_kl_reduction: str = "sum"
+    # The KL over the action: "mean" over the 10 action dimensions (the public reference's
+    # normalisation, the one the paper's lambda values (0.1; Table 4's 0.01 .. 1.0) were chosen in)
+    # or "sum" (the full diagonal-Gaussian KL, Eq. 1 as written: a lambda acts 10x as strongly).
+    distill_kl_reduction: str = "mean"
     train_aux_tasks: bool = True  # False: monolithic RL, every env on the main task
     # RL Curriculum: fraction of the step budget spent on the aux tasks alone before the main
     # task is trained alone under a new task id with a restarted lr schedule. 0 disables it.

@@ -58,6 +58,7 @@ def test_sweep_file_composes(name, scale):
 def test_defaults_are_the_paper_hyperparameters():
     cfg = compose_train([])
     assert cfg.method.name == "auxdistill" and cfg.method.distill_coef == 0.1
+    assert cfg.method.distill_kl_reduction == "mean"  # the normalisation the paper's lambda was set in
     assert (cfg.ppo.gamma_main, cfg.ppo.gamma_aux) == (0.999, 0.99)
     assert (cfg.ppo.value_coef, cfg.ppo.entropy_coef, cfg.ppo.lr) == (0.5, 0.001, 3e-4)
     assert cfg.ppo.popart_beta == 3e-4 and cfg.ppo.rollout_steps == 128
@@ -71,6 +72,7 @@ def test_scale_sets_budget_and_model_in_one_place():
     assert paper.scale.total_steps == 475_000_000
     assert paper.policy.visual_encoder == "resnet50" and paper.policy.hidden_size == 512
     assert paper.obs.mode == "depth" and paper.obs.camera_size == 256
+    assert paper.scale.envs_per_task * 6 == 192  # the paper's 24 envs on each of 8 GPUs
     # A command-line override still beats the scale preset.
     custom = compose_train(["scale=paper", "policy.hidden_size=64"])
     assert custom.policy.hidden_size == 64

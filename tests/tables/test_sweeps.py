@@ -98,6 +98,7 @@ def test_sweep_settings_follow_the_paper():
     assert {c.obs.mode for c in by_variant.values()} == {"rgb"}  # the paper's RGB; the target is a category
     # 2e-4 decayed over 200M steps of a 140M-step run
     assert {(c.ppo.lr, round(c.ppo.lr_decay_horizon * 140)) for c in by_variant.values()} == {(2e-4, 200)}
+    assert {(c.ppo.gamma_main, c.ppo.gamma_aux) for c in by_variant.values()} == {(0.99, 0.99)}  # coordinate pick's
     assert {_compose(j).obs.mode for j in sweep_jobs("table3_category_pick", "paper")} == {"rgb"}  # beats scale's depth
     t2 = [_compose(j) for j in sweep_jobs("table2_aux_sets", "cpu")]
     assert {c.task.name for c in t2} == {"rearrange_fridge"} and {c.method.name for c in t2} == {"auxdistill"}

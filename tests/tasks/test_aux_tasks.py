@@ -8,6 +8,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from mani_skill.utils.structs import Pose
 
 import tasks.envs  # noqa: F401  (registers the env ids)
 from tasks import aux_tasks as A
@@ -157,6 +158,26 @@ def test_category_pick_observations_and_distractors(envs):
                 assert np.linalg.norm(pts[i] - pts[j]) >= CP.MIN_SEPARATION - 1e-4
         for d in u.distractors:
             assert float(d.pose.p[0, 2]) > 0.5  # on a receptacle surface, not the floor
+
+
+@pytest.mark.parametrize("grip", [1.0, -1.0])
+def test_a_grip_at_a_distractor_ends_the_category_pick_episode_as_a_failure(envs, grip):
+    """A distractor held just under the ee: a step with grip on is a wrong pick (failure, episode
+    over), the same step with grip off is nothing; the target is out of reach throughout."""
+    env = envs("FetchCategoryPick-v0")
+    u = env.unwrapped
+    _, info = env.reset(seed=3)
+    assert not bool(info["wrong_pick"][0])
+    ee = u.ee_pos[0].clone()
+    assert float(torch.linalg.norm(u.obj_pos[0] - ee)) > 3 * W.GRASP_DIST
+    u.distractors[0].set_pose(Pose.create_from_pq((ee + torch.tensor([0.0, 0.0, -0.08]))[None]))
+    u._invalidate()
+    action = torch.zeros(10)
+    action[9] = grip
+    _, _, terminated, _, info = env.step(action)
+    wrong = grip > 0
+    assert bool(info["wrong_pick"][0]) == wrong and bool(info["fail"][0]) == wrong
+    assert bool(terminated[0]) == wrong and not bool(info["success"][0]) and not bool(u.holding_obj[0])
 
 
 @pytest.mark.parametrize("env_id", list(AUX_IDS))

@@ -17,7 +17,7 @@ def test_equals_torch_kl_divergence_on_random_inputs():
     tm, tl = torch.randn(T, B, N, A), torch.randn(T, B, N, A) * 0.3
     w = (torch.rand(T, B, N) > 0.5).float()
     w[0, 0] = 0.0  # at least one step with nothing relevant
-    got = distill_loss(sm, sl, tm, tl, w)
+    got = distill_loss(sm, sl, tm, tl, w, kl_reduction="sum")
     p = Independent(Normal(sm.unsqueeze(-2).expand_as(tm), sl.exp().unsqueeze(-2).expand_as(tm)), 1)
     q = Independent(Normal(tm, tl.exp()), 1)
     kl = kl_divergence(p, q)  # [T, B, N], summed over the action dims
@@ -30,7 +30,7 @@ def test_gradient_reaches_only_the_student():
     sm = torch.randn(6, 10, requires_grad=True)
     tm = torch.randn(6, 2, 10, requires_grad=True)
     ls = torch.zeros(10, requires_grad=True)
-    loss = distill_loss(sm, ls.expand(6, 10), tm, ls.expand(6, 2, 10), torch.ones(6, 2))
+    loss = distill_loss(sm, ls.expand(6, 10), tm, ls.expand(6, 2, 10), torch.ones(6, 2), kl_reduction="mean")
     loss.backward()
     assert sm.grad is not None and sm.grad.abs().sum() > 0
     assert tm.grad is None
@@ -38,7 +38,7 @@ def test_gradient_reaches_only_the_student():
 
 def test_zero_when_no_step_is_relevant():
     sm, tm = torch.randn(5, 10, requires_grad=True), torch.randn(5, 3, 10)
-    loss = distill_loss(sm, torch.zeros(5, 10), tm, torch.zeros(5, 3, 10), torch.zeros(5, 3))
+    loss = distill_loss(sm, torch.zeros(5, 10), tm, torch.zeros(5, 3, 10), torch.zeros(5, 3), kl_reduction="mean")
     assert loss.item() == 0.0
     loss.backward()
     assert sm.grad.abs().sum() == 0
@@ -99,7 +99,8 @@ def test_algorithm_teacher_branch_gets_no_gradient(tmp_path, plan, obs):
     feat2, _ = ref.forward_seq(batch.obs, batch.hidden, batch.starts)
     mean2 = ref.action_mean(feat2)[:, m]
     w = r.relevance(batch.plan_receptacle[:, m], batch.plan_picked[:, m], batch.plan_opened[:, m])
-    d2 = distill_loss(mean2, ref.log_std.expand_as(mean2), tmean, ref.log_std.detach().expand_as(tmean), w)
+    d2 = distill_loss(mean2, ref.log_std.expand_as(mean2), tmean, ref.log_std.detach().expand_as(tmean), w,
+                      kl_reduction=r.algo.distill_kl_reduction)
     torch.testing.assert_close(d, d2)
     d2.backward()
     for n, p in ref.named_parameters():
@@ -128,7 +129,7 @@ def test_mean_reduction_divides_the_kl_by_the_action_size():
     A, k = 10, 0.125  # means 0.5 apart at unit std: KL per dimension 0.5^2 / 2
     sm, tm = torch.zeros(4, A), torch.full((4, 2, A), 0.5)
     w = torch.tensor([[1.0, 0.0], [0.0, 1.0], [0.0, 0.0], [1.0, 0.0]])
-    full = distill_loss(sm, torch.zeros(4, A), tm, torch.zeros(4, 2, A), w)
+    full = distill_loss(sm, torch.zeros(4, A), tm, torch.zeros(4, 2, A), w, kl_reduction="sum")
     mean = distill_loss(sm, torch.zeros(4, A), tm, torch.zeros(4, 2, A), w, kl_reduction="mean")
     assert full.item() == pytest.approx(A * k) and mean.item() == pytest.approx(k)
 
