@@ -57,6 +57,7 @@ import tasks.aux_tasks  # noqa: F401  (the category / coordinate pick specs)
 from tasks import layout as L
 from tasks.objects import CATEGORIES, NUM_CATEGORIES
 from tasks.world import GRASP_DIST, FetchHomeEnv, STATE_DIM
+from tasks.world.scene import object_builder
 
 CATEGORY_TASKS = ("category_pick", "coordinate_pick")
 NUM_DISTRACTORS = 3
@@ -130,7 +131,7 @@ class FetchCategoryPickEnv(FetchHomeEnv):
             self.distractors.append(Actor.merge(parts, f"distractor_{j}"))
 
     def _build_distractor(self, i, cat, j):
-        b = self._object_builder(i, cat, sapien.Pose([0.5 * j, 0, 3.0 + i]))
+        b = object_builder(self.scene, i, cat, sapien.Pose([0.5 * j, 0, 3.0 + i]))
         return b.build(name=f"distractor_{j}_{i}")
 
     def _after_reconfigure(self, options):

@@ -26,7 +26,7 @@ NAV_MARGIN = 1.75  # distance from walls of the navigable rectangle (robot centr
 WALL_THICK = 0.1
 WALL_HEIGHT = 1.3
 
-# Fixed fridge / cabinet internals (local frame, see tasks/world.py for the articulation build).
+# Fixed fridge / cabinet internals (local frame, see tasks/world/scene.py for the articulation build).
 FRIDGE_SHELF_Z = 0.80  # top of the shelf objects stand on
 FRIDGE_WALL = 0.04
 FRIDGE_DOOR_T = 0.05
@@ -171,7 +171,7 @@ def approach_pose(lay: Layout, kind: str, lateral: float = 0.0, standoff: float 
     its centre `standoff` + `extra` in front of the piece's front face."""
     p = lay.pieces[kind]
     xy = p.to_world(np.array([p.size[0] / 2 + standoff + extra, lateral]))
-    return np.array([xy[0], xy[1], _wrap(p.yaw + math.pi)])
+    return np.array([xy[0], xy[1], wrap_angle(p.yaw + math.pi)])
 
 
 def pre_approach_pose(lay: Layout, kind: str, lateral: float = 0.0) -> np.ndarray:
@@ -179,10 +179,11 @@ def pre_approach_pose(lay: Layout, kind: str, lateral: float = 0.0) -> np.ndarra
     p = lay.pieces[kind]
     # distance from the wall face to the nav box = NAV_MARGIN; piece centre is size[0]/2 from it
     xy = p.to_world(np.array([NAV_MARGIN + 0.05 - p.size[0] / 2, lateral]))
-    return np.array([xy[0], xy[1], _wrap(p.yaw + math.pi)])
+    return np.array([xy[0], xy[1], wrap_angle(p.yaw + math.pi)])
 
 
-def _wrap(a):
+def wrap_angle(a):
+    """An angle (float, numpy array or torch tensor) wrapped into [-pi, pi)."""
     return (a + math.pi) % (2 * math.pi) - math.pi
 
 

@@ -13,16 +13,12 @@ import math
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from tasks import episodes as E
 from tasks import layout as L
 from tasks import world as W
+from tasks.layout import wrap_angle
 
 STANDOFF = {"counter": 0.52, "table": 0.50, "side_table": 0.45, "fridge": 0.55, "cabinet": 0.55}
 HANDLE_STANDOFF = {"fridge": 0.62, "cabinet": 0.55}
-
-
-def _wrap(a):
-    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
 class ArmIK:
@@ -107,8 +103,8 @@ class RearrangeOracle:
         if dist > 0.04:
             heading = math.atan2(d[1], d[0])
             if reverse:
-                heading = _wrap(heading + math.pi)
-            err = _wrap(heading - base[2])
+                heading = wrap_angle(heading + math.pi)
+            err = wrap_angle(heading - base[2])
             if abs(err) > 0.25 and dist > 0.15:
                 return 0.0, float(np.clip(2.5 * err / W.BASE_YAW_SCALE, -1, 1)), False
             v = min(vmax, 1.5 * dist) * (-1 if reverse else 1)
@@ -117,7 +113,7 @@ class RearrangeOracle:
             return float(v), float(np.clip(2.0 * err / W.BASE_YAW_SCALE, -1, 1)), False
         if goal_yaw is None:
             return 0.0, 0.0, True
-        err = _wrap(goal_yaw - base[2])
+        err = wrap_angle(goal_yaw - base[2])
         if abs(err) > 0.03:
             return 0.0, float(np.clip(2.5 * err / W.BASE_YAW_SCALE, -1, 1)), False
         return 0.0, 0.0, True
@@ -262,11 +258,11 @@ class RearrangeOracle:
             else:
                 done = float(e.fridge_qpos[0]) >= 1.38
                 h = e.fridge_handle_pos()[0].cpu().numpy()
-                hinge = e.fridge_hinge[0].cpu().numpy()
-                sgn = float(e.fridge_sign[0])
+                hinge = e.geom.fridge_hinge[0].cpu().numpy()
+                sgn = float(e.geom.fridge_sign[0])
                 ee = e.ee_pos[0].cpu().numpy()
                 r = ee[:2] - hinge[:2]
-                rad = float(e.fridge_handle_radius[0])  # stay on the handle's circle
+                rad = float(e.geom.fridge_handle_radius[0])  # stay on the handle's circle
                 ang = math.atan2(r[1], r[0]) + sgn * 0.12  # a point ahead of the ee on it
                 target = np.array([hinge[0] + rad * math.cos(ang), hinge[1] + rad * math.sin(ang), h[2]])
                 qf = q.copy()
@@ -279,7 +275,7 @@ class RearrangeOracle:
                 rel = h[:2] - base[:2]
                 dist = float(np.linalg.norm(rel))
                 fwd = -0.2 if dist < 0.65 else (-0.08 if dist < 0.8 else 0.0)  # make room for the arc
-                yaw = float(np.clip(1.5 * _wrap(math.atan2(rel[1], rel[0]) - base[2]) / W.BASE_YAW_SCALE, -0.5, 0.5))
+                yaw = float(np.clip(1.5 * wrap_angle(math.atan2(rel[1], rel[0]) - base[2]) / W.BASE_YAW_SCALE, -0.5, 0.5))
             if done or not held:
                 sub["phase"], sub["t"] = 2, 0
                 self.grip = -1.0

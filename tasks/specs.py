@@ -1,5 +1,5 @@
 """Tasks as data: a TaskSpec says how a sub-scene's episode starts, how it is rewarded, when it succeeds
-or fails, its horizon and its plan stages. FetchHomeEnv (tasks/world.py) evaluates any mix of specs,
+or fails, its horizon and its plan stages. FetchHomeEnv (tasks/world/) evaluates any mix of specs,
 one per sub-scene, with batched tensor ops (`torch.where` over the sub-scenes of each spec).
 
 Reward terms are reusable functions of the env (all batched [B]):

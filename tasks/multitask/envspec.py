@@ -1,5 +1,5 @@
 """What the multi-task env knows about one env id: the module that registers it, whether it is a
-world env (tasks/world.py) or takes the world's keyword arguments, its registered horizon, and the
+world env (tasks/world/) or takes the world's keyword arguments, its registered horizon, and the
 keyword arguments it is built with."""
 from __future__ import annotations
 
@@ -51,7 +51,7 @@ def env_module(env_id: str) -> str | None:
 
 
 def is_world_env(env_id: str) -> bool:
-    """A world env (tasks/world.py): a catalog id or a class with a default task spec."""
+    """A world env (tasks/world/): a catalog id or a class with a default task spec."""
     return env_id in TASK_IDS or getattr(entry_object(env_id), "default_task", None) is not None
 
 

@@ -7,13 +7,12 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import textwrap
 from pathlib import Path
 
 import pytest
 from hydra.core.object_type import ObjectType
 
-from auxdistill.rundir import (FAILED, StatusCallback, StatusError, read_status, record_status,
+from auxdistill.rundir import (FAILED, StatusError, read_status, record_status,
                                write_status)
 from auxdistill.tables.cli import main as tables_main
 

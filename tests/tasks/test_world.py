@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from tasks import world as W
+from tasks.layout import wrap_angle
 from tasks.observations import STATE_DIM, depth_m_to_mm, depth_mm_to_m, obs_shapes, to_contract_obs
 
 
@@ -99,12 +100,12 @@ def test_target_frame_base_turns_with_the_robot():
         u = e.unwrapped
         s = to_contract_obs(obs)["state"][0]
         yaw, yaw0 = float(u.robot_qpos[0, 2]), float(u.base_start[0, 2])
-        assert abs(W._wrap(torch.tensor(yaw - yaw0))) > 0.3  # the robot really turned
+        assert abs(wrap_angle(torch.tensor(yaw - yaw0))) > 0.3  # the robot really turned
         for sl, target in ((slice(0, 3), u.obj_start[0]), (slice(3, 6), u.goal_pos[0])):
             v = target - u.ee_pos[0]
             assert torch.allclose(s[sl], _rotate_into(yaw, v), atol=1e-4)
             assert not torch.allclose(s[sl], _rotate_into(yaw0, v), atol=1e-2)
-        assert abs(float(s[19]) - float(W._wrap(torch.tensor(yaw - yaw0)))) < 1e-4
+        assert abs(float(s[19]) - float(wrap_angle(torch.tensor(yaw - yaw0)))) < 1e-4
     finally:
         e.close()
     with pytest.raises(ValueError, match="unknown target_frame 'ee'"):
@@ -179,15 +180,15 @@ def test_an_enclosed_object_cannot_be_grasped(env):
     u = env.unwrapped
     a = np.zeros(10, dtype=np.float32)
     a[9] = 1.0
-    saved = u.cabinet_box.clone()
+    saved = u.geom.cabinet_box.clone()
     _put_object_at_ee(u)
-    u.cabinet_box[0, :2] = u.obj_pos[0, :2]  # a carcass around the object, as if it sat inside
-    u.cabinet_box[0, 6] = 3.0
+    u.geom.cabinet_box[0, :2] = u.obj_pos[0, :2]  # a carcass around the object, as if it sat inside
+    u.geom.cabinet_box[0, 6] = 3.0
     assert u.obj_enclosed()[0]
     env.step(a)
     assert not u.holding_obj[0]
     env.reset(seed=5)  # the same again outside the carcass: attached
-    u.cabinet_box.copy_(saved)
+    u.geom.cabinet_box.copy_(saved)
     _put_object_at_ee(u)
     env.step(a)
     assert u.holding_obj[0]
@@ -213,7 +214,7 @@ def test_objects_in_closed_receptacles_are_enclosed(env, eval_episodes):
         if joint == "drawer":  # the object rides in the drawer
             from mani_skill.utils.structs import Pose
 
-            p = u.obj.pose.p + 0.45 * u.cabinet_axis
+            p = u.obj.pose.p + 0.45 * u.geom.cabinet_axis
             u.obj.set_pose(Pose.create_from_pq(p, u.obj.pose.q))
             u._invalidate()
         assert not u.obj_enclosed()[0], kind

@@ -163,7 +163,6 @@ def test_nan_loss_stops_with_clear_message_and_keeps_checkpoint(tmp_path):
     cfg = tiny_cfg([STEPS3])
     run = tmp_path / "nan"
     r = make_runner(cfg, run)
-    calls = {"n": 0}
 
     def poison(u):
         if u == 1:  # after the first good update and its checkpoint, corrupt the env's rewards

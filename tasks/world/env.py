@@ -1,77 +1,7 @@
-"""FetchHomeEnv: the Fetch home-rearrangement world (ManiSkill3 BaseEnv), hosting one task per sub-scene.
-
-Scene (per sub-scene, built from primitives; see tasks/layout.py): walls, counter, table, side table,
-two obstacles, a cabinet carcass and a fridge carcass as ONE static actor; a fridge articulation
-(fixed root + hinged door with a handle), a cabinet articulation (fixed root + sliding drawer with a
-handle), one target object (category from tasks/objects.py), a goal marker (visual only, hidden
-from the robot's camera) and ManiSkill's Fetch. Every sub-scene has this same topology; sub-scenes
-differ by poses and sizes (each sub-scene's actors are built with set_scene_idxs and merged, as
-ManiSkill's own scene builders do), so physx_cuda batched views work. The fridge and drawer joints
-carry a stiff PD drive whose target is latched, so they never move on their own (settled); holding
-a handle moves the drive target.
-
-Robot and action: the env's action space is 10-D in [-1, 1]: 7 arm joint deltas (x 0.1 rad, on a
-target-accumulating PD controller so the arm does not sag), base forward velocity (x 1 m/s), base
-yaw rate (x 1.5 rad/s), grip. It is expanded to the 13-D `suction_ctrl` controller of the
-`fetch_suction` agent (torso and head held at fixed absolute targets, the fingers open).
-
-Suction grasp (batched tensors, no per-sub-env loop): after each control step, where grip > 0 and
-nothing is held, the ee (gripper_link) attaches to the object if within GRASP_DIST (0.15 m), else to
-the fridge or drawer handle if within GRASP_DIST; grip <= 0 releases. The object cannot be grasped
-while it is enclosed: inside the fridge with the door below FRIDGE_OPEN_THRESHOLD, or inside the
-cabinet carcass (the drawer not pulled out far enough to bring it out); the gripper passes through
-the door and drawer panels (it ignores their collisions so that it can hold a handle), so without
-this rule it could take the object through a closed door. A held object follows the ee
-kinematically (its grasp-time pose relative to the ee is kept; velocities zeroed). A held handle
-drives its joint: the ee's motion since the last step is projected onto the handle's direction of
-motion (drawer: its slide axis, the grip breaks when the ee is more than HANDLE_BREAK_DIST from
-the handle) or the door turns by the change of the ee's bearing about the hinge (the grip breaks when
-the ee's distance from the hinge axis differs from the handle's by more than HANDLE_BREAK_DIST); the
-joint's drive target moves by that amount (limited per step).
-
-Tasks: each sub-scene runs one task spec (tasks/specs.py; `task_names=[...]`, one per sub-scene or
-one for all). The spec samples the episode (from the versioned episode cache, tasks/episodes.py),
-sets its start state, and gives reward, success, failure, horizon and plan stages.
-
-Episodes and layouts: a sub-scene's layout (room, furniture sizes and poses) and object category are
-fixed when the scene is built; resets in between draw episodes of that layout and, where the task
-has them, of that object category (placements are checked per object size). On CPU (num_envs=1)
-the default reconfiguration_freq is 1 (a new layout every episode; a rebuild costs ~0.1 s); a
-seeded reset rebuilds (unless options["reconfigure"] is given), so `reset(seed=s)` fully
-determines the episode; `reset(options=
-{"episodes": [ep, ...]})` runs given episodes (rebuilding when the layout or category differs),
-`reset(options={"episode_index": [i, ...]})` the i-th episodes of each sub-env's `episode_list`. On
-GPU (num_envs > 1) the default is 0 (layouts fixed for the run, one per sub-scene).
-
-Physics: sim 60 Hz, control 20 Hz (3 substeps; SIM_FREQ / CONTROL_FREQ).
-
-kwargs (besides ManiSkill's num_envs, obs_mode, control_mode (only "suction_ctrl"), reward_mode,
-render_mode, sim_backend, reconfiguration_freq, sensor_configs, ...): task_names, split ("train" |
-"eval"), difficulty ("easy" | "hard" | "all"), receptacles (subset of the object receptacles, or
-None), kinds (subset of the episode kinds of tasks.episodes.KINDS, or None), camera_size (head
-camera resolution, default 64), force_threshold (newtons; "auto" = 30 kN on the train split and
-none on eval, as in the paper; None disables), target_frame ("start" |
-"base", the frame of the target vectors in the state, see Observations), num_tasks_max (one-hot
-width), onehot_index (int or one per sub-scene), data_dir (episode cache root). Unknown kwargs, an
-unknown split / difficulty / task / obs_mode raise one clear error naming the problem.
-
-Observations (`obs_mode` "state" or a camera mode "depth" / "rgb" / "rgb+depth" / "rgbd"): the
-agent part is empty; `extra` holds "state" [B, 20] (ee->object-start 3, ee->goal 3, holding 1,
-ee->rest 3, arm joints 7, base egomotion 3 -- the two target vectors (targets fixed at episode
-start) expressed in the robot's start frame, or with target_frame="base" in its current base frame,
-ee->rest in the current base frame, egomotion (dx, dy, dyaw) of the base in its start frame) and
-"task_onehot" [B, num_tasks_max]. With a camera mode the head depth/RGB camera (camera_size^2) is
-in sensor_data["fetch_head"].
-`tasks.observations.to_contract_obs(raw_obs)` (also `env.contract_obs(raw_obs)`) maps any of these
-raw observations to the learner's contract keys (tasks/api.py).
-
-info (every step and at reset; tensors [B]): success, fail, picked, opened, placed, holding,
-plan_receptacle (0 open, 1 fridge, 2 cabinet: where the object started), plan_picked (sticky),
-plan_opened (sticky; True when the receptacle started open), plan_holding, plan_stage, ee_at_rest
-(the end-effector within the rest tolerance), receptacle_open (the object's receptacle open now, not
-sticky; True for open surfaces; with ee_at_rest and holding, the skills' success), task_id,
-stage_steps, force (max contact force on the robot, when a force threshold is set).
-"""
+"""FetchHomeEnv, the home world's ManiSkill env (see the package docstring, tasks/world/__init__.py):
+construction and checks, scene loading, episodes and resets, the action, per-step progress,
+evaluation, rewards and observations. The scene's bodies are built in tasks/world/scene.py, the
+grasp in tasks/world/grasp.py, the state reads in tasks/world/state.py."""
 from __future__ import annotations
 
 import gc
@@ -83,10 +13,7 @@ import numpy as np
 import sapien
 import torch
 
-from mani_skill.agents.controllers import (PDBaseForwardVelControllerConfig, PDJointPosControllerConfig,
-                                           PDJointPosMimicControllerConfig)
-from mani_skill.agents.registration import register_agent
-from mani_skill.agents.robots.fetch.fetch import FETCH_WHEELS_COLLISION_BIT, Fetch
+from mani_skill.agents.robots.fetch.fetch import FETCH_WHEELS_COLLISION_BIT
 from mani_skill.envs.sapien_env import BaseEnv
 from mani_skill.sensors.camera import CameraConfig
 from mani_skill.utils import sapien_utils
@@ -97,22 +24,14 @@ from mani_skill.utils.structs.types import GPUMemoryConfig, SimConfig
 
 from tasks import episodes as E
 from tasks import layout as L
+from tasks.layout import wrap_angle
 from tasks.objects import CATEGORIES
+from tasks.world.grasp import GRASP_DIST, HANDLE_COLLISION_BIT, SuctionGrasp
+from tasks.world.robot import ARM_REST, EE_REST_BASE, GRIPPER_LINKS, HEAD_TILT, TORSO, SuctionFetch
+from tasks.world.scene import (LayoutGeometry, build_cabinet, build_fridge, build_goal_marker, build_object,
+                               build_static)
+from tasks.world.state import WorldState
 
-GRASP_DIST = 0.15
-HANDLE_COLLISION_BIT = 28
-GRIPPER_LINKS = ("gripper_link", "l_gripper_finger_link", "r_gripper_finger_link", "wrist_roll_link")
-HANDLE_BREAK_DIST = 0.4
-FRIDGE_OPEN_THRESHOLD = 1.22
-DRAWER_OPEN_THRESHOLD = 0.45
-TORSO = 0.30
-HEAD_TILT = 0.65
-# arm rest configuration (shoulder_pan, shoulder_lift, upperarm_roll, elbow_flex, forearm_roll,
-# wrist_flex, wrist_roll): ee in front of the body above the base, clear of furniture
-ARM_REST = (1.32, 1.40, -0.20, 1.72, 0.0, 1.66, 0.0)
-BASE_YAW_SCALE = 1.5
-MAX_DRAWER_STEP = 0.05
-MAX_DOOR_STEP = 0.12
 STATE_DIM = 20
 SIM_FREQ, CONTROL_FREQ = 60, 20  # 3 physics substeps per control step
 CAMERA_MODES = ("depth", "rgb", "rgb+depth", "rgbd", "sensor_data")
@@ -122,49 +41,15 @@ OBS_MODES = ("state", "state_dict", "none") + CAMERA_MODES
 TARGET_FRAMES = ("start", "base")
 
 
-@register_agent()
-class SuctionFetch(Fetch):
-    """ManiSkill's Fetch with one head camera and the `suction_ctrl` controller (arm target-delta
-    joint PD, open fingers, torso/head at absolute targets, base forward/yaw velocity)."""
-
-    uid = "fetch_suction"
-    camera_size = 64
-
-    @property
-    def _sensor_configs(self):
-        return [CameraConfig(uid="fetch_head", pose=Pose.create_from_pq([0, 0, 0], [1, 0, 0, 0]),
-                             width=self.camera_size, height=self.camera_size, fov=1.6, near=0.01, far=10,
-                             entity_uid="head_camera_link")]
-
-    @property
-    def _controller_configs(self):
-        arm = PDJointPosControllerConfig(self.arm_joint_names, -0.1, 0.1, self.arm_stiffness, self.arm_damping,
-                                         self.arm_force_limit, use_delta=True, use_target=True)
-        grip = PDJointPosMimicControllerConfig(self.gripper_joint_names, -0.01, 0.05, self.gripper_stiffness,
-                                               self.gripper_damping, self.gripper_force_limit,
-                                               mimic={"r_gripper_finger_joint": {"joint": "l_gripper_finger_joint"}})
-        body = PDJointPosControllerConfig(self.body_joint_names, None, None, 1e5, 1e4, 1e5, normalize_action=False)
-        base = PDBaseForwardVelControllerConfig(self.base_joint_names, lower=[-1, -BASE_YAW_SCALE],
-                                                upper=[1, BASE_YAW_SCALE], damping=1000, force_limit=500)
-        return dict(suction_ctrl=dict(arm=arm, gripper=grip, body=body, base=base))  # built fresh each call
-
-
-def _quat_yaw(yaw: float) -> list:
-    return [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
-
-
-def _wrap(a: torch.Tensor) -> torch.Tensor:
-    return torch.remainder(a + math.pi, 2 * math.pi) - math.pi
-
-
 def _views_and_the_rest(views: dict, registered: dict) -> list:
     """The merged views, then each registered struct whose objects no view holds."""
     in_view = {id(o) for v in views.values() for o in v._objs}
     return list(views.values()) + [r for r in registered.values() if not all(id(o) in in_view for o in r._objs)]
 
 
-class FetchHomeEnv(BaseEnv):
-    """Base env of the home world; see the module docstring. Tasks come from tasks.specs."""
+class FetchHomeEnv(SuctionGrasp, WorldState, BaseEnv):
+    """Base env of the home world; see the package docstring (tasks/world/__init__.py). Tasks come
+    from tasks.specs."""
 
     SUPPORTED_ROBOTS = ["fetch_suction"]
     SUPPORTED_OBS_MODES = OBS_MODES
@@ -185,8 +70,7 @@ class FetchHomeEnv(BaseEnv):
         E.check_difficulty(difficulty)
         allowed = {"render_mode", "shader_dir", "enable_shadow", "sensor_configs", "human_render_camera_configs",
                    "viewer_camera_configs", "robot_init_qpos_noise", "sim_config", "reward_mode", "sim_backend",
-                   "render_backend", "parallel_in_single_scene", "enhanced_determinism", "render_mode",
-                   "reward_mode"}
+                   "render_backend", "parallel_in_single_scene", "enhanced_determinism"}
         unknown = sorted(set(kwargs) - allowed)
         if unknown:
             raise TypeError(f"{type(self).__name__}: unknown keyword argument(s) {unknown}")
@@ -344,15 +228,15 @@ class FetchHomeEnv(BaseEnv):
         self.ground.set_collision_group_bit(group=2, bit_idx=FETCH_WHEELS_COLLISION_BIT, bit=1)
         statics, fridges, cabinets, objs = [], [], [], []
         for i, lay in enumerate(self.layouts):
-            statics.append(self._build_static(i, lay))
-            fridges.append(self._build_fridge(i, lay))
-            cabinets.append(self._build_cabinet(i, lay))
-            objs.append(self._build_object(i, CATEGORIES[self.categories[i]]))
+            statics.append(build_static(self.scene, i, lay))
+            fridges.append(build_fridge(self.scene, i, lay))
+            cabinets.append(build_cabinet(self.scene, i, lay))
+            objs.append(build_object(self.scene, i, CATEGORIES[self.categories[i]]))
         self.static = Actor.merge(statics, "static")
         self.fridge = Articulation.merge(fridges, "fridge", merge_links=True)
         self.cabinet = Articulation.merge(cabinets, "cabinet", merge_links=True)
         self.obj = Actor.merge(objs, "object")
-        self.goal_marker = self._build_goal_marker()
+        self.goal_marker = build_goal_marker(self.scene)
         self._hidden_objects.append(self.goal_marker)  # shown only in human renders / recordings
         for art in (self.fridge, self.cabinet):
             j = art.active_joints[0]
@@ -366,178 +250,7 @@ class FetchHomeEnv(BaseEnv):
             link.set_collision_group_bit(group=2, bit_idx=HANDLE_COLLISION_BIT, bit=1)
         for name in GRIPPER_LINKS:
             self.agent.robot.links_map[name].set_collision_group_bit(group=2, bit_idx=HANDLE_COLLISION_BIT, bit=1)
-        self._make_layout_tensors()
-
-    def _color(self, rgba):
-        return sapien.render.RenderMaterial(base_color=list(rgba))
-
-    def _build_static(self, i, lay: L.Layout):
-        b = self.scene.create_actor_builder()
-        b.set_scene_idxs([i])
-        b.initial_pose = sapien.Pose()  # shapes carry their own poses (room frame at the origin)
-        W, D, T, H = lay.width, lay.depth, L.WALL_THICK, L.WALL_HEIGHT
-        wall_col = self._color((0.8, 0.78, 0.72, 1))
-        for cx, cy, hx, hy in ((0, D / 2 + T / 2, W / 2 + T, T / 2), (0, -D / 2 - T / 2, W / 2 + T, T / 2),
-                               (W / 2 + T / 2, 0, T / 2, D / 2), (-W / 2 - T / 2, 0, T / 2, D / 2)):
-            pose = sapien.Pose([cx, cy, H / 2])
-            b.add_box_collision(pose, [hx, hy, H / 2])
-            b.add_box_visual(pose, [hx, hy, H / 2], material=wall_col)
-
-        def box(piece, center, half, rgba, visual=True):
-            q = _quat_yaw(piece.yaw)
-            c = piece.to_world(np.array(center, dtype=np.float64))
-            pose = sapien.Pose([float(c[0]), float(c[1]), float(center[2])], q)
-            b.add_box_collision(pose, half)
-            if visual:
-                b.add_box_visual(pose, half, material=self._color(rgba))
-
-        for kind, rgba in (("counter", (0.55, 0.45, 0.35, 1)), ("table", (0.45, 0.3, 0.2, 1)),
-                           ("side_table", (0.35, 0.45, 0.55, 1)), ("bin", (0.3, 0.3, 0.3, 1)),
-                           ("plant", (0.2, 0.5, 0.25, 1))):
-            p = lay.pieces[kind]
-            d, w, h = p.size
-            box(p, [0, 0, h / 2], [d / 2, w / 2, h / 2], rgba)
-        # cabinet carcass: plinth under the drawer, top plate, two sides, back
-        p = lay.pieces["cabinet"]
-        d, w, h = p.size
-        col = (0.75, 0.75, 0.78, 1)
-        z0 = L.DRAWER_BOTTOM_Z - 0.08
-        box(p, [0, 0, z0 / 2], [d / 2, w / 2, z0 / 2], col)
-        box(p, [0, 0, h - 0.02], [d / 2, w / 2, 0.02], col)
-        box(p, [0, w / 2 - 0.02, (z0 + h) / 2], [d / 2, 0.02, (h - z0) / 2], col)
-        box(p, [0, -w / 2 + 0.02, (z0 + h) / 2], [d / 2, 0.02, (h - z0) / 2], col)
-        box(p, [-d / 2 + 0.02, 0, (z0 + h) / 2], [0.02, w / 2, (h - z0) / 2], col)
-        # fridge carcass: back, sides, top, bottom, one shelf
-        p = lay.pieces["fridge"]
-        d, w, h = p.size
-        t = L.FRIDGE_WALL
-        col = (0.92, 0.92, 0.95, 1)
-        box(p, [-d / 2 + t / 2, 0, h / 2], [t / 2, w / 2, h / 2], col)
-        box(p, [0, w / 2 - t / 2, h / 2], [d / 2, t / 2, h / 2], col)
-        box(p, [0, -w / 2 + t / 2, h / 2], [d / 2, t / 2, h / 2], col)
-        box(p, [0, 0, h - t / 2], [d / 2, w / 2, t / 2], col)
-        box(p, [0, 0, 0.1], [d / 2, w / 2, 0.1], col)
-        box(p, [0, 0, L.FRIDGE_SHELF_Z - 0.015], [d / 2 - t, w / 2 - t, 0.015], (0.8, 0.85, 0.9, 1))
-        return b.build_static(name=f"static_{i}")
-
-    def _articulation_root(self, i, p):
-        """Builder of a fixed articulation for layout piece p in sub-scene i, with its body link."""
-        ab = self.scene.create_articulation_builder()
-        ab.set_scene_idxs([i])
-        ab.initial_pose = sapien.Pose([p.x, p.y, 0.0], _quat_yaw(p.yaw))
-        root = ab.create_link_builder()
-        root.set_name("body")
-        root.set_mass_and_inertia(10.0, sapien.Pose(), [1.0, 1.0, 1.0])
-        return ab, root
-
-    def _build_fridge(self, i, lay: L.Layout):
-        p = lay.pieces["fridge"]
-        d, w, h = p.size
-        s = p.hinge_side
-        ab, root = self._articulation_root(i, p)
-        door = ab.create_link_builder(root)
-        door.set_name("door")
-        T = L.FRIDGE_DOOR_T
-        col = self._color((0.85, 0.88, 0.92, 1))
-        panel = sapien.Pose([T / 2, -s * w / 2, h / 2 + 0.01])
-        door.add_box_collision(panel, [T / 2, w / 2 - 0.005, h / 2 - 0.02], density=200)
-        door.add_box_visual(panel, [T / 2, w / 2 - 0.005, h / 2 - 0.02], material=col)
-        handle = sapien.Pose([T + 0.025, -s * (w - 0.07), L.FRIDGE_HANDLE_Z])
-        door.add_box_collision(handle, [0.025, 0.015, 0.12], density=200)
-        door.add_box_visual(handle, [0.025, 0.015, 0.12], material=self._color((0.2, 0.2, 0.2, 1)))
-        # joint axis (joint frame x) = s * z: positive angles swing the door outwards
-        q = [0.7071068, 0, -0.7071068, 0] if s > 0 else [0.7071068, 0, 0.7071068, 0]
-        door.set_joint_name("door_hinge")
-        door.set_joint_properties("revolute", limits=[[0.0, L.FRIDGE_OPEN_MAX]],
-                                  pose_in_parent=sapien.Pose([d / 2 + 0.003, s * w / 2, 0.0], q),
-                                  pose_in_child=sapien.Pose([0, 0, 0], q), friction=0.0, damping=0.0)
-        return ab.build(name=f"fridge_{i}", fix_root_link=True)
-
-    def _build_cabinet(self, i, lay: L.Layout):
-        p = lay.pieces["cabinet"]
-        d, w, h = p.size
-        ab, root = self._articulation_root(i, p)
-        dr = ab.create_link_builder(root)
-        dr.set_name("drawer")
-        col = self._color((0.65, 0.5, 0.35, 1))
-        DD, zb, wh = L.DRAWER_DEPTH, L.DRAWER_BOTTOM_Z, L.DRAWER_WALL_H
-        cx = d / 2 - DD / 2 - 0.02
-        iw = w / 2 - 0.045
-        parts = [([cx, 0, zb - 0.01], [DD / 2, iw, 0.01]),  # bottom
-                 ([cx - DD / 2 + 0.01, 0, zb + wh / 2], [0.01, iw, wh / 2]),  # back
-                 ([cx, iw - 0.01, zb + wh / 2], [DD / 2, 0.01, wh / 2]),
-                 ([cx, -iw + 0.01, zb + wh / 2], [DD / 2, 0.01, wh / 2]),
-                 ([d / 2 - 0.01, 0, zb + 0.05], [0.01, w / 2 - 0.046, 0.09])]  # front panel
-        for c, half in parts:
-            dr.add_box_collision(sapien.Pose(c), half, density=200)
-            dr.add_box_visual(sapien.Pose(c), half, material=col)
-        handle = sapien.Pose([d / 2 + 0.025, 0, L.DRAWER_HANDLE_Z])
-        dr.add_box_collision(handle, [0.025, 0.1, 0.015], density=200)
-        dr.add_box_visual(handle, [0.025, 0.1, 0.015], material=self._color((0.2, 0.2, 0.2, 1)))
-        dr.set_joint_name("drawer_slide")
-        dr.set_joint_properties("prismatic", limits=[[0.0, L.DRAWER_OPEN_MAX]], pose_in_parent=sapien.Pose(),
-                                pose_in_child=sapien.Pose(), friction=0.0, damping=0.0)
-        return ab.build(name=f"cabinet_{i}", fix_root_link=True)
-
-    def _object_builder(self, i, cat, initial_pose):
-        """An actor builder of object category `cat` in sub-scene i (targets and distractors)."""
-        b = self.scene.create_actor_builder()
-        b.set_scene_idxs([i])
-        mat = sapien.pysapien.physx.PhysxMaterial(0.8, 0.7, 0.0)
-        if cat.shape == "box":
-            b.add_box_collision(half_size=list(cat.dims), material=mat, density=cat.density)
-            b.add_box_visual(half_size=list(cat.dims), material=self._color(cat.color))
-        else:
-            up = sapien.Pose(q=[0.7071068, 0, 0.7071068, 0])  # cylinder axis x -> z
-            b.add_cylinder_collision(up, radius=cat.dims[0], half_length=cat.dims[1], material=mat, density=cat.density)
-            b.add_cylinder_visual(up, radius=cat.dims[0], half_length=cat.dims[1], material=self._color(cat.color))
-        b.initial_pose = initial_pose
-        return b
-
-    def _build_object(self, i, cat):
-        return self._object_builder(i, cat, sapien.Pose([0, 0, 2.0 + i])).build(name=f"object_{i}")
-
-    def _build_goal_marker(self):
-        """One visual-only actor over all sub-scenes (not a merge of per-scene actors: ManiSkill can
-        hide only unmerged actors, and on GPU a hidden actor's set_pose is deferred until it is
-        shown, so the sensors never see the marker)."""
-        b = self.scene.create_actor_builder()
-        b.add_sphere_visual(radius=0.04, material=self._color((0.1, 0.9, 0.1, 0.6)))
-        b.initial_pose = sapien.Pose([0, 0, -1.0])
-        return b.build_kinematic(name="goal_marker")
-
-    def _make_layout_tensors(self):
-        dev = self.device
-        f_hinge, f_sign, f_handle, c_axis, c_handle, hh = [], [], [], [], [], []
-        f_bear, f_rad, c_closed = [], [], []
-        boxes = {"fridge": [], "cabinet": []}  # x, y, cos yaw, sin yaw, half depth, half width, height
-        for lay, cat in zip(self.layouts, self.categories):
-            for kind, rows in boxes.items():
-                q = lay.pieces[kind]
-                rows.append([q.x, q.y, math.cos(q.yaw), math.sin(q.yaw), q.size[0] / 2, q.size[1] / 2, q.size[2]])
-            p = lay.pieces["fridge"]
-            d, w, h = p.size
-            hw = p.to_world(np.array([d / 2 + 0.003, p.hinge_side * w / 2]))
-            f_hinge.append([hw[0], hw[1], L.FRIDGE_HANDLE_Z])
-            f_sign.append(float(p.hinge_side))
-            f_handle.append([L.FRIDGE_DOOR_T + 0.025, -p.hinge_side * (w - 0.07), L.FRIDGE_HANDLE_Z])
-            hp = p.to_world(np.array([d / 2 + 0.003 + L.FRIDGE_DOOR_T + 0.025, p.hinge_side * w / 2 - p.hinge_side * (w - 0.07)]))
-            f_bear.append(math.atan2(hp[1] - hw[1], hp[0] - hw[0]))
-            f_rad.append(float(np.hypot(hp[1] - hw[1], hp[0] - hw[0])))
-            c = lay.pieces["cabinet"]
-            c_axis.append([math.cos(c.yaw), math.sin(c.yaw), 0.0])
-            c_handle.append([c.size[0] / 2 + 0.025, 0.0, L.DRAWER_HANDLE_Z])
-            ch = c.to_world(np.array([c.size[0] / 2 + 0.025, 0.0]))
-            c_closed.append([ch[0], ch[1], L.DRAWER_HANDLE_Z])
-            hh.append(CATEGORIES[cat].half_height)
-        t = lambda x: torch.tensor(x, dtype=torch.float32, device=dev)  # noqa: E731
-        self.fridge_hinge, self.fridge_sign = t(f_hinge), t(f_sign)
-        self.fridge_handle_local, self.cabinet_axis, self.drawer_handle_local = t(f_handle), t(c_axis), t(c_handle)
-        self.obj_half_height = t(hh)
-        self.fridge_handle_bearing, self.fridge_handle_radius = t(f_bear), t(f_rad)
-        self.drawer_handle_closed = t(c_closed)
-        self.fridge_box, self.cabinet_box = t(boxes["fridge"]), t(boxes["cabinet"])
-        self.ee_rest_base = t(list(EE_REST_BASE))
+        self.geom = LayoutGeometry.of(self.layouts, self.device)
         self._snap = {}
 
     # ------------------------------------------------------------------------------------------
@@ -561,6 +274,7 @@ class FetchHomeEnv(BaseEnv):
         self.base_start = torch.zeros(B, 3, device=dev)
         self.fridge_target, self.drawer_target = z(), z()
         self._zeros3 = torch.zeros(1, 3)
+        self.ee_rest_base = torch.tensor(EE_REST_BASE, dtype=torch.float32, device=dev)
         self._snap = {}
         self.dist_prev = {}
         self.dist_delta = {}
@@ -731,99 +445,6 @@ class FetchHomeEnv(BaseEnv):
         return E.object_world(lay, ep["goal_receptacle"], ep["goal_local"], self.categories[i])
 
     # ------------------------------------------------------------------------------------------
-    # geometry accessors (batched). Reads are cached until the state changes (a control step, a
-    # reset, a held object being moved), which keeps the per-step Python cost low on physx_cpu.
-    def _cached(self, key, fn):
-        c = self._snap
-        v = c.get(key)
-        if v is None:
-            v = c[key] = fn()
-        return v
-
-    def _invalidate(self, *keys):
-        if not keys:
-            self._snap = {}
-        for k in keys:
-            self._snap.pop(k, None)
-
-    @property
-    def ee_pos(self) -> torch.Tensor:
-        return self._cached("ee", lambda: self.agent.tcp.pose.p)
-
-    @property
-    def robot_qpos(self) -> torch.Tensor:
-        return self._cached("qpos", lambda: self.agent.robot.get_qpos())
-
-    @property
-    def base_pose(self) -> torch.Tensor:
-        return self.robot_qpos[:, 0:3]
-
-    @property
-    def obj_pos(self) -> torch.Tensor:
-        return self._cached("obj", lambda: self.obj.pose.p)
-
-    @property
-    def obj_vel(self) -> torch.Tensor:
-        return self._cached("objv", lambda: self.obj.linear_velocity)
-
-    @property
-    def fridge_qpos(self) -> torch.Tensor:
-        return self._cached("fq", lambda: self.fridge.get_qpos()[:, 0])
-
-    @property
-    def drawer_qpos(self) -> torch.Tensor:
-        return self._cached("dq", lambda: self.cabinet.get_qpos()[:, 0])
-
-    def fridge_handle_pos(self) -> torch.Tensor:
-        """Analytic: the handle turns about the hinge by the door angle (sign = hinge side)."""
-        def f():
-            ang = self.fridge_handle_bearing + self.fridge_sign * self.fridge_qpos
-            return torch.stack([self.fridge_hinge[:, 0] + self.fridge_handle_radius * torch.cos(ang),
-                                self.fridge_hinge[:, 1] + self.fridge_handle_radius * torch.sin(ang),
-                                self.fridge_hinge[:, 2]], 1)
-        return self._cached("fh", f)
-
-    def drawer_handle_pos(self) -> torch.Tensor:
-        return self._cached("dh", lambda: self.drawer_handle_closed + self.cabinet_axis * self.drawer_qpos[:, None])
-
-    def receptacle_handle_pos(self) -> torch.Tensor:
-        """Handle of the object's receptacle (fridge or drawer; the drawer for open receptacles)."""
-        return torch.where((self.receptacle == 1)[:, None], self.fridge_handle_pos(), self.drawer_handle_pos())
-
-    def ee_rest_world(self) -> torch.Tensor:
-        """World position of the ee at its rest configuration for the current base pose."""
-        base = self.base_pose
-        c, s = torch.cos(base[:, 2]), torch.sin(base[:, 2])
-        r = self.ee_rest_base
-        return torch.stack([base[:, 0] + c * r[0] - s * r[1], base[:, 1] + s * r[0] + c * r[1],
-                            torch.full_like(base[:, 0], r[2])], 1)
-
-    @property
-    def holding(self) -> torch.Tensor:
-        return self.holding_obj
-
-    @staticmethod
-    def _inside(box: torch.Tensor, pos: torch.Tensor) -> torch.Tensor:
-        """pos [B, 3] within the footprint and height of the layout piece box [B, 7]."""
-        dx, dy = pos[:, 0] - box[:, 0], pos[:, 1] - box[:, 1]
-        lx = box[:, 2] * dx + box[:, 3] * dy  # the piece's local frame (front = +x)
-        ly = -box[:, 3] * dx + box[:, 2] * dy
-        return (lx.abs() < box[:, 4]) & (ly.abs() < box[:, 5]) & (pos[:, 2] > 0.0) & (pos[:, 2] < box[:, 6])
-
-    def obj_enclosed(self) -> torch.Tensor:
-        """The object is out of the gripper's reach behind a panel: in the fridge with the door
-        closed (below the open threshold), or in the cabinet carcass (a drawer object leaves it as
-        the drawer is pulled out)."""
-        p = self.obj_pos
-        in_fridge = self._inside(self.fridge_box, p) & (self.fridge_qpos < FRIDGE_OPEN_THRESHOLD)
-        return in_fridge | self._inside(self.cabinet_box, p)
-
-    def receptacle_open(self) -> torch.Tensor:
-        fo = self.fridge_qpos >= FRIDGE_OPEN_THRESHOLD
-        do = self.drawer_qpos >= DRAWER_OPEN_THRESHOLD
-        return torch.where(self.receptacle == 1, fo, torch.where(self.receptacle == 2, do, torch.ones_like(fo)))
-
-    # ------------------------------------------------------------------------------------------
     def _step_action(self, action):
         if action is None:
             return super()._step_action(None)
@@ -876,104 +497,6 @@ class FetchHomeEnv(BaseEnv):
             self.scene._gpu_apply_all()
             self.scene._gpu_fetch_all()
 
-    def _set_masked(self, mask: torch.Tensor, fn):
-        """Run a setter on the sub-envs in `mask` only (GPU: through the scene reset mask)."""
-        if not bool(mask.any()):
-            return
-        if self.gpu_sim_enabled:
-            old = self.scene._reset_mask
-            self.scene._reset_mask = mask
-            fn(mask)
-            self.scene._reset_mask = old
-        else:
-            fn(mask)
-
-    def _apply_joint_targets(self, env_idx=None):
-        """Push fridge_target / drawer_target of the sub-envs in env_idx (default all) to the joint
-        drives. Through the articulation, not the joint: a merged joint's GPU setter indexes all B
-        sub-scenes' joint slots and cannot take a subset of 2 .. B-1 of them."""
-        jf, jc = self.fridge.active_joints[0], self.cabinet.active_joints[0]
-        mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
-        mask[env_idx if env_idx is not None else slice(None)] = True
-
-        def setter(m):
-            self.fridge.set_joint_drive_targets(self.fridge_target[m][:, None], joints=[jf])
-            self.cabinet.set_joint_drive_targets(self.drawer_target[m][:, None], joints=[jc])
-        self._set_masked(mask, setter)
-
-    def _update_grasp(self, grip: torch.Tensor):
-        self._invalidate()
-        ee = self.ee_pos
-        want = grip > 0
-        anything = self.holding_obj | self.holding_fridge | self.holding_drawer
-        was_obj = self.holding_obj
-        self.holding_obj = self.holding_obj & want
-        self.holding_fridge = self.holding_fridge & want
-        self.holding_drawer = self.holding_drawer & want
-        self.release_event = was_obj & ~self.holding_obj
-        free = want & ~anything
-        self.grasp_event = torch.zeros_like(want)
-        if bool(free.any()):  # attach
-            d_obj = torch.linalg.norm(self.obj_pos - ee, dim=1)
-            fh, dh = self.fridge_handle_pos(), self.drawer_handle_pos()
-            d_f, d_d = torch.linalg.norm(fh - ee, dim=1), torch.linalg.norm(dh - ee, dim=1)
-            new_obj = free & (d_obj < GRASP_DIST) & ~self.obj_enclosed()
-            new_f = free & ~new_obj & (d_f < GRASP_DIST) & (d_f <= d_d)
-            new_d = free & ~new_obj & ~new_f & (d_d < GRASP_DIST)
-            self.grasp_event = new_obj
-            if bool(new_obj.any()):
-                ee_pose = self.agent.tcp.pose
-                off = ee_pose.inv() * self.obj.pose
-                self.hold_offset = Pose.create_from_pq(torch.where(new_obj[:, None], off.p, self.hold_offset.p),
-                                                       torch.where(new_obj[:, None], off.q, self.hold_offset.q))
-            self.holding_obj = self.holding_obj | new_obj
-            self.holding_fridge = self.holding_fridge | new_f
-            self.holding_drawer = self.holding_drawer | new_d
-        changed = False
-        if bool(self.holding_drawer.any()):  # handle drive
-            delta = ee - self.prev_ee
-            step = (delta * self.cabinet_axis).sum(1).clamp(-MAX_DRAWER_STEP, MAX_DRAWER_STEP)
-            tgt = (self.drawer_target + step).clamp(0.0, L.DRAWER_OPEN_MAX)
-            self.drawer_target = torch.where(self.holding_drawer, tgt, self.drawer_target)
-            d_d = torch.linalg.norm(self.drawer_handle_pos() - ee, dim=1)
-            self.holding_drawer = self.holding_drawer & (d_d < HANDLE_BREAK_DIST)
-            changed = True
-        if bool(self.holding_fridge.any()):
-            # the door turns with the ee's bearing about the hinge (radial ee motion does nothing)
-            a = (self.prev_ee - self.fridge_hinge)[:, :2]
-            b = (ee - self.fridge_hinge)[:, :2]
-            cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
-            dot = (a * b).sum(1)
-            step = (self.fridge_sign * torch.atan2(cross, dot)).clamp(-MAX_DOOR_STEP, MAX_DOOR_STEP)
-            tgt = (self.fridge_target + step).clamp(0.0, L.FRIDGE_OPEN_MAX)
-            self.fridge_target = torch.where(self.holding_fridge, tgt, self.fridge_target)
-            self.holding_fridge = self.holding_fridge & \
-                ((torch.linalg.norm(b, dim=1) - self.fridge_handle_radius).abs() < HANDLE_BREAK_DIST)
-            changed = True
-        if changed:
-            self._apply_joint_targets()
-        if bool(self.holding_obj.any()):  # kinematic follow of the held object
-            tgt = self.agent.tcp.pose * self.hold_offset
-            mask = self.holding_obj
-
-            def setter(m):
-                if self.gpu_sim_enabled:
-                    p = tgt.p[m]
-                    self.obj.set_pose(Pose.create_from_pq(p, tgt.q[m]))
-                    self.obj.set_linear_velocity(torch.zeros_like(p))  # sized by p: no second host sync
-                    self.obj.set_angular_velocity(torch.zeros_like(p))
-                else:
-                    self.obj.set_pose(tgt)
-                    self.obj.set_linear_velocity(self._zeros3)
-                    self.obj.set_angular_velocity(self._zeros3)
-            self._set_masked(mask, setter)
-            self._invalidate("obj", "objv")
-            changed = True
-        if changed and self.gpu_sim_enabled:  # push the writes to the GPU buffers (apply, then fetch)
-            self.scene._gpu_apply_all()
-            self.scene.px.gpu_update_articulation_kinematics()
-            self.scene._gpu_fetch_all()
-        self.prev_ee = ee
 
     def _update_progress(self):
         self.first_pick = self.grasp_event & ~self.picked
@@ -1065,11 +588,8 @@ class FetchHomeEnv(BaseEnv):
         rx, ry = ee[:, 0:1] - base[:, 0:1], ee[:, 1:2] - base[:, 1:2]
         ee_base = torch.cat([c * rx + s * ry, -s * rx + c * ry, ee[:, 2:3]], 1)
         dx, dy = base[:, 0:1] - s0[:, 0:1], base[:, 1:2] - s0[:, 1:2]
-        ego = torch.cat([c0 * dx + sn0 * dy, -sn0 * dx + c0 * dy, _wrap(base[:, 2:3] - s0[:, 2:3])], 1)
+        ego = torch.cat([c0 * dx + sn0 * dy, -sn0 * dx + c0 * dy, wrap_angle(base[:, 2:3] - s0[:, 2:3])], 1)
         state = torch.cat([v_target, self.holding_obj.float()[:, None], self.ee_rest_base[None] - ee_base,
                            qpos[:, self.arm_idx], ego], 1)
         return dict(state=state, task_onehot=self._onehot)
 
-
-# ee (gripper_link) position in the base frame at ARM_REST with TORSO (measured; see tests)
-EE_REST_BASE = (0.052, -0.129, 1.037)

@@ -1,0 +1,136 @@
+"""The suction grasp and the handle drives of the world, a mixin of FetchHomeEnv.
+
+After each control step (batched tensors, no per-sub-env loop), where grip > 0 and
+nothing is held, the ee (gripper_link) attaches to the object if within GRASP_DIST (0.15 m), else to
+the fridge or drawer handle if within GRASP_DIST; grip <= 0 releases. The object cannot be grasped
+while it is enclosed: inside the fridge with the door below FRIDGE_OPEN_THRESHOLD, or inside the
+cabinet carcass (the drawer not pulled out far enough to bring it out); the gripper passes through
+the door and drawer panels (it ignores their collisions so that it can hold a handle), so without
+this rule it could take the object through a closed door. A held object follows the ee
+kinematically (its grasp-time pose relative to the ee is kept; velocities zeroed). A held handle
+drives its joint: the ee's motion since the last step is projected onto the handle's direction of
+motion (drawer: its slide axis, the grip breaks when the ee is more than HANDLE_BREAK_DIST from
+the handle) or the door turns by the change of the ee's bearing about the hinge (the grip breaks when
+the ee's distance from the hinge axis differs from the handle's by more than HANDLE_BREAK_DIST); the
+joint's drive target moves by that amount (limited per step).
+
+State it keeps on the env (made in FetchHomeEnv._after_reconfigure, reset per episode):
+holding_obj / holding_fridge / holding_drawer, grasp_event / release_event (this step), hold_offset
+(the object's pose in the ee frame at grasp time), fridge_target / drawer_target (the joint drive
+targets), prev_ee (the ee position of the last step)."""
+from __future__ import annotations
+
+import torch
+from mani_skill.utils.structs import Pose
+
+from tasks import layout as L
+
+GRASP_DIST = 0.15
+HANDLE_BREAK_DIST = 0.4
+MAX_DRAWER_STEP = 0.05
+MAX_DOOR_STEP = 0.12
+# the collision bit the gripper links share with the door and drawer (they do not collide)
+HANDLE_COLLISION_BIT = 28
+
+
+class SuctionGrasp:
+    """Grasp mechanics of FetchHomeEnv (see the module docstring)."""
+
+    def _set_masked(self, mask: torch.Tensor, fn):
+        """Run a setter on the sub-envs in `mask` only (GPU: through the scene reset mask)."""
+        if not bool(mask.any()):
+            return
+        if self.gpu_sim_enabled:
+            old = self.scene._reset_mask
+            self.scene._reset_mask = mask
+            fn(mask)
+            self.scene._reset_mask = old
+        else:
+            fn(mask)
+
+    def _apply_joint_targets(self, env_idx=None):
+        """Push fridge_target / drawer_target of the sub-envs in env_idx (default all) to the joint
+        drives. Through the articulation, not the joint: a merged joint's GPU setter indexes all B
+        sub-scenes' joint slots and cannot take a subset of 2 .. B-1 of them."""
+        jf, jc = self.fridge.active_joints[0], self.cabinet.active_joints[0]
+        mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
+        mask[env_idx if env_idx is not None else slice(None)] = True
+
+        def setter(m):
+            self.fridge.set_joint_drive_targets(self.fridge_target[m][:, None], joints=[jf])
+            self.cabinet.set_joint_drive_targets(self.drawer_target[m][:, None], joints=[jc])
+        self._set_masked(mask, setter)
+
+    def _update_grasp(self, grip: torch.Tensor):
+        self._invalidate()
+        ee = self.ee_pos
+        want = grip > 0
+        anything = self.holding_obj | self.holding_fridge | self.holding_drawer
+        was_obj = self.holding_obj
+        self.holding_obj = self.holding_obj & want
+        self.holding_fridge = self.holding_fridge & want
+        self.holding_drawer = self.holding_drawer & want
+        self.release_event = was_obj & ~self.holding_obj
+        free = want & ~anything
+        self.grasp_event = torch.zeros_like(want)
+        if bool(free.any()):  # attach
+            d_obj = torch.linalg.norm(self.obj_pos - ee, dim=1)
+            fh, dh = self.fridge_handle_pos(), self.drawer_handle_pos()
+            d_f, d_d = torch.linalg.norm(fh - ee, dim=1), torch.linalg.norm(dh - ee, dim=1)
+            new_obj = free & (d_obj < GRASP_DIST) & ~self.obj_enclosed()
+            new_f = free & ~new_obj & (d_f < GRASP_DIST) & (d_f <= d_d)
+            new_d = free & ~new_obj & ~new_f & (d_d < GRASP_DIST)
+            self.grasp_event = new_obj
+            if bool(new_obj.any()):
+                ee_pose = self.agent.tcp.pose
+                off = ee_pose.inv() * self.obj.pose
+                self.hold_offset = Pose.create_from_pq(torch.where(new_obj[:, None], off.p, self.hold_offset.p),
+                                                       torch.where(new_obj[:, None], off.q, self.hold_offset.q))
+            self.holding_obj = self.holding_obj | new_obj
+            self.holding_fridge = self.holding_fridge | new_f
+            self.holding_drawer = self.holding_drawer | new_d
+        changed = False
+        if bool(self.holding_drawer.any()):  # handle drive
+            delta = ee - self.prev_ee
+            step = (delta * self.geom.cabinet_axis).sum(1).clamp(-MAX_DRAWER_STEP, MAX_DRAWER_STEP)
+            tgt = (self.drawer_target + step).clamp(0.0, L.DRAWER_OPEN_MAX)
+            self.drawer_target = torch.where(self.holding_drawer, tgt, self.drawer_target)
+            d_d = torch.linalg.norm(self.drawer_handle_pos() - ee, dim=1)
+            self.holding_drawer = self.holding_drawer & (d_d < HANDLE_BREAK_DIST)
+            changed = True
+        if bool(self.holding_fridge.any()):
+            # the door turns with the ee's bearing about the hinge (radial ee motion does nothing)
+            a = (self.prev_ee - self.geom.fridge_hinge)[:, :2]
+            b = (ee - self.geom.fridge_hinge)[:, :2]
+            cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+            dot = (a * b).sum(1)
+            step = (self.geom.fridge_sign * torch.atan2(cross, dot)).clamp(-MAX_DOOR_STEP, MAX_DOOR_STEP)
+            tgt = (self.fridge_target + step).clamp(0.0, L.FRIDGE_OPEN_MAX)
+            self.fridge_target = torch.where(self.holding_fridge, tgt, self.fridge_target)
+            self.holding_fridge = self.holding_fridge & \
+                ((torch.linalg.norm(b, dim=1) - self.geom.fridge_handle_radius).abs() < HANDLE_BREAK_DIST)
+            changed = True
+        if changed:
+            self._apply_joint_targets()
+        if bool(self.holding_obj.any()):  # kinematic follow of the held object
+            tgt = self.agent.tcp.pose * self.hold_offset
+            mask = self.holding_obj
+
+            def setter(m):
+                if self.gpu_sim_enabled:
+                    p = tgt.p[m]
+                    self.obj.set_pose(Pose.create_from_pq(p, tgt.q[m]))
+                    self.obj.set_linear_velocity(torch.zeros_like(p))  # sized by p: no second host sync
+                    self.obj.set_angular_velocity(torch.zeros_like(p))
+                else:
+                    self.obj.set_pose(tgt)
+                    self.obj.set_linear_velocity(self._zeros3)
+                    self.obj.set_angular_velocity(self._zeros3)
+            self._set_masked(mask, setter)
+            self._invalidate("obj", "objv")
+            changed = True
+        if changed and self.gpu_sim_enabled:  # push the writes to the GPU buffers (apply, then fetch)
+            self.scene._gpu_apply_all()
+            self.scene.px.gpu_update_articulation_kinematics()
+            self.scene._gpu_fetch_all()
+        self.prev_ee = ee

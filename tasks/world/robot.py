@@ -1,0 +1,47 @@
+"""The world's robot: ManiSkill's Fetch as `fetch_suction` (one head camera, the `suction_ctrl`
+controller) and its fixed body configuration (torso, head tilt, arm rest pose)."""
+from __future__ import annotations
+
+from mani_skill.agents.controllers import (PDBaseForwardVelControllerConfig, PDJointPosControllerConfig,
+                                           PDJointPosMimicControllerConfig)
+from mani_skill.agents.registration import register_agent
+from mani_skill.agents.robots.fetch.fetch import Fetch
+from mani_skill.sensors.camera import CameraConfig
+from mani_skill.utils.structs import Pose
+
+TORSO = 0.30
+HEAD_TILT = 0.65
+# arm rest configuration (shoulder_pan, shoulder_lift, upperarm_roll, elbow_flex, forearm_roll,
+# wrist_flex, wrist_roll): ee in front of the body above the base, clear of furniture
+ARM_REST = (1.32, 1.40, -0.20, 1.72, 0.0, 1.66, 0.0)
+# ee (gripper_link) position in the base frame at ARM_REST with TORSO (measured; see tests)
+EE_REST_BASE = (0.052, -0.129, 1.037)
+BASE_YAW_SCALE = 1.5
+GRIPPER_LINKS = ("gripper_link", "l_gripper_finger_link", "r_gripper_finger_link", "wrist_roll_link")
+
+
+@register_agent()
+class SuctionFetch(Fetch):
+    """ManiSkill's Fetch with one head camera and the `suction_ctrl` controller (arm target-delta
+    joint PD, open fingers, torso/head at absolute targets, base forward/yaw velocity)."""
+
+    uid = "fetch_suction"
+    camera_size = 64
+
+    @property
+    def _sensor_configs(self):
+        return [CameraConfig(uid="fetch_head", pose=Pose.create_from_pq([0, 0, 0], [1, 0, 0, 0]),
+                             width=self.camera_size, height=self.camera_size, fov=1.6, near=0.01, far=10,
+                             entity_uid="head_camera_link")]
+
+    @property
+    def _controller_configs(self):
+        arm = PDJointPosControllerConfig(self.arm_joint_names, -0.1, 0.1, self.arm_stiffness, self.arm_damping,
+                                         self.arm_force_limit, use_delta=True, use_target=True)
+        grip = PDJointPosMimicControllerConfig(self.gripper_joint_names, -0.01, 0.05, self.gripper_stiffness,
+                                               self.gripper_damping, self.gripper_force_limit,
+                                               mimic={"r_gripper_finger_joint": {"joint": "l_gripper_finger_joint"}})
+        body = PDJointPosControllerConfig(self.body_joint_names, None, None, 1e5, 1e4, 1e5, normalize_action=False)
+        base = PDBaseForwardVelControllerConfig(self.base_joint_names, lower=[-1, -BASE_YAW_SCALE],
+                                                upper=[1, BASE_YAW_SCALE], damping=1000, force_limit=500)
+        return dict(suction_ctrl=dict(arm=arm, gripper=grip, body=body, base=base))  # built fresh each call
