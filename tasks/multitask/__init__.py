@@ -90,8 +90,10 @@ from tasks.catalog import TASK_IDS
 from tasks.multitask.adapters import generic_contract_obs, register_obs_adapter, resolve_obs_adapter
 from tasks.multitask.base import PLAN_KEYS, BatchedBase, check_onehot, episode_seed
 from tasks.multitask.cpu_pool import CpuPoolTaskEnv, WorkerError
-from tasks.multitask.envspec import REGISTRATION_MODULES, env_make_kwargs, import_registrations
+from tasks.multitask.envspec import (REGISTRATION_MODULES, env_make_kwargs, import_registrations,
+                                     simulates_with_sapien)
 from tasks.multitask.vector import WORLD_MIX_ENV_ID, VectorTaskEnv
+from tasks.physx_gpu import require_physx_gpu
 
 __all__ = ["MULTITASK_ENV_ID", "WORLD_MIX_ENV_ID", "OBS_MODES", "SIM_BACKENDS", "PLAN_KEYS",
            "REGISTRATION_MODULES", "WorkerError", "BatchedBase", "CpuPoolTaskEnv", "VectorTaskEnv",
@@ -147,6 +149,8 @@ def make_multitask_env(env_ids: list[str], envs_per_task: int, onehot_index: lis
     if sim_backend == "physx_cpu":
         return CpuPoolTaskEnv(env_ids, int(envs_per_task), onehot_index, num_tasks_max, kwargs,
                               num_workers=num_workers, seed=seed, device=device or "cpu")
+    if any(simulates_with_sapien(e) for e in env_ids):
+        require_physx_gpu()  # one clear error, not a hang in SAPIEN's first-use download
     gpu = torch.device(device).index if device is not None else None
     if gpu is not None:  # simulate and render on that GPU (ManiSkill's "cuda" is SAPIEN's first GPU)
         for kw in kwargs.values():

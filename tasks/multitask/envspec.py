@@ -45,6 +45,14 @@ def entry_object(env_id: str):
     return ep
 
 
+def simulates_with_sapien(env_id: str) -> bool:
+    """A ManiSkill env (ours or stock): on physx_cuda it needs SAPIEN's GPU physics."""
+    from mani_skill.envs.sapien_env import BaseEnv
+
+    obj = entry_object(env_id)
+    return isinstance(obj, type) and issubclass(obj, BaseEnv)
+
+
 def env_module(env_id: str) -> str | None:
     obj = entry_object(env_id)
     return getattr(obj, "__module__", None) if obj is not None else None

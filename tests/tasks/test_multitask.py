@@ -13,6 +13,7 @@ import torch
 import tasks.testing  # noqa: F401  (registers the test env ids)
 from tasks.multitask import VectorTaskEnv, WorkerError, env_make_kwargs, episode_seed, make_multitask_env
 from tasks.testing import TEST_ENV_B_ID, TEST_ENV_ID
+from tests.gpu import needs_physx_gpu
 
 A, Bv = TEST_ENV_ID, TEST_ENV_B_ID
 HORIZON = {A: 5, Bv: 3}
@@ -324,6 +325,7 @@ def test_a_gpu_index_places_simulation_and_rendering_on_that_gpu(monkeypatch, de
         raise Stop
 
     monkeypatch.setattr(MT, "VectorTaskEnv", fake_vector_env)
+    monkeypatch.setattr(MT, "require_physx_gpu", lambda: None)  # no GPU physics here
     with pytest.raises(Stop):
         make_multitask_env(["FetchRearrange-v0", "FetchPick-v0"], 2, sim_backend="physx_cuda", device=device)
     assert {kw["sim_backend"] for kw in seen.values()} == {sim}
@@ -399,7 +401,7 @@ def test_world_env_in_pool():
 
 
 @pytest.mark.gpu
-@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+@needs_physx_gpu
 def test_gpu_pickcube_batch():
     env = make_multitask_env(["PickCube-v1"], 8, sim_backend="physx_cuda", seed=0)
     try:
@@ -417,7 +419,7 @@ def test_gpu_pickcube_batch():
 
 
 @pytest.mark.gpu
-@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+@needs_physx_gpu
 def test_gpu_determinism():
     env = make_multitask_env(["PickCube-v1"], 4, sim_backend="physx_cuda", seed=3)
     try:
