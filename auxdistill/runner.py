@@ -2,6 +2,7 @@
 resume. Methods differ only by config (task layouts per stage, lambda); no method is a code path."""
 from __future__ import annotations
 
+import copy
 import random
 import sys
 import time
@@ -92,11 +93,21 @@ def config_changes(old: dict, new: dict, keys=RESUME_KEYS) -> List[str]:
             if compared(k) and a.get(k) != b.get(k)]
 
 
+# Keys added with a default other than the behaviour of the versions before them: a checkpoint
+# without the key ran this value (the full KL, before the per-dimension mean became the default).
+BEHAVIOUR_BEFORE_KEY = {("method", "distill_kl_reduction"): "sum"}
+
+
 def with_schema_defaults(config: dict) -> dict:
-    """A checkpoint's config with the keys that later versions added filled in with their schema
-    defaults (a default that keeps the old behaviour is no change)."""
+    """A checkpoint's config with the keys that later versions added filled in: with what the
+    versions before the key did (BEHAVIOUR_BEFORE_KEY), else with their schema defaults (a default
+    that keeps the old behaviour is no change)."""
     if not config:
         return config
+    config = copy.deepcopy(config)
+    for (group, key), before in BEHAVIOUR_BEFORE_KEY.items():
+        if isinstance(config.get(group), dict) and key not in config[group]:
+            config[group][key] = before
     try:
         return OmegaConf.to_container(OmegaConf.merge(OmegaConf.structured(TrainConfig), config))
     except Exception:  # noqa: BLE001 - keys the schema no longer has: compare as stored

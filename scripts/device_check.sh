@@ -9,8 +9,8 @@
 # carry it as .physx/libPhysXGpu_64.so where you have it. With it: the GPU-marked tests, then the
 # benchmark at 6 tasks x 171 = 1,026 physx_cuda sub-scenes with 128x128 depth. Without it (the
 # probe below says why): the tests that need only CUDA (the physx_cuda ones skip, naming the
-# library), and the benchmark with physx_cpu workers on the machine's cores, the renderer and
-# the learner on the GPU, and the update phases at 1,026 envs of 128x128 depth on the GPU.
+# library), and the benchmark with physx_cpu workers on the machine's cores and the learner on
+# the GPU (depth rows render on the GPU), the update phases at 1,026 envs of 128x128 depth included.
 # Memory: the updates run in passes of 128 envs (ppo.micro_batch_envs) because a 513-env
 # minibatch of 32 steps of 128x128 depth keeps ~42 GB of activations (2.6 MiB per image for the
 # smoke ResNet, measured on CPU).
@@ -26,22 +26,22 @@ if [ -f .physx/libPhysXGpu_64.so ]; then
     dir=$(python3 -c 'from tasks.physx_gpu import library_dir; print(library_dir())')
     mkdir -p "$dir" && cp .physx/libPhysXGpu_64.so "$dir/"
 fi
-if timeout -k 5 90 python3 -c 'from tasks.physx_gpu import require_physx_gpu; require_physx_gpu(20)' \
+if timeout -k 5 40 python3 -c 'from tasks.physx_gpu import require_physx_gpu; require_physx_gpu(20)' \
         > "$out/physx_gpu.txt" 2>&1; then
     physx="physx_cuda"
 else
     physx="physx_cpu (no PhysX GPU library: $(tail -1 "$out/physx_gpu.txt" | cut -c1-160))"
 fi
 echo "simulation: $physx"
-timeout -k 10 200 python3 -m pytest -q -rs -m gpu -p no:cacheprovider tests 2>&1 | tee "$out/gpu_tests.log" | tail -15
+timeout -k 10 150 python3 -m pytest -q -rs -m gpu -p no:cacheprovider tests 2>&1 | tee "$out/gpu_tests.log" | tail -15
 depth128="'obs=depth','obs.camera_size=128','ppo.micro_batch_envs=128'"
 if [ "$physx" = "physx_cuda" ]; then
-    timeout -k 10 270 python3 -m auxdistill.bench.app sim=gpu name=gpu env_steps=30 depth_steps=30 \
+    timeout -k 10 260 python3 -m auxdistill.bench.app sim=gpu name=gpu env_steps=30 depth_steps=30 \
         camera_size=128 gpu_batch=256 "tasks=[FetchRearrange-v0]" \
         "train_overrides=['scale=smoke','scale.envs_per_task=171',$depth128,'ppo.rollout_steps=32']" \
         '~update_cases.cpu_state' train_rounds=3 update_repeats=3 2>&1 | tee "$out/bench.log" | tail -25
 else
-    timeout -k 10 300 python3 -m auxdistill.bench.app sim=cpu sim.num_workers=14 sim.device=cuda name=gpu \
+    timeout -k 10 260 python3 -m auxdistill.bench.app sim=cpu sim.num_workers=14 sim.device=cuda name=gpu \
         env_steps=300 depth_steps=40 camera_size=128 \
         "train_overrides=['scale=smoke','scale.envs_per_task=14','ppo.rollout_steps=32']" \
         '~update_cases.cpu_state' '~update_cases.depth_64' \

@@ -20,8 +20,10 @@ episode start one distractor goes on the target's receptacle and the others on r
 receptacles, at least 0.3 m (xy) from the target and from each other, resting upright at a random
 yaw. They are ordinary dynamic bodies (they can be pushed). Gripping at a distractor is a wrong
 pick and ends the episode as a failure, as a wrong pick does in Habitat's pick task: on a step where
-nothing was held, grip > 0, the target did not attach and a distractor's centre is within the
-grasp distance (tasks.world.GRASP_DIST) of the ee. Without this the policy could try every object
+nothing was held, grip > 0, neither the target nor a handle attached and a distractor's centre is
+within the grasp distance (tasks.world.GRASP_DIST) of the ee. The target within reach attaches
+even where a distractor is nearer (the world's grasp, which takes the target first), so only a
+grip with the target out of reach is a wrong pick. Without this the policy could try every object
 until the holding flag turns on, and the task would not need the category at all. info
 "wrong_pick" reports it. No reward term is added (the paper gives Category Pick Pick's reward);
 ending the episode forfeits the rest of it.
@@ -197,6 +199,7 @@ class FetchCategoryPickEnv(FetchHomeEnv):
         free = ~self._holding_anything()  # before this step's grasp update
         a = super()._step_action(action)
         if action is None or not self.num_distractors:
+            self.wrong_pick = torch.zeros_like(free)
             return a
         d = torch.stack([actor.pose.p for actor in self.distractors], 1) - self.ee_pos[:, None]  # [B, K, 3]
         at_distractor = (torch.linalg.norm(d, dim=2) < GRASP_DIST).any(1)

@@ -2,17 +2,22 @@
 
 SAPIEN 3 ships without it: its `sapien.physx.enable_gpu()` downloads `libPhysXGpu_64.so` from the
 network on first use into ~/.sapien/physx/<PhysX version>/ (no package registry carries it), with
-no timeout, then loads it. On a machine without that network access the first physx_cuda env
-would hang or fail deep inside ManiSkill. `require_physx_gpu()` does the same enabling up front,
-with a time limit, and turns a failure into one error that names the file and the ways out."""
+no time limit, then loads it. On a machine without that network access the first physx_cuda env
+would hang or fail deep inside ManiSkill. `require_physx_gpu()` enables it up front: where the
+library is missing, SAPIEN's own download runs in a child process that is stopped after
+`timeout_s` (name lookup and a stalled transfer included), and a failure is one error that names
+the file and the ways out."""
 from __future__ import annotations
 
 import functools
-import socket
+import subprocess
+import sys
 from pathlib import Path
 from typing import Optional
 
 LIBRARY_NAME = "libPhysXGpu_64.so"
+# The child that fetches the library (SAPIEN's download, then its loading check).
+FETCH_COMMAND = (sys.executable, "-c", "import sapien.physx; sapien.physx.enable_gpu()")
 
 
 class PhysxGpuUnavailable(RuntimeError):
@@ -26,28 +31,39 @@ def library_dir() -> Path:
     return Path.home() / ".sapien" / "physx" / sapien.physx.version()
 
 
+def _unavailable(path: Path, what: str) -> PhysxGpuUnavailable:
+    return PhysxGpuUnavailable(
+        f"physx_cuda needs PhysX's GPU library {path}, which {what}. On a machine with network access, "
+        f"`python -c 'import sapien.physx; sapien.physx.enable_gpu()'` fetches it into {path.parent}; "
+        f"copy {LIBRARY_NAME} there, or use sim=cpu (physx_cpu)")
+
+
+def _fetch(path: Path, timeout_s: float) -> None:
+    """SAPIEN's first-use download, in a child stopped after timeout_s; raises unless it left the
+    library in place."""
+    try:
+        done = subprocess.run(list(FETCH_COMMAND), capture_output=True, text=True, timeout=timeout_s)
+        why = (done.stderr.strip().splitlines() or [f"exit status {done.returncode}"])[-1]
+    except subprocess.TimeoutExpired:
+        why = f"no answer within {timeout_s:g} s"
+    if not path.exists():
+        raise _unavailable(path, f"is missing, and SAPIEN's download of it on first use failed ({why})")
+
+
 def require_physx_gpu(timeout_s: float = 60.0) -> None:
-    """Enable SAPIEN's GPU physics (a no-op once enabled), fetching the library where it is missing
-    with network operations limited to `timeout_s` seconds each; PhysxGpuUnavailable otherwise."""
+    """Enable SAPIEN's GPU physics (a no-op once enabled), fetching the library where it is missing;
+    PhysxGpuUnavailable where it cannot be had or does not load."""
     import sapien.physx
 
     if sapien.physx.is_gpu_enabled():
         return
     path = library_dir() / LIBRARY_NAME
-    had_library = path.exists()
-    old = socket.getdefaulttimeout()
-    socket.setdefaulttimeout(timeout_s)  # SAPIEN's download passes no timeout of its own
+    if not path.exists():
+        _fetch(path, timeout_s)
     try:
-        sapien.physx.enable_gpu()
-    except Exception as exc:  # a download error, a bad zip, or a library or driver that does not load
-        what = "could not be loaded" if had_library else \
-            "is missing and SAPIEN's download of it on first use failed"
-        raise PhysxGpuUnavailable(
-            f"physx_cuda needs PhysX's GPU library {path}, which {what} ({type(exc).__name__}: {exc}). "
-            f"On a machine with network access, `python -c 'import sapien.physx; sapien.physx.enable_gpu()'` "
-            f"fetches it into {path.parent}; copy {LIBRARY_NAME} there, or use sim=cpu (physx_cpu)") from None
-    finally:
-        socket.setdefaulttimeout(old)
+        sapien.physx.enable_gpu()  # the library is in place: this only loads it
+    except Exception as exc:  # a broken library, or no CUDA driver to load it with
+        raise _unavailable(path, f"could not be loaded ({type(exc).__name__}: {exc})") from None
 
 
 @functools.lru_cache(maxsize=None)

@@ -160,24 +160,32 @@ def test_category_pick_observations_and_distractors(envs):
             assert float(d.pose.p[0, 2]) > 0.5  # on a receptacle surface, not the floor
 
 
-@pytest.mark.parametrize("grip", [1.0, -1.0])
-def test_a_grip_at_a_distractor_ends_the_category_pick_episode_as_a_failure(envs, grip):
+@pytest.mark.parametrize("grip,target_in_reach", [(1.0, False), (-1.0, False), (1.0, True)])
+def test_a_grip_at_a_distractor_ends_the_category_pick_episode_as_a_failure(envs, grip, target_in_reach):
     """A distractor held just under the ee: a step with grip on is a wrong pick (failure, episode
-    over), the same step with grip off is nothing; the target is out of reach throughout."""
+    over) while the target is out of reach; grip off is nothing; with the target in reach too
+    the grip takes the target, which is no wrong pick (and, the arm being at rest, a success).
+    A reset clears the flag."""
     env = envs("FetchCategoryPick-v0")
     u = env.unwrapped
     _, info = env.reset(seed=3)
     assert not bool(info["wrong_pick"][0])
     ee = u.ee_pos[0].clone()
     assert float(torch.linalg.norm(u.obj_pos[0] - ee)) > 3 * W.GRASP_DIST
-    u.distractors[0].set_pose(Pose.create_from_pq((ee + torch.tensor([0.0, 0.0, -0.08]))[None]))
+    # 0.1 m from the ee on either side: both in reach, apart by more than two objects' widths
+    u.distractors[0].set_pose(Pose.create_from_pq((ee + torch.tensor([0.0, -0.09, -0.05]))[None]))
+    if target_in_reach:
+        u.obj.set_pose(Pose.create_from_pq((ee + torch.tensor([0.0, 0.09, -0.05]))[None]))
     u._invalidate()
     action = torch.zeros(10)
     action[9] = grip
     _, _, terminated, _, info = env.step(action)
-    wrong = grip > 0
+    wrong = grip > 0 and not target_in_reach
     assert bool(info["wrong_pick"][0]) == wrong and bool(info["fail"][0]) == wrong
-    assert bool(terminated[0]) == wrong and not bool(info["success"][0]) and not bool(u.holding_obj[0])
+    assert bool(u.holding_obj[0]) == bool(info["success"][0]) == target_in_reach
+    assert bool(terminated[0]) == (wrong or target_in_reach)
+    _, info = env.reset(seed=3)
+    assert not bool(info["wrong_pick"][0]) and not bool(info["fail"][0])
 
 
 @pytest.mark.parametrize("env_id", list(AUX_IDS))

@@ -9,9 +9,8 @@ import torch
 
 import tasks.envs  # noqa: F401  (registers the env ids)
 from tasks import world as W
-from tests.gpu import needs_physx_gpu
 
-pytestmark = [pytest.mark.gpu, needs_physx_gpu]
+pytestmark = [pytest.mark.gpu, pytest.mark.usefixtures("physx_gpu")]
 
 MIX = ["rearrange", "pick", "place", "open_fridge", "open_cabinet", "pick_from_fridge", "rearrange", "pick"]
 

@@ -13,7 +13,6 @@ import torch
 import tasks.testing  # noqa: F401  (registers the test env ids)
 from tasks.multitask import VectorTaskEnv, WorkerError, env_make_kwargs, episode_seed, make_multitask_env
 from tasks.testing import TEST_ENV_B_ID, TEST_ENV_ID
-from tests.gpu import needs_physx_gpu
 
 A, Bv = TEST_ENV_ID, TEST_ENV_B_ID
 HORIZON = {A: 5, Bv: 3}
@@ -401,7 +400,7 @@ def test_world_env_in_pool():
 
 
 @pytest.mark.gpu
-@needs_physx_gpu
+@pytest.mark.usefixtures("physx_gpu")
 def test_gpu_pickcube_batch():
     env = make_multitask_env(["PickCube-v1"], 8, sim_backend="physx_cuda", seed=0)
     try:
@@ -419,7 +418,7 @@ def test_gpu_pickcube_batch():
 
 
 @pytest.mark.gpu
-@needs_physx_gpu
+@pytest.mark.usefixtures("physx_gpu")
 def test_gpu_determinism():
     env = make_multitask_env(["PickCube-v1"], 4, sim_backend="physx_cuda", seed=3)
     try:

@@ -11,7 +11,6 @@ import torch
 from tasks import world as W
 from tasks.layout import wrap_angle
 from tasks.observations import STATE_DIM, depth_m_to_mm, depth_mm_to_m, obs_shapes, to_contract_obs
-from tests.gpu import needs_physx_gpu
 
 
 def test_seeded_reset_determinism(env):
@@ -340,7 +339,7 @@ def test_depth_observation(needs_render):
 
 
 @pytest.mark.gpu
-@needs_physx_gpu
+@pytest.mark.usefixtures("physx_gpu")
 def test_gpu_batch_topology():
     e = gym.make("FetchHome-v0", num_envs=8, obs_mode="state", sim_backend="physx_cuda", split="train")
     obs, info = e.reset(seed=0)

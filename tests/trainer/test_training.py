@@ -231,6 +231,22 @@ def test_a_checkpoint_from_before_a_new_config_key_resumes_under_its_default():
         "task.receptacles: ['open', 'fridge'] -> ['open', 'fridge', 'cabinet']"]
 
 
+def test_a_checkpoint_from_before_the_kl_reduction_key_ran_the_full_kl():
+    """method.distill_kl_reduction came with the default "sum" (the full KL, what ran before it);
+    the default is now "mean", so a checkpoint without the key must compare as "sum", not resume
+    silently under the other normalisation."""
+    from omegaconf import OmegaConf
+
+    from auxdistill.config.schema import TrainConfig
+    from auxdistill.runner import config_changes, with_schema_defaults
+
+    new = OmegaConf.to_container(OmegaConf.structured(TrainConfig))  # a run of today's defaults
+    assert new["method"]["distill_kl_reduction"] == "mean"
+    old = {**new, "method": {k: v for k, v in new["method"].items() if k != "distill_kl_reduction"}}
+    assert config_changes(with_schema_defaults(old), new) == ["method.distill_kl_reduction: 'sum' -> 'mean'"]
+    assert "distill_kl_reduction" not in old["method"]  # the stored config is not modified
+
+
 @pytest.mark.gpu
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
 def test_tiny_run_on_cuda(tmp_path):
