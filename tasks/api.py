@@ -9,10 +9,10 @@ second stage shows the main task under a fresh id). The one-hot width is `num_ta
 
 reset(seed, options=None) -> (obs, info), where options={"episode_index": [i per slot]} starts
 the i-th episode of each slot's fixed episode list (episode_index_option checks it);
-step(action [B, 10] in [-1, 1]) -> (obs, reward, terminated, truncated, info). Finished slots reset automatically inside step(): the returned obs is the first
-observation of the new episode and `info["final_obs"]` holds the last observation of the finished
-one (same keys as obs; rows of unfinished slots are unspecified), so truncated episodes can be
-bootstrapped.
+step(action [B, 10] in [-1, 1]) -> (obs, reward, terminated, truncated, info). Finished slots
+reset automatically inside step(): the returned obs is the first observation of the new episode
+and `info["final_obs"]` holds the last observation of the finished one (same keys as obs; rows
+of unfinished slots are unspecified), so truncated episodes can be bootstrapped.
 
 obs keys:
   "state"        float32 [B, S]       paper sensors: ee->object-start (3), ee->goal (3), holding (1),

@@ -192,18 +192,15 @@ class FetchCategoryPickEnv(FetchHomeEnv):
         self._invalidate()  # (on GPU, ManiSkill's reset applies these poses after this hook)
 
     # ------------------------------------------------------------------------------------------
-    def _holding_anything(self) -> torch.Tensor:
-        return self.holding_obj | self.holding_fridge | self.holding_drawer
-
     def _step_action(self, action):
-        free = ~self._holding_anything()  # before this step's grasp update
+        free = ~self.holding_anything()  # before this step's grasp update
         a = super()._step_action(action)
         if action is None or not self.num_distractors:
             self.wrong_pick = torch.zeros_like(free)
             return a
         d = torch.stack([actor.pose.p for actor in self.distractors], 1) - self.ee_pos[:, None]  # [B, K, 3]
         at_distractor = (torch.linalg.norm(d, dim=2) < GRASP_DIST).any(1)
-        self.wrong_pick = free & (a[:, 9] > 0) & ~self._holding_anything() & at_distractor
+        self.wrong_pick = free & (a[:, 9] > 0) & ~self.holding_anything() & at_distractor
         return a
 
     def evaluate(self) -> dict:

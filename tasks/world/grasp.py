@@ -36,6 +36,10 @@ HANDLE_COLLISION_BIT = 28
 class SuctionGrasp:
     """Grasp mechanics of FetchHomeEnv (see the module docstring)."""
 
+    def holding_anything(self) -> torch.Tensor:
+        """The ee holds the object or a handle."""
+        return self.holding_obj | self.holding_fridge | self.holding_drawer
+
     def _set_masked(self, mask: torch.Tensor, fn):
         """Run a setter on the sub-envs in `mask` only (GPU: through the scene reset mask)."""
         if not bool(mask.any()):
@@ -65,7 +69,7 @@ class SuctionGrasp:
         self._invalidate()
         ee = self.ee_pos
         want = grip > 0
-        anything = self.holding_obj | self.holding_fridge | self.holding_drawer
+        anything = self.holding_anything()
         was_obj = self.holding_obj
         self.holding_obj = self.holding_obj & want
         self.holding_fridge = self.holding_fridge & want
