@@ -26,6 +26,9 @@ from auxdistill.model import ActorCritic
 from tasks.catalog import EASY_HARD_TASK_IDS
 
 MAX_STEPS_PER_EPISODE = 20_000  # guard against an env that never finishes an episode
+# Per-episode flags that summarize() averages. failed: the task's failure condition ended the
+# episode (a drop, the force limit, a wrong pick); wrong_pick: a grip at a Category Pick distractor.
+EPISODE_RATES = ("success", "picked", "opened", "placed", "failed", "wrong_pick")
 
 
 @torch.no_grad()
@@ -77,6 +80,8 @@ def _run_wave(model, env, index: List[int], count: int, seed: int, noise, record
         succ = info["episode_success"]
         ep_picked = info.get("episode_picked", picked | succ)
         ep_opened = info.get("episode_opened", opened | succ)
+        failed = info.get("episode_failed", torch.zeros_like(succ))
+        wrong_pick = info.get("episode_wrong_pick", torch.zeros_like(succ))
         for b in ended.nonzero(as_tuple=True)[0].tolist():
             records[b] = {
                 "episode_index": index[b], "receptacle": int(rec[b]), "hard": not bool(start_open[b]),
@@ -84,6 +89,7 @@ def _run_wave(model, env, index: List[int], count: int, seed: int, noise, record
                 "picked": bool(ep_picked[b] or picked[b] or succ[b]),
                 "opened": bool(ep_opened[b] or opened[b] or succ[b]),
                 "placed": bool(succ[b]),
+                "failed": bool(failed[b]), "wrong_pick": bool(wrong_pick[b]),
                 "return": float(info["episode_return"][b]), "length": int(info["episode_length"][b]),
             }
         pending &= ~ended
@@ -114,7 +120,7 @@ def summarize(episodes: List[Dict], difficulty: str, by_difficulty: bool = True)
         if not eps and name != difficulty:
             continue
         n = max(1, len(eps))
-        res[name] = {m: sum(e[m] for e in eps) / n for m in ("success", "picked", "opened", "placed")}
+        res[name] = {m: sum(e[m] for e in eps) / n for m in EPISODE_RATES}
         res[name]["episodes"] = len(eps)
     return res
 

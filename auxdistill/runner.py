@@ -63,6 +63,11 @@ def lr_fraction(stages: List[Stage], stage: int, k: int, decay_horizon: float = 
 
 
 # What a resumed run must share with its checkpoint (scale.*, logging and worker counts may change).
+# Episode outcomes averaged per task over its last EPISODE_WINDOW finished episodes (train/<outcome>/<task>),
+# from the contract's info["episode_<outcome>"] (tasks/api.py).
+EPISODE_OUTCOMES = ("success", "return", "picked", "failed", "wrong_pick")
+EPISODE_WINDOW = 20
+
 RESUME_KEYS = ("task", "aux", "method", "policy", "ppo", "obs", "seed", "sim.backend", "sim.toy_env")
 # ...except how the update is laid out in memory, which gives the same update (a resumed run may
 # move to a GPU with less memory), and how evaluation splits its episodes, which training ignores.
@@ -154,8 +159,7 @@ class Runner:
         self.relevance = Relevance([t.relevant_when for t in aux.tasks]) if aux.tasks else None
         self.aux_onehot_ids = list(range(1, len(aux.tasks) + 1))
         self.metrics = MetricsLog(self.run_dir)
-        self.windows = {n: {"success": deque(maxlen=20), "return": deque(maxlen=20), "picked": deque(maxlen=20)}
-                        for n in self.task_names}
+        self.windows = {n: {k: deque(maxlen=EPISODE_WINDOW) for k in EPISODE_OUTCOMES} for n in self.task_names}
         self.env = None
         self.model = None
         self.algo = None
@@ -375,12 +379,11 @@ class Runner:
         """Adds the finished episodes' outcomes to their task's windows (one host read)."""
         b = done.nonzero(as_tuple=True)[0]
         rows = torch.stack([self.task_index[b].to(torch.float64)] + [
-            info[f"episode_{k}"][b].to(torch.float64) for k in ("success", "return", "picked")], 1)
-        for task, success, ret, picked in rows.cpu().tolist():
+            info[f"episode_{k}"][b].to(torch.float64) for k in EPISODE_OUTCOMES], 1)
+        for task, *outcomes in rows.cpu().tolist():
             window = self.windows[self.task_names[int(task)]]
-            window["success"].append(success)
-            window["return"].append(ret)
-            window["picked"].append(picked)
+            for k, v in zip(EPISODE_OUTCOMES, outcomes):
+                window[k].append(v)
 
     # ---- evaluation ------------------------------------------------------------------------------
     def evaluate(self, splits=("eval",), record: bool = False) -> Dict:
@@ -497,20 +500,16 @@ class Runner:
             local[f"losses/value_mean/{name}"] = float(self.storage.values[:, self.onehot_index == oid].mean())
         row.update(aggregate_metrics(local, None, self.dist))  # mean over data-parallel ranks
         head = self.model.value_head
-        # [task, (success sum, return sum, episodes, picked sum, picked episodes)], summed over
-        # data-parallel ranks (the picked window is counted apart: checkpoints from before it
-        # existed resume without one)
+        # [task, outcome, (sum, episodes)], summed over data-parallel ranks. Each outcome is counted
+        # apart: a checkpoint from before an outcome existed resumes without its window.
         w = self.windows
-        sums = torch.tensor([[sum(w[n]["success"]), sum(w[n]["return"]), len(w[n]["success"]),
-                              sum(w[n]["picked"]), len(w[n]["picked"])] for n in self.task_names],
+        sums = torch.tensor([[[sum(w[n][k]), len(w[n][k])] for k in EPISODE_OUTCOMES] for n in self.task_names],
                             dtype=torch.float64)
         sums = all_reduce_sum(sums, self.dist)
         for i, name in enumerate(self.task_names):
-            if sums[i, 2] > 0:
-                row[f"train/success/{name}"] = float(sums[i, 0] / sums[i, 2])
-                row[f"train/return/{name}"] = float(sums[i, 1] / sums[i, 2])
-            if sums[i, 4] > 0:
-                row[f"train/picked/{name}"] = float(sums[i, 3] / sums[i, 4])
+            for j, k in enumerate(EPISODE_OUTCOMES):
+                if sums[i, j, 1] > 0:
+                    row[f"train/{k}/{name}"] = float(sums[i, j, 0] / sums[i, j, 1])
         for oid, name in task_of_id.items():  # PopArt: the same on every rank
             row[f"losses/popart_mu/{name}"] = float(head.mu[oid])
             row[f"losses/popart_sigma/{name}"] = float(head.sigma[oid])

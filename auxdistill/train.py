@@ -45,12 +45,13 @@ def config_for_rank(cfg: TrainConfig, dist) -> TrainConfig:
 
 
 def format_table(results: dict) -> str:
-    lines = [f"{'split':<6} {'difficulty':<10} {'success':>8} {'picked':>7} {'opened':>7} "
-             f"{'placed':>7} {'episodes':>8}"]
+    from auxdistill.evaluate import EPISODE_RATES as rates
+
+    lines = [f"{'split':<6} {'difficulty':<10} " + " ".join(f"{r:>10}" for r in rates) + f" {'episodes':>8}"]
     for split, res in results.items():
         for d, m in res.items():
-            lines.append(f"{split:<6} {d:<10} {m['success']:>8.2f} {m['picked']:>7.2f} "
-                         f"{m['opened']:>7.2f} {m['placed']:>7.2f} {m['episodes']:>8d}")
+            lines.append(f"{split:<6} {d:<10} " + " ".join(f"{m[r]:>10.2f}" for r in rates)
+                         + f" {m['episodes']:>8d}")
     return "\n".join(lines)
 
 

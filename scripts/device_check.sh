@@ -8,8 +8,8 @@
 # physx_cuda needs PhysX's GPU library, which SAPIEN downloads on first use (tasks/physx_gpu.py);
 # carry it as .physx/libPhysXGpu_64.so where you have it. With it: the GPU-marked tests, then the
 # benchmark at 6 tasks x 171 = 1,026 physx_cuda sub-scenes with 128x128 depth. Without it (the
-# probe below says why): the tests that need only CUDA (the physx_cuda ones skip, naming the
-# library), and the benchmark with physx_cpu workers on the machine's cores and the learner on
+# probe below says why): the tests that need only CUDA (those marked physx_cuda are deselected;
+# the probe's line says why), and the benchmark with physx_cpu workers on the machine's cores and the learner on
 # the GPU (depth rows render on the GPU), the update phases at 1,026 envs of 128x128 depth included.
 # Memory: the updates run in passes of 128 envs (ppo.micro_batch_envs) because a 513-env
 # minibatch of 32 steps of 128x128 depth keeps ~42 GB of activations (2.6 MiB per image for the
@@ -28,12 +28,13 @@ if [ -f .physx/libPhysXGpu_64.so ]; then
 fi
 if timeout -k 5 40 python3 -c 'from tasks.physx_gpu import require_physx_gpu; require_physx_gpu(20)' \
         > "$out/physx_gpu.txt" 2>&1; then
-    physx="physx_cuda"
+    physx="physx_cuda"; marks="gpu"
 else
     physx="physx_cpu (no PhysX GPU library: $(tail -1 "$out/physx_gpu.txt" | cut -c1-160))"
+    marks="gpu and not physx_cuda"  # the probe's answer stands: pytest does not ask again
 fi
 echo "simulation: $physx"
-timeout -k 10 150 python3 -m pytest -q -rs -m gpu -p no:cacheprovider tests 2>&1 | tee "$out/gpu_tests.log" | tail -15
+timeout -k 10 150 python3 -m pytest -q -rs -m "$marks" -p no:cacheprovider tests 2>&1 | tee "$out/gpu_tests.log" | tail -15
 depth128="'obs=depth','obs.camera_size=128','ppo.micro_batch_envs=128'"
 if [ "$physx" = "physx_cuda" ]; then
     timeout -k 10 260 python3 -m auxdistill.bench.app sim=gpu name=gpu env_steps=30 depth_steps=30 \
@@ -50,7 +51,7 @@ else
 fi
 cp results/bench/gpu.json "$out/" 2>/dev/null || true
 # The short table last, also after a timeout (the JSON holds every row measured so far).
-echo "== $(cat "$out/gpu.txt" 2>/dev/null); simulation: $physx; GPU tests: $(tail -1 "$out/gpu_tests.log" 2>/dev/null)"
+echo "== $(cat "$out/gpu.txt" 2>/dev/null); simulation: $physx; GPU tests (-m '$marks'): $(tail -1 "$out/gpu_tests.log" 2>/dev/null)"
 python3 -c '
 import json, sys
 from auxdistill.bench.app import format_table

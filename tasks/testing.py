@@ -8,8 +8,9 @@ partial resets) and provides the hook the multi-task env looks for on a world en
 
 Dynamics (per sub-scene, hand-computable): ``t`` counts the steps of the episode (0 after reset);
 ``x0`` ~ U(0, 1) is drawn from the episode seed. On step with action ``a``:
-``t += 1``; ``reward = scale * (t + a[0])``; ``terminated = success = a[1] > 0.5``;
-``truncated = t >= horizon``. ``reset(options={"episode_index": [i per sub-scene]})`` starts
+``t += 1``; ``reward = scale * (t + a[0])``; ``success = a[1] > 0.5``;
+``fail = a[2] > 0.5 and not success`` (with ``wrong_pick = fail and a[3] > 0.5``, as Category
+Pick's grip at a distractor); ``terminated = success or fail``; ``truncated = t >= horizon``. ``reset(options={"episode_index": [i per sub-scene]})`` starts
 episode i of a fixed list instead: ``x0 = i / 1000``. Raw obs is ``[x0, t, scale, horizon]``
 (float32); the contract
 "state" is that vector, "depth" (if asked) is an image filled with ``x0 + t``.
@@ -99,9 +100,13 @@ class AuxDistillTestEnv(gym.Env):
     def _obs(self) -> torch.Tensor:
         return torch.stack([self.x0, self.t.float(), self.scale, self.horizon.float()], dim=1)
 
-    def _info(self, success: torch.Tensor) -> dict:
+    def _info(self, success: torch.Tensor, fail: torch.Tensor | None = None,
+              wrong_pick: torch.Tensor | None = None) -> dict:
+        no = torch.zeros(self.num_envs, dtype=torch.bool)
         return {
             "success": success,
+            "fail": no if fail is None else fail,
+            "wrong_pick": no if wrong_pick is None else wrong_pick,
             "elapsed_steps": self.t.clone(),
             "plan_receptacle": torch.tensor([0 if s == TEST_ENV_ID else 1 for s in self.scene_tasks]),
             "plan_picked": self.t >= 2,
@@ -141,9 +146,10 @@ class AuxDistillTestEnv(gym.Env):
         a = torch.as_tensor(np.asarray(action), dtype=torch.float32).reshape(self.num_envs, -1)
         self.t += 1
         reward = self.scale * (self.t.float() + a[:, 0])
-        terminated = a[:, 1] > 0.5
+        success = a[:, 1] > 0.5
+        fail = (a[:, 2] > 0.5) & ~success
         truncated = self.t >= self.horizon
-        return self._obs(), reward, terminated, truncated, self._info(terminated.clone())
+        return self._obs(), reward, success | fail, truncated, self._info(success, fail, fail & (a[:, 3] > 0.5))
 
     def close(self):
         pass

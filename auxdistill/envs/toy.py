@@ -257,6 +257,8 @@ class ToyTaskEnv:
             episode_success=torch.zeros(B, dtype=torch.bool, device=self.device),
             episode_picked=torch.zeros(B, dtype=torch.bool, device=self.device),
             episode_opened=torch.zeros(B, dtype=torch.bool, device=self.device),
+            episode_failed=torch.zeros(B, dtype=torch.bool, device=self.device),
+            episode_wrong_pick=torch.zeros(B, dtype=torch.bool, device=self.device),
         )
         return self._obs(), info
 
@@ -303,6 +305,8 @@ class ToyTaskEnv:
             "episode_success": success & done,
             "episode_picked": s["picked"] & done,
             "episode_opened": s["opened"] & done,
+            "episode_failed": torch.zeros_like(done),  # the toy task has no failure condition
+            "episode_wrong_pick": torch.zeros_like(done),
         }
         self._reset_slots(done)
         obs = self._obs()

@@ -20,6 +20,14 @@ PLAN_KEYS = {
     "ee_at_rest": (np.bool_, False),
     "receptacle_open": (np.bool_, False),
 }
+# Flags of the step just taken that become the episode's outcome where it ends, read before an
+# auto-reset replaces the slot's state: world-env info key -> (dtype, default, contract key).
+FINAL_FLAGS = {
+    "success": (np.bool_, False, "episode_success"),
+    "plan_picked": (np.bool_, False, "episode_picked"),
+    "fail": (np.bool_, False, "episode_failed"),
+    "wrong_pick": (np.bool_, False, "episode_wrong_pick"),
+}
 
 
 def episode_seed(base_seed: int, slot: int, episode: int) -> int:
@@ -34,10 +42,11 @@ def to_numpy(x) -> np.ndarray:
     return np.asarray(x)
 
 
-def plan_info_numpy(info: dict, n: int) -> dict:
-    """success + plan_* of an env's info as numpy [n] arrays (defaults where absent)."""
+def plan_info_numpy(info: dict, n: int, keys: dict = PLAN_KEYS) -> dict:
+    """The `keys` (name -> (dtype, default, ...)) of an env's info as numpy [n] arrays (defaults
+    where absent); by default success + plan_*."""
     out = {}
-    for k, (dt, default) in PLAN_KEYS.items():
+    for k, (dt, default, *_) in keys.items():
         v = info.get(k)
         out[k] = np.full(n, default, dtype=dt) if v is None else to_numpy(v).reshape(n).astype(dt)
     return out
@@ -129,8 +138,8 @@ class BatchedBase(gym.Env):
         info["episode_done"] = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
         info["episode_return"] = torch.zeros(self.num_envs, dtype=torch.float32, device=self.device)
         info["episode_length"] = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)
-        info["episode_success"] = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
-        info["episode_picked"] = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
+        for _, _, key in FINAL_FLAGS.values():
+            info[key] = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
         self._ep_return.zero_()
         self._ep_length.zero_()
         return info
@@ -138,14 +147,15 @@ class BatchedBase(gym.Env):
     def _id_info(self) -> dict:
         return {"task_index": self.task_index.clone(), "onehot_index": self.onehot_index.clone()}
 
-    def _episode_stats(self, reward, done, success, picked, info) -> None:
+    def _episode_stats(self, reward, done, final: dict, info) -> None:
+        """final: the FINAL_FLAGS of the step just taken (bool [B] each), before any auto-reset."""
         self._ep_return += reward.to(torch.float64)
         self._ep_length += 1
         info["episode_done"] = done.clone()
         info["episode_return"] = torch.where(done, self._ep_return, 0.0).float()
         info["episode_length"] = torch.where(done, self._ep_length, 0)
-        info["episode_success"] = done & success
-        info["episode_picked"] = done & picked
+        for k, (_, _, key) in FINAL_FLAGS.items():
+            info[key] = done & final[k]
         self._ep_return[done] = 0.0
         self._ep_length[done] = 0
         info.update(self._id_info())

@@ -20,7 +20,8 @@ import torch
 
 from tasks.api import ACTION_DIM
 from tasks.multitask.adapters import resolve_obs_adapter
-from tasks.multitask.base import PLAN_KEYS, BatchedBase, episode_seed, fit_action, plan_info_numpy, to_numpy
+from tasks.multitask.base import (FINAL_FLAGS, PLAN_KEYS, BatchedBase, episode_seed, fit_action, plan_info_numpy,
+                                  to_numpy)
 from tasks.multitask.envspec import env_module, import_registrations
 
 
@@ -62,7 +63,8 @@ def _layout(num_envs: int, obs: dict, num_workers: int) -> tuple[dict, int]:
                ("current_slot", (num_workers,), np.int64)]
     for k, (dt, _) in PLAN_KEYS.items():
         entries.append(("info/" + k, (num_envs,), dt))
-    entries.append(("info/final_picked", (num_envs,), np.bool_))  # plan_picked after the step, before a reset
+    for k, (dt, *_) in FINAL_FLAGS.items():  # the step's flags, before a reset replaces the slot's state
+        entries.append(("final/" + k, (num_envs,), dt))
     for k, (sh, dt) in obs.items():
         entries.append(("obs/" + k, (num_envs, *sh), dt))
         entries.append(("final_obs/" + k, (num_envs, *sh), dt))
@@ -170,7 +172,8 @@ def _worker_main(worker_idx: int, conn, slot_specs: list, modules: list) -> None
                     views["terminated"][b], views["truncated"][b] = term, trunc
                     p = plan_info_numpy(info, 1)
                     views["info/success"][b] = p["success"][0]
-                    views["info/final_picked"][b] = p["plan_picked"][0]  # before a reset replaces it
+                    for k, v in plan_info_numpy(info, 1, FINAL_FLAGS).items():
+                        views["final/" + k][b] = v[0]
                     if term or trunc:
                         write_obs("final_obs/", j, raw)
                         seed = episode_seed(base_seed, b, episode[b])
@@ -443,11 +446,11 @@ class CpuPoolTaskEnv(BatchedBase):
         success = torch.from_numpy(self._buf["info/success"].copy()).to(self.device)
         done = term | trunc
         self._episode += done.cpu().numpy().astype(np.int64)
-        final_picked = torch.from_numpy(self._buf["info/final_picked"].copy()).to(self.device)
+        final = {k: torch.from_numpy(self._buf["final/" + k].copy()).to(self.device) for k in FINAL_FLAGS}
         info = self._plan()
         info["success"] = success
         info["final_obs"] = self._obs_from("final_obs/")
-        self._episode_stats(reward, done, success, final_picked, info)
+        self._episode_stats(reward, done, final, info)
         return self._obs_from("obs/"), reward, term, trunc, info
 
     def close(self) -> None:

@@ -8,7 +8,7 @@ import torch
 
 from tasks.api import ACTION_DIM
 from tasks.multitask.adapters import resolve_obs_adapter
-from tasks.multitask.base import PLAN_KEYS, BatchedBase, fit_action
+from tasks.multitask.base import FINAL_FLAGS, PLAN_KEYS, BatchedBase, fit_action
 from tasks.multitask.envspec import entry_object, env_flag, registered_horizon
 
 # The world env that hosts any mix of task specs, one per sub-scene (task_names=[...]).
@@ -71,9 +71,9 @@ class VectorTaskEnv(BatchedBase):
         obs["task_onehot"] = self._onehot()
         return obs
 
-    def _plan_t(self, info) -> dict:
+    def _plan_t(self, info, keys: dict = PLAN_KEYS) -> dict:
         out = {}
-        for k, (dt, default) in PLAN_KEYS.items():
+        for k, (dt, default, *_) in keys.items():
             v = info.get(k)
             tdt = TORCH_DTYPES[np.dtype(dt)]
             out[k] = (torch.full((self.num_envs,), default, dtype=tdt, device=self.device) if v is None
@@ -100,7 +100,8 @@ class VectorTaskEnv(BatchedBase):
         trunc = torch.as_tensor(trunc, device=self.device).reshape(self.num_envs).bool() | (self._t >= self._horizon)
         plan = self._plan_t(info)
         success = plan.pop("success")
-        final_picked = plan["plan_picked"].clone()  # before the auto-reset below replaces it
+        # copies: the env may reuse its info tensors in the auto-reset below
+        final = {k: v.clone() for k, v in self._plan_t(info, FINAL_FLAGS).items()}
         obs = self._contract(raw)
         done = term | trunc
         out_info = {}
@@ -118,7 +119,7 @@ class VectorTaskEnv(BatchedBase):
         out_info.update(plan)
         out_info["success"] = success
         out_info["final_obs"] = final_obs
-        self._episode_stats(reward, done, success, final_picked, out_info)
+        self._episode_stats(reward, done, final, out_info)
         return obs, reward, term, trunc, out_info
 
     def _reset_slots(self, idx: torch.Tensor):

@@ -15,6 +15,7 @@ from tasks import aux_tasks as A
 from tasks import category_pick as CP
 from tasks import episodes as E
 from tasks import world as W
+from tasks.multitask.base import FINAL_FLAGS, plan_info_numpy
 from tasks.objects import NUM_CATEGORIES
 from tasks.oracle import make_oracle, run_episode
 
@@ -182,6 +183,8 @@ def test_a_grip_at_a_distractor_ends_the_category_pick_episode_as_a_failure(envs
     _, _, terminated, _, info = env.step(action)
     wrong = grip > 0 and not target_in_reach
     assert bool(info["wrong_pick"][0]) == wrong and bool(info["fail"][0]) == wrong
+    final = plan_info_numpy(info, 1, FINAL_FLAGS)  # what the multi-task env reads as the episode's outcome
+    assert bool(final["wrong_pick"][0]) == bool(final["fail"][0]) == wrong
     assert bool(u.holding_obj[0]) == bool(info["success"][0]) == target_in_reach
     assert bool(terminated[0]) == (wrong or target_in_reach)
     _, info = env.reset(seed=3)

@@ -9,8 +9,9 @@ import torch
 
 import tasks.envs  # noqa: F401  (registers the env ids)
 from tasks import world as W
+from tests.marks import PHYSX_CUDA
 
-pytestmark = [pytest.mark.gpu, pytest.mark.usefixtures("physx_gpu")]
+pytestmark = PHYSX_CUDA
 
 MIX = ["rearrange", "pick", "place", "open_fridge", "open_cabinet", "pick_from_fridge", "rearrange", "pick"]
 

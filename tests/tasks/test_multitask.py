@@ -13,6 +13,7 @@ import torch
 import tasks.testing  # noqa: F401  (registers the test env ids)
 from tasks.multitask import VectorTaskEnv, WorkerError, env_make_kwargs, episode_seed, make_multitask_env
 from tasks.testing import TEST_ENV_B_ID, TEST_ENV_ID
+from tests.marks import needs_physx_cuda
 
 A, Bv = TEST_ENV_ID, TEST_ENV_B_ID
 HORIZON = {A: 5, Bv: 3}
@@ -55,7 +56,8 @@ def test_layout_and_ids(pool):
     assert torch.equal(obs["task_onehot"], torch.nn.functional.one_hot(pool.onehot_index, 8).float())
     assert info["task_index"].tolist() == pool.task_index.tolist()
     for k in ("plan_receptacle", "plan_picked", "plan_opened", "plan_holding", "plan_stage", "success",
-              "episode_done", "episode_return", "episode_length", "episode_success", "episode_picked"):
+              "episode_done", "episode_return", "episode_length", "episode_success", "episode_picked",
+              "episode_failed", "episode_wrong_pick"):
         assert info[k].shape == (6,), k
 
 
@@ -149,7 +151,8 @@ def _rollout(env, seed, steps=12):
         a = torch.rand(env.num_envs, 10, generator=gen) * 2 - 1
         obs, r, te, tr, info = env.step(a)
         out += [obs["state"].clone(), r.clone(), info["final_obs"]["state"][te | tr].clone()]
-        out += [info[k].clone() for k in ("episode_done", "episode_return", "episode_success", "episode_picked")]
+        out += [info[k].clone() for k in ("episode_done", "episode_return", "episode_success", "episode_picked",
+                                          "episode_failed", "episode_wrong_pick")]
     return out
 
 
@@ -179,6 +182,29 @@ def test_vector_backend_matches_pool(pool):
         assert vec.env.unwrapped.scene_tasks == [TASKS[b // M] for b in range(6)]
         for x, y in zip(_rollout(pool, seed=9), _rollout(vec, seed=9)):
             assert torch.equal(x, y)
+    finally:
+        vec.close()
+
+
+def test_failed_and_wrong_pick_episodes_on_both_backends(pool):
+    """The world's fail / wrong_pick on an episode's last step become episode_failed /
+    episode_wrong_pick (read before the auto-reset; the test env fails on a[2] > 0.5 and calls
+    it a wrong pick when a[3] > 0.5 too), on the pool and on the single batch."""
+    vec = make_multitask_env(TASKS, M, sim_backend="physx_cuda", seed=0)
+    try:
+        for env in (pool, vec):
+            env.reset(seed=4)
+            a = _actions(6, terminate=[4])  # slot 4: success
+            a[0, 2] = 1.0  # slot 0: failure
+            a[2, 2] = a[2, 3] = 1.0  # slot 2: a wrong pick
+            a[3, 3] = 1.0  # slot 3: wrong_pick's flag alone is no failure
+            _, _, term, _, info = env.step(a)
+            assert term.tolist() == [True, False, True, False, True, False]
+            assert info["episode_failed"].tolist() == [True, False, True, False, False, False]
+            assert info["episode_wrong_pick"].tolist() == [False, False, True, False, False, False]
+            assert info["episode_success"].tolist() == [False, False, False, False, True, False]
+            _, _, _, _, info = env.step(_actions(6))  # the new episodes carry nothing over
+            assert not info["episode_failed"].any() and not info["episode_wrong_pick"].any()
     finally:
         vec.close()
 
@@ -399,8 +425,7 @@ def test_world_env_in_pool():
         env.close()
 
 
-@pytest.mark.gpu
-@pytest.mark.usefixtures("physx_gpu")
+@needs_physx_cuda
 def test_gpu_pickcube_batch():
     env = make_multitask_env(["PickCube-v1"], 8, sim_backend="physx_cuda", seed=0)
     try:
@@ -417,8 +442,7 @@ def test_gpu_pickcube_batch():
         env.close()
 
 
-@pytest.mark.gpu
-@pytest.mark.usefixtures("physx_gpu")
+@needs_physx_cuda
 def test_gpu_determinism():
     env = make_multitask_env(["PickCube-v1"], 4, sim_backend="physx_cuda", seed=3)
     try:

@@ -11,6 +11,7 @@ import torch
 from tasks import world as W
 from tasks.layout import wrap_angle
 from tasks.observations import STATE_DIM, depth_m_to_mm, depth_mm_to_m, obs_shapes, to_contract_obs
+from tests.marks import needs_physx_cuda
 
 
 def test_seeded_reset_determinism(env):
@@ -338,8 +339,7 @@ def test_depth_observation(needs_render):
     e.close()
 
 
-@pytest.mark.gpu
-@pytest.mark.usefixtures("physx_gpu")
+@needs_physx_cuda
 def test_gpu_batch_topology():
     e = gym.make("FetchHome-v0", num_envs=8, obs_mode="state", sim_backend="physx_cuda", split="train")
     obs, info = e.reset(seed=0)

@@ -40,7 +40,8 @@ def test_train_then_eval_cli(tmp_path):
     assert set(git) == {"commit", "dirty", "diff"}
     rows = [json.loads(l) for l in (run / "metrics.jsonl").read_text().splitlines()]
     keys = set().union(*rows)
-    for prefix in ("train/success/", "train/return/", "train/picked/", "losses/", "time/", "eval/"):
+    for prefix in ("train/success/", "train/return/", "train/picked/", "train/failed/", "train/wrong_pick/",
+                   "losses/", "time/", "eval/"):
         assert any(k.startswith(prefix) for k in keys), prefix
     assert (run / "recording.rrd").stat().st_size > 1000
 
@@ -51,7 +52,8 @@ def test_train_then_eval_cli(tmp_path):
     assert e.returncode == 0, e.stderr[-2000:]
     data = json.loads(out.read_text())
     assert data["results"]["train"]["easy"]["episodes"] == 3
-    assert set(data["results"]["train"]["easy"]) == {"success", "picked", "opened", "placed", "episodes"}
+    assert set(data["results"]["train"]["easy"]) == {"success", "picked", "opened", "placed", "failed",
+                                                            "wrong_pick", "episodes"}
     assert data["policy"] == "deterministic"
     # sampled actions go to their own file beside eval.json, which the tables read
     before = (run / "eval.json").read_text()

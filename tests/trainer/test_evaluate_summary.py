@@ -5,25 +5,30 @@ import pytest
 from auxdistill.evaluate import difficulty_quotas, summarize
 
 
-def ep(receptacle, hard, success, picked=False):
+def ep(receptacle, hard, success, picked=False, failed=False, wrong_pick=False):
     return {"receptacle": receptacle, "hard": hard, "success": success, "picked": picked or success,
-            "opened": success, "placed": success, "return": 0.0, "length": 10}
+            "opened": success, "placed": success, "failed": failed, "wrong_pick": wrong_pick,
+            "return": 0.0, "length": 10}
 
 
 def test_open_fridge_episode_counts_as_easy():
-    eps = [ep(1, False, True), ep(0, False, False, picked=True), ep(1, True, False), ep(2, True, True)]
+    eps = [ep(1, False, True), ep(0, False, False, picked=True), ep(1, True, False, failed=True, wrong_pick=True),
+           ep(2, True, True)]
     res = summarize(eps, "all")
     assert res["easy"]["episodes"] == 2 and res["easy"]["success"] == 0.5
     assert res["easy"]["picked"] == 1.0
     assert res["hard"]["episodes"] == 2 and res["hard"]["success"] == 0.5
-    assert res["all"] == {"success": 0.5, "picked": 0.75, "opened": 0.5, "placed": 0.5, "episodes": 4}
+    assert res["all"] == {"success": 0.5, "picked": 0.75, "opened": 0.5, "placed": 0.5, "failed": 0.25,
+                          "wrong_pick": 0.25, "episodes": 4}
+    assert res["hard"]["failed"] == 0.5 and res["easy"]["failed"] == 0.0
     assert set(summarize(eps, "hard")) == {"hard"}
 
 
 def test_a_task_without_difficulties_has_the_all_group_only():
     eps = [ep(0, False, True), ep(0, False, False)]
     assert summarize(eps, "all", by_difficulty=False) == {
-        "all": {"success": 0.5, "picked": 0.5, "opened": 0.5, "placed": 0.5, "episodes": 2}}
+        "all": {"success": 0.5, "picked": 0.5, "opened": 0.5, "placed": 0.5, "failed": 0.0, "wrong_pick": 0.0,
+                "episodes": 2}}
 
 
 @pytest.mark.parametrize("difficulty,n,ratio,by_difficulty,expected", [
