@@ -40,9 +40,10 @@ class SuctionGrasp:
         """The ee holds the object or a handle."""
         return self.holding_obj | self.holding_fridge | self.holding_drawer
 
-    def _set_masked(self, mask: torch.Tensor, fn):
-        """Run a setter on the sub-envs in `mask` only (GPU: through the scene reset mask)."""
-        if not bool(mask.any()):
+    def _set_masked(self, mask: torch.Tensor, fn, known_nonempty: bool = False):
+        """Run a setter on the sub-envs in `mask` only (GPU: through the scene reset mask).
+        known_nonempty: the caller knows mask holds a sub-env (skips a host read)."""
+        if not known_nonempty and not bool(mask.any()):
             return
         if self.gpu_sim_enabled:
             old = self.scene._reset_mask
@@ -57,8 +58,12 @@ class SuctionGrasp:
         drives. Through the articulation, not the joint: a merged joint's GPU setter indexes all B
         sub-scenes' joint slots and cannot take a subset of 2 .. B-1 of them."""
         jf, jc = self.fridge.active_joints[0], self.cabinet.active_joints[0]
+        if env_idx is None:  # all: the scene's reset mask is all-true outside a reset; no mask to index with
+            self.fridge.set_joint_drive_targets(self.fridge_target[:, None], joints=[jf])
+            self.cabinet.set_joint_drive_targets(self.drawer_target[:, None], joints=[jc])
+            return
         mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
-        mask[env_idx if env_idx is not None else slice(None)] = True
+        mask[env_idx] = True
 
         def setter(m):
             self.fridge.set_joint_drive_targets(self.fridge_target[m][:, None], joints=[jf])
@@ -66,75 +71,87 @@ class SuctionGrasp:
         self._set_masked(mask, setter)
 
     def _update_grasp(self, grip: torch.Tensor):
+        """One step of the grasp (see the module docstring). Every sub-env's grasp, attach and
+        handle drive is computed batched, without a host read (the masks select where each one
+        applies); one host read then says whether any joint target or held object has to be
+        written to the simulator."""
         self._invalidate()
         ee = self.ee_pos
         want = grip > 0
-        anything = self.holding_anything()
+        free = want & ~self.holding_anything()
         was_obj = self.holding_obj
         self.holding_obj = self.holding_obj & want
         self.holding_fridge = self.holding_fridge & want
         self.holding_drawer = self.holding_drawer & want
         self.release_event = was_obj & ~self.holding_obj
-        free = want & ~anything
-        self.grasp_event = torch.zeros_like(want)
-        if bool(free.any()):  # attach
-            d_obj = torch.linalg.norm(self.obj_pos - ee, dim=1)
-            fh, dh = self.fridge_handle_pos(), self.drawer_handle_pos()
-            d_f, d_d = torch.linalg.norm(fh - ee, dim=1), torch.linalg.norm(dh - ee, dim=1)
-            new_obj = free & (d_obj < GRASP_DIST) & ~self.obj_enclosed()
-            new_f = free & ~new_obj & (d_f < GRASP_DIST) & (d_f <= d_d)
-            new_d = free & ~new_obj & ~new_f & (d_d < GRASP_DIST)
-            self.grasp_event = new_obj
-            if bool(new_obj.any()):
-                ee_pose = self.agent.tcp.pose
-                off = ee_pose.inv() * self.obj.pose
-                self.hold_offset = Pose.create_from_pq(torch.where(new_obj[:, None], off.p, self.hold_offset.p),
-                                                       torch.where(new_obj[:, None], off.q, self.hold_offset.q))
-            self.holding_obj = self.holding_obj | new_obj
-            self.holding_fridge = self.holding_fridge | new_f
-            self.holding_drawer = self.holding_drawer | new_d
-        changed = False
-        if bool(self.holding_drawer.any()):  # handle drive
-            delta = ee - self.prev_ee
-            step = (delta * self.geom.cabinet_axis).sum(1).clamp(-MAX_DRAWER_STEP, MAX_DRAWER_STEP)
-            tgt = (self.drawer_target + step).clamp(0.0, L.DRAWER_OPEN_MAX)
-            self.drawer_target = torch.where(self.holding_drawer, tgt, self.drawer_target)
-            d_d = torch.linalg.norm(self.drawer_handle_pos() - ee, dim=1)
-            self.holding_drawer = self.holding_drawer & (d_d < HANDLE_BREAK_DIST)
-            changed = True
-        if bool(self.holding_fridge.any()):
-            # the door turns with the ee's bearing about the hinge (radial ee motion does nothing)
-            a = (self.prev_ee - self.geom.fridge_hinge)[:, :2]
-            b = (ee - self.geom.fridge_hinge)[:, :2]
-            cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
-            dot = (a * b).sum(1)
-            step = (self.geom.fridge_sign * torch.atan2(cross, dot)).clamp(-MAX_DOOR_STEP, MAX_DOOR_STEP)
-            tgt = (self.fridge_target + step).clamp(0.0, L.FRIDGE_OPEN_MAX)
-            self.fridge_target = torch.where(self.holding_fridge, tgt, self.fridge_target)
-            self.holding_fridge = self.holding_fridge & \
-                ((torch.linalg.norm(b, dim=1) - self.geom.fridge_handle_radius).abs() < HANDLE_BREAK_DIST)
-            changed = True
-        if changed:
+        self._attach(free, ee)
+        driving = self.holding_drawer | self.holding_fridge  # before this step's grip breaks
+        self._drive_drawer(ee)
+        self._drive_fridge(ee)
+        drive, follow = torch.stack([driving.any(), self.holding_obj.any()]).tolist()  # the one host read
+        if drive:
             self._apply_joint_targets()
-        if bool(self.holding_obj.any()):  # kinematic follow of the held object
-            tgt = self.agent.tcp.pose * self.hold_offset
-            mask = self.holding_obj
-
-            def setter(m):
-                if self.gpu_sim_enabled:
-                    p = tgt.p[m]
-                    self.obj.set_pose(Pose.create_from_pq(p, tgt.q[m]))
-                    self.obj.set_linear_velocity(torch.zeros_like(p))  # sized by p: no second host sync
-                    self.obj.set_angular_velocity(torch.zeros_like(p))
-                else:
-                    self.obj.set_pose(tgt)
-                    self.obj.set_linear_velocity(self._zeros3)
-                    self.obj.set_angular_velocity(self._zeros3)
-            self._set_masked(mask, setter)
-            self._invalidate("obj", "objv")
-            changed = True
-        if changed and self.gpu_sim_enabled:  # push the writes to the GPU buffers (apply, then fetch)
+        if follow:
+            self._follow_held_object()
+        if (drive or follow) and self.gpu_sim_enabled:  # push the writes to the GPU buffers (apply, then fetch)
             self.scene._gpu_apply_all()
             self.scene.px.gpu_update_articulation_kinematics()
             self.scene._gpu_fetch_all()
         self.prev_ee = ee
+
+    def _attach(self, free: torch.Tensor, ee: torch.Tensor) -> None:
+        """Where the grip is on and nothing is held (free): the object within GRASP_DIST (unless
+        enclosed), else the nearer handle within GRASP_DIST. Sets grasp_event and hold_offset."""
+        d_obj = torch.linalg.norm(self.obj_pos - ee, dim=1)
+        d_f = torch.linalg.norm(self.fridge_handle_pos() - ee, dim=1)
+        d_d = torch.linalg.norm(self.drawer_handle_pos() - ee, dim=1)
+        new_obj = free & (d_obj < GRASP_DIST) & ~self.obj_enclosed()
+        new_f = free & ~new_obj & (d_f < GRASP_DIST) & (d_f <= d_d)
+        new_d = free & ~new_obj & ~new_f & (d_d < GRASP_DIST)
+        self.grasp_event = new_obj
+        off = self.agent.tcp.pose.inv() * self.obj.pose
+        self.hold_offset = Pose.create_from_pq(torch.where(new_obj[:, None], off.p, self.hold_offset.p),
+                                               torch.where(new_obj[:, None], off.q, self.hold_offset.q))
+        self.holding_obj = self.holding_obj | new_obj
+        self.holding_fridge = self.holding_fridge | new_f
+        self.holding_drawer = self.holding_drawer | new_d
+
+    def _drive_drawer(self, ee: torch.Tensor) -> None:
+        """A held drawer handle: the drive target moves by the ee's motion along the slide axis;
+        the grip breaks beyond HANDLE_BREAK_DIST from the handle."""
+        step = ((ee - self.prev_ee) * self.geom.cabinet_axis).sum(1).clamp(-MAX_DRAWER_STEP, MAX_DRAWER_STEP)
+        tgt = (self.drawer_target + step).clamp(0.0, L.DRAWER_OPEN_MAX)
+        self.drawer_target = torch.where(self.holding_drawer, tgt, self.drawer_target)
+        d_d = torch.linalg.norm(self.drawer_handle_pos() - ee, dim=1)
+        self.holding_drawer = self.holding_drawer & (d_d < HANDLE_BREAK_DIST)
+
+    def _drive_fridge(self, ee: torch.Tensor) -> None:
+        """A held fridge handle: the door turns with the ee's bearing about the hinge (radial ee
+        motion does nothing); the grip breaks where the ee's distance from the hinge axis differs
+        from the handle's by more than HANDLE_BREAK_DIST."""
+        a = (self.prev_ee - self.geom.fridge_hinge)[:, :2]
+        b = (ee - self.geom.fridge_hinge)[:, :2]
+        cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+        dot = (a * b).sum(1)
+        step = (self.geom.fridge_sign * torch.atan2(cross, dot)).clamp(-MAX_DOOR_STEP, MAX_DOOR_STEP)
+        tgt = (self.fridge_target + step).clamp(0.0, L.FRIDGE_OPEN_MAX)
+        self.fridge_target = torch.where(self.holding_fridge, tgt, self.fridge_target)
+        self.holding_fridge = self.holding_fridge & \
+            ((torch.linalg.norm(b, dim=1) - self.geom.fridge_handle_radius).abs() < HANDLE_BREAK_DIST)
+
+    def _follow_held_object(self) -> None:
+        """The held object follows the ee kinematically (its grasp-time offset), velocities zeroed."""
+        tgt = self.agent.tcp.pose * self.hold_offset
+
+        def setter(m):
+            if self.gpu_sim_enabled:
+                p = tgt.p[m]
+                self.obj.set_pose(Pose.create_from_pq(p, tgt.q[m]))
+                self.obj.set_linear_velocity(torch.zeros_like(p))  # sized by p: no second host sync
+                self.obj.set_angular_velocity(torch.zeros_like(p))
+            else:
+                self.obj.set_pose(tgt)
+                self.obj.set_linear_velocity(self._zeros3)
+                self.obj.set_angular_velocity(self._zeros3)
+        self._set_masked(self.holding_obj, setter, known_nonempty=True)
+        self._invalidate("obj", "objv")

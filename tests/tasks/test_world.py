@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import sys
 
 import gymnasium as gym
 import numpy as np
@@ -9,9 +10,12 @@ import pytest
 import torch
 
 from tasks import world as W
+from tasks.world import grasp as world_grasp
 from tasks.layout import wrap_angle
 from tasks.observations import STATE_DIM, depth_m_to_mm, depth_mm_to_m, obs_shapes, to_contract_obs
 from tests.marks import needs_physx_cuda
+
+GRASP_FILE = world_grasp.__file__
 
 
 def test_seeded_reset_determinism(env):
@@ -172,6 +176,35 @@ def test_suction_attach_carry_release(env):
     for _ in range(10):
         env.step(a)
     assert torch.linalg.norm(u.obj.pose.p - u.ee_pos - rel) > 0.1
+
+
+def test_the_grasp_update_reads_the_host_once_a_step(env, monkeypatch):
+    """On the GPU every host read of a tensor stalls the batch: the grasp update (attach, handle
+    drives, the held object's follow) makes one a step, whatever is held. Counted here as the
+    reads made from tasks/world/grasp.py itself (ManiSkill's setters make their own)."""
+    reads = []
+
+    def counted(name):
+        orig = getattr(torch.Tensor, name)
+
+        def wrapper(self, *args, **kwargs):
+            if sys._getframe(1).f_code.co_filename == GRASP_FILE:
+                reads.append(name)
+            return orig(self, *args, **kwargs)
+        return wrapper
+    for name in ("__bool__", "item", "tolist", "nonzero", "cpu", "numpy"):
+        monkeypatch.setattr(torch.Tensor, name, counted(name))
+    env.reset(seed=5)
+    u = env.unwrapped
+    a = np.zeros(10, dtype=np.float32)
+    a[9] = 1.0
+    for step in range(6):
+        if step == 2:
+            _put_object_at_ee(u)
+        reads.clear()
+        env.step(a)
+        assert len(reads) == 1, (step, reads)
+    assert u.holding_obj[0]
 
 
 def test_an_enclosed_object_cannot_be_grasped(env):
