@@ -141,8 +141,8 @@ class FetchHomeEnv(SuctionGrasp, WorldState, BaseEnv):
     # ------------------------------------------------------------------------------------------
     @property
     def _default_sim_config(self):
-        return SimConfig(sim_freq=SIM_FREQ, control_freq=CONTROL_FREQ, spacing=12,
-                         gpu_memory_config=GPUMemoryConfig(max_rigid_contact_count=2 ** 21, max_rigid_patch_count=2 ** 19))
+        memory = GPUMemoryConfig(max_rigid_contact_count=2 ** 21, max_rigid_patch_count=2 ** 19)
+        return SimConfig(sim_freq=SIM_FREQ, control_freq=CONTROL_FREQ, spacing=12, gpu_memory_config=memory)
 
     @property
     def _default_sensor_configs(self):
@@ -251,7 +251,6 @@ class FetchHomeEnv(SuctionGrasp, WorldState, BaseEnv):
         for name in GRIPPER_LINKS:
             self.agent.robot.links_map[name].set_collision_group_bit(group=2, bit_idx=HANDLE_COLLISION_BIT, bit=1)
         self.geom = LayoutGeometry.of(self.layouts, self.device)
-        self._snap = {}
 
     # ------------------------------------------------------------------------------------------
     def _after_reconfigure(self, options):
@@ -268,14 +267,15 @@ class FetchHomeEnv(SuctionGrasp, WorldState, BaseEnv):
         self.first_pick, self.first_place = z(torch.bool), z(torch.bool)
         self.stage, self.stage_steps, self.max_force = z(torch.long), z(torch.long), z()
         self.receptacle = z(torch.long)
-        self.hold_offset = Pose.create_from_pq(torch.zeros(B, 3, device=dev), torch.tensor([[1.0, 0, 0, 0]] * B, device=dev))
+        self.hold_offset = Pose.create_from_pq(torch.zeros(B, 3, device=dev),
+                                               torch.tensor([[1.0, 0, 0, 0]] * B, device=dev))
         self.prev_ee = torch.zeros(B, 3, device=dev)
         self.obj_start, self.goal_pos = torch.zeros(B, 3, device=dev), torch.zeros(B, 3, device=dev)
         self.base_start = torch.zeros(B, 3, device=dev)
         self.fridge_target, self.drawer_target = z(), z()
         self._zeros3 = torch.zeros(1, 3)
         self.ee_rest_base = torch.tensor(EE_REST_BASE, dtype=torch.float32, device=dev)
-        self._snap = {}
+        self._snap = {}  # the state-read cache (WorldState), empty once the rebuilt scene is set up
         self.dist_prev = {}
         self.dist_delta = {}
         self.current_episodes = [None] * B
@@ -367,7 +367,8 @@ class FetchHomeEnv(SuctionGrasp, WorldState, BaseEnv):
         b, dev = len(idx), self.device
         with torch.device(dev):
             # robot
-            qpos = self.agent.robot.get_qpos()[env_idx].clone() if self.agent.robot.get_qpos().shape[0] == self.num_envs \
+            all_qpos = self.agent.robot.get_qpos()
+            qpos = all_qpos[env_idx].clone() if all_qpos.shape[0] == self.num_envs \
                 else torch.zeros(b, self.agent.robot.max_dof)
             names = [j.name for j in self.agent.robot.active_joints]
             spawn = torch.tensor([e["spawn"] for e in eps], dtype=torch.float32)
@@ -406,7 +407,8 @@ class FetchHomeEnv(SuctionGrasp, WorldState, BaseEnv):
             self.obj_start[env_idx] = obj_p
             self.goal_pos[env_idx] = goal
             self.base_start[env_idx] = spawn
-            self.receptacle[env_idx] = torch.tensor([{"fridge": 1, "cabinet": 2}.get(e["obj_receptacle"], 0) for e in eps])
+            self.receptacle[env_idx] = torch.tensor([{"fridge": 1, "cabinet": 2}.get(e["obj_receptacle"], 0)
+                                                     for e in eps])
             for name in ("holding_obj", "holding_fridge", "holding_drawer", "picked", "placed", "grasp_event",
                          "place_event", "release_event", "first_pick", "first_place"):
                 getattr(self, name)[env_idx] = False
@@ -453,7 +455,8 @@ class FetchHomeEnv(SuctionGrasp, WorldState, BaseEnv):
         if a.ndim == 1:
             a = a[None].expand(self.num_envs, -1)
         if a.shape[-1] != 10:
-            raise ValueError(f"action must have 10 entries (7 arm, base forward, base yaw, grip), got shape {tuple(a.shape)}")
+            raise ValueError(f"action must have 10 entries (7 arm, base forward, base yaw, grip), "
+                             f"got shape {tuple(a.shape)}")
         a = a.clamp(-1.0, 1.0)
         B = a.shape[0]
         full = torch.zeros(B, 13, device=self.device)
@@ -507,7 +510,8 @@ class FetchHomeEnv(SuctionGrasp, WorldState, BaseEnv):
         self.first_place = self.place_event & ~self.placed
         self.placed |= self.place_event
         new_stage = self._compute_stage()
-        self.stage_steps = torch.where(new_stage == self.stage, self.stage_steps + 1, torch.zeros_like(self.stage_steps))
+        self.stage_steps = torch.where(new_stage == self.stage, self.stage_steps + 1,
+                                       torch.zeros_like(self.stage_steps))
         self.stage = new_stage
         if self.force_threshold is not None:
             f = self.agent.robot.get_net_contact_forces(self._force_links)
