@@ -71,10 +71,9 @@ class SuctionGrasp:
         self._set_masked(mask, setter)
 
     def _update_grasp(self, grip: torch.Tensor):
-        """One step of the grasp (see the module docstring). Every sub-env's grasp, attach and
-        handle drive is computed batched, without a host read (the masks select where each one
-        applies); one host read then says whether any joint target or held object has to be
-        written to the simulator."""
+        """One step of the grasp (see the module docstring): release, attach, the handle drives,
+        then the held object's follow. On physx_cuda it makes one host read a step (see
+        _may_apply); the writes to the simulator wait for it."""
         self._invalidate()
         ee = self.ee_pos
         want = grip > 0
@@ -84,11 +83,15 @@ class SuctionGrasp:
         self.holding_fridge = self.holding_fridge & want
         self.holding_drawer = self.holding_drawer & want
         self.release_event = was_obj & ~self.holding_obj
-        self._attach(free, ee)
+        self.grasp_event = torch.zeros_like(want)
+        if self._may_apply(free):
+            self._attach(free, ee)
         driving = self.holding_drawer | self.holding_fridge  # before this step's grip breaks
-        self._drive_drawer(ee)
-        self._drive_fridge(ee)
-        drive, follow = torch.stack([driving.any(), self.holding_obj.any()]).tolist()  # the one host read
+        if self._may_apply(self.holding_drawer):
+            self._drive_drawer(ee)
+        if self._may_apply(self.holding_fridge):
+            self._drive_fridge(ee)
+        drive, follow = torch.stack([driving.any(), self.holding_obj.any()]).tolist()
         if drive:
             self._apply_joint_targets()
         if follow:
@@ -98,6 +101,13 @@ class SuctionGrasp:
             self.scene.px.gpu_update_articulation_kinematics()
             self.scene._gpu_fetch_all()
         self.prev_ee = ee
+
+    def _may_apply(self, mask: torch.Tensor) -> bool:
+        """Whether to compute a grasp step's part that takes effect where `mask` holds. Its
+        result is masked either way, so this only chooses the cheaper route: on physx_cpu a host
+        read is free and skipping pose arithmetic saves a quarter of a step; on physx_cuda the
+        part is computed for every sub-scene rather than stall the batch on a read."""
+        return self.gpu_sim_enabled or bool(mask.any())
 
     def _attach(self, free: torch.Tensor, ee: torch.Tensor) -> None:
         """Where the grip is on and nothing is held (free): the object within GRASP_DIST (unless
@@ -109,9 +119,10 @@ class SuctionGrasp:
         new_f = free & ~new_obj & (d_f < GRASP_DIST) & (d_f <= d_d)
         new_d = free & ~new_obj & ~new_f & (d_d < GRASP_DIST)
         self.grasp_event = new_obj
-        off = self.agent.tcp.pose.inv() * self.obj.pose
-        self.hold_offset = Pose.create_from_pq(torch.where(new_obj[:, None], off.p, self.hold_offset.p),
-                                               torch.where(new_obj[:, None], off.q, self.hold_offset.q))
+        if self._may_apply(new_obj):
+            off = self.agent.tcp.pose.inv() * self.obj.pose
+            self.hold_offset = Pose.create_from_pq(torch.where(new_obj[:, None], off.p, self.hold_offset.p),
+                                                   torch.where(new_obj[:, None], off.q, self.hold_offset.q))
         self.holding_obj = self.holding_obj | new_obj
         self.holding_fridge = self.holding_fridge | new_f
         self.holding_drawer = self.holding_drawer | new_d

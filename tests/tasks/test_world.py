@@ -12,6 +12,7 @@ import torch
 from tasks import world as W
 from tasks.world import grasp as world_grasp
 from tasks.layout import wrap_angle
+from tasks.oracle import run_episode
 from tasks.observations import STATE_DIM, depth_m_to_mm, depth_mm_to_m, obs_shapes, to_contract_obs
 from tests.marks import needs_physx_cuda
 
@@ -178,10 +179,17 @@ def test_suction_attach_carry_release(env):
     assert torch.linalg.norm(u.obj.pose.p - u.ee_pos - rel) > 0.1
 
 
-def test_the_grasp_update_reads_the_host_once_a_step(env, monkeypatch):
+def _batched_route(monkeypatch):
+    """The grasp update's physx_cuda route on this CPU env: every part computed for every
+    sub-scene and masked, instead of skipped where a host read says it applies nowhere."""
+    monkeypatch.setattr(W.FetchHomeEnv, "_may_apply", lambda self, mask: True)
+
+
+def test_the_grasp_update_reads_the_host_once_a_step_on_the_gpu_route(env, monkeypatch):
     """On the GPU every host read of a tensor stalls the batch: the grasp update (attach, handle
     drives, the held object's follow) makes one a step, whatever is held. Counted here as the
     reads made from tasks/world/grasp.py itself (ManiSkill's setters make their own)."""
+    _batched_route(monkeypatch)
     reads = []
 
     def counted(name):
@@ -205,6 +213,29 @@ def test_the_grasp_update_reads_the_host_once_a_step(env, monkeypatch):
         env.step(a)
         assert len(reads) == 1, (step, reads)
     assert u.holding_obj[0]
+
+
+@pytest.mark.parametrize("env_id", ["FetchOpenFridge-v0", "FetchOpenCabinet-v0", "FetchPick-v0"])
+def test_the_gpu_route_of_the_grasp_update_changes_nothing(env_id, monkeypatch):
+    """The oracle's episode (a handle drive, or a pick and carry) is bit-identical on the CPU route
+    (parts skipped where they apply nowhere) and the GPU route (computed and masked)."""
+    def trajectory():
+        e = gym.make(env_id, num_envs=1, obs_mode="state")
+        rows = []
+
+        def on_step(env, obs, info, action):
+            u = env.unwrapped
+            rows.append(torch.cat([obs.flatten(), u.fridge_target, u.drawer_target, u.hold_offset.raw_pose[0],
+                                   torch.stack([u.holding_obj, u.holding_fridge, u.holding_drawer,
+                                                u.grasp_event, u.release_event], 1).float()[0]]))
+        res = run_episode(e, seed=1, on_step=on_step)
+        e.close()
+        assert res["success"], env_id
+        return torch.stack(rows)
+
+    cpu_route = trajectory()
+    _batched_route(monkeypatch)
+    assert torch.equal(trajectory(), cpu_route)
 
 
 def test_an_enclosed_object_cannot_be_grasped(env):
