@@ -78,10 +78,8 @@ def _run_wave(model, env, index: List[int], count: int, seed: int, noise, record
         obs, _, term, trunc, info = env.step(action.clamp(-1, 1))
         ended = info["episode_done"] & pending
         succ = info["episode_success"]
-        ep_picked = info.get("episode_picked", picked | succ)
-        ep_opened = info.get("episode_opened", opened | succ)
-        failed = info.get("episode_failed", torch.zeros_like(succ))
-        wrong_pick = info.get("episode_wrong_pick", torch.zeros_like(succ))
+        ep_picked, ep_opened = info["episode_picked"], info["episode_opened"]
+        failed, wrong_pick = info["episode_failed"], info["episode_wrong_pick"]
         for b in ended.nonzero(as_tuple=True)[0].tolist():
             records[b] = {
                 "episode_index": index[b], "receptacle": int(rec[b]), "hard": not bool(start_open[b]),

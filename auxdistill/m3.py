@@ -32,6 +32,7 @@ from omegaconf import OmegaConf
 from auxdistill.checkpoint import CheckpointError
 from auxdistill.rundir import record_status
 from tasks.api import RECEPTACLE_IDS
+from tasks.observations import EGO, restart_state
 
 SKILLS = ("pick", "place", "open_fridge", "open_cabinet", "pick_from_fridge")
 # steps a skill may run before the plan moves on (the aux tasks' horizons in the paper's appendix)
@@ -87,8 +88,14 @@ class SequencedPolicy:
     means in place of features."""
 
     def __init__(self, skills: Dict[str, Tuple[torch.nn.Module, int]], plan_of, env: InfoTap,
-                 budgets: Optional[Dict[str, int]] = None):
+                 budgets: Optional[Dict[str, int]] = None, restart_frame: Optional[str] = None):
+        """restart_frame: the skills' obs.target_frame, for a world env's state: a skill then sees
+        the state re-based to where it took over (tasks.observations.restart_state: egomotion
+        from there, "start" target vectors in that frame), as its own training episodes began.
+        None passes the state as is (the toy env, whose state has no such parts)."""
         self.skills = skills
+        self.restart_frame = restart_frame
+        self.restart_ego: Optional[torch.Tensor] = None  # [B, 3]: each slot's egomotion at its hand-over
         self.plan_of = plan_of
         self.env = env
         self.budgets = dict(STAGE_BUDGET, **(budgets or {}))
@@ -140,6 +147,11 @@ class SequencedPolicy:
         takes over a slot, and a plan never returns to a skill it left."""
         switched = self._advance(starts[0])
         fresh_all = starts[0] | torch.tensor(switched, device=starts.device)
+        if self.restart_frame is not None:
+            ego = obs["state"][0, :, EGO]
+            if self.restart_ego is None or self.restart_ego.shape != ego.shape:
+                self.restart_ego = torch.zeros_like(ego)
+            self.restart_ego = torch.where(fresh_all[:, None], ego, self.restart_ego)
         current = self.current()
         actions = None
         new_hidden = {}
@@ -150,6 +162,9 @@ class SequencedPolicy:
                 continue
             idx = torch.tensor(rows, device=starts.device)
             skill_obs = {k: v[:, idx] for k, v in obs.items()}
+            if self.restart_frame is not None:
+                skill_obs["state"] = restart_state(skill_obs["state"][0], self.restart_ego[idx],
+                                                   self.restart_frame)[None]
             if "task_onehot" in obs:  # the one-hot this skill was trained with
                 onehot = torch.zeros_like(skill_obs["task_onehot"])
                 onehot[..., onehot_id] = 1.0
@@ -195,7 +210,29 @@ def load_skills(skills_dir: Path, seed: int, device="cpu"):
         path = resolve_checkpoint(skills_dir / name / f"seed{seed}")
         ckpt = load_checkpoint(path, map_location=device)
         out[name] = (ckpt, train_config_of(ckpt), path)
+    check_skills_agree({name: (cfg, path) for name, (_, cfg, path) in out.items()})
     return out
+
+
+def check_skills_agree(skills: Dict[str, Tuple[object, Path]]) -> None:
+    """CheckpointError unless each skill folder holds that skill's run and all skills see the world
+    alike (the evaluation env is built from the pick skill's observation and simulator settings,
+    and a skill would otherwise act on inputs it was not trained on without any error)."""
+    for name, (cfg, path) in skills.items():
+        if cfg.task.name != name:
+            raise CheckpointError(f"{path} is a run of task {cfg.task.name!r}, not of the {name!r} skill")
+
+    def seen(cfg):
+        return {"obs": OmegaConf.to_container(OmegaConf.structured(cfg.obs)), "sim.toy_env": cfg.sim.toy_env,
+                "task.max_tasks": cfg.task.max_tasks}
+
+    ref_name = SKILLS[0]
+    ref = seen(skills[ref_name][0])
+    for name, (cfg, path) in skills.items():
+        for key, value in seen(cfg).items():
+            if value != ref[key]:
+                raise CheckpointError(f"the {name} skill ({path}) was trained with {key}={value}, the "
+                                      f"{ref_name} skill with {ref[key]}: the skills must see the world alike")
 
 
 def evaluate_planner(planner: str, skills_dir: Path, run_dir: Path, seed: int, episodes=None,
@@ -235,7 +272,9 @@ def evaluate_planner(planner: str, skills_dir: Path, run_dir: Path, seed: int, e
                 for name, (ckpt, cfg, _) in loaded.items():
                     models[name] = (policy_from_checkpoint(ckpt, cfg, env.obs_shapes, env.device),
                                     int(ckpt["eval_onehot"]))
-                eps += run_episodes(SequencedPolicy(models, PLANNERS[planner], env), env, n, seed=10_000 + seed)
+                policy = SequencedPolicy(models, PLANNERS[planner], env,
+                                         restart_frame=None if sim.toy_env else obs_cfg.target_frame)
+                eps += run_episodes(policy, env, n, seed=10_000 + seed)
             finally:
                 env.close()
         results[split] = summarize_quotas(eps, quotas)
@@ -288,6 +327,9 @@ def check_config(cfg: M3Config) -> None:
         value = getattr(cfg, name)
         if value is not None and value < 1:
             raise ValueError(f"{name}={value} must be >= 1")
+    for name in ("seeds", "planners"):
+        if not getattr(cfg, name):
+            raise ValueError(f"{name} is empty: nothing would be evaluated")
     unknown = [p for p in cfg.planners if p not in PLANNERS]
     if unknown:
         raise ValueError(f"planners {unknown} are not among {', '.join(PLANNERS)}")

@@ -50,8 +50,12 @@ else
         train_rounds=3 update_repeats=2 2>&1 | tee "$out/bench.log" | tail -25
 fi
 cp results/bench/gpu.json "$out/" 2>/dev/null || true
+# PhysX's GPU buffers (GPUMemoryConfig in tasks/world/env.py) say so on overflow, then drop contacts
+# or pairs: count its warnings, so a too-small buffer at 1,026 sub-scenes is not missed.
+physx_warnings=$(cat "$out/gpu_tests.log" "$out/bench.log" 2>/dev/null | grep -ciE "overflow|needs to increase")
 # The short table last, also after a timeout (the JSON holds every row measured so far).
 echo "== $(cat "$out/gpu.txt" 2>/dev/null); simulation: $physx; GPU tests (-m '$marks'): $(tail -1 "$out/gpu_tests.log" 2>/dev/null)"
+echo "PhysX buffer warnings (overflow / needs to increase) in the logs: $physx_warnings"
 python3 -c '
 import json, sys
 from auxdistill.bench.app import format_table

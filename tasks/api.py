@@ -42,6 +42,8 @@ info keys (tensors [B]):
   "episode_success"  bool
   "episode_picked"   bool   the finished episode picked its object at some step (sticky plan_picked
                             after its last step; true from the start where a task starts holding)
+  "episode_opened"   bool   the finished episode's receptacle was open or opened at some step (sticky
+                            plan_opened after its last step)
   "episode_failed"   bool   the finished episode ended by its task's failure condition (the world's
                             "fail" on its last step: a drop, a wrong pick, or the force limit)
   "episode_wrong_pick" bool the finished episode ended by gripping a distractor (Category Pick's

@@ -13,10 +13,17 @@ The CPU worker pool (tasks/multitask/) calls it on every observation it forwards
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import torch
 
+from tasks.layout import wrap_angle
+
 STATE_DIM = 20
+# Parts of the state vector (tasks/api.py; built by FetchHomeEnv._get_obs_extra).
+TARGETS = slice(0, 6)  # ee->object-start, ee->goal (3 each), in the target frame
+EGO = slice(17, 20)  # base egomotion since the episode start: dx, dy in the start frame, dyaw
 CAMERA = "fetch_head"
 INT16_MM = (-32768, 32767)  # the cameras' int16 depth range in millimetres (+-32.8 m)
 
@@ -64,6 +71,29 @@ def to_contract_obs(raw_obs, num_tasks_max: int | None = None) -> dict:
         if "rgb" in cam:
             r = _t(cam["rgb"]) if cam["rgb"].ndim == 4 else _t(cam["rgb"])[None]
             out["rgb"] = r[..., :3].to(torch.uint8).permute(0, 3, 1, 2).contiguous()
+    return out
+
+
+def restart_state(state: torch.Tensor, ego_at_restart: torch.Tensor, target_frame: str) -> torch.Tensor:
+    """The state [B, STATE_DIM] as the world would give it had the episode started where the base
+    stood when its egomotion read ego_at_restart [B, 3]: egomotion from that pose and, for
+    target_frame "start", the target vectors in that pose's frame (for "base" they are in the
+    current base frame already). An egomotion of zeros changes nothing. This is what a skill
+    taking over mid-episode saw at the start of its own training episodes (M3)."""
+    if target_frame not in ("start", "base"):
+        raise ValueError(f"target_frame={target_frame!r} must be 'start' or 'base'")
+    yaw0 = ego_at_restart[:, 2:3]
+    c, s = torch.cos(yaw0), torch.sin(yaw0)
+    out = state.clone()
+    d = state[:, EGO] - ego_at_restart
+    dx, dy = d[:, 0:1], d[:, 1:2]
+    dyaw = d[:, 2:3]
+    dyaw = torch.where((dyaw >= -math.pi) & (dyaw < math.pi), dyaw, wrap_angle(dyaw))  # in range: kept exact
+    out[:, EGO] = torch.cat([c * dx + s * dy, -s * dx + c * dy, dyaw], 1)
+    if target_frame == "start":
+        v = state[:, TARGETS].reshape(-1, 2, 3)
+        vx, vy = v[..., 0], v[..., 1]
+        out[:, TARGETS] = torch.stack([c * vx + s * vy, -s * vx + c * vy, v[..., 2]], 2).reshape(-1, 6)
     return out
 
 

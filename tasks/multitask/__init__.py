@@ -38,7 +38,8 @@ the returned obs row is the new episode's first obs, ``info["final_obs"]`` holds
 the finished episode (rows of unfinished slots are stale / unspecified). ``success`` is the
 success of the step just taken; ``plan_*`` describe the returned obs. ``episode_return``,
 ``episode_length``, ``episode_success`` (the success flag of the episode's last step) and
-``episode_picked`` (its sticky plan_picked after the last step), ``episode_failed`` and
+``episode_picked`` / ``episode_opened`` (its sticky plan_picked / plan_opened after the last
+step), ``episode_failed`` and
 ``episode_wrong_pick`` (the world's fail / wrong_pick on the last step) are valid where
 ``episode_done``.
 ``info["task_index"]`` / ``info["onehot_index"]`` are also given.

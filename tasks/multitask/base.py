@@ -25,6 +25,7 @@ PLAN_KEYS = {
 FINAL_FLAGS = {
     "success": (np.bool_, False, "episode_success"),
     "plan_picked": (np.bool_, False, "episode_picked"),
+    "plan_opened": (np.bool_, False, "episode_opened"),
     "fail": (np.bool_, False, "episode_failed"),
     "wrong_pick": (np.bool_, False, "episode_wrong_pick"),
 }

@@ -14,6 +14,7 @@ import torch
 
 from auxdistill.m3 import InfoTap, SequencedPolicy, fixed_plan, oracle_plan
 from tasks.api import RECEPTACLE_IDS
+from tasks.observations import EGO, STATE_DIM, restart_state
 
 OPEN, FRIDGE, CABINET = (RECEPTACLE_IDS[k] for k in ("open", "fridge", "cabinet"))
 
@@ -25,7 +26,7 @@ class FakeSkill(torch.nn.Module):
     def __init__(self, code: float):
         super().__init__()
         self.code = code
-        self.starts, self.onehots = [], []
+        self.starts, self.onehots, self.states = [], [], []
 
     def initial_hidden(self, batch, device=None):
         return (torch.zeros(1, batch, 1),)
@@ -33,6 +34,7 @@ class FakeSkill(torch.nn.Module):
     def forward_seq(self, obs, hidden, starts):
         self.starts.append(starts[0].clone())
         self.onehots.append(obs["task_onehot"][0].argmax(-1).clone())
+        self.states.append(obs["state"][0].clone())
         B = starts.shape[1]
         return torch.full((1, B, 2), self.code), (hidden[0] + 1,)
 
@@ -57,15 +59,16 @@ class FakeEnv:
 NAMES = ("pick", "place", "open_fridge", "open_cabinet", "pick_from_fridge")
 
 
-def _policy(plan, B, budgets=None):
+def _policy(plan, B, budgets=None, restart_frame=None):
     skills = {n: (FakeSkill(float(i)), i + 1) for i, n in enumerate(NAMES)}
     env = FakeEnv(B)
-    return SequencedPolicy(skills, plan, env, budgets), env, skills
+    return SequencedPolicy(skills, plan, env, budgets, restart_frame=restart_frame), env, skills
 
 
-def _step(policy, env, hidden, rec, holding, opened, starts, at_rest=None, is_open=None):
+def _step(policy, env, hidden, rec, holding, opened, starts, at_rest=None, is_open=None, state=None):
     env.set(rec, holding, opened, at_rest, is_open)
-    obs = {"task_onehot": torch.zeros(1, len(rec), 8), "state": torch.zeros(1, len(rec), 3)}
+    state = torch.zeros(len(rec), 3) if state is None else state
+    obs = {"task_onehot": torch.zeros(1, len(rec), 8), "state": state[None]}
     act, hidden = policy.forward_seq(obs, hidden, torch.tensor(starts)[None])
     return [NAMES[int(a)] for a in act[0, :, 0]], hidden
 
@@ -126,6 +129,30 @@ def test_a_skill_hands_over_when_it_succeeds_with_the_arm_back_at_rest():
     assert acting == ["pick", "place"]
     acting, h = _step(policy, env, h, rec, [False, True], [True, True], [False] * 2, at_rest=[True, False])
     assert acting == ["pick", "place"]  # the cabinet's pick has not grasped yet: it stays
+
+
+@pytest.mark.parametrize("target_frame", ["start", "base"])
+def test_a_skill_taking_over_sees_the_state_re_based_to_its_hand_over(target_frame):
+    """With a world env's state, each skill sees egomotion (and "start" target vectors) from where
+    it took over, as its own training episodes began (restart_state); the first skill of an
+    episode sees the state as is."""
+    policy, env, skills = _policy(fixed_plan, 2, restart_frame=target_frame)
+    h = policy.initial_hidden(2)
+    g = torch.Generator().manual_seed(0)
+    states = [torch.randn(2, STATE_DIM, generator=g) for _ in range(4)]
+    states[0][:, EGO] = 0.0  # an episode starts at its own start
+    holding = [[False, False], [False, False], [True, False], [True, False]]
+    for t in range(4):  # slot 0: pick for steps 0-1, place from step 2; slot 1: pick throughout
+        acting, h = _step(policy, env, h, [OPEN, OPEN], holding[t], [True, True], [t == 0] * 2, state=states[t])
+    assert acting == ["place", "pick"]
+    pick, place = skills["pick"][0].states, skills["place"][0].states
+    assert torch.equal(pick[0], states[0]) and torch.equal(pick[1], states[1])  # from the episode start
+    assert torch.equal(pick[3], states[3][1:])
+    hand_over = states[2][0:1, EGO]
+    assert torch.allclose(place[0], restart_state(states[2][0:1], hand_over, target_frame))
+    assert torch.allclose(place[0][:, EGO], torch.zeros(1, 3), atol=1e-6)
+    assert torch.allclose(place[1], restart_state(states[3][0:1], hand_over, target_frame))
+    assert not torch.allclose(place[1], states[3][0:1])
 
 
 def test_batched_sequencing_equals_each_slot_alone():
@@ -192,6 +219,46 @@ def test_info_tap_keeps_the_latest_info():
     assert tap.last_info == {"i": "step"}
 
 
+def _rename_skill(ckpt_path: Path, name: str) -> None:
+    """The copied pick run presented as the `name` skill (its checkpoint's task name)."""
+    from auxdistill.checkpoint import load_checkpoint, save_checkpoint
+
+    ckpt = load_checkpoint(ckpt_path)
+    ckpt["config"]["task"]["name"] = name
+    save_checkpoint(ckpt_path, {k: v for k, v in ckpt.items() if k != "format"})
+
+
+def _skill_configs(**changed):
+    from auxdistill.config.schema import TaskConfig, TrainConfig
+
+    out = {}
+    for name in NAMES:
+        cfg = TrainConfig(task=TaskConfig(name=name))
+        for key, value in changed.get(name, {}).items():
+            group, attr = key.split(".")
+            setattr(getattr(cfg, group), attr, value)
+        out[name] = (cfg, Path(f"skills/{name}/seed0/checkpoints/last.pt"))
+    return out
+
+
+@pytest.mark.parametrize("changed,message", [
+    ({}, None),
+    ({"place": {"task.name": "pick"}}, r"skills/place/seed0/checkpoints/last.pt is a run of task 'pick', not of the 'place' skill"),
+    ({"open_fridge": {"obs.target_frame": "base"}}, r"open_fridge skill .* was trained with obs=.*'target_frame': 'base'"),
+    ({"place": {"obs.camera_size": 128}}, r"place skill .* obs=.*'camera_size': 128"),
+    ({"pick_from_fridge": {"task.max_tasks": 4}}, r"pick_from_fridge skill .* task.max_tasks=4, the pick skill with 8"),
+])
+def test_the_skills_must_be_their_tasks_and_see_the_world_alike(changed, message):
+    from auxdistill.checkpoint import CheckpointError
+    from auxdistill.m3 import check_skills_agree
+
+    if message is None:
+        check_skills_agree(_skill_configs())
+    else:
+        with pytest.raises(CheckpointError, match=message):
+            check_skills_agree(_skill_configs(**changed))
+
+
 @pytest.mark.slow
 def test_m3_evaluation_writes_table1_rows(tmp_path):
     try:
@@ -208,6 +275,7 @@ def test_m3_evaluation_writes_table1_rows(tmp_path):
     assert train.returncode == 0, train.stderr[-3000:]
     for name in NAMES[1:]:
         shutil.copytree(tmp_path / "skills" / "pick", tmp_path / "skills" / name)
+        _rename_skill(tmp_path / "skills" / name / "seed0" / "checkpoints" / "last.pt", name)
     from auxdistill.m3 import M3Config, run
 
     failures = run(M3Config(skills=str(tmp_path / "skills"), out=str(tmp_path / "results" / "table1_methods"),
@@ -226,6 +294,8 @@ def test_m3_evaluation_writes_table1_rows(tmp_path):
     (["skills=/nonexistent/skills"], "skills=/nonexistent/skills is not a directory"),
     (["episodes=0"], "episodes=0 must be >= 1"),
     (["envs=-1"], "envs=-1 must be >= 1"),
+    (["seeds=[]"], "seeds is empty: nothing would be evaluated"),
+    (["planners=[]"], "planners is empty: nothing would be evaluated"),
 ])
 def test_bad_arguments_are_one_line_before_anything_is_written(tmp_path, capsys, args, message):
     from auxdistill.m3 import main

@@ -57,7 +57,7 @@ def test_layout_and_ids(pool):
     assert info["task_index"].tolist() == pool.task_index.tolist()
     for k in ("plan_receptacle", "plan_picked", "plan_opened", "plan_holding", "plan_stage", "success",
               "episode_done", "episode_return", "episode_length", "episode_success", "episode_picked",
-              "episode_failed", "episode_wrong_pick"):
+              "episode_opened", "episode_failed", "episode_wrong_pick"):
         assert info[k].shape == (6,), k
 
 
@@ -152,7 +152,7 @@ def _rollout(env, seed, steps=12):
         obs, r, te, tr, info = env.step(a)
         out += [obs["state"].clone(), r.clone(), info["final_obs"]["state"][te | tr].clone()]
         out += [info[k].clone() for k in ("episode_done", "episode_return", "episode_success", "episode_picked",
-                                          "episode_failed", "episode_wrong_pick")]
+                                          "episode_opened", "episode_failed", "episode_wrong_pick")]
     return out
 
 

@@ -13,7 +13,8 @@ from tasks import world as W
 from tasks.world import grasp as world_grasp
 from tasks.layout import wrap_angle
 from tasks.oracle import run_episode
-from tasks.observations import STATE_DIM, depth_m_to_mm, depth_mm_to_m, obs_shapes, to_contract_obs
+from tasks.observations import (EGO, STATE_DIM, depth_m_to_mm, depth_mm_to_m, obs_shapes, restart_state,
+                                to_contract_obs)
 from tests.marks import needs_physx_cuda
 
 GRASP_FILE = world_grasp.__file__
@@ -459,3 +460,29 @@ def test_dense_reward_terms_by_hand(env_id, slack, held_pair):
         assert float(r[0]) == pytest.approx(2.0 + 2.0 * change + success + slack, abs=1e-4)
     finally:
         e.close()
+
+
+@pytest.mark.parametrize("target_frame", ["start", "base"])
+def test_restart_state_is_the_state_of_an_episode_started_there(target_frame):
+    """restart_state(s, ego_h) equals the world's own state with the episode start moved to the
+    base pose of step h (what a skill taking over at step h saw at its training start)."""
+    e = gym.make("FetchRearrange-v0", num_envs=1, obs_mode="state", target_frame=target_frame)
+    u = e.unwrapped
+    obs, _ = e.reset(seed=2)
+    assert torch.equal(restart_state(obs[:, :STATE_DIM], torch.zeros(1, 3), target_frame), obs[:, :STATE_DIM])
+    g = torch.Generator().manual_seed(0)
+    drive = torch.tensor([0, 0, 0, 0, 0, 0, 0, 1.0, 0.6, 0])  # forward and turning: yaw and position change
+    for _ in range(25):
+        obs, *_ = e.step(drive + 0.3 * (torch.rand(10, generator=g) * 2 - 1))
+    ego_h, base_h = obs[:, EGO].clone(), u.robot_qpos[:, 0:3].clone()
+    assert abs(float(ego_h[0, 2])) > 0.3 and float(torch.linalg.norm(ego_h[0, :2])) > 0.1
+    for _ in range(15):
+        obs, *_ = e.step(drive * -0.5 + 0.3 * (torch.rand(10, generator=g) * 2 - 1))
+    rebased = restart_state(obs[:, :STATE_DIM], ego_h, target_frame)
+    u.base_start = base_h  # the episode as if started at step h
+    expected = u._get_obs_extra({})["state"]
+    assert torch.allclose(rebased, expected, atol=1e-5), (rebased - expected).abs().max()
+    assert not torch.allclose(rebased[:, EGO], obs[:, EGO], atol=1e-3)
+    with pytest.raises(ValueError, match="target_frame"):
+        restart_state(obs[:, :STATE_DIM], ego_h, "world")
+    e.close()
