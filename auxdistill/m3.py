@@ -18,6 +18,10 @@ directories (docs/run_directory.md) that auxdistill-tables shows as Table 1 rows
 
   python -m auxdistill.m3 [skills=results/table1_m3_skills] [out=results/table1_methods]
       [seeds=[0,1,2]] [planners=[m3,m3_oracle]] [episodes=N] [envs=N] [toy_env=true|false]
+
+episodes defaults to the evaluation episodes of Table 1's RL rows at the skills' scale (300 at
+scale=paper), not the skills' own; envs to the skills' scale.eval_envs. Only completed skill runs
+are used.
 """
 from __future__ import annotations
 
@@ -195,19 +199,29 @@ class M3Config:
     out: str = "results/table1_methods"  # sweep directory of Table 1
     seeds: List[int] = field(default_factory=lambda: [0, 1, 2])
     planners: List[str] = field(default_factory=lambda: ["m3", "m3_oracle"])
-    episodes: Optional[int] = None  # per split; default: the skills' scale.eval_episodes
+    episodes: Optional[int] = None  # per split; default: Table 1's at the skills' scale (table1_eval_episodes)
     envs: Optional[int] = None  # default: the skills' scale.eval_envs
     toy_env: Optional[bool] = None  # default: as the skills were trained
 
 
 def load_skills(skills_dir: Path, seed: int, device="cpu"):
-    """{skill: (checkpoint dict, TrainConfig)} of the skill runs of one seed."""
+    """{skill: (checkpoint dict, TrainConfig, checkpoint path)} of the completed skill runs of one
+    seed (CheckpointError where one is missing, unfinished, failed or not that skill's)."""
     from auxdistill.checkpoint import load_checkpoint, resolve_checkpoint
     from auxdistill.evaluate import train_config_of
 
+    from auxdistill.rundir import COMPLETED, StatusError, read_status
+
     out = {}
     for name in SKILLS:
-        path = resolve_checkpoint(skills_dir / name / f"seed{seed}")
+        run_dir = skills_dir / name / f"seed{seed}"
+        path = resolve_checkpoint(run_dir)
+        try:
+            status = read_status(run_dir)["status"]
+        except StatusError as exc:
+            raise CheckpointError(f"the {name} skill run {run_dir}: {exc}") from None
+        if status != COMPLETED:  # a failed or unfinished run leaves an intermediate checkpoint
+            raise CheckpointError(f"the {name} skill run {run_dir} is {status}, not completed")
         ckpt = load_checkpoint(path, map_location=device)
         out[name] = (ckpt, train_config_of(ckpt), path)
     check_skills_agree({name: (cfg, path) for name, (_, cfg, path) in out.items()})
@@ -235,6 +249,19 @@ def check_skills_agree(skills: Dict[str, Tuple[object, Path]]) -> None:
                                       f"{ref_name} skill with {ref[key]}: the skills must see the world alike")
 
 
+def table1_eval_episodes(scale_name: str) -> int:
+    """The evaluation episodes of Table 1's RL rows at the skills' scale (the scale preset's
+    scale.eval_episodes), which the M3 rows match. Not the skills' own: their episode lists can be
+    smaller than Rearrange's (scale=paper's skills evaluate 100 on their own tasks, 300 here)."""
+    from auxdistill.config.store import compose_config
+
+    try:
+        return int(compose_config(["+sweep=table1_methods", f"scale={scale_name}"]).scale.eval_episodes)
+    except Exception as exc:  # not a preset of conf/scale/
+        raise CheckpointError(f"the skills were trained with scale.name={scale_name!r}, which is not a scale "
+                              f"preset: give episodes=N ({type(exc).__name__})") from None
+
+
 def evaluate_planner(planner: str, skills_dir: Path, run_dir: Path, seed: int, episodes=None,
                      envs=None, toy_env=None) -> Dict:
     from auxdistill.config.schema import TaskConfig
@@ -248,7 +275,7 @@ def evaluate_planner(planner: str, skills_dir: Path, run_dir: Path, seed: int, e
     if toy_env is not None:
         sim.toy_env = toy_env
     task = TaskConfig(max_tasks=ref.task.max_tasks)  # Rearrange, easy + hard, as in Table 1
-    episodes = scale.eval_episodes if episodes is None else episodes
+    episodes = table1_eval_episodes(scale.name) if episodes is None else episodes
     envs = scale.eval_envs if envs is None else envs
     layout = TaskLayout((task.name,), (task.env_id,), (0,), (0,), envs, task.max_tasks)
     config = {"sweep": "table1_methods", "variant": planner, "seed": seed,

@@ -42,5 +42,22 @@ def episode_list_sizes(env_id: str, split: str, difficulties=("all",), receptacl
     task = getattr(REGISTERED_ENVS[env_id].cls, "default_task", None) if env_id in REGISTERED_ENVS else None
     if task is None:
         raise ValueError(f"{env_id} is not a world env (no fixed episode list)")
-    episodes = E.load_episodes(split, data_dir)  # read once for every difficulty
+    episodes = _episodes_to_count(split, data_dir)  # read once for every difficulty
     return {d: len(S.TASK_SPECS[task].filter_episodes(episodes, d, receptacles, kinds)) for d in difficulties}
+
+
+_COUNTED: dict = {}  # cache file -> ((mtime_ns, size), its episodes)
+
+
+def _episodes_to_count(split: str, data_dir=None) -> list:
+    """E.load_episodes, kept per cache file while the file is unchanged: counting reads the same
+    12,000 training episodes (about a second of JSON) for every check, and only reads them."""
+    path = E.cache_path(split, data_dir)
+    if not path.exists():
+        E.load_episodes(split, data_dir)  # generates the cache file
+    stat = path.stat()
+    stamp = (stat.st_mtime_ns, stat.st_size)
+    kept = _COUNTED.get(path)
+    if kept is None or kept[0] != stamp:
+        kept = _COUNTED[path] = (stamp, E.load_episodes(split, data_dir))
+    return kept[1]

@@ -259,6 +259,33 @@ def test_the_skills_must_be_their_tasks_and_see_the_world_alike(changed, message
             check_skills_agree(_skill_configs(**changed))
 
 
+@pytest.mark.parametrize("status", ["running", "failed", None])
+def test_only_completed_skill_runs_are_sequenced(tmp_path, status):
+    """A failed or unfinished skill run leaves an intermediate checkpoint: refused, naming it."""
+    import json
+
+    from auxdistill.checkpoint import CheckpointError
+    from auxdistill.m3 import load_skills
+
+    run = tmp_path / "pick" / "seed0"
+    (run / "checkpoints").mkdir(parents=True)
+    (run / "checkpoints" / "last.pt").write_bytes(b"")
+    if status is not None:
+        (run / "status.json").write_text(json.dumps({"status": status, "error": None, "steps": 0}))
+    message = f"is {status}, not completed" if status else "no status.json"
+    with pytest.raises(CheckpointError, match=f"the pick skill run .*seed0.*{message}"):
+        load_skills(tmp_path, 0)
+
+
+def test_m3_evaluates_as_many_episodes_as_table_1_at_the_skills_scale():
+    from auxdistill.checkpoint import CheckpointError
+    from auxdistill.m3 import table1_eval_episodes
+
+    assert table1_eval_episodes("paper") == 300 and table1_eval_episodes("cpu") == 10
+    with pytest.raises(CheckpointError, match="scale.name='custom', which is not a scale preset: give episodes=N"):
+        table1_eval_episodes("custom")
+
+
 @pytest.mark.slow
 def test_m3_evaluation_writes_table1_rows(tmp_path):
     try:

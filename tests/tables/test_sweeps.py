@@ -12,7 +12,8 @@ import pytest
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import OmegaConf
 
-from auxdistill.config import validate
+from auxdistill.config import ConfigError, validate
+from auxdistill.evaluate import check_episode_lists
 from auxdistill.config.store import CONF_DIR, SWEEPS_DIR, compose_config
 from auxdistill.tables.specs import TABLES
 
@@ -20,6 +21,9 @@ SWEEPS = sorted(p.stem for p in SWEEPS_DIR.glob("*.yaml"))
 SCALES = sorted(p.stem for p in (CONF_DIR / "scale").glob("*.yaml"))
 # what `scale` owns: a sweep must leave these exactly as the scale sets them
 SCALE_OWNED = ("scale", "policy", "obs", "sim")
+# what the README's paper-scale commands add to a sweep's jobs beyond scale=paper and the budget:
+# the skills' own episode lists are smaller than the 300 episodes scale=paper evaluates
+README_PAPER_EXTRA = {"table1_m3_skills": ["scale.eval_episodes=100"]}
 
 
 def _compose(overrides, hydra_cfg=False):
@@ -42,6 +46,23 @@ def sweep_jobs(name: str, scale: str):
 def test_the_four_tables_have_sweeps():
     assert set(TABLES) <= set(SWEEPS)
     assert SCALES == ["cpu", "cpu_pick", "paper", "smoke"]
+    # the episode-list check of test_every_job_composes_and_validates runs at the largest evaluation
+    assert max(SCALES, key=lambda sc: _compose([f"scale={sc}"]).scale.eval_episodes) == "paper"
+
+
+_LISTS_CHECKED = set()
+
+
+def _check_episode_lists_once(typed) -> None:
+    """The job's final evaluation fits the fixed episode lists (auxdistill-train checks it before
+    training); asked once per distinct evaluation, since most jobs differ only in method or seed.
+    A scale sets only the number of episodes, not which lists they come from."""
+    t = typed.task
+    key = (t.env_id, t.difficulty, typed.scale.eval_episodes, tuple(t.receptacles), tuple(t.kinds or ()),
+           tuple(t.eval_easy_hard), typed.sim.toy_env)
+    if key not in _LISTS_CHECKED:
+        check_episode_lists(t, t.difficulty, typed.scale.eval_episodes, toy_env=typed.sim.toy_env)
+        _LISTS_CHECKED.add(key)
 
 
 @pytest.mark.parametrize("scale", SCALES)
@@ -61,10 +82,22 @@ def test_every_job_composes_and_validates(name, scale):
                 theirs.pop("mode")
             assert mine == theirs, key
         validate(cfg)
+        if scale == "paper":  # the most evaluation episodes: if the lists hold these, they hold any scale's
+            extra = README_PAPER_EXTRA.get(name, [])
+            _check_episode_lists_once(OmegaConf.to_object(_compose(overrides + extra) if extra else cfg))
         groups.setdefault(cfg.variant, set()).add(cfg.seed)
         assert f"seed{cfg.seed}" not in cfg.variant
     # every job has its own run directory <variant>/seed<k>
     assert sum(len(s) for s in groups.values()) == len(jobs)
+
+
+def test_the_skills_need_fewer_eval_episodes_than_scale_paper():
+    """Why the README's paper command for the M3 skills adds scale.eval_episodes=100: Pick from
+    Fridge holds 100 held-out episodes, the open skills 150."""
+    typed = OmegaConf.to_object(_compose(["+sweep=table1_m3_skills", "scale=paper",
+                                          "+sweep/table1_m3_skills@_global_=pick_from_fridge"]))
+    with pytest.raises(ConfigError, match="300 episodes .* FetchPickFromFridge-v0, whose list holds 100"):
+        check_episode_lists(typed.task, typed.task.difficulty, typed.scale.eval_episodes)
 
 
 def test_sweeps_list_their_seeds():

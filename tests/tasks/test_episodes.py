@@ -133,3 +133,22 @@ def test_open_receptacle_category_selects_every_open_surface():
     assert len(opened) == sum(e["obj_receptacle"] in L.PLAIN_RECEPTACLES for e in eps)
     both = E.filter_episodes(eps, "all", ["open", "fridge"])
     assert len(both) == len(opened) + sum(e["obj_receptacle"] == "fridge" for e in eps)
+
+
+def test_episode_counts_follow_the_cache_file(tmp_path):
+    """episode_list_sizes keeps a cache file's episodes while the file is unchanged, and reads
+    them again once it changes."""
+    import tasks.envs as TE
+
+    eps = E.load_episodes("eval")
+    path = E.cache_path("eval", tmp_path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+
+    def write(episodes):
+        path.write_text(json.dumps(dict(version=E.EPISODES_VERSION, split="eval", checksum=E._checksum(episodes),
+                                        episodes=episodes)))
+
+    write(eps)
+    assert TE.episode_list_sizes("FetchRearrange-v0", "eval", data_dir=tmp_path) == {"all": len(eps)}
+    write(eps[:10])
+    assert TE.episode_list_sizes("FetchRearrange-v0", "eval", data_dir=tmp_path) == {"all": 10}
