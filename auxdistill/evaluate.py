@@ -23,12 +23,10 @@ from omegaconf import OmegaConf
 
 from auxdistill.config.schema import DIFFICULTIES, SPLITS, EvalConfig, TaskConfig, TrainConfig
 from auxdistill.model import ActorCritic
+from auxdistill.rundir import EPISODE_RATES
 from tasks.catalog import EASY_HARD_TASK_IDS
 
 MAX_STEPS_PER_EPISODE = 20_000  # guard against an env that never finishes an episode
-# Per-episode flags that summarize() averages. failed: the task's failure condition ended the
-# episode (a drop, the force limit, a wrong pick); wrong_pick: a grip at a Category Pick distractor.
-EPISODE_RATES = ("success", "picked", "opened", "placed", "failed", "wrong_pick")
 
 
 @torch.no_grad()
@@ -197,10 +195,21 @@ def policy_from_checkpoint(ckpt: dict, cfg: TrainConfig, obs_shapes: dict, devic
     return model.eval()
 
 
+def pool_cells(*cells: Dict) -> Dict:
+    """The summary of the union of the cells' episodes: each rate weighted by its cell's episodes
+    (the rates every cell holds)."""
+    n = sum(int(c["episodes"]) for c in cells)
+    rates = [m for m in EPISODE_RATES if all(m in c for c in cells)]
+    out = {m: sum(c[m] * int(c["episodes"]) for c in cells) / max(1, n) for m in rates}
+    out["episodes"] = n
+    return out
+
+
 def write_eval_json(path: Path, step: int, checkpoint: str, split: str, results: Dict,
                     policy: str = "deterministic") -> dict:
     """Merges one split's results into eval.json (other splits already there are kept when they
-    belong to the same checkpoint step and policy mode)."""
+    belong to the same checkpoint step and policy mode). Where an easy or hard cell is replaced
+    and the split has an All cell, All is pooled again from the easy and hard cells."""
     path = Path(path)
     data = {"step": int(step), "checkpoint": str(checkpoint), "policy": policy, "results": {}}
     if path.exists():
@@ -210,7 +219,11 @@ def write_eval_json(path: Path, step: int, checkpoint: str, split: str, results:
                 data["results"] = old.get("results", {})
         except json.JSONDecodeError:
             pass
-    data["results"].setdefault(split, {}).update(results)
+    cells = data["results"].setdefault(split, {})
+    cells.update(results)
+    if "all" not in results and {"all", "easy", "hard"} <= set(cells):
+        # an easy or hard re-evaluation: the All cell (the pool of both) is pooled again from them
+        cells["all"] = pool_cells(cells["easy"], cells["hard"])
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(json.dumps(data, indent=2))

@@ -24,6 +24,10 @@ from pathlib import Path
 from typing import Any, Iterator, Optional, Tuple, Type, Union
 
 STATUS_FILE = "status.json"
+# The per-episode flags an eval.json cell averages (auxdistill.evaluate.summarize), beside its
+# "episodes". failed: the task's failure condition ended the episode (a drop, the force limit, a
+# wrong pick); wrong_pick: a grip at a Category Pick distractor.
+EPISODE_RATES = ("success", "picked", "opened", "placed", "failed", "wrong_pick")
 RUNNING, COMPLETED, FAILED = "running", "completed", "failed"
 STATUSES = (RUNNING, COMPLETED, FAILED)
 

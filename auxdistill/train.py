@@ -45,7 +45,7 @@ def config_for_rank(cfg: TrainConfig, dist) -> TrainConfig:
 
 
 def format_table(results: dict) -> str:
-    from auxdistill.evaluate import EPISODE_RATES as rates
+    from auxdistill.rundir import EPISODE_RATES as rates
 
     lines = [f"{'split':<6} {'difficulty':<10} " + " ".join(f"{r:>10}" for r in rates) + f" {'episodes':>8}"]
     for split, res in results.items():

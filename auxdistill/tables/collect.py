@@ -17,7 +17,7 @@ from typing import Dict, List, Optional, Tuple
 from omegaconf import OmegaConf
 
 from auxdistill.tables.specs import canonical_variant
-from auxdistill.rundir import COMPLETED, FAILED, StatusError, read_status
+from auxdistill.rundir import COMPLETED, EPISODE_RATES, FAILED, StatusError, read_status
 
 MARKERS = (".hydra/config.yaml", "status.json", "eval.json", "metrics.jsonl")
 SKIP_DIRS = {"tables", "figures"}  # outputs of this script, directly under the results root
@@ -121,7 +121,25 @@ def _load_eval(run_dir: Path) -> dict:
         raise SkipRun("malformed eval.json (no results.<split>.<difficulty> objects)")
     if data.get("policy", "deterministic") != "deterministic":  # the paper's rows are one policy mode
         raise SkipRun(f"eval.json holds a {data.get('policy')!r} evaluation (tables use the deterministic policy)")
+    for split, cells in results.items():
+        for difficulty, cell in cells.items():
+            bad = _impossible_value(cell)
+            if bad:
+                raise SkipRun(f"malformed eval.json ({split}/{difficulty} {bad})")
     return results
+
+
+def _impossible_value(cell: dict) -> Optional[str]:
+    """What no evaluation writes (a rate outside [0, 1], e.g. a percentage; a negative or
+    fractional episode count), or None."""
+    n = cell.get("episodes")
+    if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 0):
+        return f"episodes={n!r} is not a count"
+    for name in EPISODE_RATES:
+        v = cell.get(name)
+        if isinstance(v, (int, float)) and not isinstance(v, bool) and not math.isnan(v) and not 0.0 <= v <= 1.0:
+            return f"{name}={v!r} is not a rate in [0, 1]"
+    return None
 
 
 def load_metrics(run_dir: Path) -> Tuple[List[dict], int]:

@@ -245,3 +245,19 @@ def test_columns_mixing_evaluation_sizes_are_warned_about(tmp_path, capsys):
     warned = [l for l in capsys.readouterr().err.splitlines() if "mixes evaluations" in l]
     assert warned == ["warning: table 4 column eval/hard mixes evaluations of different sizes "
                       "(3 episodes: lambda0.5/seed0; 10 episodes: lambda0.1/seed0)"]
+
+
+@pytest.mark.parametrize("cell,reason", [
+    ({"success": 45.0}, "train/all success=45.0 is not a rate in [0, 1]"),
+    ({"success": -0.2}, "train/all success=-0.2 is not a rate in [0, 1]"),
+    ({"picked": 1.5}, "train/all picked=1.5 is not a rate in [0, 1]"),
+    ({"episodes": -5}, "train/all episodes=-5 is not a count"),
+    ({"episodes": 2.5}, "train/all episodes=2.5 is not a count"),
+])
+def test_impossible_values_skip_the_run_naming_them(tmp_path, cell, reason):
+    results = eval_results({"all": 0.5, "easy": 0.5, "hard": 0.5})
+    results["train"]["all"].update(cell)
+    make_run(tmp_path, T4, "lambda0.1", 0, results)
+    found = scan(tmp_path)
+    assert found.runs == [] and len(found.warnings) == 1
+    assert found.warnings[0].endswith(f"malformed eval.json ({reason})")

@@ -145,3 +145,31 @@ def test_stochastic_evaluation_samples_the_policys_gaussian_reproducibly():
     assert again == out and torch.equal(actions, actions_again)  # seeded
     _, other = run(False, 4)
     assert not torch.equal(other[:10], actions[:10])
+
+
+def test_pooling_the_cells_is_summarising_their_episodes_together():
+    from auxdistill.evaluate import pool_cells
+
+    easy = [ep(0, False, True), ep(1, False, False, picked=True)]
+    hard = [ep(1, True, False, failed=True), ep(2, True, True), ep(2, True, False)]
+    res = summarize(easy + hard, "all")
+    pooled = pool_cells(res["easy"], res["hard"])
+    assert pooled.keys() == res["all"].keys()
+    assert pooled == pytest.approx(res["all"])
+
+
+def test_an_easy_re_evaluation_pools_the_all_cell_again(tmp_path):
+    """auxdistill-eval difficulty=easy replaces the easy cell; the All cell, the pool of easy and
+    hard, must not keep the old easy episodes."""
+    from auxdistill.evaluate import write_eval_json
+
+    path = tmp_path / "eval.json"
+    easy = [ep(0, False, True)] * 2 + [ep(0, False, False)] * 2
+    hard = [ep(1, True, True)] + [ep(1, True, False)] * 3
+    write_eval_json(path, 100, "ck.pt", "train", summarize(easy + hard, "all"))
+    better_easy = [ep(0, False, True)] * 4
+    data = write_eval_json(path, 100, "ck.pt", "train", summarize(better_easy, "easy"))
+    cells = data["results"]["train"]
+    assert cells["easy"]["success"] == 1.0 and cells["hard"]["success"] == 0.25
+    assert cells["all"] == pytest.approx(summarize(better_easy + hard, "all")["all"])
+    assert cells["all"]["success"] == pytest.approx(5 / 8) and cells["all"]["episodes"] == 8
