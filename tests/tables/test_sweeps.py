@@ -23,7 +23,8 @@ SCALES = sorted(p.stem for p in (CONF_DIR / "scale").glob("*.yaml"))
 SCALE_OWNED = ("scale", "policy", "obs", "sim")
 # what the README's paper-scale commands add to a sweep's jobs beyond scale=paper and the budget:
 # the skills' own episode lists are smaller than the 300 episodes scale=paper evaluates
-README_PAPER_EXTRA = {"table1_m3_skills": ["scale.eval_episodes=100"]}
+README_PAPER_EXTRA = {"table1_m3_skills": ["scale.eval_episodes=100"], "table2_aux_sets": ["scale.eval_episodes=100"],
+                      "table3_category_pick": ["scale.eval_episodes=600"], "table4_lambda": ["scale.eval_episodes=100"]}
 
 
 def _compose(overrides, hydra_cfg=False):
@@ -89,6 +90,14 @@ def test_every_job_composes_and_validates(name, scale):
         assert f"seed{cfg.seed}" not in cfg.variant
     # every job has its own run directory <variant>/seed<k>
     assert sum(len(s) for s in groups.values()) == len(jobs)
+
+
+def test_the_readme_paper_commands_add_what_the_sweep_check_assumes():
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    for name in SWEEPS:
+        (line,) = [l for l in readme.splitlines() if f"+sweep={name} " in l and "scale=paper" in l]
+        added = [w for w in line.split() if w.startswith("scale.eval_episodes=")]
+        assert added == README_PAPER_EXTRA.get(name, []), name
 
 
 def test_the_skills_need_fewer_eval_episodes_than_scale_paper():
