@@ -209,7 +209,6 @@ def load_skills(skills_dir: Path, seed: int, device="cpu"):
     seed (CheckpointError where one is missing, unfinished, failed or not that skill's)."""
     from auxdistill.checkpoint import load_checkpoint, resolve_checkpoint
     from auxdistill.evaluate import train_config_of
-
     from auxdistill.rundir import COMPLETED, StatusError, read_status
 
     out = {}
