@@ -113,6 +113,7 @@ class SequencedPolicy:
         self.stage = [0] * batch
         self.t_stage = [0] * batch
         self.history = [[] for _ in range(batch)]
+        self.restart_ego = None
         return {name: model.initial_hidden(batch, device) for name, (model, _) in self.skills.items()}
 
     def current(self) -> List[str]:
@@ -153,9 +154,8 @@ class SequencedPolicy:
         fresh_all = starts[0] | torch.tensor(switched, device=starts.device)
         if self.restart_frame is not None:
             ego = obs["state"][0, :, EGO]
-            if self.restart_ego is None or self.restart_ego.shape != ego.shape:
-                self.restart_ego = torch.zeros_like(ego)
-            self.restart_ego = torch.where(fresh_all[:, None], ego, self.restart_ego)
+            kept = self.restart_ego if self.restart_ego is not None else ego  # first step: every slot is fresh
+            self.restart_ego = torch.where(fresh_all[:, None], ego, kept)
         current = self.current()
         actions = None
         new_hidden = {}

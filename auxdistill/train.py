@@ -15,6 +15,7 @@ from omegaconf import DictConfig, OmegaConf
 from auxdistill.cli import CONFIG_PATH, report_config_errors
 from auxdistill.config import validate
 from auxdistill.config.schema import TrainConfig
+from auxdistill.rundir import EPISODE_RATES
 
 
 def build_runner(cfg: TrainConfig, run_dir: Path, config_dict: dict, with_eval: bool = True,
@@ -45,12 +46,11 @@ def config_for_rank(cfg: TrainConfig, dist) -> TrainConfig:
 
 
 def format_table(results: dict) -> str:
-    from auxdistill.rundir import EPISODE_RATES as rates
-
-    lines = [f"{'split':<6} {'difficulty':<10} " + " ".join(f"{r:>10}" for r in rates) + f" {'episodes':>8}"]
+    lines = [f"{'split':<6} {'difficulty':<10} " + " ".join(f"{r:>10}" for r in EPISODE_RATES)
+             + f" {'episodes':>8}"]
     for split, res in results.items():
         for d, m in res.items():
-            lines.append(f"{split:<6} {d:<10} " + " ".join(f"{m[r]:>10.2f}" for r in rates)
+            lines.append(f"{split:<6} {d:<10} " + " ".join(f"{m[r]:>10.2f}" for r in EPISODE_RATES)
                          + f" {m['episodes']:>8d}")
     return "\n".join(lines)
 

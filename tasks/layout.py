@@ -182,6 +182,12 @@ def pre_approach_pose(lay: Layout, kind: str, lateral: float = 0.0) -> np.ndarra
     return np.array([xy[0], xy[1], wrap_angle(p.yaw + math.pi)])
 
 
+def into_frame(dx, dy, c, s):
+    """A vector (dx, dy) expressed in a frame turned by the yaw whose cosine and sine are c, s
+    (floats, numpy arrays or torch tensors)."""
+    return c * dx + s * dy, -s * dx + c * dy
+
+
 def wrap_angle(a):
     """An angle (float, numpy array or torch tensor) wrapped into [-pi, pi)."""
     return (a + math.pi) % (2 * math.pi) - math.pi

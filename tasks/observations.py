@@ -18,7 +18,7 @@ import math
 import numpy as np
 import torch
 
-from tasks.layout import wrap_angle
+from tasks.layout import into_frame, wrap_angle
 
 STATE_DIM = 20
 # Parts of the state vector (tasks/api.py; built by FetchHomeEnv._get_obs_extra).
@@ -89,11 +89,11 @@ def restart_state(state: torch.Tensor, ego_at_restart: torch.Tensor, target_fram
     dx, dy = d[:, 0:1], d[:, 1:2]
     dyaw = d[:, 2:3]
     dyaw = torch.where((dyaw >= -math.pi) & (dyaw < math.pi), dyaw, wrap_angle(dyaw))  # in range: kept exact
-    out[:, EGO] = torch.cat([c * dx + s * dy, -s * dx + c * dy, dyaw], 1)
+    out[:, EGO] = torch.cat([*into_frame(dx, dy, c, s), dyaw], 1)
     if target_frame == "start":
         v = state[:, TARGETS].reshape(-1, 2, 3)
         vx, vy = v[..., 0], v[..., 1]
-        out[:, TARGETS] = torch.stack([c * vx + s * vy, -s * vx + c * vy, v[..., 2]], 2).reshape(-1, 6)
+        out[:, TARGETS] = torch.stack([*into_frame(vx, vy, c, s), v[..., 2]], 2).reshape(-1, 6)
     return out
 
 

@@ -62,7 +62,8 @@ def _layout(num_envs: int, obs: dict, num_workers: int) -> tuple[dict, int]:
                ("truncated", (num_envs,), np.bool_),
                ("current_slot", (num_workers,), np.int64)]
     for k, (dt, _) in PLAN_KEYS.items():
-        entries.append(("info/" + k, (num_envs,), dt))
+        if k != "success":  # the step's success is a final/ flag
+            entries.append(("info/" + k, (num_envs,), dt))
     for k, (dt, *_) in FINAL_FLAGS.items():  # the step's flags, before a reset replaces the slot's state
         entries.append(("final/" + k, (num_envs,), dt))
     for k, (sh, dt) in obs.items():
@@ -156,8 +157,7 @@ def _worker_main(worker_idx: int, conn, slot_specs: list, modules: list) -> None
                     raw, info = env.reset(seed=seed, options=None if index is None else {"episode_index": [index]})
                     episode[slots[j]] = episode[slots[j]][0] + 1
                     write_obs("obs/", j, raw)
-                    write_plan(j, info, PLAN_KEYS)
-                    views["info/success"][slots[j]] = False
+                    write_plan(j, info, plan_only)
                 views["current_slot"][worker_idx] = -1
                 conn.send(("ok",))
             elif cmd == "step":
@@ -170,8 +170,6 @@ def _worker_main(worker_idx: int, conn, slot_specs: list, modules: list) -> None
                     term, trunc = bool(to_numpy(term).reshape(-1)[0]), bool(to_numpy(trunc).reshape(-1)[0])
                     views["reward"][b] = float(to_numpy(rew).reshape(-1)[0])
                     views["terminated"][b], views["truncated"][b] = term, trunc
-                    p = plan_info_numpy(info, 1)
-                    views["info/success"][b] = p["success"][0]
                     for k, v in plan_info_numpy(info, 1, FINAL_FLAGS).items():
                         views["final/" + k][b] = v[0]
                     if term or trunc:
@@ -443,12 +441,11 @@ class CpuPoolTaskEnv(BatchedBase):
         reward = torch.from_numpy(self._buf["reward"].copy()).to(self.device)
         term = torch.from_numpy(self._buf["terminated"].copy()).to(self.device)
         trunc = torch.from_numpy(self._buf["truncated"].copy()).to(self.device)
-        success = torch.from_numpy(self._buf["info/success"].copy()).to(self.device)
         done = term | trunc
         self._episode += done.cpu().numpy().astype(np.int64)
         final = {k: torch.from_numpy(self._buf["final/" + k].copy()).to(self.device) for k in FINAL_FLAGS}
         info = self._plan()
-        info["success"] = success
+        info["success"] = final["success"]
         info["final_obs"] = self._obs_from("final_obs/")
         self._episode_stats(reward, done, final, info)
         return self._obs_from("obs/"), reward, term, trunc, info

@@ -99,7 +99,7 @@ class VectorTaskEnv(BatchedBase):
         term = torch.as_tensor(term, device=self.device).reshape(self.num_envs).bool()
         trunc = torch.as_tensor(trunc, device=self.device).reshape(self.num_envs).bool() | (self._t >= self._horizon)
         plan = self._plan_t(info)
-        success = plan.pop("success")
+        del plan["success"]  # the step's, in final: not a state of the returned obs
         # copies: the env may reuse its info tensors in the auto-reset below
         final = {k: v.clone() for k, v in self._plan_t(info, FINAL_FLAGS).items()}
         obs = self._contract(raw)
@@ -117,7 +117,7 @@ class VectorTaskEnv(BatchedBase):
         else:
             final_obs = obs
         out_info.update(plan)
-        out_info["success"] = success
+        out_info["success"] = final["success"]
         out_info["final_obs"] = final_obs
         self._episode_stats(reward, done, final, out_info)
         return obs, reward, term, trunc, out_info

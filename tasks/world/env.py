@@ -24,7 +24,7 @@ from mani_skill.utils.structs.types import GPUMemoryConfig, SimConfig
 
 from tasks import episodes as E
 from tasks import layout as L
-from tasks.layout import wrap_angle
+from tasks.layout import into_frame, wrap_angle
 from tasks.objects import CATEGORIES
 from tasks.world.grasp import GRASP_DIST, HANDLE_COLLISION_BIT, SuctionGrasp
 from tasks.world.robot import ARM_REST, EE_REST_BASE, GRIPPER_LINKS, HEAD_TILT, TORSO, SuctionFetch
@@ -588,11 +588,11 @@ class FetchHomeEnv(SuctionGrasp, WorldState, BaseEnv):
         v = torch.stack([self.obj_start - ee, self.goal_pos - ee], 1)  # [B, 2, 3]
         vx, vy = v[..., 0], v[..., 1]
         ct, st = (c0, sn0) if self.target_frame == "start" else (c, s)
-        v_target = torch.stack([ct * vx + st * vy, -st * vx + ct * vy, v[..., 2]], 2).reshape(-1, 6)
+        v_target = torch.stack([*into_frame(vx, vy, ct, st), v[..., 2]], 2).reshape(-1, 6)
         rx, ry = ee[:, 0:1] - base[:, 0:1], ee[:, 1:2] - base[:, 1:2]
-        ee_base = torch.cat([c * rx + s * ry, -s * rx + c * ry, ee[:, 2:3]], 1)
+        ee_base = torch.cat([*into_frame(rx, ry, c, s), ee[:, 2:3]], 1)
         dx, dy = base[:, 0:1] - s0[:, 0:1], base[:, 1:2] - s0[:, 1:2]
-        ego = torch.cat([c0 * dx + sn0 * dy, -sn0 * dx + c0 * dy, wrap_angle(base[:, 2:3] - s0[:, 2:3])], 1)
+        ego = torch.cat([*into_frame(dx, dy, c0, sn0), wrap_angle(base[:, 2:3] - s0[:, 2:3])], 1)
         state = torch.cat([v_target, self.holding_obj.float()[:, None], self.ee_rest_base[None] - ee_base,
                            qpos[:, self.arm_idx], ego], 1)
         return dict(state=state, task_onehot=self._onehot)
