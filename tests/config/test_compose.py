@@ -83,6 +83,8 @@ def test_experiment_budget_gives_way_to_a_command_line_scale():
     assert (pick.task.name, pick.method.name, pick.aux.tasks) == ("pick", "monolithic", [])
     assert (pick.scale.name, pick.scale.total_steps, pick.scale.envs_per_task) == ("cpu_pick", 2_000_000, 8)
     assert (pick.ppo.lr, pick.ppo.epochs) == (1e-3, 4)  # ppo=small_budget
+    assert pick.ppo.gamma_main == 0.99  # Pick's aux-task discount, not Rearrange's 0.999
+    assert compose_train(["experiment=cpu_pick", "ppo.gamma_main=0.999"]).ppo.gamma_main == 0.999
     smoke = compose_train(["experiment=cpu_pick", "scale=smoke"])
     assert (smoke.scale.name, smoke.scale.total_steps) == ("smoke", 1536)
     assert smoke.task.name == "pick" and smoke.ppo.lr == 1e-3
