@@ -9,6 +9,7 @@ quantities on every rank.
 from __future__ import annotations
 
 import os
+import zlib
 from dataclasses import dataclass
 from datetime import timedelta
 from typing import Iterable
@@ -36,6 +37,13 @@ SINGLE_PROCESS = DistributedContext()
 COLLECTIVE_TIMEOUT = timedelta(hours=2)
 
 
+def default_backend(cuda: bool) -> str:
+    """The process-group backend: NCCL for CUDA tensors (gradients, PopArt sums) where there is a
+    GPU, and gloo for CPU tensors (metric sums, agreement checks) always, since NCCL alone serves
+    CUDA tensors only and every CPU collective would fail."""
+    return "cpu:gloo,cuda:nccl" if cuda else "gloo"
+
+
 def init_from_environment(backend: str | None = None) -> DistributedContext:
     """Joins the process group described by torchrun's environment variables, if any.
 
@@ -47,8 +55,8 @@ def init_from_environment(backend: str | None = None) -> DistributedContext:
     rank = int(os.environ["RANK"])
     local_rank = int(os.environ.get("LOCAL_RANK", rank))
     if backend is None:
-        backend = "nccl" if torch.cuda.is_available() else "gloo"
-    if backend == "nccl":
+        backend = default_backend(torch.cuda.is_available())
+    if "nccl" in backend:
         torch.cuda.set_device(local_rank)
     if not dist.is_initialized():
         # Only rank 0 runs the periodic evaluation; the others wait for it in the next all-reduce,
@@ -116,12 +124,22 @@ def aggregate_metrics(metrics: dict[str, float], counts: dict[str, float] | None
     if not ctx.enabled:
         return dict(metrics)
     keys = sorted(metrics)
-    # Every rank must contribute the same keys in the same order.
-    key_count = all_reduce_sum(torch.tensor([float(len(keys))], dtype=torch.float64), ctx)
-    if int(key_count.item()) != len(keys) * ctx.world_size:
+    if not same_on_every_rank("\n".join(keys), ctx):
         raise RuntimeError("ranks report different metric keys; cannot aggregate")
     weights = torch.tensor([float((counts or {}).get(k, 1.0)) for k in keys], dtype=torch.float64)
     values = torch.tensor([float(metrics[k]) for k in keys], dtype=torch.float64)
     values = torch.where(weights > 0, values, torch.zeros_like(values))  # NaN means of nothing
     totals = all_reduce_sum(torch.stack([values * weights, weights]), ctx)
     return {k: (totals[0, i] / totals[1, i]).item() for i, k in enumerate(keys) if totals[1, i] > 0}
+
+
+def same_on_every_rank(text: str, ctx: DistributedContext) -> bool:
+    """Whether every rank passed the same `text` (compared by CRC-32 and length). Every rank gets
+    the same answer, so all of them can raise together instead of some hanging in the next
+    collective."""
+    if not ctx.enabled:
+        return True
+    mine = torch.tensor([float(zlib.crc32(text.encode())), float(len(text))], dtype=torch.float64)
+    both = torch.cat([mine, -mine])
+    dist.all_reduce(both, op=dist.ReduceOp.MAX)  # [max, -min]: equal everywhere iff max == min
+    return bool(torch.equal(both[:2], -both[2:]))

@@ -49,7 +49,9 @@ class MetricsLog:
                     keep.append(line)
             except json.JSONDecodeError:
                 pass  # a line cut by a kill
-        self.path.write_text("".join(k + "\n" for k in keep))
+        tmp = self.path.with_name(self.path.name + ".tmp")  # a kill mid-write keeps the old log
+        tmp.write_text("".join(k + "\n" for k in keep))
+        os.replace(tmp, self.path)
 
     def write(self, row: Dict) -> None:
         clean = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in row.items()}

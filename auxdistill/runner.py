@@ -62,13 +62,15 @@ def lr_fraction(stages: List[Stage], stage: int, k: int, decay_horizon: float = 
     return 1.0 - k * stages[stage].layout.num_envs / (decay_horizon * max(steps))
 
 
-# What a resumed run must share with its checkpoint (scale.*, logging and worker counts may change).
+# What a resumed run must share with its checkpoint (the rest of scale.*, logging and worker counts
+# may change; the env batch may not, since the saved episodes and the update plan are laid out in it).
 # Episode outcomes averaged per task over its last EPISODE_WINDOW finished episodes (train/<outcome>/<task>),
 # from the contract's info["episode_<outcome>"] (tasks/api.py).
 EPISODE_OUTCOMES = ("success", "return", "picked", "failed", "wrong_pick")
 EPISODE_WINDOW = 20
 
-RESUME_KEYS = ("task", "aux", "method", "policy", "ppo", "obs", "seed", "sim.backend", "sim.toy_env")
+RESUME_KEYS = ("task", "aux", "method", "policy", "ppo", "obs", "seed", "sim.backend", "sim.toy_env",
+               "scale.envs_per_task")
 # ...except how the update is laid out in memory, which gives the same update (a resumed run may
 # move to a GPU with less memory), and how evaluation splits its episodes, which training ignores.
 RESUME_FREE_KEYS = ("ppo.micro_batch_envs", "ppo.depth_storage", "task.eval_easy_hard")
@@ -253,7 +255,7 @@ class Runner:
             "model": self.model.state_dict(),
             "optimizer": self.algo.optimizer.state_dict(),
             "popart": {"mu": head.mu.clone(), "nu": head.nu.clone(), "count": head.count.clone()},
-            "env_steps": self.env_steps,
+            "env_steps": self.env_steps, "world_size": self.dist.world_size,
             **self._rank_state(),  # rank 0's; other ranks keep theirs in rank_state_path
             "algo_updates": self.algo.num_updates_done,
             "config": self.config_dict, "task_names": self.task_names,
@@ -302,7 +304,13 @@ class Runner:
             raise CheckpointError(
                 f"checkpoint {path} was trained with other settings ({'; '.join(changed[:3])}"
                 f"{'; ...' if len(changed) > 3 else ''}): resuming would mix them; use a new run "
-                f"directory or resume=never (budgets and logging under scale.* may change)")
+                f"directory or resume=never (budgets and logging under scale.* may change, the env batch may not)")
+        saved_world = ck.get("world_size")  # None: a checkpoint from before it was stored
+        if saved_world is not None and saved_world != self.dist.world_size:
+            raise CheckpointError(
+                f"checkpoint {path} was written by {saved_world} data-parallel process(es), this run "
+                f"has {self.dist.world_size}: the update count, learning-rate schedule and step budget "
+                f"are per process count; resume with {saved_world} or use a new run directory")
         self.update, self.env_steps = ck["update"], ck["env_steps"]
         own = ck if self.dist.is_main else self._rank_state_of(path, ck["update"])
         stage, _ = self._stage_of(self.update)
@@ -422,7 +430,8 @@ class Runner:
             resume = self._resume_path()
             if resume is not None:
                 self._restore(resume)
-                self.metrics.truncate_after(self.update)
+                if self.dist.is_main:
+                    self.metrics.truncate_after(self.update)
                 print(f"resumed from {resume} at update {self.update} ({self.env_steps} steps)")
             else:
                 self._open_stage(0)
@@ -506,9 +515,10 @@ class Runner:
         sums = torch.tensor([[[sum(w[n][k]), len(w[n][k])] for k in EPISODE_OUTCOMES] for n in self.task_names],
                             dtype=torch.float64)
         sums = all_reduce_sum(sums, self.dist)
+        stepped = {self.task_names[t] for t in self.layout.tasks}  # e.g. no aux envs in a curriculum's stage 2
         for i, name in enumerate(self.task_names):
             for j, k in enumerate(EPISODE_OUTCOMES):
-                if sums[i, j, 1] > 0:
+                if name in stepped and sums[i, j, 1] > 0:
                     row[f"train/{k}/{name}"] = float(sums[i, j, 0] / sums[i, j, 1])
         for oid, name in task_of_id.items():  # PopArt: the same on every rank
             row[f"losses/popart_mu/{name}"] = float(head.mu[oid])

@@ -66,7 +66,7 @@ def main(cfg: DictConfig) -> None:
 
     from auxdistill.algorithm import NonFiniteLossError
     from auxdistill.checkpoint import CheckpointError
-    from auxdistill.distributed import init_from_environment, shutdown
+    from auxdistill.distributed import init_from_environment, same_on_every_rank, shutdown
     from auxdistill.envs.factory import EnvBuildError
     from auxdistill.rundir import record_status
     from auxdistill.runlog import write_git
@@ -83,6 +83,13 @@ def main(cfg: DictConfig) -> None:
     # Under torchrun every rank runs this app; give them one shared hydra.run.dir so that they
     # resume from the same checkpoint. Only rank 0 writes the run directory's files.
     dist = init_from_environment()
+    if not same_on_every_rank(str(run_dir), dist):
+        # e.g. the default hydra.run.dir's ${now:...} resolved in different seconds on two ranks:
+        # the ranks would neither share a checkpoint nor find each other's parts on resume.
+        print(f"rank {dist.rank}: the data-parallel ranks have different run directories (this "
+              f"one: {run_dir}); give torchrun one shared hydra.run.dir=...", file=sys.stderr)
+        shutdown(dist)
+        sys.exit(2)
     typed = config_for_rank(typed, dist)
     if dist.is_main:
         write_git(run_dir)

@@ -28,6 +28,13 @@ def main(out_dir: str, mode: str, name: str = "interrupted") -> None:
     run_dir = Path(out_dir) / ("full" if mode == "full" else name)
     runner = build_runner(typed, run_dir, {}, with_eval=False, resume="never" if mode != "resume" else "auto",
                           dist=ctx, on_update=stop_after_two if mode == "crash" else None)
+    truncate = runner.metrics.truncate_after
+
+    def logged_truncate(update: int) -> None:  # which ranks rewrite the shared metrics log
+        (Path(out_dir) / f"truncated{name}{ctx.rank}").touch()
+        truncate(update)
+
+    runner.metrics.truncate_after = logged_truncate
     try:
         runner.run()
     except Stop:

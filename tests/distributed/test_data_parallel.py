@@ -36,6 +36,16 @@ def test_parameters_identical_and_metrics_weighted_across_ranks(tmp_path):
     expected = {"success": 1 / 3, "rare": 1.0}
     for r in (r0, r1):
         assert r["metrics"] == pytest.approx(expected)
+        assert r["agree"] == [True, False]
+        assert r["refused"] == "ranks report different metric keys; cannot aggregate"
+
+
+def test_gpu_runs_use_nccl_for_cuda_tensors_and_gloo_for_cpu_ones():
+    # NCCL alone serves CUDA tensors only; the metric sums and agreement checks are CPU tensors.
+    from auxdistill.distributed import default_backend
+
+    assert default_backend(cuda=True) == "cpu:gloo,cuda:nccl"
+    assert default_backend(cuda=False) == "gloo"
 
 
 def test_runner_data_parallel_keeps_ranks_identical_and_logs_once(tmp_path):
@@ -63,6 +73,7 @@ def test_runner_data_parallel_keeps_ranks_identical_and_logs_once(tmp_path):
 def test_data_parallel_resume_continues_every_rank_identically(tmp_path):
     """A 2-rank run stopped after update 2 and resumed (each rank from its own rollout state and
     RNGs) ends exactly where the uninterrupted run ends, on both ranks, episode windows included."""
+    import json
     import shutil
 
     torchrun(HERE / "resume_worker.py", str(tmp_path), "full")
@@ -78,6 +89,10 @@ def test_data_parallel_resume_continues_every_rank_identically(tmp_path):
         for a, b in zip(full["params"], resumed["params"]):
             torch.testing.assert_close(a, b, rtol=0, atol=0)
         assert resumed["windows"] == full["windows"]  # counted once, by the rank that saw them
+    # Only rank 0 rewrites the shared metrics log on resume, and it holds each update once.
+    assert [(tmp_path / f"truncatedinterrupted{rank}").exists() for rank in (0, 1)] == [True, False]
+    rows = (tmp_path / "interrupted" / "metrics.jsonl").read_text().splitlines()
+    assert [json.loads(row)["update"] for row in rows] == [1, 2, 3, 4]
     assert torch.load(tmp_path / "full0.pt")["windows"] != torch.load(tmp_path / "full1.pt")["windows"]
     # Without rank 1's part (e.g. a crash between the ranks' saves) rank 1 starts fresh episodes,
     # with a note, and the ranks still end with identical parameters.

@@ -110,6 +110,12 @@ def test_curriculum_stages_each_restart_the_rate_and_decay_over_the_longer_stage
     assert len(r.stages) == 2 and lrs == pytest.approx(expected)
     assert lrs[r.stages[0].updates] == pytest.approx(cfg.ppo.lr)  # stage 2 restarts at the full rate
     assert lrs[r.stages[0].updates - 1] > lrs[-1]
+    # Aux-task episode outcomes are logged while aux envs step (stage 1), not frozen into stage 2.
+    aux_keys = [{k for k in row if k.startswith("train/") and k.split("/")[-1] in r.task_names[1:]}
+                for row in rows if "train/stage" in row]
+    stage_of_row = [row["train/stage"] for row in rows if "train/stage" in row]
+    assert any(keys for keys, st in zip(aux_keys, stage_of_row) if st == 0)
+    assert not any(keys for keys, st in zip(aux_keys, stage_of_row) if st == 1)
 
 def test_checkpoint_round_trip(tmp_path):
     cfg = tiny_cfg([STEPS3])
@@ -206,7 +212,8 @@ def test_resume_refuses_changed_settings_but_takes_a_longer_budget(tmp_path):
     run = tmp_path / "run"
     make_runner(tiny_cfg([STEPS3]), run).run()
     for extra, change in ((["ppo.lr=0.01"], "ppo.lr: 0.0003 -> 0.01"),
-                          (["method=no_distill"], "method.name: 'auxdistill' -> 'no_distill'")):
+                          (["method=no_distill"], "method.name: 'auxdistill' -> 'no_distill'"),
+                          (["scale.envs_per_task=1"], "scale.envs_per_task: 2 -> 1")):
         with pytest.raises(CheckpointError, match="trained with other settings") as err:
             make_runner(tiny_cfg([STEPS3, *extra]), run).run()
         assert change in str(err.value) and "resume=never" in str(err.value)
@@ -214,6 +221,39 @@ def test_resume_refuses_changed_settings_but_takes_a_longer_budget(tmp_path):
     longer = make_runner(tiny_cfg(["scale.total_steps=480", "ppo.micro_batch_envs=2"]), run)
     longer.run()
     assert longer.update == 5
+
+
+def test_resume_refuses_another_data_parallel_process_count(tmp_path):
+    """The update plan, lr schedule and budget are per process count: a checkpoint saved by 2
+    ranks does not resume on 1 (one that does not say, from older versions, still resumes)."""
+    from auxdistill.checkpoint import save_checkpoint
+
+    run = tmp_path / "run"
+    make_runner(tiny_cfg([STEPS3]), run).run()
+    ck_path = run / "checkpoints" / "last.pt"
+    ck = load_checkpoint(ck_path)
+    assert ck["world_size"] == 1
+    save_checkpoint(ck_path, {**ck, "world_size": 2})
+    with pytest.raises(CheckpointError, match=r"written by 2 data-parallel process\(es\), this run has 1"):
+        make_runner(tiny_cfg(["scale.total_steps=480"]), run).run()
+    ck.pop("world_size")
+    save_checkpoint(ck_path, ck)
+    longer = make_runner(tiny_cfg(["scale.total_steps=480"]), run)
+    longer.run()
+    assert longer.update == 5
+
+
+def test_metrics_log_truncation_keeps_the_checkpointed_updates(tmp_path):
+    from auxdistill.runlog import MetricsLog
+
+    log = MetricsLog(tmp_path)
+    for u in (1, 2, 3):
+        log.write({"update": u, "x": float(u)})
+    with open(log.path, "a") as f:
+        f.write('{"update": 4, "x"')  # a line cut by a kill
+    log.truncate_after(2)
+    assert [json.loads(line)["update"] for line in log.path.read_text().splitlines()] == [1, 2]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["metrics.jsonl"]  # no temp file left
 
 
 def test_a_checkpoint_from_before_a_new_config_key_resumes_under_its_default():
