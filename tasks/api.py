@@ -15,8 +15,9 @@ and `info["final_obs"]` holds the last observation of the finished one (same key
 of unfinished slots are unspecified), so truncated episodes can be bootstrapped.
 
 obs keys:
-  "state"        float32 [B, S]       paper sensors: ee->object-start (3), ee->goal (3), holding (1),
-                                       ee->rest (3), arm joints (7), base egomotion (3: dx, dy, dyaw)
+  "state"        float32 [B, S]       paper sensors: ee->object-start (3), ee->goal (3), holding (1:
+                                       the ee grasps anything, the object or a handle), ee->rest (3),
+                                       arm joints (7), base egomotion (3: dx, dy, dyaw)
   "task_onehot"  float32 [B, K]
   "depth"        float32 [B, 1, H, W] metres in whole millimetres (the cameras' int16 mm), only in
                                        depth / rgbd mode

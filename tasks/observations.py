@@ -23,6 +23,7 @@ from tasks.layout import into_frame, wrap_angle
 STATE_DIM = 20
 # Parts of the state vector (tasks/api.py; built by FetchHomeEnv._get_obs_extra).
 TARGETS = slice(0, 6)  # ee->object-start, ee->goal (3 each), in the target frame
+# state[:, 6]: holding, 1 while the ee grasps anything (the object or a handle); [7:10] ee->rest; [10:17] arm
 EGO = slice(17, 20)  # base egomotion since the episode start: dx, dy in the start frame, dyaw
 CAMERA = "fetch_head"
 INT16_MM = (-32768, 32767)  # the cameras' int16 depth range in millimetres (+-32.8 m)

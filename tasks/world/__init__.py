@@ -51,8 +51,11 @@ unknown split / difficulty / task / obs_mode raise one clear error naming the pr
 Observations (`obs_mode` "state" or a camera mode "depth" / "rgb" / "rgb+depth" / "rgbd"): the
 agent part is empty; `extra` holds "state" [B, 20] (ee->object-start 3, ee->goal 3, holding 1,
 ee->rest 3, arm joints 7, base egomotion 3 -- the two target vectors (targets fixed at episode
-start) expressed in the robot's start frame, or with target_frame="base" in its current base frame,
-ee->rest in the current base frame, egomotion (dx, dy, dyaw) of the base in its start frame) and
+start) expressed in the robot's start frame, or with target_frame="base" in its current base frame;
+holding (state[:, 6]) is 1 while the ee grasps anything, the object or the fridge / drawer handle
+(SuctionGrasp.holding_anything; the paper's holding sensor), unlike info holding / plan_holding,
+which are the object only; ee->rest in the current base frame, egomotion (dx, dy, dyaw) of the base
+in its start frame) and
 "task_onehot" [B, num_tasks_max]. With a camera mode the head depth/RGB camera (camera_size^2) is
 in sensor_data["fetch_head"].
 `tasks.observations.to_contract_obs(raw_obs)` (also `env.contract_obs(raw_obs)`) maps any of these

@@ -593,7 +593,9 @@ class FetchHomeEnv(SuctionGrasp, WorldState, BaseEnv):
         ee_base = torch.cat([*into_frame(rx, ry, c, s), ee[:, 2:3]], 1)
         dx, dy = base[:, 0:1] - s0[:, 0:1], base[:, 1:2] - s0[:, 1:2]
         ego = torch.cat([*into_frame(dx, dy, c0, sn0), wrap_angle(base[:, 2:3] - s0[:, 2:3])], 1)
-        state = torch.cat([v_target, self.holding_obj.float()[:, None], self.ee_rest_base[None] - ee_base,
+        # holding: the ee grasps anything, the object or a handle (the paper's holding sensor; not
+        # the object-only plan_holding / info "holding")
+        state = torch.cat([v_target, self.holding_anything().float()[:, None], self.ee_rest_base[None] - ee_base,
                            qpos[:, self.arm_idx], ego], 1)
         return dict(state=state, task_onehot=self._onehot)
 

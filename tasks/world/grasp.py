@@ -37,7 +37,7 @@ class SuctionGrasp:
     """Grasp mechanics of FetchHomeEnv (see the module docstring)."""
 
     def holding_anything(self) -> torch.Tensor:
-        """The ee holds the object or a handle."""
+        """The ee holds the object or a handle (the state's holding sensor, state[:, 6])."""
         return self.holding_obj | self.holding_fridge | self.holding_drawer
 
     def _set_masked(self, mask: torch.Tensor, fn, known_nonempty: bool = False):

@@ -204,6 +204,31 @@ def test_oracle_succeeds(envs, env_id):
     assert type(make_oracle(env)).__name__ == "AuxOracle"
 
 
+@pytest.mark.parametrize("env_id,held_attr", [("FetchOpenFridge-v0", "holding_fridge"),
+                                               ("FetchPick-v0", "holding_obj")])
+def test_holding_sensor_is_on_while_anything_is_held(envs, env_id, held_attr):
+    """state[:, 6] (the paper's holding sensor: grasping any object) is 1 exactly on the steps the
+    ee holds the object or a handle, 0 before the first grasp (and after a release): over one
+    oracle episode, a fridge handle in Open Fridge and the object in Pick."""
+    env = envs(env_id)
+    u = env.unwrapped
+    rows = []
+
+    def on_step(env_, obs, info, a):
+        held = dict(obj=bool(u.holding_obj[0]), fridge=bool(u.holding_fridge[0]), drawer=bool(u.holding_drawer[0]))
+        rows.append((float(u.contract_obs(obs)["state"][0, 6]), bool(getattr(u, held_attr)[0]), held))
+
+    res = run_episode(env, _episodes(env)[0], seed=0, on_step=on_step)
+    assert res["success"], (env_id, res["steps"])
+    first = next(i for i, (_, h, _) in enumerate(rows) if h)  # the handle (or object) grasped
+    assert first > 0 and all(s == 0.0 for s, _, _ in rows[:first])
+    for t, (s, _, held) in enumerate(rows):
+        assert s == float(any(held.values())), (env_id, t, s, held)
+    if held_attr == "holding_fridge":
+        assert not any(held["obj"] for _, _, held in rows)  # the sensor was on for the handle alone
+        assert any(s == 0.0 for s, _, _ in rows[first:])  # and off again once the oracle lets go
+
+
 def test_open_events_paid_once(envs):
     env = envs("FetchOpenCabinet-v0")
     eps = _episodes(env)
