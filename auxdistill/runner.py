@@ -128,7 +128,7 @@ class Runner:
                  config_dict: Optional[dict] = None, record_rerun: bool = True,
                  progress_bar: bool = False, resume: str = "auto",
                  on_update: Optional[Callable[[int], None]] = None,
-                 dist: DistributedContext = SINGLE_PROCESS):
+                 dist: DistributedContext = SINGLE_PROCESS, rebuild_every: int = 0):
         # Data parallel (torchrun): every rank steps its own envs (seeds offset by rank) and
         # averages gradients; only rank 0 writes files, evaluates and logs aggregated metrics.
         self.dist = dist
@@ -144,6 +144,7 @@ class Runner:
         self.config_dict = config_dict or {}
         self.record_rerun, self.progress_bar, self.resume = record_rerun, progress_bar, resume
         self.on_update = on_update
+        self.rebuild_every = rebuild_every
         self.task_names = [task.name] + [t.name for t in aux.tasks]
         env_ids = [task.env_id] + [t.env_id for t in aux.tasks]
         curriculum = method.curriculum_aux_fraction > 0
@@ -167,6 +168,7 @@ class Runner:
         self.algo = None
         self.env_steps = 0
         self.update = 0
+        self.opened_at: Optional[int] = None  # the update at which the envs started fresh episodes
         self.last_eval: Dict = {}
         self.eval_envs: Dict[str, object] = {}
         self.status = None  # optional rundir.RunStatus kept up to date with env_steps
@@ -232,6 +234,17 @@ class Runner:
                                       self.policy.num_layers, self.policy.hidden_size, dev,
                                       self.ppo.depth_storage)
         self.stage = i
+        self.opened_at = self.update if fresh else None  # fresh episodes need no rebuild at once
+
+    def _rebuild_scenes(self) -> None:
+        """New layouts and objects in every sub-scene (sim.rebuild_every). The episodes in progress
+        are cut at a rollout boundary, where their last step was already bootstrapped from its
+        value like a truncation; none of them enters the episode windows."""
+        self.obs, info = self.env.reset(seed=self.seed * 1000 + self.stage + 7919 * self.update + self.rank_seed,
+                                        options={"rebuild": True})
+        self.plan = {k: info[k] for k in ("plan_receptacle", "plan_picked", "plan_opened")}
+        self.starts = torch.ones(self.env.num_envs, dtype=torch.bool, device=self.env.device)
+        self.hidden = self.model.initial_hidden(self.env.num_envs, self.env.device)
 
     # ---- checkpoints ---------------------------------------------------------------------------
     def _rank_state(self) -> dict:
@@ -446,6 +459,9 @@ class Runner:
                 stage, k = self._stage_of(self.update)
                 if stage != self.stage:
                     self._open_stage(stage)
+                elif self.rebuild_every and self.update % self.rebuild_every == 0 \
+                        and self.update != self.opened_at:
+                    self._rebuild_scenes()
                 frac = lr_fraction(self.stages, stage, k, self.ppo.lr_decay_horizon)
                 self.algo.set_lr(self.ppo.lr * frac)
                 t0 = time.perf_counter()

@@ -35,7 +35,7 @@ def build_runner(cfg: TrainConfig, run_dir: Path, config_dict: dict, with_eval: 
     return Runner(task=cfg.task, aux=cfg.aux, method=cfg.method, policy=cfg.policy, ppo=cfg.ppo,
                   scale=cfg.scale, seed=cfg.seed, run_dir=run_dir, env_builder=env_builder,
                   eval_builder=eval_builder if with_eval else None, config_dict=config_dict,
-                  record_rerun=cfg.record_rerun, **kwargs)
+                  record_rerun=cfg.record_rerun, rebuild_every=cfg.sim.rebuild_every, **kwargs)
 
 
 def config_for_rank(cfg: TrainConfig, dist) -> TrainConfig:

@@ -8,7 +8,10 @@ of that list and shows the one-hot index `onehot_index[b]` (normally equal; the 
 second stage shows the main task under a fresh id). The one-hot width is `num_tasks_max`.
 
 reset(seed, options=None) -> (obs, info), where options={"episode_index": [i per slot]} starts
-the i-th episode of each slot's fixed episode list (episode_index_option checks it);
+the i-th episode of each slot's fixed episode list (episode_index_option checks it), and
+options={"rebuild": True} builds every sub-scene anew, drawing new layouts and objects (a batch
+that builds its scenes once, the GPU's, can otherwise only draw episodes of the built ones; envs
+that build a new scene every episode, the CPU workers', need nothing more);
 step(action [B, 10] in [-1, 1]) -> (obs, reward, terminated, truncated, info). Finished slots
 reset automatically inside step(): the returned obs is the first observation of the new episode
 and `info["final_obs"]` holds the last observation of the finished one (same keys as obs; rows
@@ -60,14 +63,26 @@ RECEPTACLE_IDS = {"open": 0, "fridge": 1, "cabinet": 2}
 ACTION_DIM = 10  # 7 arm joint deltas, base forward velocity, base yaw rate, grip
 
 
+RESET_OPTIONS = ("episode_index", "rebuild")
+
+
+def rebuild_option(options: dict | None) -> bool:
+    """options["rebuild"] of a batched env's reset (a bool; False when not given)."""
+    rebuild = (options or {}).get("rebuild", False)
+    if not isinstance(rebuild, bool):
+        raise ValueError(f"reset option 'rebuild' must be True or False, got {rebuild!r}")
+    return rebuild
+
+
 def episode_index_option(options: dict | None, num_envs: int, owner: str) -> list[int] | None:
     """options["episode_index"] of a batched env's reset (one index >= 0 per slot: the position
     of the episode to start in that slot's fixed episode list), checked; None when not given.
-    Any other option is refused, naming `owner`."""
+    An option other than RESET_OPTIONS is refused, naming `owner`."""
     options = dict(options or {})
-    unknown = sorted(set(options) - {"episode_index"})
+    unknown = sorted(set(options) - set(RESET_OPTIONS))
     if unknown:
-        raise ValueError(f"unknown reset options {unknown}: {owner} takes only 'episode_index'")
+        raise ValueError(f"unknown reset options {unknown}: {owner} takes only {list(RESET_OPTIONS)}")
+    rebuild_option(options)
     index = options.get("episode_index")
     if index is None:
         return None

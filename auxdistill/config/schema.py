@@ -131,6 +131,11 @@ class SimConfig:
     # Replace every catalog env id by its toy twin (auxdistill/envs/toy.py): fast tests, smoke
     # runs without ManiSkill. The real ids still go through validation unchanged.
     toy_env: bool = False
+    # Updates between rebuilds of every sub-scene (new layouts and objects; the episodes in progress
+    # are cut, bootstrapped like a truncation). A physx_cuda batch builds its scenes once, and each
+    # sub-scene can only draw episodes of its built layout and object (one or two for Open and
+    # Pick from Fridge); physx_cpu workers draw a new scene every episode anyway. 0: never.
+    rebuild_every: int = 0
 
 
 @dataclass

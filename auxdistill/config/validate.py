@@ -161,6 +161,7 @@ def validate(cfg: DictConfig, known_env_ids: tuple[str, ...] | None = None) -> D
     _check_choice("sim.backend", cfg.sim.backend, schema.SIM_BACKENDS)
     if cfg.sim.num_workers < 1:
         raise ConfigError(f"sim.num_workers={cfg.sim.num_workers} must be >= 1")
+    _at_least("sim.rebuild_every", cfg.sim.rebuild_every, 0, " (0: never)")
     _check_choice("policy.visual_encoder", cfg.policy.visual_encoder,
                   ("resnet_small", "resnet18", "resnet50"))
     for key in ("num_layers", "hidden_size", "critic_hidden", "visual_base_width", "visual_feature_dim"):

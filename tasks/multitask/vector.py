@@ -6,7 +6,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from tasks.api import ACTION_DIM
+from tasks.api import ACTION_DIM, rebuild_option
 from tasks.multitask.adapters import resolve_obs_adapter
 from tasks.multitask.base import FINAL_FLAGS, PLAN_KEYS, BatchedBase, fit_action
 from tasks.multitask.envspec import entry_object, env_flag, registered_horizon
@@ -83,7 +83,10 @@ class VectorTaskEnv(BatchedBase):
     def reset(self, seed: int | None = None, options: dict | None = None):
         index = self._episode_index(options)
         self._seeds = self._reset_seeds(seed)
-        raw, info = self.env.reset(seed=list(self._seeds), options=None if index is None else {"episode_index": index})
+        world_options = {} if index is None else {"episode_index": index}
+        if rebuild_option(options):  # ManiSkill's reconfigure: every sub-scene is built anew
+            world_options["reconfigure"] = True
+        raw, info = self.env.reset(seed=list(self._seeds), options=world_options or None)
         self._t.zero_()
         plan = self._plan_t(info)
         plan.pop("success")

@@ -152,3 +152,34 @@ def test_indexed_resets_rebuild_the_listed_episodes_without_growing_memory():
         assert used[-1] - used[1] < 256 * 2**20, [u // 2**20 for u in used]  # MiB: no growth per wave
     finally:
         e.close()
+
+
+def test_a_rebuild_draws_new_scenes_for_the_whole_batch():
+    """sim.rebuild_every's reset: the multi-task batch's seeded resets keep the built scenes, a
+    rebuild draws new layouts and objects in every sub-scene, the batch steps on, and repeated
+    rebuilds do not grow the GPU memory in use."""
+    from tasks.multitask import make_multitask_env
+
+    env = make_multitask_env(["FetchPick-v0", "FetchOpenFridge-v0"], 4, sim_backend="physx_cuda", seed=0)
+    try:
+        u = env.env.unwrapped
+
+        def scenes():
+            return [(lay.seed, c) for lay, c in zip(u.layouts, u.categories)]
+
+        built = scenes()
+        env.reset(seed=1)
+        assert scenes() == built
+        used, drawn = [], []
+        for k in range(4):
+            obs, _ = env.reset(seed=2 + k, options={"rebuild": True})
+            drawn.append(scenes())
+            for _ in range(3):
+                obs, *_ = env.step(torch.zeros(8, 10, device=env.device))
+            assert torch.isfinite(obs["state"]).all()
+            torch.cuda.synchronize()
+            used.append(torch.cuda.mem_get_info()[1] - torch.cuda.mem_get_info()[0])
+        assert all(d != built for d in drawn)
+        assert used[-1] - used[1] < 256 * 2**20, [x // 2**20 for x in used]  # MiB
+    finally:
+        env.close()

@@ -406,6 +406,39 @@ def test_vector_backend_with_maniskill_env_on_cpu():
         env.close()
 
 
+def test_rebuild_draws_new_scenes_in_a_batch_that_builds_once():
+    """reset(options={"rebuild": True}) builds the sub-scenes anew. Here a world env on CPU built
+    once like a GPU batch (reconfiguration_freq=0): seeded resets alone keep its layout and object,
+    a rebuild draws them from the seed, as a fresh env does."""
+    import tasks.envs  # noqa: F401  (registers the world env ids)
+
+    kw = env_make_kwargs("FetchPick-v0", 1, "physx_cpu", "state", 64, "train", "all", None, None,
+                         "start", {})
+    env = VectorTaskEnv(["FetchPick-v0"], 1, [0], 8, {"FetchPick-v0": {**kw, "reconfiguration_freq": 0}}, seed=0)
+    try:
+        u = env.env.unwrapped
+
+        def scene():
+            return u.layouts[0].seed, u.categories[0]
+
+        built = scene()
+        for seed in range(1, 4):
+            env.reset(seed=seed)
+            assert scene() == built  # a batch's resets draw episodes of the built scene only
+        rebuilt = set()
+        for seed in range(1, 4):
+            obs, info = env.reset(seed=seed, options={"rebuild": True})
+            rebuilt.add(scene())
+            assert u.current_episodes[0]["layout"] == scene()[0]
+            obs, *_ = env.step(torch.zeros(1, 10))  # steps on the new scene
+            assert torch.isfinite(obs["state"]).all()
+        assert len(rebuilt) > 1
+        with pytest.raises(ValueError, match="'rebuild' must be True or False"):
+            env.reset(options={"rebuild": "yes"})
+    finally:
+        env.close()
+
+
 def test_world_env_in_pool():
     """The real world env (tasks/envs.py), when it is registered: contract state, plan info."""
     import tasks.multitask as mt

@@ -141,9 +141,10 @@ class _Crash(Exception):
     pass
 
 
-@pytest.mark.parametrize("method", ["auxdistill", "rl_curriculum"])
-def test_resume_after_crash_gives_identical_parameters(tmp_path, method):
-    extra = [f"method={method}", "scale.total_steps=480"]
+@pytest.mark.parametrize("extra", [["method=auxdistill"], ["method=rl_curriculum"],
+                                   ["method=auxdistill", "sim.rebuild_every=2"]])  # rebuilt at the resumed update
+def test_resume_after_crash_gives_identical_parameters(tmp_path, extra):
+    extra = [*extra, "scale.total_steps=480"]
     ref = make_runner(tiny_cfg(extra), tmp_path / "ref")
     ref.run()
 
@@ -241,6 +242,34 @@ def test_resume_refuses_another_data_parallel_process_count(tmp_path):
     longer = make_runner(tiny_cfg(["scale.total_steps=480"]), run)
     longer.run()
     assert longer.update == 5
+
+
+def test_scenes_are_rebuilt_every_k_updates_with_fresh_episodes(tmp_path, monkeypatch):
+    """sim.rebuild_every=2 over 5 updates: a rebuild before updates 2 and 4 (not at the start,
+    whose episodes are fresh), each starting every slot's episode and LSTM state anew."""
+    from auxdistill.envs.toy import ToyTaskEnv
+
+    resets = []
+    reset = ToyTaskEnv.reset
+
+    def logged_reset(self, seed=None, options=None):
+        resets.append((runner.update, dict(options or {})))
+        return reset(self, seed=seed, options=options)
+
+    monkeypatch.setattr(ToyTaskEnv, "reset", logged_reset)
+    runner = make_runner(tiny_cfg(["scale.total_steps=480", "sim.rebuild_every=2"]), tmp_path / "run")
+    storage_starts = []
+    original = runner._rollout
+
+    def rollout():
+        original()
+        storage_starts.append(runner.storage.starts[0].clone())
+
+    runner._rollout = rollout
+    runner.run()
+    train = [(u, o) for u, o in resets if u < 5]  # the final evaluation resets its own envs
+    assert train == [(0, {}), (2, {"rebuild": True}), (4, {"rebuild": True})]
+    assert [bool(s.all()) for s in storage_starts] == [True, False, True, False, True]
 
 
 def test_metrics_log_truncation_keeps_the_checkpointed_updates(tmp_path):
