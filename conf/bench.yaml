@@ -20,6 +20,9 @@ train_overrides: ['scale=smoke', 'ppo.rollout_steps=32']
 # The raw multi-task env and training (rollout + update) are timed in turn for train_rounds
 # rounds of one rollout each, after one untimed round.
 train_rounds: 6
+# Then the multi-task env is rebuilt (reset with options={"rebuild": True}, what sim.rebuild_every
+# does) rebuild_repeats times, against the seconds of one training update; 0 skips it.
+rebuild_repeats: 2
 # Update-phase cost of AuxDistill (5 aux tasks) against No-Distill: both on the toy env with the
 # same layout and model (no simulation time), each updating on one rollout of its own, the two
 # timed in turn (the order reversed every other round); median over update_repeats updates each,

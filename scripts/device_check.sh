@@ -21,7 +21,13 @@ if [ -d .gl ]; then for f in .gl/*.deb; do dpkg -x "$f" /; done; ldconfig; fi
 mkdir -p /tmp/site && tar -xJf .devbundle/site.tar.xz -C /tmp/site || { echo "bundle unpack failed"; exit 1; }
 export PYTHONPATH="/tmp/site:$PWD" PYTHONUNBUFFERED=1
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$out/gpu.txt"
-python3 scripts/check_render.py || export VK_DRIVER_FILES=/usr/local/nvidia/share/vulkan/icd.d/nvidia_icd.json
+render=ok
+if ! python3 scripts/check_render.py; then
+    export VK_DRIVER_FILES=/usr/local/nvidia/share/vulkan/icd.d/nvidia_icd.json
+    # still no renderer: measure without depth rather than lose every row after the first depth one
+    python3 scripts/check_render.py || render=none
+fi
+echo "rendering: $render"
 if [ -f .physx/libPhysXGpu_64.so ]; then
     dir=$(python3 -c 'from tasks.physx_gpu import library_dir; print(library_dir())')
     mkdir -p "$dir" && cp .physx/libPhysXGpu_64.so "$dir/"
@@ -36,17 +42,22 @@ fi
 echo "simulation: $physx"
 timeout -k 10 150 python3 -m pytest -q -rs -m "$marks" -p no:cacheprovider tests 2>&1 | tee "$out/gpu_tests.log" | tail -15
 depth128="'obs=depth','obs.camera_size=128','ppo.micro_batch_envs=128'"
+depth_steps=40
+case1026=depth_128_1026_envs
+if [ "$render" = none ]; then depth128="'obs=state'"; depth_steps=0; case1026=state_1026_envs; fi
 if [ "$physx" = "physx_cuda" ]; then
-    timeout -k 10 260 python3 -m auxdistill.bench.app sim=gpu name=gpu env_steps=30 depth_steps=30 \
+    # the update case "smoke" runs at the training overrides' 1,026 envs (depth_64 would too)
+    timeout -k 10 240 python3 -m auxdistill.bench.app sim=gpu name=gpu env_steps=30 depth_steps=$depth_steps \
         camera_size=128 gpu_batch=256 "tasks=[FetchRearrange-v0]" \
         "train_overrides=['scale=smoke','scale.envs_per_task=171',$depth128,'ppo.rollout_steps=32']" \
-        '~update_cases.cpu_state' train_rounds=3 update_repeats=3 2>&1 | tee "$out/bench.log" | tail -25
+        '~update_cases.cpu_state' '~update_cases.depth_64' train_rounds=3 update_repeats=3 \
+        rebuild_repeats=2 2>&1 | tee "$out/bench.log" | tail -25
 else
-    timeout -k 10 260 python3 -m auxdistill.bench.app sim=cpu sim.num_workers=14 sim.device=cuda name=gpu \
-        env_steps=300 depth_steps=40 camera_size=128 \
+    timeout -k 10 240 python3 -m auxdistill.bench.app sim=cpu sim.num_workers=14 sim.device=cuda name=gpu \
+        env_steps=300 depth_steps=$depth_steps camera_size=128 rebuild_repeats=0 \
         "train_overrides=['scale=smoke','scale.envs_per_task=14','ppo.rollout_steps=32']" \
         '~update_cases.cpu_state' '~update_cases.depth_64' \
-        "+update_cases.depth_128_1026_envs=['scale.envs_per_task=171',$depth128]" \
+        "+update_cases.$case1026=['scale.envs_per_task=171',$depth128]" \
         train_rounds=3 update_repeats=2 2>&1 | tee "$out/bench.log" | tail -25
 fi
 cp results/bench/gpu.json "$out/" 2>/dev/null || true

@@ -141,8 +141,8 @@ def run_bench(cfg: DictConfig, path: Optional[Path] = None) -> dict:
                      "reference_value": ref_value, "ratio": r, "target": target})
         ratio_txt = "" if r is None else f"  ratio {r:.2f}" + (f" (target {target})" if target else "")
         print(f"{what}: {value:.4g} {unit}{ratio_txt}", flush=True)
+        out["memory"] = measure.peak_memory_mb(out.get("memory"))
         if path is not None:
-            out["memory"] = measure.peak_memory_mb()
             write_result(out, path)
 
     backend = cfg.sim.backend
@@ -181,6 +181,7 @@ def run_bench(cfg: DictConfig, path: Optional[Path] = None) -> dict:
     try:
         raw, trained = measure.interleaved_training_rates(
             env, _runner(train_cfg, BENCH_DIR / ".runs" / "train"), cfg.train_rounds)
+        rebuild = measure.rebuild_seconds(env, cfg.rebuild_repeats) if cfg.rebuild_repeats > 0 else None
     finally:
         env.close()
     ref = refs.get(train_cfg.obs.mode)  # the reference in the same observation mode, if measured
@@ -189,6 +190,9 @@ def run_bench(cfg: DictConfig, path: Optional[Path] = None) -> dict:
         f"({train_cfg.obs.mode}, {where})", raw, "steps/s", cfg.baseline_env if ref else "", ref)
     add("training end to end (rollout + update)", trained, "steps/s",
         "multi-task env raw", raw, ">= 0.6")
+    if rebuild is not None:  # the ratio over sim.rebuild_every is the share of training time it costs
+        add(f"rebuild of all {layout.num_envs} sub-scenes (reset, rebuild)", rebuild, "s",
+            "one training update", steps_per_update / trained)
 
     # Update-phase cost on the toy env on the same device (same tensor shapes for both
     # methods, no simulation time), at each configured model / batch size: both methods'
@@ -201,7 +205,7 @@ def run_bench(cfg: DictConfig, path: Optional[Path] = None) -> dict:
             "No-Distill", upd["no_distill"], "<= 1.3")
         add(f"update phase, No-Distill, {case}", upd["no_distill"], "s/update")
 
-    out["memory"] = measure.peak_memory_mb()
+    out["memory"] = measure.peak_memory_mb(out.get("memory"))
     for k, v in out["memory"].items():
         print(f"peak memory {k}: {v:.0f} MB")
     out["complete"] = True

@@ -135,15 +135,35 @@ def seconds_in_turn(calls: Dict[str, Callable[[], object]], rounds: int, warmup:
     return seconds
 
 
-def peak_memory_mb() -> dict:
-    """Peak resident memory of this process and of its finished children (env workers), and the
-    peak GPU memory allocated by torch when CUDA is used."""
+def peak_memory_mb(previous: Optional[dict] = None) -> dict:
+    """Peak resident memory of this process and of its finished children (env workers); with
+    CUDA, the peak of torch's own allocations and the GPU memory in use on the device, which
+    also holds PhysX's and the renderer's buffers that torch does not see. The device figure is
+    sampled at each call: pass the previous result to keep the largest sample."""
     kib_self = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     kib_children = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     out = {"host_process_mb": kib_self / 1024, "host_largest_child_mb": kib_children / 1024}
     if torch.cuda.is_available():
-        out["gpu_mb"] = torch.cuda.max_memory_allocated() / 2**20
+        free, total = torch.cuda.mem_get_info()
+        out["gpu_torch_peak_mb"] = torch.cuda.max_memory_allocated() / 2**20
+        out["gpu_device_used_max_mb"] = max((total - free) / 2**20,
+                                            (previous or {}).get("gpu_device_used_max_mb", 0.0))
     return out
+
+
+def rebuild_seconds(env, repeats: int) -> float:
+    """Mean seconds of a reset with options={"rebuild": True} (every sub-scene built anew, what
+    sim.rebuild_every costs each time) of a BatchedTaskEnv, over `repeats` seeds."""
+    def sync() -> None:
+        if env.device.type == "cuda":
+            torch.cuda.synchronize(env.device)
+
+    sync()
+    t0 = time.perf_counter()
+    for k in range(repeats):
+        env.reset(seed=1 + k, options={"rebuild": True})
+        sync()
+    return (time.perf_counter() - t0) / repeats
 
 
 def ratio(a: float, b: Optional[float]) -> Optional[float]:

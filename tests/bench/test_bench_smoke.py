@@ -17,7 +17,7 @@ def test_bench_runs_and_writes_every_measurement(tmp_path):
     proc = subprocess.run(
         [sys.executable, "-m", "auxdistill.bench.app", f"name={name}", "env_steps=5",
          "depth_steps=0", "tasks=[FetchRearrange-v0]", "train_rounds=2",
-         "update_repeats=1", "~update_cases.cpu_state", "~update_cases.depth_64",
+         "update_repeats=1", "rebuild_repeats=1", "~update_cases.cpu_state", "~update_cases.depth_64",
          "train_overrides=['scale=smoke','ppo.rollout_steps=8','scale.envs_per_task=1',"
          "'ppo.num_minibatches=1']"],
         capture_output=True, text=True, timeout=600, cwd=ROOT)
@@ -29,6 +29,7 @@ def test_bench_runs_and_writes_every_measurement(tmp_path):
     assert any(w.startswith("FetchRearrange-v0 state") for w in whats)
     assert any(w.startswith("multi-task env, 6 tasks x 1") for w in whats)
     assert "training end to end (rollout + update)" in whats
+    assert "rebuild of all 6 sub-scenes (reset, rebuild)" in whats
     assert "update phase, AuxDistill (5 aux tasks), smoke" in whats
     for r in result["rows"]:
         assert r["value"] > 0
