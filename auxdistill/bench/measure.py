@@ -54,9 +54,11 @@ def single_env_rates(envs: Dict[str, Tuple[str, dict]], steps: int, rounds: int 
             env.close()
 
 
-def batched_env_steps_per_s(env, steps: int, warmup: int = 10) -> float:
+def batched_env_steps_per_s(env, steps: int, warmup: int = 30) -> float:
     """Sub-environment steps/s of a BatchedTaskEnv (tasks/api.py) under random actions; a batched
-    step of B slots counts B."""
+    step of B slots counts B. The bench measures its GPU batches one after another, each closed
+    before the next is built (one batch's buffers on the GPU at a time), not in turn: the untimed
+    warm-up lets the GPU's clocks ramp up from idle before the first (the reference) is timed."""
     env.reset(seed=0)
     gen = torch.Generator().manual_seed(0)
 
