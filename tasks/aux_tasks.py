@@ -101,12 +101,7 @@ def free_spawn_mask(lay: L.Layout, xy: np.ndarray, r: float = E.ROBOT_RADIUS) ->
     xy = np.asarray(xy, dtype=np.float64)
     ok = (np.abs(xy[:, 0]) <= lay.width / 2 - r) & (np.abs(xy[:, 1]) <= lay.depth / 2 - r)
     for p in lay.pieces.values():
-        c, s = math.cos(p.yaw), math.sin(p.yaw)
-        dx, dy = xy[:, 0] - p.x, xy[:, 1] - p.y
-        lx, ly = c * dx + s * dy, -s * dx + c * dy
-        qx = np.maximum(np.abs(lx) - p.size[0] / 2, 0.0)
-        qy = np.maximum(np.abs(ly) - p.size[1] / 2, 0.0)
-        ok &= qx * qx + qy * qy >= r * r
+        ok &= p.footprint_distance_sq(xy[:, 0], xy[:, 1]) >= r * r
     return ok
 
 

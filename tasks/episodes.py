@@ -76,12 +76,7 @@ def check_difficulty(difficulty):
 # geometry helpers
 
 def _circle_hits_piece(xy, r, piece: L.Piece) -> bool:
-    c, s = math.cos(piece.yaw), math.sin(piece.yaw)
-    dx, dy = xy[0] - piece.x, xy[1] - piece.y
-    lx, ly = c * dx + s * dy, -s * dx + c * dy
-    hx, hy = piece.size[0] / 2, piece.size[1] / 2
-    qx, qy = max(abs(lx) - hx, 0.0), max(abs(ly) - hy, 0.0)
-    return qx * qx + qy * qy < r * r
+    return bool(piece.footprint_distance_sq(xy[0], xy[1]) < r * r)
 
 
 def robot_pose_free(lay: L.Layout, xy, r: float = ROBOT_RADIUS) -> bool:

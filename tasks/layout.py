@@ -60,6 +60,15 @@ class Piece:
         out[..., 1] = self.y + s * local[..., 0] + c * local[..., 1]
         return out
 
+    def footprint_distance_sq(self, x, y):
+        """Squared distance from world points (x, y) (floats or numpy arrays) to the piece's
+        footprint rectangle; 0 inside it."""
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        lx, ly = into_frame(x - self.x, y - self.y, c, s)
+        qx = np.maximum(np.abs(lx) - self.size[0] / 2, 0.0)
+        qy = np.maximum(np.abs(ly) - self.size[1] / 2, 0.0)
+        return qx * qx + qy * qy
+
     def to_dict(self) -> dict:
         return dict(kind=self.kind, x=self.x, y=self.y, yaw=self.yaw, size=list(self.size),
                     hinge_side=self.hinge_side)
