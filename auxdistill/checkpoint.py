@@ -17,6 +17,19 @@ class CheckpointError(RuntimeError):
     """The checkpoint cannot be used. The message says which file and why."""
 
 
+def state_version_change(ckpt: dict, path) -> str | None:
+    """What differs between the state observations `ckpt`'s policy was trained on and this
+    code's (tasks.api.STATE_VERSION), or None; a checkpoint without the key predates it (v1)."""
+    from tasks.api import STATE_VERSION, STATE_VERSIONS
+
+    saved = int(ckpt.get("state_version", 1))
+    if saved == STATE_VERSION:
+        return None
+    return (f"checkpoint {path} was trained on state observations v{saved} "
+            f"({STATE_VERSIONS.get(saved, 'unknown')}); this code's are v{STATE_VERSION} "
+            f"({STATE_VERSIONS[STATE_VERSION]})")
+
+
 def save_checkpoint(path: str | Path, payload: dict) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

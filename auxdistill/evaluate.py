@@ -232,7 +232,7 @@ def write_eval_json(path: Path, step: int, checkpoint: str, split: str, results:
 
 
 def main(argv: Optional[List[str]] = None) -> None:
-    from auxdistill.checkpoint import CheckpointError, load_checkpoint, resolve_checkpoint
+    from auxdistill.checkpoint import CheckpointError, load_checkpoint, resolve_checkpoint, state_version_change
     from auxdistill.config import ConfigError
     from auxdistill.config.validate import check_task_difficulty
     from auxdistill.envs.factory import TaskLayout, make_env
@@ -262,6 +262,9 @@ def main(argv: Optional[List[str]] = None) -> None:
     except CheckpointError as exc:
         print(f"checkpoint error: {exc}", file=sys.stderr)
         sys.exit(2)
+    moved = state_version_change(ckpt, ckpt_path)
+    if moved:  # an old policy can still be evaluated, but not silently
+        print(f"note: {moved}; its results may not show what it learnt", file=sys.stderr)
     cfg = train_config_of(ckpt)
     if ev.toy_env is not None:
         cfg.sim.toy_env = ev.toy_env

@@ -207,7 +207,7 @@ class M3Config:
 def load_skills(skills_dir: Path, seed: int, device="cpu"):
     """{skill: (checkpoint dict, TrainConfig, checkpoint path)} of the completed skill runs of one
     seed (CheckpointError where one is missing, unfinished, failed or not that skill's)."""
-    from auxdistill.checkpoint import load_checkpoint, resolve_checkpoint
+    from auxdistill.checkpoint import load_checkpoint, resolve_checkpoint, state_version_change
     from auxdistill.evaluate import train_config_of
     from auxdistill.rundir import COMPLETED, StatusError, read_status
 
@@ -222,6 +222,9 @@ def load_skills(skills_dir: Path, seed: int, device="cpu"):
         if status != COMPLETED:  # a failed or unfinished run leaves an intermediate checkpoint
             raise CheckpointError(f"the {name} skill run {run_dir} is {status}, not completed")
         ckpt = load_checkpoint(path, map_location=device)
+        moved = state_version_change(ckpt, path)
+        if moved:
+            print(f"note: the {name} skill: {moved}; its results may not show what it learnt", file=sys.stderr)
         out[name] = (ckpt, train_config_of(ckpt), path)
     check_skills_agree({name: (cfg, path) for name, (_, cfg, path) in out.items()})
     return out

@@ -16,7 +16,8 @@ import torch
 from omegaconf import OmegaConf
 
 from auxdistill.algorithm import AuxDistillPPO, NonFiniteLossError
-from auxdistill.checkpoint import RANK_STATE_KEYS, CheckpointError, load_checkpoint, save_checkpoint
+from auxdistill.checkpoint import (RANK_STATE_KEYS, CheckpointError, load_checkpoint, save_checkpoint,
+                                   state_version_change)
 from auxdistill.distributed import (SINGLE_PROCESS, DistributedContext, aggregate_metrics, all_reduce_sum,
                                     broadcast_module)
 from auxdistill.config.schema import (AuxConfig, MethodConfig, PolicyConfig, PPOConfig,
@@ -28,7 +29,7 @@ from auxdistill.relevance import Relevance
 from auxdistill.rundir import COMPLETED, FAILED, RUNNING, write_status
 from auxdistill.runlog import MetricsLog, Recorder
 from auxdistill.storage import RolloutStorage
-from tasks.api import ACTION_DIM
+from tasks.api import ACTION_DIM, STATE_VERSION
 
 # (layout, seed) -> env, or an env object itself; eval builder: (layout, seed, split, difficulty)
 EnvBuilder = Callable[..., object]
@@ -234,7 +235,7 @@ class Runner:
                                       self.policy.num_layers, self.policy.hidden_size, dev,
                                       self.ppo.depth_storage)
         self.stage = i
-        self.opened_at = self.update if fresh else None  # fresh episodes need no rebuild at once
+        self.opened_at = self.update if fresh else None  # envs just built: no rebuild at once
 
     def _rebuild_scenes(self) -> None:
         """New layouts and objects in every sub-scene (sim.rebuild_every). The episodes in progress
@@ -268,7 +269,7 @@ class Runner:
             "model": self.model.state_dict(),
             "optimizer": self.algo.optimizer.state_dict(),
             "popart": {"mu": head.mu.clone(), "nu": head.nu.clone(), "count": head.count.clone()},
-            "env_steps": self.env_steps, "world_size": self.dist.world_size,
+            "env_steps": self.env_steps, "world_size": self.dist.world_size, "state_version": STATE_VERSION,
             **self._rank_state(),  # rank 0's; other ranks keep theirs in rank_state_path
             "algo_updates": self.algo.num_updates_done,
             "config": self.config_dict, "task_names": self.task_names,
@@ -318,6 +319,10 @@ class Runner:
                 f"checkpoint {path} was trained with other settings ({'; '.join(changed[:3])}"
                 f"{'; ...' if len(changed) > 3 else ''}): resuming would mix them; use a new run "
                 f"directory or resume=never (budgets and logging under scale.* may change, the env batch may not)")
+        moved = state_version_change(ck, path)
+        if moved:
+            raise CheckpointError(f"{moved}: resuming would feed the policy inputs it was not trained "
+                                  f"on; use a new run directory or resume=never")
         saved_world = ck.get("world_size")  # None: a checkpoint from before it was stored
         if saved_world is not None and saved_world != self.dist.world_size:
             raise CheckpointError(

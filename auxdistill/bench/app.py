@@ -22,8 +22,10 @@ from omegaconf import DictConfig, OmegaConf
 from auxdistill.bench import measure
 from auxdistill.cli import CONFIG_PATH, report_config_errors
 from auxdistill.config import ConfigError
+from auxdistill.config.schema import PPOConfig
 
 BENCH_DIR = Path("results/bench")
+TRAIN_ROLLOUT_STEPS = PPOConfig().rollout_steps  # a training run's rollout length (the paper's 128)
 
 
 def compose_train(overrides: List[str]):
@@ -87,10 +89,11 @@ def _runner(cfg, run_dir: Path):
     return build_runner(cfg, run_dir, {}, with_eval=False, progress_bar=False, resume="never")
 
 
-def _batched_task_rows(cfg: DictConfig, add) -> dict:
+def _batched_task_rows(cfg: DictConfig, add, sample_memory=lambda: None) -> dict:
     """GPU: the stock reference and each task as one physx_cuda batch of cfg.gpu_batch sub-scenes,
     state (cfg.env_steps) and, for the first task, depth (cfg.depth_steps); 0 steps skips a mode.
-    Returns the reference's steps/s by observation mode (the modes measured)."""
+    sample_memory runs while each batch is still open. Returns the reference's steps/s by
+    observation mode (the modes measured)."""
     from tasks.multitask import make_multitask_env
 
     n, cs = cfg.gpu_batch, cfg.camera_size
@@ -101,6 +104,7 @@ def _batched_task_rows(cfg: DictConfig, add) -> dict:
         try:
             return measure.batched_env_steps_per_s(env, steps)
         finally:
+            sample_memory()
             env.close()
 
     refs = {}
@@ -141,9 +145,12 @@ def run_bench(cfg: DictConfig, path: Optional[Path] = None) -> dict:
                      "reference_value": ref_value, "ratio": r, "target": target})
         ratio_txt = "" if r is None else f"  ratio {r:.2f}" + (f" (target {target})" if target else "")
         print(f"{what}: {value:.4g} {unit}{ratio_txt}", flush=True)
-        out["memory"] = measure.peak_memory_mb(out.get("memory"))
+        sample_memory()
         if path is not None:
             write_result(out, path)
+
+    def sample_memory() -> None:  # also called while envs are open: their GPU buffers count
+        out["memory"] = measure.peak_memory_mb(out.get("memory"))
 
     backend = cfg.sim.backend
     if backend == "physx_cpu":
@@ -165,7 +172,7 @@ def run_bench(cfg: DictConfig, path: Optional[Path] = None) -> dict:
             add(f"{cfg.tasks[0]} depth {cs}x{cs} (1 process)", depth["task"], "steps/s", cfg.baseline_env,
                 depth["ref"])
     else:
-        refs = _batched_task_rows(cfg, add)
+        refs = _batched_task_rows(cfg, add, sample_memory)
 
     names = [train_cfg.task.name] + [t.name for t in train_cfg.aux.tasks]
     ids = [train_cfg.task.env_id] + [t.env_id for t in train_cfg.aux.tasks]
@@ -180,19 +187,24 @@ def run_bench(cfg: DictConfig, path: Optional[Path] = None) -> dict:
     env = make_env(layout, train_cfg.task, train_cfg.obs, train_cfg.sim, seed=0)
     try:
         raw, trained = measure.interleaved_training_rates(
-            env, _runner(train_cfg, BENCH_DIR / ".runs" / "train"), cfg.train_rounds)
-        rebuild = measure.rebuild_seconds(env, cfg.rebuild_repeats) if cfg.rebuild_repeats > 0 else None
+            env, _runner(train_cfg, BENCH_DIR / ".runs" / "train"), cfg.train_rounds,
+            before_close=sample_memory)
+        ref = refs.get(train_cfg.obs.mode)  # the reference in the same observation mode, if measured
+        where = f"{train_cfg.sim.num_workers} workers" if backend == "physx_cpu" else "one physx_cuda batch"
+        add(f"multi-task env, {len(ids)} tasks x {train_cfg.scale.envs_per_task} "
+            f"({train_cfg.obs.mode}, {where})", raw, "steps/s", cfg.baseline_env if ref else "", ref)
+        add("training end to end (rollout + update)", trained, "steps/s",
+            "multi-task env raw", raw, ">= 0.6")
+        if cfg.rebuild_repeats > 0:  # last: a slow or failing rebuild keeps the rows above
+            # Against a training update of the default rollout length at the measured training
+            # rate: that ratio over sim.rebuild_every is the share of training time rebuilds cost.
+            update_s = TRAIN_ROLLOUT_STEPS * layout.num_envs / trained
+            add(f"rebuild of all {layout.num_envs} sub-scenes (reset, rebuild)",
+                measure.rebuild_seconds(env, cfg.rebuild_repeats), "s",
+                f"{TRAIN_ROLLOUT_STEPS}-step training update", update_s)
     finally:
+        sample_memory()
         env.close()
-    ref = refs.get(train_cfg.obs.mode)  # the reference in the same observation mode, if measured
-    where = f"{train_cfg.sim.num_workers} workers" if backend == "physx_cpu" else "one physx_cuda batch"
-    add(f"multi-task env, {len(ids)} tasks x {train_cfg.scale.envs_per_task} "
-        f"({train_cfg.obs.mode}, {where})", raw, "steps/s", cfg.baseline_env if ref else "", ref)
-    add("training end to end (rollout + update)", trained, "steps/s",
-        "multi-task env raw", raw, ">= 0.6")
-    if rebuild is not None:  # the ratio over sim.rebuild_every is the share of training time it costs
-        add(f"rebuild of all {layout.num_envs} sub-scenes (reset, rebuild)", rebuild, "s",
-            "one training update", steps_per_update / trained)
 
     # Update-phase cost on the toy env on the same device (same tensor shapes for both
     # methods, no simulation time), at each configured model / batch size: both methods'

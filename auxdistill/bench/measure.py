@@ -74,11 +74,13 @@ def batched_env_steps_per_s(env, steps: int, warmup: int = 30) -> float:
     return steps * env.num_envs / (time.perf_counter() - t0)
 
 
-def interleaved_training_rates(env, runner, rounds: int, warmup: int = 1) -> Tuple[float, float]:
+def interleaved_training_rates(env, runner, rounds: int, warmup: int = 1,
+                               before_close: Callable[[], None] = lambda: None) -> Tuple[float, float]:
     """(raw env steps/s, training steps/s) on the same task layout: `env` under random actions
     and the Runner's rollout + update (its own env), in turn, the order reversed every other
     round. A round steps each by one rollout (num_envs x rollout_steps sub-env steps); the first
-    `warmup` rounds (allocation, worker start-up) are not timed."""
+    `warmup` rounds (allocation, worker start-up) are not timed. before_close runs while the
+    runner's envs are still open."""
     T = runner.ppo.rollout_steps
     env.reset(seed=0)
     gen = torch.Generator().manual_seed(0)
@@ -95,6 +97,7 @@ def interleaved_training_rates(env, runner, rounds: int, warmup: int = 1) -> Tup
     try:
         seconds = seconds_in_turn({"raw": raw_round, "train": train_round}, rounds, warmup, sync)
     finally:
+        before_close()
         runner.close_envs()
     steps = rounds * T * env.num_envs
     return steps / sum(seconds["raw"]), steps / sum(seconds["train"])
@@ -145,7 +148,7 @@ def peak_memory_mb(previous: Optional[dict] = None) -> dict:
     kib_self = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     kib_children = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     out = {"host_process_mb": kib_self / 1024, "host_largest_child_mb": kib_children / 1024}
-    if torch.cuda.is_available():
+    if torch.cuda.is_initialized():  # a bench that never used CUDA does not start a context here
         free, total = torch.cuda.mem_get_info()
         out["gpu_torch_peak_mb"] = torch.cuda.max_memory_allocated() / 2**20
         out["gpu_device_used_max_mb"] = max((total - free) / 2**20,

@@ -8,7 +8,7 @@ import torch
 
 from tasks.api import ACTION_DIM, rebuild_option
 from tasks.multitask.adapters import resolve_obs_adapter
-from tasks.multitask.base import FINAL_FLAGS, PLAN_KEYS, BatchedBase, fit_action
+from tasks.multitask.base import FINAL_FLAGS, PLAN_KEYS, BatchedBase, episode_seed, fit_action
 from tasks.multitask.envspec import entry_object, env_flag, registered_horizon
 
 # The world env that hosts any mix of task specs, one per sub-scene (task_names=[...]).
@@ -59,7 +59,14 @@ class VectorTaskEnv(BatchedBase):
                                      dtype=torch.long, device=self.device)
         self._t = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)
         self._seeds = [0] * self.num_envs
-        raw, _ = env.reset(seed=0)
+        if getattr(base, "reconfiguration_freq", None) == 0:
+            # A batch that builds its scenes once (the GPU's) was built by ManiSkill with fixed
+            # seeds, so every run, rank and stage would start on the same layouts and objects:
+            # build them again from this env's seed (the start of the slots' episode seeds).
+            raw, _ = env.reset(seed=[episode_seed(self._base_seed, b, 0) for b in range(self.num_envs)],
+                               options={"reconfigure": True})
+        else:
+            raw, _ = env.reset(seed=0)
         self._set_obs_shapes(self._shapes(self._adapter(raw)))
 
     def _shapes(self, obs):

@@ -179,7 +179,8 @@ def test_a_rebuild_draws_new_scenes_for_the_whole_batch():
             assert torch.isfinite(obs["state"]).all()
             torch.cuda.synchronize()
             used.append(torch.cuda.mem_get_info()[1] - torch.cuda.mem_get_info()[0])
-        assert all(d != built for d in drawn)
+        for d in drawn:  # each sub-scene draws anew (a (layout, category) repeats rarely)
+            assert sum(x != y for x, y in zip(d, built)) >= 6, (d, built)
         assert used[-1] - used[1] < 256 * 2**20, [x // 2**20 for x in used]  # MiB
     finally:
         env.close()

@@ -414,14 +414,21 @@ def test_rebuild_draws_new_scenes_in_a_batch_that_builds_once():
 
     kw = env_make_kwargs("FetchPick-v0", 1, "physx_cpu", "state", 64, "train", "all", None, None,
                          "start", {})
-    env = VectorTaskEnv(["FetchPick-v0"], 1, [0], 8, {"FetchPick-v0": {**kw, "reconfiguration_freq": 0}}, seed=0)
+    kw = {"FetchPick-v0": {**kw, "reconfiguration_freq": 0}}
+    env = VectorTaskEnv(["FetchPick-v0"], 1, [0], 8, kw, seed=0)
+    other = VectorTaskEnv(["FetchPick-v0"], 1, [0], 8, kw, seed=7)
     try:
         u = env.env.unwrapped
 
-        def scene():
-            return u.layouts[0].seed, u.categories[0]
+        def scene(e=env):
+            return e.env.unwrapped.layouts[0].seed, e.env.unwrapped.categories[0]
 
         built = scene()
+        # the first build is drawn from the env's seed (not ManiSkill's fixed build seeds), as a
+        # rebuild with that seed draws it
+        assert scene(other) != built
+        other.reset(seed=0, options={"rebuild": True})
+        assert scene(other) == built
         for seed in range(1, 4):
             env.reset(seed=seed)
             assert scene() == built  # a batch's resets draw episodes of the built scene only
@@ -437,6 +444,7 @@ def test_rebuild_draws_new_scenes_in_a_batch_that_builds_once():
             env.reset(options={"rebuild": "yes"})
     finally:
         env.close()
+        other.close()
 
 
 def test_world_env_in_pool():

@@ -64,6 +64,21 @@ def test_train_then_eval_cli(tmp_path):
     stochastic = json.loads((run / "eval_stochastic.json").read_text())
     assert stochastic["policy"] == "stochastic" and stochastic["results"]["train"]["easy"]["episodes"] == 3
     assert (run / "eval.json").read_text() == before
+    assert "note:" not in e.stderr
+    # a policy trained on an older state layout is still evaluated, with one line saying so
+    import torch
+
+    from auxdistill.checkpoint import save_checkpoint
+
+    ck_path = run / "checkpoints" / "last.pt"
+    ck = torch.load(ck_path, weights_only=False)
+    ck.pop("state_version")
+    save_checkpoint(ck_path, ck)
+    e = subprocess.run(EVAL + [f"checkpoint={run}", "split=train", "difficulty=easy", "episodes=1",
+                               f"out={tmp_path / 'old.json'}"], cwd=REPO, env=ENV, capture_output=True,
+                       text=True, timeout=120)
+    assert e.returncode == 0, e.stderr[-2000:]
+    assert "state observations v1 (holding = the object only); this code's are v2" in e.stderr
 
 
 def test_bad_config_is_one_line_exit_2(tmp_path):

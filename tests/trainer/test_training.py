@@ -224,9 +224,10 @@ def test_resume_refuses_changed_settings_but_takes_a_longer_budget(tmp_path):
     assert longer.update == 5
 
 
-def test_resume_refuses_another_data_parallel_process_count(tmp_path):
+def test_resume_refuses_another_process_count_or_state_layout(tmp_path):
     """The update plan, lr schedule and budget are per process count: a checkpoint saved by 2
-    ranks does not resume on 1 (one that does not say, from older versions, still resumes)."""
+    ranks does not resume on 1 (one that does not say, from older versions, still resumes). Nor
+    does a policy trained on another state layout (tasks.api.STATE_VERSION)."""
     from auxdistill.checkpoint import save_checkpoint
 
     run = tmp_path / "run"
@@ -236,6 +237,9 @@ def test_resume_refuses_another_data_parallel_process_count(tmp_path):
     assert ck["world_size"] == 1
     save_checkpoint(ck_path, {**ck, "world_size": 2})
     with pytest.raises(CheckpointError, match=r"written by 2 data-parallel process\(es\), this run has 1"):
+        make_runner(tiny_cfg(["scale.total_steps=480"]), run).run()
+    save_checkpoint(ck_path, {**ck, "world_size": 1, "state_version": 1})  # holding: the object only
+    with pytest.raises(CheckpointError, match="trained on state observations v1.*use a new run directory"):
         make_runner(tiny_cfg(["scale.total_steps=480"]), run).run()
     ck.pop("world_size")
     save_checkpoint(ck_path, ck)
@@ -258,18 +262,20 @@ def test_scenes_are_rebuilt_every_k_updates_with_fresh_episodes(tmp_path, monkey
 
     monkeypatch.setattr(ToyTaskEnv, "reset", logged_reset)
     runner = make_runner(tiny_cfg(["scale.total_steps=480", "sim.rebuild_every=2"]), tmp_path / "run")
-    storage_starts = []
+    storage_starts, initial_state = [], []
     original = runner._rollout
 
     def rollout():
         original()
         storage_starts.append(runner.storage.starts[0].clone())
+        initial_state.append(float(runner.storage.h0.abs().sum() + runner.storage.c0.abs().sum()))
 
     runner._rollout = rollout
     runner.run()
     train = [(u, o) for u, o in resets if u < 5]  # the final evaluation resets its own envs
     assert train == [(0, {}), (2, {"rebuild": True}), (4, {"rebuild": True})]
     assert [bool(s.all()) for s in storage_starts] == [True, False, True, False, True]
+    assert [h == 0 for h in initial_state] == [True, False, True, False, True]  # LSTM state anew
 
 
 def test_metrics_log_truncation_keeps_the_checkpointed_updates(tmp_path):
