@@ -265,13 +265,13 @@ def table1_eval_episodes(scale_name: str) -> int:
 
 
 def evaluate_planner(planner: str, skills_dir: Path, run_dir: Path, seed: int, episodes=None,
-                     envs=None, toy_env=None) -> Dict:
+                     envs=None, toy_env=None, loaded: Optional[Dict] = None) -> Dict:
     from auxdistill.config.schema import TaskConfig
     from auxdistill.envs.factory import TaskLayout, make_env
     from auxdistill.evaluate import (check_episode_lists, policy_from_checkpoint, run_episodes, summarize_quotas,
                                      task_quotas, write_eval_json)
 
-    loaded = load_skills(skills_dir, seed)
+    loaded = load_skills(skills_dir, seed) if loaded is None else loaded
     _, ref, _ = loaded["pick"]
     sim, obs_cfg, scale = ref.sim, ref.obs, ref.scale
     if toy_env is not None:
@@ -313,16 +313,23 @@ def evaluate_planner(planner: str, skills_dir: Path, run_dir: Path, seed: int, e
 
 def run(cfg: M3Config) -> int:
     """Evaluates every (planner, seed); a failure is recorded in that run's status.json and the
-    others go on. Returns the number of failures."""
+    others go on. A seed whose skills are missing or unusable is skipped with one line and its
+    run directories are not touched (a completed row from an earlier evaluation stays). Returns
+    the number of (planner, seed) pairs not evaluated."""
     check_config(cfg)
     failures = 0
-    for planner in cfg.planners:
-        for seed in cfg.seeds:
+    for seed in cfg.seeds:
+        try:
+            loaded = load_skills(Path(cfg.skills), seed)
+        except CheckpointError as exc:  # an expected gap in a sweep: its one line is enough
+            print(f"seed {seed} skipped, nothing written: {exc}", file=sys.stderr)
+            failures += len(cfg.planners)
+            continue
+        for planner in cfg.planners:
             run_dir = Path(cfg.out) / planner / f"seed{seed}"
-            # a seed without its skills is an expected gap in a sweep: its one line is enough
             with record_status(run_dir, reraise=False, explained=(CheckpointError,)) as status:
                 results = evaluate_planner(planner, Path(cfg.skills), run_dir, seed, cfg.episodes,
-                                           cfg.envs, cfg.toy_env)
+                                           cfg.envs, cfg.toy_env, loaded)
                 print(f"{planner} seed {seed}: " + ", ".join(
                     f"{s}/{d} {m['success']:.2f}" for s, r in results.items() for d, m in r.items()))
             failures += status.failed

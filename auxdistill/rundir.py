@@ -72,7 +72,7 @@ def read_status(run_dir: PathLike) -> dict:
     return data
 
 
-def _is_multirun() -> bool:
+def is_multirun() -> bool:
     try:
         from hydra.core.hydra_config import HydraConfig
         from hydra.types import RunMode
@@ -118,7 +118,7 @@ def record_status(run_dir: PathLike, reraise: Optional[bool] = None,
     except Exception as exc:  # noqa: BLE001 - recorded, then re-raised or reported
         handle.failed, handle.error = True, format_error(exc)
         write_status(handle.run_dir, FAILED, handle.error, handle.steps)
-        if reraise if reraise is not None else not _is_multirun():
+        if reraise if reraise is not None else not is_multirun():
             raise
         if not isinstance(exc, explained):
             log.error("run failed, recorded in %s:\n%s", handle.run_dir / STATUS_FILE,

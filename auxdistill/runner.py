@@ -173,6 +173,7 @@ class Runner:
         self.last_eval: Dict = {}
         self.eval_envs: Dict[str, object] = {}
         self.status = None  # optional rundir.RunStatus kept up to date with env_steps
+        self._checked: Optional[tuple] = None  # (path, checkpoint) that check_resume() loaded
 
     # ---- construction ------------------------------------------------------------------------
     def _stage_of(self, update: int):
@@ -307,8 +308,27 @@ class Runner:
         if self.dist.is_main:
             self.metrics.write(row)
 
-    def _restore(self, path: Path) -> None:
-        ck = load_checkpoint(path)
+    def check_resume(self) -> Optional[dict]:
+        """The checkpoint this run would resume from, loaded and checked to fit (CheckpointError
+        naming the difference), or None for a fresh start. Writes nothing, so a refused resume
+        leaves the run directory as it was; run() uses what it loaded."""
+        if self.resume == "never":
+            held = [f for f in (self.ckpt_path, self.metrics.path) if f.exists()]
+            if held:
+                raise CheckpointError(
+                    f"resume=never, but {self.run_dir} already holds a run "
+                    f"({', '.join(str(f.relative_to(self.run_dir)) for f in held)}): starting over "
+                    f"there would mix two runs' logs; give a new hydra.run.dir or remove that run")
+        path = self._resume_path()
+        if path is None:
+            return None
+        if self._checked is None or self._checked[0] != path:
+            ck = load_checkpoint(path)
+            self._check_fits(path, ck)
+            self._checked = (path, ck)
+        return self._checked[1]
+
+    def _check_fits(self, path: Path, ck: dict) -> None:
         if ck.get("task_names") != self.task_names:
             raise CheckpointError(f"checkpoint {path} was trained on tasks {ck.get('task_names')}, "
                                   f"this run has {self.task_names}")
@@ -318,17 +338,19 @@ class Runner:
             raise CheckpointError(
                 f"checkpoint {path} was trained with other settings ({'; '.join(changed[:3])}"
                 f"{'; ...' if len(changed) > 3 else ''}): resuming would mix them; use a new run "
-                f"directory or resume=never (budgets and logging under scale.* may change, the env batch may not)")
+                f"directory (budgets and logging under scale.* may change, the env batch may not)")
         moved = state_version_change(ck, path)
         if moved:
             raise CheckpointError(f"{moved}: resuming would feed the policy inputs it was not trained "
-                                  f"on; use a new run directory or resume=never")
+                                  f"on; use a new run directory")
         saved_world = ck.get("world_size")  # None: a checkpoint from before it was stored
         if saved_world is not None and saved_world != self.dist.world_size:
             raise CheckpointError(
                 f"checkpoint {path} was written by {saved_world} data-parallel process(es), this run "
                 f"has {self.dist.world_size}: the update count, learning-rate schedule and step budget "
                 f"are per process count; resume with {saved_world} or use a new run directory")
+
+    def _restore(self, ck: dict, path: Path) -> None:
         self.update, self.env_steps = ck["update"], ck["env_steps"]
         own = ck if self.dist.is_main else self._rank_state_of(path, ck["update"])
         stage, _ = self._stage_of(self.update)
@@ -441,13 +463,15 @@ class Runner:
 
     # ---- main loop -------------------------------------------------------------------------------
     def run(self) -> Dict:
+        ck = self.check_resume()  # first: a refused resume leaves the run directory as it was
         self._write_status(RUNNING, steps=self.env_steps)
         self.recorder = Recorder(self.run_dir / "recording.rrd" if self.record_rerun else None)
         bar = None
         try:
-            resume = self._resume_path()
-            if resume is not None:
-                self._restore(resume)
+            if ck is not None:
+                resume = self._checked[0]
+                self._restore(ck, resume)
+                self._checked = None  # the model holds it now
                 if self.dist.is_main:
                     self.metrics.truncate_after(self.update)
                 print(f"resumed from {resume} at update {self.update} ({self.env_steps} steps)")

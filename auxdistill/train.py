@@ -55,6 +55,22 @@ def format_table(results: dict) -> str:
     return "\n".join(lines)
 
 
+def put_back_run_config(run_dir: Path, runner) -> None:
+    """After a refused resume of this run directory's own run: Hydra has already rewritten
+    .hydra/config.yaml with the refused settings, so put back the composed config the checkpoint
+    holds (the tables read the run's sweep, variant and seed from there)."""
+    from auxdistill.checkpoint import CheckpointError, load_checkpoint
+
+    if runner.resume != "auto" or not runner.ckpt_path.exists():
+        return
+    try:
+        saved = load_checkpoint(runner.ckpt_path).get("config")
+    except CheckpointError:
+        return
+    if saved:
+        OmegaConf.save(OmegaConf.create(saved), run_dir / ".hydra" / "config.yaml")
+
+
 def _terminate(signum, frame):
     raise SystemExit(128 + signum)
 
@@ -68,7 +84,7 @@ def main(cfg: DictConfig) -> None:
     from auxdistill.checkpoint import CheckpointError
     from auxdistill.distributed import init_from_environment, same_on_every_rank, shutdown
     from auxdistill.envs.factory import EnvBuildError
-    from auxdistill.rundir import record_status
+    from auxdistill.rundir import is_multirun, record_status
     from auxdistill.runlog import write_git
 
     validate(cfg)
@@ -95,6 +111,16 @@ def main(cfg: DictConfig) -> None:
         write_git(run_dir)
     runner = build_runner(typed, run_dir, OmegaConf.to_container(cfg, resolve=True),
                           progress_bar=typed.progress_bar, resume=typed.resume, dist=dist)
+    try:
+        runner.check_resume()
+    except CheckpointError as exc:  # before status.json is touched: the run directory stays as it was
+        if dist.is_main:
+            put_back_run_config(run_dir, runner)
+        print(f"training stopped: {exc}", file=sys.stderr)
+        shutdown(dist)
+        if not is_multirun():  # in a multirun the sweep goes on (as record_status does)
+            sys.exit(1)
+        return
     results = None
     try:
         # In a multirun a failed job is recorded in its status.json and the sweep goes on.

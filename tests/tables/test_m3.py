@@ -4,6 +4,7 @@ toy-env evaluation that writes Table 1 rows."""
 from __future__ import annotations
 
 import importlib
+import json
 import shutil
 import subprocess
 import sys
@@ -305,9 +306,14 @@ def test_m3_evaluation_writes_table1_rows(tmp_path):
         _rename_skill(tmp_path / "skills" / name / "seed0" / "checkpoints" / "last.pt", name)
     from auxdistill.m3 import M3Config, run
 
+    earlier = tmp_path / "results" / "table1_methods" / "m3" / "seed1"  # a row from an earlier evaluation
+    earlier.mkdir(parents=True)
+    (earlier / "status.json").write_text('{"status": "completed", "error": null, "steps": 1}')
     failures = run(M3Config(skills=str(tmp_path / "skills"), out=str(tmp_path / "results" / "table1_methods"),
                             seeds=[0, 1], episodes=2, envs=1))
-    assert failures == 2  # seed 1 has no skills: recorded, the others went on
+    assert failures == 2  # seed 1 has no skills: skipped, the others went on
+    assert json.loads((earlier / "status.json").read_text())["status"] == "completed"  # untouched
+    assert not (tmp_path / "results" / "table1_methods" / "m3_oracle" / "seed1").exists()
     from auxdistill.tables.cli import main as tables_main
 
     assert tables_main([f"results={tmp_path / 'results'}", "sweep=table1_methods"]) == 0

@@ -81,6 +81,25 @@ def test_train_then_eval_cli(tmp_path):
     assert "state observations v1 (holding = the object only); this code's are v2" in e.stderr
 
 
+def test_a_refused_resume_leaves_the_run_as_it_was(tmp_path):
+    """Re-launching a finished run with changed settings, or with resume=never, is refused with
+    one line and touches neither its status (the tables would drop a failed run) nor its config
+    (Hydra rewrites .hydra/config.yaml at launch: the checkpoint's is put back) nor its log."""
+    import yaml
+
+    run = tmp_path / "run"
+    assert _train(run, ["scale.total_steps=288"]).returncode == 0
+    log = (run / "metrics.jsonl").read_text()
+    for extra, message in ((["ppo.lr=0.001"], "trained with other settings (ppo.lr: 0.0003 -> 0.001)"),
+                           (["resume=never"], "resume=never, but")):
+        p = _train(run, ["scale.total_steps=288", *extra])
+        assert p.returncode == 1 and p.stderr.startswith("training stopped: ") and message in p.stderr, p.stderr
+        assert p.stderr.strip().count("\n") == 0
+        assert json.loads((run / "status.json").read_text())["status"] == "completed"
+        assert yaml.safe_load((run / ".hydra" / "config.yaml").read_text())["ppo"]["lr"] == 0.0003
+        assert (run / "metrics.jsonl").read_text() == log
+
+
 def test_bad_config_is_one_line_exit_2(tmp_path):
     p = _train(tmp_path / "x", ["method.distill_coef=-1"])
     assert p.returncode == 2

@@ -117,13 +117,14 @@ def test_curriculum_stages_each_restart_the_rate_and_decay_over_the_longer_stage
     assert any(keys for keys, st in zip(aux_keys, stage_of_row) if st == 0)
     assert not any(keys for keys, st in zip(aux_keys, stage_of_row) if st == 1)
 
+
 def test_checkpoint_round_trip(tmp_path):
     cfg = tiny_cfg([STEPS3])
     r = make_runner(cfg, tmp_path / "ck")
     r.run()
     ck = load_checkpoint(tmp_path / "ck")
     r2 = make_runner(cfg, tmp_path / "ck2", resume=str(tmp_path / "ck"))
-    r2._restore(tmp_path / "ck" / "checkpoints" / "last.pt")
+    r2._restore(r2.check_resume(), tmp_path / "ck" / "checkpoints" / "last.pt")
     assert same_params(params(r.model), params(r2.model))
     for k in ("mu", "nu", "count"):
         assert torch.equal(getattr(r2.model.value_head, k), ck["popart"][k])
@@ -217,7 +218,8 @@ def test_resume_refuses_changed_settings_but_takes_a_longer_budget(tmp_path):
                           (["scale.envs_per_task=1"], "scale.envs_per_task: 2 -> 1")):
         with pytest.raises(CheckpointError, match="trained with other settings") as err:
             make_runner(tiny_cfg([STEPS3, *extra]), run).run()
-        assert change in str(err.value) and "resume=never" in str(err.value)
+        assert change in str(err.value) and "use a new run directory" in str(err.value)
+        assert read_status(run)["status"] == "completed"  # refused before anything is written
     # 3 -> 5 updates (a budget change) in passes of 2 envs (the same update in less memory)
     longer = make_runner(tiny_cfg(["scale.total_steps=480", "ppo.micro_batch_envs=2"]), run)
     longer.run()
