@@ -20,33 +20,44 @@ DEFAULTS = dict(env_id="FetchRearrange-v0", split="eval", difficulty="all", epis
                 policy="oracle", seed="0", out="results/oracle", data_dir="")
 
 
+class UsageError(ValueError):
+    """A bad argument; main() prints it in one line and exits with status 2."""
+
+
 def parse_args(argv):
     args = dict(DEFAULTS)
     for a in argv:
         if "=" not in a:
-            raise SystemExit(f"auxdistill-oracle: arguments are key=value, got {a!r}")
+            raise UsageError(f"arguments are key=value, got {a!r}")
         k, v = a.split("=", 1)
         k = k.lstrip("+")
         if k not in DEFAULTS:
-            raise SystemExit(f"auxdistill-oracle: unknown argument {k!r}; known: {sorted(DEFAULTS)}")
+            raise UsageError(f"unknown argument {k!r}; known: {sorted(DEFAULTS)}")
         args[k] = v
     if args["record"].lower() not in ("true", "false", "1", "0"):
-        raise SystemExit(f"auxdistill-oracle: record must be true or false, got {args['record']!r}")
+        raise UsageError(f"record must be true or false, got {args['record']!r}")
     if args["policy"] not in ("oracle", "random"):
-        raise SystemExit(f"auxdistill-oracle: policy must be oracle or random, got {args['policy']!r}")
+        raise UsageError(f"policy must be oracle or random, got {args['policy']!r}")
     try:
         args["episodes"], args["seed"] = int(args["episodes"]), int(args["seed"])
     except ValueError as exc:
-        raise SystemExit(f"auxdistill-oracle: episodes and seed must be integers ({exc})")
+        raise UsageError(f"episodes and seed must be integers ({exc})")
     args["record"] = args["record"].lower() in ("true", "1")
     if args["episodes"] < 1:
-        raise SystemExit(f"auxdistill-oracle: episodes must be >= 1, got {args['episodes']}")
+        raise UsageError(f"episodes must be >= 1, got {args['episodes']}")
     from auxdistill.config.schema import DIFFICULTIES, SPLITS
     from tasks.catalog import TASK_IDS
 
     for key, choices in (("split", SPLITS), ("difficulty", DIFFICULTIES), ("env_id", TASK_IDS)):
         if args[key] not in choices:
-            raise SystemExit(f"auxdistill-oracle: {key}={args[key]!r} is not one of {', '.join(choices)}")
+            raise UsageError(f"{key}={args[key]!r} is not one of {', '.join(choices)}")
+    from auxdistill.config import ConfigError
+    from auxdistill.config.validate import check_task_difficulty
+
+    try:  # as training and evaluation refuse it
+        check_task_difficulty("difficulty", args["env_id"], args["difficulty"])
+    except ConfigError as exc:
+        raise UsageError(str(exc)) from None
     return args
 
 
@@ -94,7 +105,15 @@ class _Recorder:
 
 
 def main(argv=None) -> int:
-    args = parse_args(sys.argv[1:] if argv is None else argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if any(a in ("-h", "--help") for a in argv):
+        print(__doc__)
+        return 0
+    try:
+        args = parse_args(argv)
+    except UsageError as exc:
+        print(f"auxdistill-oracle: {exc}", file=sys.stderr)
+        return 2
     import gymnasium as gym
 
     import tasks.envs  # noqa: F401  (registers the envs)

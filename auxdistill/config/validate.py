@@ -5,6 +5,7 @@ that line and exit with status 2 (no traceback)."""
 from __future__ import annotations
 
 import dataclasses
+import re
 import typing
 
 from omegaconf import DictConfig, ListConfig, OmegaConf
@@ -88,6 +89,13 @@ def validate(cfg: DictConfig, known_env_ids: tuple[str, ...] | None = None) -> D
         raise ConfigError(
             f"method.curriculum_aux_fraction={cfg.method.curriculum_aux_fraction} must be in [0, 1)"
         )
+    # The knobs that make a method what its name says (a run trains what its table row claims).
+    if (cfg.method.curriculum_aux_fraction > 0) != (cfg.method.name == "rl_curriculum"):
+        raise ConfigError(f"method.curriculum_aux_fraction={cfg.method.curriculum_aux_fraction} with "
+                          f"method={cfg.method.name}: only rl_curriculum (and it always) trains a curriculum")
+    if (not cfg.method.train_aux_tasks) != (cfg.method.name == "monolithic"):
+        raise ConfigError(f"method.train_aux_tasks={cfg.method.train_aux_tasks} with method={cfg.method.name}: "
+                          f"only monolithic (and it always) leaves the aux tasks untrained")
     _check_choice("task.env_id", cfg.task.env_id, known_env_ids)
     _check_choice("task.split", cfg.task.split, schema.SPLITS)
     _check_choice("task.difficulty", cfg.task.difficulty, schema.DIFFICULTIES)
@@ -161,6 +169,10 @@ def validate(cfg: DictConfig, known_env_ids: tuple[str, ...] | None = None) -> D
     _check_choice("sim.backend", cfg.sim.backend, schema.SIM_BACKENDS)
     if cfg.sim.num_workers < 1:
         raise ConfigError(f"sim.num_workers={cfg.sim.num_workers} must be >= 1")
+    if not re.fullmatch(r"cpu|cuda(:\d+)?", str(cfg.sim.device)):
+        raise ConfigError(f"sim.device={cfg.sim.device!r} is not cpu, cuda or cuda:<k>")
+    if cfg.sim.force_threshold is not None and not cfg.sim.force_threshold > 0:
+        raise ConfigError(f"sim.force_threshold={cfg.sim.force_threshold} must be > 0 N, or null for no limit")
     _at_least("sim.rebuild_every", cfg.sim.rebuild_every, 0, " (0: never)")
     _check_choice("policy.visual_encoder", cfg.policy.visual_encoder,
                   ("resnet_small", "resnet18", "resnet50"))
@@ -168,6 +180,8 @@ def validate(cfg: DictConfig, known_env_ids: tuple[str, ...] | None = None) -> D
         _at_least(f"policy.{key}", getattr(cfg.policy, key), 1)
     if cfg.ppo.clip <= 0:
         raise ConfigError(f"ppo.clip={cfg.ppo.clip} must be > 0")
+    if not 0 < cfg.ppo.popart_beta <= 1:
+        raise ConfigError(f"ppo.popart_beta={cfg.ppo.popart_beta} must be in (0, 1] (the statistics' step size)")
     if cfg.ppo.max_grad_norm <= 0:
         raise ConfigError(f"ppo.max_grad_norm={cfg.ppo.max_grad_norm} must be > 0")
     for key in ("value_coef", "entropy_coef"):

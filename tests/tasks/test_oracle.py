@@ -92,9 +92,12 @@ def test_oracle_cli_last_line(capsys):
     ("split=test", "split='test' is not one of train, eval"),
     ("difficulty=medium", "difficulty='medium' is not one of easy, hard, all"),
     ("env_id=FetchRearange-v0", "env_id='FetchRearange-v0' is not one of FetchRearrange-v0"),
+    ("env_id=FetchPick-v0 difficulty=hard", "difficulty=hard: FetchPick-v0 has no easy and hard episodes"),
+    ("episodes", "arguments are key=value, got 'episodes'"),
 ])
-def test_oracle_cli_refuses_bad_values_in_one_line(arg, message):
-    from auxdistill.oracle import parse_args
+def test_oracle_cli_refuses_bad_values_in_one_line(arg, message, capsys):
+    from auxdistill.oracle import main
 
-    with pytest.raises(SystemExit, match=message.replace("(", r"\(")):
-        parse_args([arg])
+    assert main(arg.split()) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"auxdistill-oracle: {message}") and err.count("\n") == 1
