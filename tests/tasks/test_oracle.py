@@ -83,8 +83,8 @@ def test_oracle_cli_last_line(capsys):
     assert main(["split=eval", "difficulty=easy", "episodes=1", "seed=3"]) == 0
     last = capsys.readouterr().out.strip().splitlines()[-1]
     assert last.startswith("success_rate=") and last.endswith("episodes=1")
-    with pytest.raises(SystemExit, match="unknown argument 'bogus'"):
-        main(["bogus=1"])
+    assert main(["bogus=1"]) == 2
+    assert capsys.readouterr().err.startswith("auxdistill-oracle: unknown argument 'bogus'")
 
 
 @pytest.mark.parametrize("arg,message", [
