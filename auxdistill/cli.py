@@ -11,6 +11,11 @@ from auxdistill.config import store  # noqa: F401  (registers the schemas before
 CONFIG_PATH = str(store.CONF_DIR)
 
 
+class UsageError(ValueError):
+    """A bad key=value argument of a plain (non-Hydra) command line; its main() prints it in one
+    line and exits with status 2."""
+
+
 def report_config_errors(fn: Callable) -> Callable:
     """Turns a ConfigError raised inside a Hydra task function into one line and exit status 2."""
 

@@ -16,12 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
+from auxdistill.cli import UsageError
+
 DEFAULTS = dict(env_id="FetchRearrange-v0", split="eval", difficulty="all", episodes="10", record="false",
                 policy="oracle", seed="0", out="results/oracle", data_dir="")
-
-
-class UsageError(ValueError):
-    """A bad argument; main() prints it in one line and exits with status 2."""
 
 
 def parse_args(argv):

@@ -69,6 +69,7 @@ def lr_fraction(stages: List[Stage], stage: int, k: int, decay_horizon: float = 
 # from the contract's info["episode_<outcome>"] (tasks/api.py).
 EPISODE_OUTCOMES = ("success", "return", "picked", "failed", "wrong_pick")
 EPISODE_WINDOW = 20
+PLAN_INFO = ("plan_receptacle", "plan_picked", "plan_opened")  # the info keys the relevance reads
 
 RESUME_KEYS = ("task", "aux", "method", "policy", "ppo", "obs", "seed", "sim.backend", "sim.toy_env",
                "scale.envs_per_task")
@@ -215,9 +216,7 @@ class Runner:
         else:
             if state is not None:
                 print("note: this env cannot restore its state; resuming from a fresh reset")
-            self.obs, info = env.reset(seed=self.seed * 1000 + i + 7919 * self.update + self.rank_seed)
-            self.plan = {k: info[k] for k in ("plan_receptacle", "plan_picked", "plan_opened")}
-            self.starts = torch.ones(env.num_envs, dtype=torch.bool, device=dev)
+            self._reset_episodes(i)
             self.hidden = None
             fresh = True
         if self.model is None:
@@ -238,14 +237,19 @@ class Runner:
         self.stage = i
         self.opened_at = self.update if fresh else None  # envs just built: no rebuild at once
 
+    def _reset_episodes(self, stage: int, options: Optional[dict] = None) -> None:
+        """Fresh episodes in every slot, seeded by stage, update and rank (the LSTM state is the
+        caller's: the model may not exist yet)."""
+        self.obs, info = self.env.reset(seed=self.seed * 1000 + stage + 7919 * self.update + self.rank_seed,
+                                        options=options)
+        self.plan = {k: info[k] for k in PLAN_INFO}
+        self.starts = torch.ones(self.env.num_envs, dtype=torch.bool, device=self.env.device)
+
     def _rebuild_scenes(self) -> None:
         """New layouts and objects in every sub-scene (sim.rebuild_every). The episodes in progress
         are cut at a rollout boundary, where their last step was already bootstrapped from its
         value like a truncation; none of them enters the episode windows."""
-        self.obs, info = self.env.reset(seed=self.seed * 1000 + self.stage + 7919 * self.update + self.rank_seed,
-                                        options={"rebuild": True})
-        self.plan = {k: info[k] for k in ("plan_receptacle", "plan_picked", "plan_opened")}
-        self.starts = torch.ones(self.env.num_envs, dtype=torch.bool, device=self.env.device)
+        self._reset_episodes(self.stage, options={"rebuild": True})
         self.hidden = self.model.initial_hidden(self.env.num_envs, self.env.device)
 
     # ---- checkpoints ---------------------------------------------------------------------------
@@ -418,7 +422,7 @@ class Runner:
             if any_done:
                 self._record_episodes(done, info)
             self.obs, self.hidden = obs, hidden
-            self.plan = {k: info[k] for k in ("plan_receptacle", "plan_picked", "plan_opened")}
+            self.plan = {k: info[k] for k in PLAN_INFO}
             self.starts = term | trunc
         st.last_values.copy_(algo.value_after(self.obs, self.hidden, self.onehot_index, self.starts))
         self.env_steps += self.ppo.rollout_steps * env.num_envs * self.dist.world_size

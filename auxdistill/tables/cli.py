@@ -21,6 +21,7 @@ from typing import List, Optional
 from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
+from auxdistill.cli import UsageError
 from auxdistill.tables.collect import episode_count_warnings, scan
 from auxdistill.tables.figures import aux_success_figure, main_success_figure
 from auxdistill.tables.render import build_rows, latex, markdown
@@ -35,10 +36,6 @@ class TablesConfig:
     figures: bool = True
     tables_dir: Optional[str] = None
     figures_dir: Optional[str] = None
-
-
-class UsageError(ValueError):
-    pass
 
 
 def parse_args(argv: List[str]) -> TablesConfig:
