@@ -107,8 +107,6 @@ def main(cfg: DictConfig) -> None:
         shutdown(dist)
         sys.exit(2)
     typed = config_for_rank(typed, dist)
-    if dist.is_main:
-        write_git(run_dir)
     runner = build_runner(typed, run_dir, OmegaConf.to_container(cfg, resolve=True),
                           progress_bar=typed.progress_bar, resume=typed.resume, dist=dist)
     try:
@@ -121,6 +119,8 @@ def main(cfg: DictConfig) -> None:
         if not is_multirun():  # in a multirun the sweep goes on (as record_status does)
             sys.exit(1)
         return
+    if dist.is_main:
+        write_git(run_dir)
     results = None
     try:
         # In a multirun a failed job is recorded in its status.json and the sweep goes on.

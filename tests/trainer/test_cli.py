@@ -90,6 +90,7 @@ def test_a_refused_resume_leaves_the_run_as_it_was(tmp_path):
     run = tmp_path / "run"
     assert _train(run, ["scale.total_steps=288"]).returncode == 0
     log = (run / "metrics.jsonl").read_text()
+    git_written = (run / "git.json").stat().st_mtime_ns
     for extra, message in ((["ppo.lr=0.001"], "trained with other settings (ppo.lr: 0.0003 -> 0.001)"),
                            (["resume=never"], "resume=never, but")):
         p = _train(run, ["scale.total_steps=288", *extra])
@@ -98,6 +99,7 @@ def test_a_refused_resume_leaves_the_run_as_it_was(tmp_path):
         assert json.loads((run / "status.json").read_text())["status"] == "completed"
         assert yaml.safe_load((run / ".hydra" / "config.yaml").read_text())["ppo"]["lr"] == 0.0003
         assert (run / "metrics.jsonl").read_text() == log
+        assert (run / "git.json").stat().st_mtime_ns == git_written  # the run's provenance stays
 
 
 def test_bad_config_is_one_line_exit_2(tmp_path):
