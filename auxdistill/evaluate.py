@@ -21,7 +21,7 @@ from typing import Callable, Dict, List, Optional, Sequence
 import torch
 from omegaconf import OmegaConf
 
-from auxdistill.config.schema import DIFFICULTIES, SPLITS, EvalConfig, TaskConfig, TrainConfig
+from auxdistill.config.schema import DIFFICULTIES, LEGACY_WORLD, SPLITS, EvalConfig, TaskConfig, TrainConfig
 from auxdistill.model import ActorCritic
 from auxdistill.rundir import EPISODE_RATES
 from tasks.catalog import EASY_HARD_TASK_IDS
@@ -183,8 +183,12 @@ def check_episode_lists(task: TaskConfig, difficulty: str, episodes: int, splits
 
 
 def train_config_of(ckpt: dict) -> TrainConfig:
-    """The typed training config stored in a checkpoint (schema defaults fill keys it lacks)."""
-    return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(TrainConfig), ckpt["config"]))
+    """The typed training config stored in a checkpoint (schema defaults fill keys it lacks, except
+    the world's rules: a checkpoint without them was trained in the world before they existed)."""
+    saved = OmegaConf.create(ckpt["config"])
+    if "world" not in saved:
+        saved.world = OmegaConf.structured(LEGACY_WORLD)
+    return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(TrainConfig), saved))
 
 
 def policy_from_checkpoint(ckpt: dict, cfg: TrainConfig, obs_shapes: dict, device) -> ActorCritic:
@@ -294,7 +298,7 @@ def evaluate_checkpoint(ckpt, cfg: TrainConfig, split, difficulty, episodes, env
 
     def env_for(d):
         if d not in envs:
-            envs[d] = make_env(layout, cfg.task, cfg.obs, cfg.sim, seed, split=split, difficulty=d,
+            envs[d] = make_env(layout, cfg.task, cfg.obs, cfg.sim, seed, world=cfg.world, split=split, difficulty=d,
                                training=False)
         return envs[d]
 

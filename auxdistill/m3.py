@@ -240,6 +240,7 @@ def check_skills_agree(skills: Dict[str, Tuple[object, Path]]) -> None:
 
     def seen(cfg):
         return {"obs": OmegaConf.to_container(OmegaConf.structured(cfg.obs)), "sim.toy_env": cfg.sim.toy_env,
+                "world": OmegaConf.to_container(OmegaConf.structured(cfg.world)),
                 "task.max_tasks": cfg.task.max_tasks}
 
     ref_name = SKILLS[0]
@@ -294,7 +295,7 @@ def evaluate_planner(planner: str, skills_dir: Path, run_dir: Path, seed: int, e
     for split in ("train", "eval"):
         eps = []
         for difficulty, n in quotas.items():
-            env = InfoTap(make_env(layout, task, obs_cfg, sim, 10_000 + seed, split=split,
+            env = InfoTap(make_env(layout, task, obs_cfg, sim, 10_000 + seed, world=ref.world, split=split,
                                    difficulty=difficulty, training=False))
             try:
                 models = {}

@@ -26,10 +26,10 @@ def build_runner(cfg: TrainConfig, run_dir: Path, config_dict: dict, with_eval: 
     from auxdistill.runner import Runner
 
     def env_builder(layout, seed):
-        return make_env(layout, cfg.task, cfg.obs, cfg.sim, seed, training=True)
+        return make_env(layout, cfg.task, cfg.obs, cfg.sim, seed, training=True, world=cfg.world)
 
     def eval_builder(layout, seed, split, difficulty):
-        return make_env(layout, cfg.task, cfg.obs, cfg.sim, seed, split=split,
+        return make_env(layout, cfg.task, cfg.obs, cfg.sim, seed, world=cfg.world, split=split,
                         difficulty=difficulty, training=False)
 
     return Runner(task=cfg.task, aux=cfg.aux, method=cfg.method, policy=cfg.policy, ppo=cfg.ppo,

@@ -30,6 +30,9 @@ Rewards (d(.) = a distance delta, previous - current, positive when closing in):
   open_fridge:  10 succ + d(ee,handle) [not open] + d(ee,rest) [open] + 5 open_event + 5 grasp_event
   open_cabinet: 10 succ + d(ee,handle) [not open] + 10 d(ee,rest) [open] + 5 open_event + 5 grasp_event
       ([open] = opened at some step of the episode, so the shaping cannot be farmed by toggling)
+  open_*, with the world's default open_reward "reference" (the setup the paper's numbers came
+      from): + 10 d(|joint - open threshold|) [not open], and a wrong grasp (the object or the
+      other receptacle's handle) ends the episode with -5
 
 Episodes: each aux task derives its episodes from the main task's versioned episode cache of the
 same split (so the eval split's layouts stay unseen): the source episodes above, adapted as
@@ -251,8 +254,12 @@ class PickSpec(AuxSpec):
 
     def fail(self, env):
         # Dropping the object ends the episode, as in Habitat's pick skill: otherwise the shaping
-        # could be farmed (lift toward rest, paid; drop, free; reach down to it again, paid; ...)
+        # could be farmed (lift toward rest, paid; drop, free; reach down to it again, paid; ...).
+        # Under the world's default "habitat" release rule a held object is never dropped.
         return env.release_event
+
+    def release_blocked(self, env):
+        return torch.ones(env.num_envs, dtype=torch.bool, device=env.device)  # once held, kept
 
     def reward(self, env, info):
         hold = S.holding(env)
@@ -354,7 +361,7 @@ class OpenSpec(AuxSpec):
     name: str = "open_fridge"
     horizon: int = 600
     stage_names: tuple = ("open", "rest")
-    distances: tuple = ("ee_handle", "ee_rest")
+    distances: tuple = ("ee_handle", "ee_rest", "joint_open")
     receptacle: str = "fridge"
     rest_weight: float = 1.0
     # the main task's closed-receptacle episodes: the object is behind this task's door, as on the
@@ -378,12 +385,24 @@ class OpenSpec(AuxSpec):
     def success(self, env):
         return S.is_open(env) & S.ee_at_rest(env)
 
+    def wrong_grasp(self, env):
+        """Holding the object or the other receptacle's handle (open_reward "reference" only)."""
+        if env.open_reward != "reference":
+            return torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
+        other = env.holding_drawer if self.receptacle == "fridge" else env.holding_fridge
+        return env.holding_obj | other
+
+    def fail(self, env):
+        return self.wrong_grasp(env)
+
     def reward(self, env, info):
         # gated on "opened once" (sticky), not on the current joint: with the current state, moving
         # the ee away from rest while closed is free and back while open pays, so pushing the
         # joint back and forth across the threshold would farm reward
         op = env.opened
         r = S.delta(env, "ee_handle") * ~op + self.rest_weight * S.delta(env, "ee_rest") * op
+        if env.open_reward == "reference":
+            r = r + 10.0 * S.delta(env, "joint_open") * ~op - 5.0 * self.wrong_grasp(env)
         return r + 5.0 * self.open_event(env) + 5.0 * self.grasp_event(env) + 10.0 * info["success"]
 
 

@@ -78,11 +78,11 @@ def to_contract_obs(raw_obs, num_tasks_max: int | None = None) -> dict:
 def restart_state(state: torch.Tensor, ego_at_restart: torch.Tensor, target_frame: str) -> torch.Tensor:
     """The state [B, STATE_DIM] as the world would give it had the episode started where the base
     stood when its egomotion read ego_at_restart [B, 3]: egomotion from that pose and, for
-    target_frame "start", the target vectors in that pose's frame (for "base" they are in the
-    current base frame already). An egomotion of zeros changes nothing. This is what a skill
+    target_frame "start", the target vectors in that pose's frame (for "ee" and "base" they are in
+    the current ee / base frame already). An egomotion of zeros changes nothing. This is what a skill
     taking over mid-episode saw at the start of its own training episodes (M3)."""
-    if target_frame not in ("start", "base"):
-        raise ValueError(f"target_frame={target_frame!r} must be 'start' or 'base'")
+    if target_frame not in ("ee", "start", "base"):
+        raise ValueError(f"target_frame={target_frame!r} must be 'ee', 'start' or 'base'")
     yaw0 = ego_at_restart[:, 2:3]
     c, s = torch.cos(yaw0), torch.sin(yaw0)
     out = state.clone()

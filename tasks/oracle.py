@@ -93,7 +93,7 @@ class RearrangeOracle:
         return base, q, tgt
 
     def _arm_toward(self, q_goal, tgt, speed=1.0):
-        d = (np.asarray(q_goal) - tgt) / 0.1
+        d = (np.asarray(q_goal) - tgt) / self.env.arm_step  # the action that moves the target there
         return np.clip(d, -speed, speed)
 
     def _nav(self, base, goal_xy, goal_yaw=None, reverse=False, vmax=0.8):

@@ -24,6 +24,10 @@ from tasks import episodes as E
 
 PLACE_DIST = 0.15
 REST_DIST = 0.15
+# The Open tasks' reward: "reference" adds, as the setup the paper's numbers came from, 10 x the
+# per-step decrease of |joint - open threshold| until the receptacle has been opened and ends an
+# episode on a wrong grasp (penalty 5); "paper" is the appendix's formula alone.
+OPEN_REWARDS = ("reference", "paper")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -38,6 +42,7 @@ DISTANCES = {
     "obj_goal": lambda env: _dist(env.obj_pos, env.goal_pos),
     "ee_rest": lambda env: _dist(env.ee_pos, env.ee_rest_world()),
     "ee_handle": lambda env: _dist(env.ee_pos, env.receptacle_handle_pos()),
+    "joint_open": lambda env: env.receptacle_joint_to_open(),
 }
 
 
@@ -112,6 +117,11 @@ class TaskSpec:
 
     def reward(self, env, info) -> torch.Tensor:
         return torch.zeros(env.num_envs, device=env.device)
+
+    def release_blocked(self, env) -> torch.Tensor:
+        """Where a grip <= 0 keeps the held object under the world's "habitat" release rule: by
+        default (place, rearrange) unless the object is within the success distance of its goal."""
+        return _dist(env.obj_pos, env.goal_pos) >= PLACE_DIST
 
 
 @functools.lru_cache(maxsize=None)

@@ -184,7 +184,7 @@ def run_bench(cfg: DictConfig, path: Optional[Path] = None) -> dict:
     train_cfg = replace(train_cfg, scale=replace(train_cfg.scale, **budget), record_rerun=False)
     # The raw multi-task env and end-to-end training (rollout + update, its own env of the same
     # layout), measured in turn.
-    env = make_env(layout, train_cfg.task, train_cfg.obs, train_cfg.sim, seed=0)
+    env = make_env(layout, train_cfg.task, train_cfg.obs, train_cfg.sim, seed=0, world=train_cfg.world)
     try:
         raw, trained = measure.interleaved_training_rates(
             env, _runner(train_cfg, BENCH_DIR / ".runs" / "train"), cfg.train_rounds,

@@ -16,7 +16,10 @@ EPISODE_KINDS = EASY_EPISODE_KINDS + HARD_EPISODE_KINDS
 SPLITS = ("train", "eval")
 DIFFICULTIES = ("easy", "hard", "all")
 OBS_MODES = ("state", "depth", "rgb", "rgbd")
-TARGET_FRAMES = ("start", "base")
+TARGET_FRAMES = ("ee", "start", "base")
+# tasks.world.env.RELEASE_RULES / tasks.specs.OPEN_REWARDS
+RELEASE_RULES = ("habitat", "free")
+OPEN_REWARDS = ("reference", "paper")
 DEPTH_STORAGE = ("int16_mm", "float32")
 KL_REDUCTIONS = ("sum", "mean")
 SIM_BACKENDS = ("physx_cpu", "physx_cuda")
@@ -142,9 +145,30 @@ class SimConfig:
 class ObsConfig:
     mode: str = "state"
     camera_size: int = 64
-    # Frame of the ee->object and ee->goal vectors in the state: "start" (the robot at the episode
-    # start, as the paper specifies the goal) or "base" (the robot's base now). The toy env has none.
-    target_frame: str = "start"
+    # Frame of the ee->object-start and ee->goal vectors in the state: "ee" (the end-effector now,
+    # as Habitat's sensors in the setup the paper's numbers came from), "start" (the robot's base at
+    # the episode start) or "base" (the robot's base now). The toy env has none.
+    target_frame: str = "ee"
+
+
+@dataclass
+class WorldConfig:
+    """Rules of the home world where it departs from ManiSkill's defaults (docs/fidelity.md). The
+    toy env has none of them."""
+
+    # Arm joint step per control step at action 1 (rad; at most 0.1). The targets are clamped to
+    # the joint limits.
+    arm_step: float = 0.05
+    # "habitat": pick tasks keep a held object whatever the grip, place and rearrange release it
+    # only within the success distance of its goal; "free": any grip <= 0 releases it.
+    release_rule: str = "habitat"
+    # Open Fridge / Open Cabinet reward: "reference" adds the joint-progress shaping and ends an
+    # episode on a wrong grasp (penalty 5); "paper" is the appendix's formula alone.
+    open_reward: str = "reference"
+
+
+# The world's rules before world.* existed (state v2 and older checkpoints were trained in it).
+LEGACY_WORLD = WorldConfig(arm_step=0.1, release_rule="free", open_reward="paper")
 
 
 @dataclass
@@ -168,6 +192,7 @@ class TrainConfig:
     ppo: PPOConfig = field(default_factory=PPOConfig)
     sim: SimConfig = field(default_factory=SimConfig)
     obs: ObsConfig = field(default_factory=ObsConfig)
+    world: WorldConfig = field(default_factory=WorldConfig)
     scale: ScaleConfig = field(default_factory=ScaleConfig)
     seed: int = 0
     # Grouping keys for results/: the sweep a run belongs to and its variant within the sweep.

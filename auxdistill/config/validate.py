@@ -160,6 +160,10 @@ def validate(cfg: DictConfig, known_env_ids: tuple[str, ...] | None = None) -> D
                           f"would reach 0 before the run ends)")
     _check_choice("obs.mode", cfg.obs.mode, schema.OBS_MODES)
     _check_choice("obs.target_frame", cfg.obs.target_frame, schema.TARGET_FRAMES)
+    if not 0.0 < cfg.world.arm_step <= 0.1:
+        raise ConfigError(f"world.arm_step={cfg.world.arm_step} must be in (0, 0.1] rad")
+    _check_choice("world.release_rule", cfg.world.release_rule, schema.RELEASE_RULES)
+    _check_choice("world.open_reward", cfg.world.open_reward, schema.OPEN_REWARDS)
     _check_choice("ppo.depth_storage", cfg.ppo.depth_storage, schema.DEPTH_STORAGE)
     if cfg.task.env_id in RGB_ONLY_TASK_IDS and cfg.obs.mode not in ("rgb", "rgbd"):
         raise ConfigError(f"task.env_id={cfg.task.env_id} names its target by category (colour, shape, "

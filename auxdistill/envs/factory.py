@@ -24,7 +24,7 @@ from typing import List, Sequence
 
 import torch
 
-from auxdistill.config.schema import ObsConfig, SimConfig, TaskConfig
+from auxdistill.config.schema import ObsConfig, SimConfig, TaskConfig, WorldConfig
 
 
 class EnvBuildError(RuntimeError):
@@ -58,10 +58,18 @@ class TaskLayout:
         return len(self.tasks) * self.envs_per_task
 
 
+def world_kwargs(world: WorldConfig | None) -> dict:
+    """The world env kwargs of a world config (None: the world's own defaults)."""
+    if world is None:
+        return {}
+    return dict(arm_step=float(world.arm_step), release_rule=world.release_rule, open_reward=world.open_reward)
+
+
 def make_env(layout: TaskLayout, task: TaskConfig, obs: ObsConfig, sim: SimConfig, seed: int,
              split: str | None = None, difficulty: str | None = None, training: bool = True,
-             envs_per_task: int | None = None):
-    """The env for `layout` (optionally overriding split / difficulty / envs per task, for eval)."""
+             envs_per_task: int | None = None, world: WorldConfig | None = None):
+    """The env for `layout` (optionally overriding split / difficulty / envs per task, for eval);
+    `world`: the world's rules (None: its defaults)."""
     split = split or task.split
     difficulty = difficulty or task.difficulty
     m = envs_per_task or layout.envs_per_task
@@ -100,6 +108,7 @@ def make_env(layout: TaskLayout, task: TaskConfig, obs: ObsConfig, sim: SimConfi
         obs_mode=obs.mode,
         camera_size=obs.camera_size,
         target_frame=obs.target_frame,
+        world_kwargs=world_kwargs(world),
         split=split,
         difficulty=difficulty,
         receptacles=list(task.receptacles),

@@ -112,11 +112,13 @@ def make_multitask_env(env_ids: list[str], envs_per_task: int, onehot_index: lis
                        num_tasks_max: int = 8, obs_mode: str = "state", camera_size: int = 64,
                        split: str = "train", difficulty: str = "all", receptacles=None, kinds=None,
                        sim_backend: str = "physx_cpu", num_workers: int = 2, seed: int = 0,
-                       force_threshold: float | None = None, target_frame: str = "start",
-                       env_kwargs: dict | None = None, device: str | None = None):
+                       force_threshold: float | None = None, target_frame: str = "ee",
+                       world_kwargs: dict | None = None, env_kwargs: dict | None = None,
+                       device: str | None = None):
     """Build the batched multi-task env for tasks ``env_ids = [main, aux_1, ..., aux_N]``.
 
-    ``onehot_index``: one entry per task (default ``range(len(env_ids))``). ``env_kwargs``: extra
+    ``onehot_index``: one entry per task (default ``range(len(env_ids))``). ``world_kwargs``: the
+    world's rules (``arm_step``, ``release_rule``, ``open_reward``), passed to world envs only. ``env_kwargs``: extra
     constructor kwargs for every env; a value that is a dict under a task's env id applies to that
     task only. ``device``: torch device of the returned tensors (default: "cpu" on physx_cpu, the
     env's device on physx_cuda). Returns a :class:`CpuPoolTaskEnv` or :class:`VectorTaskEnv`.
@@ -148,7 +150,8 @@ def make_multitask_env(env_ids: list[str], envs_per_task: int, onehot_index: lis
         raise ValueError(msg)
     env_kwargs = dict(env_kwargs or {})
     kwargs = {e: env_make_kwargs(e, 1, sim_backend, obs_mode, camera_size, split, difficulty, receptacles,
-                                 force_threshold, target_frame, env_kwargs, kinds) for e in dict.fromkeys(env_ids)}
+                                 force_threshold, target_frame, env_kwargs, kinds, world_kwargs)
+              for e in dict.fromkeys(env_ids)}
     if sim_backend == "physx_cpu":
         return CpuPoolTaskEnv(env_ids, int(envs_per_task), onehot_index, num_tasks_max, kwargs,
                               num_workers=num_workers, seed=seed, device=device or "cpu")

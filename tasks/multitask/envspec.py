@@ -78,7 +78,7 @@ def registered_horizon(env_id: str) -> int | None:
 
 def env_make_kwargs(env_id: str, num_envs: int, sim_backend: str, obs_mode: str, camera_size: int,
                     split: str, difficulty: str, receptacles, force_threshold, target_frame: str,
-                    env_kwargs: dict, kinds=None) -> dict:
+                    env_kwargs: dict, kinds=None, world_kwargs: dict | None = None) -> dict:
     # The learner trains on ManiSkill's normalized_dense reward, which for this world is the paper's
     # dense reward / 10 (FetchHomeEnv.compute_normalized_dense_reward). Logged returns are in those
     # units; PopArt and per-task advantage standardisation make the updates independent of the scale.
@@ -89,6 +89,7 @@ def env_make_kwargs(env_id: str, num_envs: int, sim_backend: str, obs_mode: str,
                   force_threshold=force_threshold, target_frame=target_frame)
         if kinds is not None:
             kw["kinds"] = list(kinds)
+        kw.update(world_kwargs or {})
     elif obs_mode != "state":
         kw["sensor_configs"] = dict(width=camera_size, height=camera_size)
     common = {k: v for k, v in env_kwargs.items() if not (k in gym.registry and isinstance(v, dict))}

@@ -16,6 +16,7 @@ import torch
 from mani_skill.agents.robots.fetch.fetch import FETCH_WHEELS_COLLISION_BIT
 from mani_skill.envs.sapien_env import BaseEnv
 from mani_skill.sensors.camera import CameraConfig
+from mani_skill.utils.geometry.rotation_conversions import quaternion_apply
 from mani_skill.utils import sapien_utils
 from mani_skill.utils.building.ground import build_ground
 from mani_skill.utils.structs import Actor, Articulation, Pose
@@ -27,7 +28,7 @@ from tasks import layout as L
 from tasks.layout import into_frame, wrap_angle
 from tasks.objects import CATEGORIES
 from tasks.world.grasp import GRASP_DIST, HANDLE_COLLISION_BIT, SuctionGrasp
-from tasks.world.robot import ARM_REST, EE_REST_BASE, GRIPPER_LINKS, HEAD_TILT, TORSO, SuctionFetch
+from tasks.world.robot import ARM_REST, EE_REST_BASE, GRIPPER_LINKS, HEAD_TILT, MAX_ARM_STEP, TORSO, SuctionFetch
 from tasks.world.scene import (LayoutGeometry, build_cabinet, build_fridge, build_goal_marker, build_object,
                                build_static)
 from tasks.world.state import WorldState
@@ -36,9 +37,16 @@ STATE_DIM = 20
 SIM_FREQ, CONTROL_FREQ = 60, 20  # 3 physics substeps per control step
 CAMERA_MODES = ("depth", "rgb", "rgb+depth", "rgbd", "sensor_data")
 OBS_MODES = ("state", "state_dict", "none") + CAMERA_MODES
-# Frame of the ee->object-start and ee->goal vectors: the robot's base at the episode start, or
-# its base now (then the vector turns with the robot and maps linearly onto arm motions).
-TARGET_FRAMES = ("start", "base")
+# Frame of the ee->object-start and ee->goal vectors: the end-effector now (Habitat's object-start
+# and goal sensors: the inverse ee transform applied to the point every step), the robot's base at
+# the episode start, or its base now.
+TARGET_FRAMES = ("ee", "start", "base")
+# "habitat": the object's release is ignored where the task says so (pick tasks: once held; place
+# and rearrange: unless the object is within the success distance of its goal), as Habitat's
+# rearrangement tasks do; "free": any grip <= 0 releases. Handles are released by grip <= 0 always.
+RELEASE_RULES = ("habitat", "free")
+# Arm joint step per control step at action 1 (rad); see docs/fidelity.md for how it was chosen.
+DEFAULT_ARM_STEP = 0.05
 
 
 def _views_and_the_rest(views: dict, registered: dict) -> list:
@@ -60,7 +68,8 @@ class FetchHomeEnv(SuctionGrasp, WorldState, BaseEnv):
     def __init__(self, *args, robot_uids="fetch_suction", task_names: Optional[Sequence[str]] = None,
                  split: str = "train", difficulty: str = "all", receptacles: Optional[Sequence[str]] = None,
                  kinds: Optional[Sequence[str]] = None, camera_size: int = 64, force_threshold: Any = "auto",
-                 target_frame: str = "start",
+                 target_frame: str = "ee", arm_step: float = DEFAULT_ARM_STEP, release_rule: str = "habitat",
+                 open_reward: str = "reference",
                  num_tasks_max: int = 1, onehot_index: Any = 0, data_dir: Optional[str] = None, num_envs: int = 1,
                  reconfiguration_freq: Optional[int] = None, control_mode: Optional[str] = None,
                  obs_mode: Optional[str] = None, **kwargs):
@@ -87,6 +96,15 @@ class FetchHomeEnv(SuctionGrasp, WorldState, BaseEnv):
         if target_frame not in TARGET_FRAMES:
             raise ValueError(f"unknown target_frame {target_frame!r}: expected one of {TARGET_FRAMES}")
         self.target_frame = target_frame
+        if isinstance(arm_step, bool) or not isinstance(arm_step, (int, float)) or not 0 < arm_step <= MAX_ARM_STEP:
+            raise ValueError(f"arm_step must be a number in (0, {MAX_ARM_STEP}] rad, got {arm_step!r}")
+        self.arm_step = float(arm_step)
+        if release_rule not in RELEASE_RULES:
+            raise ValueError(f"unknown release_rule {release_rule!r}: expected one of {RELEASE_RULES}")
+        self.release_rule = release_rule
+        if open_reward not in S.OPEN_REWARDS:
+            raise ValueError(f"unknown open_reward {open_reward!r}: expected one of {S.OPEN_REWARDS}")
+        self.open_reward = open_reward
         names = list(task_names) if task_names is not None else [self.default_task]
         if len(names) not in (1, num_envs):
             raise ValueError(f"task_names has {len(names)} entries; give 1 or num_envs={num_envs}")
@@ -460,7 +478,7 @@ class FetchHomeEnv(SuctionGrasp, WorldState, BaseEnv):
         a = a.clamp(-1.0, 1.0)
         B = a.shape[0]
         full = torch.zeros(B, 13, device=self.device)
-        full[:, :7] = a[:, :7]
+        full[:, :7] = a[:, :7] * (self.arm_step / MAX_ARM_STEP)
         full[:, 7] = 1.0  # fingers open
         full[:, 8] = 0.0  # head pan
         full[:, 9] = HEAD_TILT
@@ -531,6 +549,15 @@ class FetchHomeEnv(SuctionGrasp, WorldState, BaseEnv):
             self._force_link_names = [l.name for l in self.agent.robot.links if "wheel" not in l.name]
         return self._force_link_names
 
+    def release_blocked(self) -> torch.Tensor:
+        """[B] bool: a grip <= 0 does not release the held object (release_rule "habitat")."""
+        out = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
+        if self.release_rule == "free":
+            return out
+        for k, spec in enumerate(self.unique_specs):
+            out = torch.where(self.task_id == k, spec.release_blocked(self), out)
+        return out
+
     def _compute_stage(self) -> torch.Tensor:
         out = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)
         for k, spec in enumerate(self.unique_specs):
@@ -587,8 +614,12 @@ class FetchHomeEnv(SuctionGrasp, WorldState, BaseEnv):
         # [ee->obj_start, ee->goal] rotated into the target frame; ee - base into the base frame
         v = torch.stack([self.obj_start - ee, self.goal_pos - ee], 1)  # [B, 2, 3]
         vx, vy = v[..., 0], v[..., 1]
-        ct, st = (c0, sn0) if self.target_frame == "start" else (c, s)
-        v_target = torch.stack([*into_frame(vx, vy, ct, st), v[..., 2]], 2).reshape(-1, 6)
+        if self.target_frame == "ee":
+            q_inv = self.agent.tcp.pose.inv().q[:, None].expand(-1, 2, -1)
+            v_target = quaternion_apply(q_inv, v).reshape(-1, 6)
+        else:
+            ct, st = (c0, sn0) if self.target_frame == "start" else (c, s)
+            v_target = torch.stack([*into_frame(vx, vy, ct, st), v[..., 2]], 2).reshape(-1, 6)
         rx, ry = ee[:, 0:1] - base[:, 0:1], ee[:, 1:2] - base[:, 1:2]
         ee_base = torch.cat([*into_frame(rx, ry, c, s), ee[:, 2:3]], 1)
         dx, dy = base[:, 0:1] - s0[:, 0:1], base[:, 1:2] - s0[:, 1:2]

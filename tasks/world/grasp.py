@@ -2,7 +2,8 @@
 
 After each control step (batched tensors, no per-sub-env loop), where grip > 0 and
 nothing is held, the ee (gripper_link) attaches to the object if within GRASP_DIST (0.15 m), else to
-the fridge or drawer handle if within GRASP_DIST; grip <= 0 releases. The object cannot be grasped
+the fridge or drawer handle if within GRASP_DIST; grip <= 0 releases a handle, and the object unless
+the task blocks its release (FetchHomeEnv.release_blocked: the env's release_rule). The object cannot be grasped
 while it is enclosed: inside the fridge with the door below FRIDGE_OPEN_THRESHOLD, or inside the
 cabinet carcass (the drawer not pulled out far enough to bring it out); the gripper passes through
 the door and drawer panels (it ignores their collisions so that it can hold a handle), so without
@@ -79,7 +80,7 @@ class SuctionGrasp:
         want = grip > 0
         free = want & ~self.holding_anything()
         was_obj = self.holding_obj
-        self.holding_obj = self.holding_obj & want
+        self.holding_obj = self.holding_obj & (want | self.release_blocked())
         self.holding_fridge = self.holding_fridge & want
         self.holding_drawer = self.holding_drawer & want
         self.release_event = was_obj & ~self.holding_obj

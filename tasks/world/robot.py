@@ -1,9 +1,14 @@
 """The world's robot: ManiSkill's Fetch as `fetch_suction` (one head camera, the `suction_ctrl`
-controller) and its fixed body configuration (torso, head tilt, arm rest pose)."""
+controller with joint targets clamped to the limits) and its fixed body configuration (torso, head
+tilt, arm rest pose)."""
 from __future__ import annotations
 
+from dataclasses import dataclass
+
+import torch
 from mani_skill.agents.controllers import (PDBaseForwardVelControllerConfig, PDJointPosControllerConfig,
                                            PDJointPosMimicControllerConfig)
+from mani_skill.agents.controllers.pd_joint_pos import PDJointPosController
 from mani_skill.agents.registration import register_agent
 from mani_skill.agents.robots.fetch.fetch import Fetch
 from mani_skill.sensors.camera import CameraConfig
@@ -17,7 +22,32 @@ ARM_REST = (1.32, 1.40, -0.20, 1.72, 0.0, 1.66, 0.0)
 # ee (gripper_link) position in the base frame at ARM_REST with TORSO (measured; see tests)
 EE_REST_BASE = (0.052, -0.129, 1.037)
 BASE_YAW_SCALE = 1.5
+# The arm controller's largest joint step per control step (rad); the env scales the policy's arm
+# action to its own `arm_step` (<= this), so one controller serves every step size.
+MAX_ARM_STEP = 0.1
 GRIPPER_LINKS = ("gripper_link", "l_gripper_finger_link", "r_gripper_finger_link", "wrist_roll_link")
+
+
+class ClampedDeltaJointPosController(PDJointPosController):
+    """ManiSkill's accumulating delta-target joint controller, with the stored target clamped to the
+    joint limits after each action. Unclamped, deltas pushed past a limit wind the target up beyond
+    it: the joint then stays at its limit until as many opposite deltas have unwound the excess, a
+    state the policy cannot observe."""
+
+    _limits = None
+
+    def set_action(self, action):
+        super().set_action(action)
+        if self._limits is None:
+            lim = self.articulation.get_qlimits()[0, self.active_joint_indices]
+            self._limits = (lim[:, 0].to(self._target_qpos.device), lim[:, 1].to(self._target_qpos.device))
+        self._target_qpos = torch.maximum(torch.minimum(self._target_qpos, self._limits[1]), self._limits[0])
+        self.set_drive_targets(self._target_qpos)
+
+
+@dataclass
+class ClampedDeltaJointPosControllerConfig(PDJointPosControllerConfig):
+    controller_cls = ClampedDeltaJointPosController
 
 
 @register_agent()
@@ -36,8 +66,9 @@ class SuctionFetch(Fetch):
 
     @property
     def _controller_configs(self):
-        arm = PDJointPosControllerConfig(self.arm_joint_names, -0.1, 0.1, self.arm_stiffness, self.arm_damping,
-                                         self.arm_force_limit, use_delta=True, use_target=True)
+        arm = ClampedDeltaJointPosControllerConfig(self.arm_joint_names, -MAX_ARM_STEP, MAX_ARM_STEP,
+                                                   self.arm_stiffness, self.arm_damping, self.arm_force_limit,
+                                                   use_delta=True, use_target=True)
         grip = PDJointPosMimicControllerConfig(self.gripper_joint_names, -0.01, 0.05, self.gripper_stiffness,
                                                self.gripper_damping, self.gripper_force_limit,
                                                mimic={"r_gripper_finger_joint": {"joint": "l_gripper_finger_joint"}})

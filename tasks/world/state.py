@@ -98,6 +98,13 @@ class WorldState:
         in_fridge = self._inside(self.geom.fridge_box, p) & (self.fridge_qpos < FRIDGE_OPEN_THRESHOLD)
         return in_fridge | self._inside(self.geom.cabinet_box, p)
 
+    def receptacle_joint_to_open(self) -> torch.Tensor:
+        """How far the object's receptacle joint is from its open threshold (rad or m; 0 once past
+        it, and for open surfaces)."""
+        f = (FRIDGE_OPEN_THRESHOLD - self.fridge_qpos).clamp(min=0.0)
+        d = (DRAWER_OPEN_THRESHOLD - self.drawer_qpos).clamp(min=0.0)
+        return torch.where(self.receptacle == 1, f, torch.where(self.receptacle == 2, d, torch.zeros_like(f)))
+
     def receptacle_open(self) -> torch.Tensor:
         """The object's receptacle open now (True for open surfaces)."""
         fo = self.fridge_qpos >= FRIDGE_OPEN_THRESHOLD
