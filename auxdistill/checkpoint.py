@@ -1,5 +1,9 @@
 """Atomic checkpoints (write to a temp file in the same folder, then rename) and loading with a
-clear error for a missing, truncated or foreign file."""
+clear error for a missing, truncated or foreign file; a policy export (what evaluation needs, without
+the optimizer and the rollout in progress) small enough to keep in git:
+
+    python -m auxdistill.checkpoint RUN_DIR_OR_CHECKPOINT OUT.pt
+"""
 from __future__ import annotations
 
 import os
@@ -9,6 +13,8 @@ import torch
 
 FORMAT = "auxdistill-checkpoint-v1"
 REQUIRED = ("format", "model", "optimizer", "update", "env_steps", "config")
+# What evaluation reads (auxdistill-eval, M3 skills): a training checkpoint or a policy export.
+POLICY_KEYS = ("format", "model", "env_steps", "config", "eval_onehot", "action_dim")
 # A data-parallel rank's own part (rank > 0: RNGs, rollout in progress, episode windows).
 RANK_STATE_KEYS = ("format", "update", "stage", "algo_rng", "runner")
 
@@ -64,3 +70,30 @@ def load_checkpoint(path: str | Path, map_location="cpu", required=REQUIRED) -> 
     if missing:
         raise CheckpointError(f"checkpoint {p} lacks {missing}")
     return data
+
+
+def export_policy(src: str | Path, dst: str | Path) -> Path:
+    """The policy part of checkpoint `src` (a file or a run directory) written to `dst`."""
+    ckpt = load_checkpoint(src, required=POLICY_KEYS)
+    keep = POLICY_KEYS + ("popart", "state_version", "task_names", "world_size", "update")
+    return save_checkpoint(dst, {k: ckpt[k] for k in keep if k in ckpt and k != "format"})
+
+
+def main(argv=None) -> int:
+    import sys
+
+    args = sys.argv[1:] if argv is None else list(argv)
+    if len(args) != 2 or args[0] in ("-h", "--help"):
+        print(__doc__.strip().splitlines()[-1].strip(), file=sys.stderr if len(args) != 2 else sys.stdout)
+        return 0 if args[:1] in (["-h"], ["--help"]) else 2
+    try:
+        out = export_policy(args[0], args[1])
+    except CheckpointError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -236,7 +236,8 @@ def write_eval_json(path: Path, step: int, checkpoint: str, split: str, results:
 
 
 def main(argv: Optional[List[str]] = None) -> None:
-    from auxdistill.checkpoint import CheckpointError, load_checkpoint, resolve_checkpoint, state_version_change
+    from auxdistill.checkpoint import (POLICY_KEYS, CheckpointError, load_checkpoint, resolve_checkpoint,
+                                      state_version_change)
     from auxdistill.config import ConfigError
     from auxdistill.config.validate import check_task_difficulty
     from auxdistill.envs.factory import TaskLayout, make_env
@@ -259,7 +260,7 @@ def main(argv: Optional[List[str]] = None) -> None:
             if getattr(ev, name) is not None and getattr(ev, name) < 1:
                 raise ConfigError(f"{name}={getattr(ev, name)} must be >= 1")
         ckpt_path = resolve_checkpoint(ev.checkpoint)
-        ckpt = load_checkpoint(ckpt_path)
+        ckpt = load_checkpoint(ckpt_path, required=POLICY_KEYS)
     except ConfigError as exc:
         print(f"config error: {exc}", file=sys.stderr)
         sys.exit(2)

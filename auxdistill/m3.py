@@ -33,7 +33,7 @@ from typing import Callable, Dict, List, Optional, Sequence, Tuple
 import torch
 from omegaconf import OmegaConf
 
-from auxdistill.checkpoint import CheckpointError
+from auxdistill.checkpoint import POLICY_KEYS, CheckpointError
 from auxdistill.rundir import record_status
 from tasks.api import RECEPTACLE_IDS
 from tasks.observations import EGO, restart_state
@@ -221,7 +221,7 @@ def load_skills(skills_dir: Path, seed: int, device="cpu"):
             raise CheckpointError(f"the {name} skill run {run_dir}: {exc}") from None
         if status != COMPLETED:  # a failed or unfinished run leaves an intermediate checkpoint
             raise CheckpointError(f"the {name} skill run {run_dir} is {status}, not completed")
-        ckpt = load_checkpoint(path, map_location=device)
+        ckpt = load_checkpoint(path, map_location=device, required=POLICY_KEYS)
         moved = state_version_change(ckpt, path)
         if moved:
             print(f"note: the {name} skill: {moved}; its results may not show what it learnt", file=sys.stderr)

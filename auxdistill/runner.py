@@ -66,8 +66,12 @@ def lr_fraction(stages: List[Stage], stage: int, k: int, decay_horizon: float = 
 # What a resumed run must share with its checkpoint (the rest of scale.*, logging and worker counts
 # may change; the env batch may not, since the saved episodes and the update plan are laid out in it).
 # Episode outcomes averaged per task over its last EPISODE_WINDOW finished episodes (train/<outcome>/<task>),
-# from the contract's info["episode_<outcome>"] (tasks/api.py).
-EPISODE_OUTCOMES = ("success", "return", "picked", "failed", "wrong_pick")
+# from the contract's info["episode_<outcome>"] (tasks/api.py), and "horizon": the episode ran out of
+# steps (truncated) without success or failure. With success, released, force and wrong_pick (failed
+# counts those and the rest, e.g. a stage cap) they say why each episode ended.
+INFO_OUTCOMES = ("success", "return", "picked", "failed", "wrong_pick", "released", "force")
+EPISODE_OUTCOMES = INFO_OUTCOMES + ("horizon",)
+ACTION_DIM_NAMES = tuple(f"arm{i}" for i in range(7)) + ("base_forward", "base_yaw", "grip")
 EPISODE_WINDOW = 20
 PLAN_INFO = ("plan_receptacle", "plan_picked", "plan_opened")  # the info keys the relevance reads
 
@@ -420,18 +424,19 @@ class Runner:
                 final_values = torch.where(trunc, fv, final_values)
             st.insert_outcome(t, reward, term, trunc, final_values)
             if any_done:
-                self._record_episodes(done, info)
+                self._record_episodes(done, trunc, info)
             self.obs, self.hidden = obs, hidden
             self.plan = {k: info[k] for k in PLAN_INFO}
             self.starts = term | trunc
         st.last_values.copy_(algo.value_after(self.obs, self.hidden, self.onehot_index, self.starts))
         self.env_steps += self.ppo.rollout_steps * env.num_envs * self.dist.world_size
 
-    def _record_episodes(self, done: torch.Tensor, info: dict) -> None:
+    def _record_episodes(self, done: torch.Tensor, trunc: torch.Tensor, info: dict) -> None:
         """Adds the finished episodes' outcomes to their task's windows (one host read)."""
         b = done.nonzero(as_tuple=True)[0]
+        horizon = trunc[b] & ~info["episode_success"][b] & ~info["episode_failed"][b]
         rows = torch.stack([self.task_index[b].to(torch.float64)] + [
-            info[f"episode_{k}"][b].to(torch.float64) for k in EPISODE_OUTCOMES], 1)
+            info[f"episode_{k}"][b].to(torch.float64) for k in INFO_OUTCOMES] + [horizon.to(torch.float64)], 1)
         for task, *outcomes in rows.cpu().tolist():
             window = self.windows[self.task_names[int(task)]]
             for k, v in zip(EPISODE_OUTCOMES, outcomes):
@@ -565,10 +570,15 @@ class Runner:
                             dtype=torch.float64)
         sums = all_reduce_sum(sums, self.dist)
         stepped = {self.task_names[t] for t in self.layout.tasks}  # e.g. no aux envs in a curriculum's stage 2
+        js, jp = EPISODE_OUTCOMES.index("success"), EPISODE_OUTCOMES.index("picked")
         for i, name in enumerate(self.task_names):
             for j, k in enumerate(EPISODE_OUTCOMES):
                 if name in stepped and sums[i, j, 1] > 0:
                     row[f"train/{k}/{name}"] = float(sums[i, j, 0] / sums[i, j, 1])
+            if name in stepped and sums[i, jp, 0] > 0:  # of the episodes that picked, the share that succeeded
+                row[f"train/finish/{name}"] = float(sums[i, js, 0] / sums[i, jp, 0])
+        std = self.model.log_std.detach().exp().cpu().tolist()  # the same on every rank
+        row.update({f"train/action_std/{d}": s for d, s in zip(ACTION_DIM_NAMES, std)})
         for oid, name in task_of_id.items():  # PopArt: the same on every rank
             row[f"losses/popart_mu/{name}"] = float(head.mu[oid])
             row[f"losses/popart_sigma/{name}"] = float(head.sigma[oid])

@@ -50,8 +50,12 @@ info keys (tensors [B]):
                             plan_opened after its last step)
   "episode_failed"   bool   the finished episode ended by its task's failure condition (the world's
                             "fail" on its last step: a drop, a wrong pick, or the force limit)
-  "episode_wrong_pick" bool the finished episode ended by gripping a distractor (Category Pick's
-                            "wrong_pick" on its last step; false for every other task)
+  "episode_wrong_pick" bool the finished episode ended by gripping what its task must not grip
+                            (Category Pick: a distractor; Open tasks: the object or the other
+                            receptacle's handle; the world's "wrong_pick" on its last step)
+  "episode_released" bool   the finished episode ended by dropping the object (its last step's
+                            failure was a release; the world's "released")
+  "episode_force"    bool   the finished episode ended by the force limit (the world's "fail_force")
 """
 from __future__ import annotations
 

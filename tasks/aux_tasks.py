@@ -402,7 +402,9 @@ class OpenSpec(AuxSpec):
         op = env.opened
         r = S.delta(env, "ee_handle") * ~op + self.rest_weight * S.delta(env, "ee_rest") * op
         if env.open_reward == "reference":
-            r = r + 10.0 * S.delta(env, "joint_open") * ~op - 5.0 * self.wrong_grasp(env)
+            # a potential difference (0 past the threshold): unlike the terms above it needs no gate,
+            # since pushing the joint back and forth sums to nothing
+            r = r + 10.0 * S.delta(env, "joint_open") - 5.0 * self.wrong_grasp(env)
         return r + 5.0 * self.open_event(env) + 5.0 * self.grasp_event(env) + 10.0 * info["success"]
 
 

@@ -118,6 +118,10 @@ class TaskSpec:
     def reward(self, env, info) -> torch.Tensor:
         return torch.zeros(env.num_envs, device=env.device)
 
+    def wrong_grasp(self, env) -> torch.Tensor:
+        """Where the ee grips what the task must not grip (a failure; see the Open tasks)."""
+        return torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
+
     def release_blocked(self, env) -> torch.Tensor:
         """Where a grip <= 0 keeps the held object under the world's "habitat" release rule: by
         default (place, rearrange) unless the object is within the success distance of its goal."""
@@ -135,10 +139,12 @@ class RearrangeSpec(TaskSpec):
     """Main task: move the object from its start to the goal (within 0.15 m, released, at rest).
 
     Stages: 0 open (object in a closed fridge / drawer, not opened yet), 1 pick, 2 place.
-    Reward: 2 * d(ee->object) while not holding and not placed, 2 * d(object->goal) while holding,
-    + 2 on the first pick, + 5 on the first release within 0.15 m of the goal, + 10 on success,
-    + `slack` per step (the reference implementation's +0.005), where d(.) is a distance delta
-    (positive when closing in). Per-stage step caps (600 open, 700 pick, 700 place) end an episode
+    Reward (the paper does not write it out; Habitat's move-objects reward as the paper's
+    experiments configured it): dist_weight * d(ee->object) while not holding and not placed,
+    dist_weight * d(object->goal) while holding, + pick_bonus on the first pick, + place_bonus on the
+    first release within 0.15 m of the goal, + 10 on success, + `slack` per step (+0.005), where
+    d(.) is a distance delta (positive when closing in). Before the world's rules matched that
+    setup the weights were 2 / 2 / 5. Per-stage step caps (600 open, 700 pick, 700 place) end an episode
     as a failure, as in Habitat; the horizon is 1,500 steps.
     """
 
@@ -148,6 +154,9 @@ class RearrangeSpec(TaskSpec):
     stage_caps: tuple = (600, 700, 700)
     distances: tuple = ("ee_obj", "obj_goal")
     slack: float = 0.005
+    dist_weight: float = 1.0
+    pick_bonus: float = 1.0
+    place_bonus: float = 1.0
 
     def stage(self, env):
         return torch.where(~env.opened & ~env.picked, 0, torch.where(~env.picked, 1, 2)).long()
@@ -157,8 +166,8 @@ class RearrangeSpec(TaskSpec):
 
     def reward(self, env, info):
         hold = holding(env)
-        r = 2.0 * delta(env, "ee_obj") * (~hold & ~env.placed) + 2.0 * delta(env, "obj_goal") * hold
-        return r + 2.0 * pick_event(env) + 5.0 * place_event(env) + 10.0 * info["success"]
+        r = self.dist_weight * (delta(env, "ee_obj") * (~hold & ~env.placed) + delta(env, "obj_goal") * hold)
+        return r + self.pick_bonus * pick_event(env) + self.place_bonus * place_event(env) + 10.0 * info["success"]
 
 
 TASK_SPECS = {s.name: s for s in (RearrangeSpec(),)}  # tasks/aux_tasks.py adds the aux specs

@@ -259,6 +259,8 @@ class ToyTaskEnv:
             episode_opened=torch.zeros(B, dtype=torch.bool, device=self.device),
             episode_failed=torch.zeros(B, dtype=torch.bool, device=self.device),
             episode_wrong_pick=torch.zeros(B, dtype=torch.bool, device=self.device),
+            episode_released=torch.zeros(B, dtype=torch.bool, device=self.device),
+            episode_force=torch.zeros(B, dtype=torch.bool, device=self.device),
         )
         return self._obs(), info
 
@@ -307,6 +309,8 @@ class ToyTaskEnv:
             "episode_opened": s["opened"] & done,
             "episode_failed": torch.zeros_like(done),  # the toy task has no failure condition
             "episode_wrong_pick": torch.zeros_like(done),
+            "episode_released": torch.zeros_like(done),
+            "episode_force": torch.zeros_like(done),
         }
         self._reset_slots(done)
         obs = self._obs()

@@ -6,7 +6,9 @@
 Writes <out>.png (one panel per metric: train/<metric>/<task> for every task a run logged, or only
 those in --tasks, against env steps; one line style per run) and <out>.md (per run and task: the
 logged value at each milestone, i.e. the last row at or before it, and at the run's last row), and
-prints the table. Unlike auxdistill-tables, runs need
+prints the table. Metric families the trainer logs: success, return, picked, failed, released, force,
+wrong_pick, horizon (the share of the last 20 episodes that ended so), finish (success / picked) and
+action_std (the policy's std per action dimension; --tasks does not apply). Unlike auxdistill-tables, runs need
 no status or eval.json: a stopped or still-running run shows the curve it has so far. A line of
 metrics.jsonl that is not JSON (e.g. one being written) is skipped and counted in the output.
 """
@@ -24,6 +26,9 @@ from matplotlib.figure import Figure
 from auxdistill.tables.collect import load_metrics
 from auxdistill.tables.figures import Series as Curve
 from auxdistill.tables.figures import metric_series, save_figure
+
+
+PER_DIMENSION = "train/action_std/"  # one curve per action dimension, not per task: --tasks does not apply
 
 
 @dataclass
@@ -54,7 +59,7 @@ def load_run(run_dir: Path, label: str, metrics: Sequence[str],
     run = RunCurves(label, rows, skipped)
     prefixes = tuple(f"train/{m}/" for m in metrics)
     keys = sorted({k for r in rows for k in r if k.startswith(prefixes)
-                   and (tasks is None or k.split("/", 2)[2] in tasks)})
+                   and (tasks is None or k.split("/", 2)[2] in tasks or k.startswith(PER_DIMENSION))})
     for k in keys:
         c = metric_series(rows, k)
         if c is not None:

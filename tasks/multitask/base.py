@@ -28,6 +28,8 @@ FINAL_FLAGS = {
     "plan_opened": (np.bool_, False, "episode_opened"),
     "fail": (np.bool_, False, "episode_failed"),
     "wrong_pick": (np.bool_, False, "episode_wrong_pick"),
+    "released": (np.bool_, False, "episode_released"),
+    "fail_force": (np.bool_, False, "episode_force"),
 }
 
 

@@ -43,15 +43,20 @@ render_mode, sim_backend, reconfiguration_freq, sensor_configs, ...): task_names
 "eval"), difficulty ("easy" | "hard" | "all"), receptacles (subset of the object receptacles, or
 None), kinds (subset of the episode kinds of tasks.episodes.KINDS, or None), camera_size (head
 camera resolution, default 64), force_threshold (newtons; "auto" = 30 kN on the train split and
-none on eval, as in the paper; None disables), target_frame ("start" |
-"base", the frame of the target vectors in the state, see Observations), num_tasks_max (one-hot
+none on eval, as in the paper; None disables), target_frame ("ee" | "start" | "base", the frame of
+the target vectors in the state, see Observations), arm_step (rad per control step at arm action 1,
+default 0.05, at most 0.1; the arm's joint targets are clamped to the joint limits), release_rule
+("habitat": pick tasks keep a held object, place / rearrange release it only within 0.15 m of the
+goal; "free": any grip <= 0 releases), open_reward ("reference" | "paper", the Open tasks' reward;
+tasks/aux_tasks.py), num_tasks_max (one-hot
 width), onehot_index (int or one per sub-scene), data_dir (episode cache root). Unknown kwargs, an
 unknown split / difficulty / task / obs_mode raise one clear error naming the problem.
 
 Observations (`obs_mode` "state" or a camera mode "depth" / "rgb" / "rgb+depth" / "rgbd"): the
 agent part is empty; `extra` holds "state" [B, 20] (ee->object-start 3, ee->goal 3, holding 1,
 ee->rest 3, arm joints 7, base egomotion 3 -- the two target vectors (targets fixed at episode
-start) expressed in the robot's start frame, or with target_frame="base" in its current base frame;
+start) expressed in the current ee frame (default, Habitat's sensors), or with target_frame="start"
+in the robot's start frame, with "base" in its current base frame;
 holding (state[:, 6]) is 1 while the ee grasps anything, the object or the fridge / drawer handle
 (SuctionGrasp.holding_anything; the paper's holding sensor), unlike info holding / plan_holding,
 which are the object only; ee->rest in the current base frame, egomotion (dx, dy, dyaw) of the base
@@ -66,7 +71,9 @@ plan_receptacle (0 open, 1 fridge, 2 cabinet: where the object started), plan_pi
 plan_opened (sticky; True when the receptacle started open), plan_holding, plan_stage, ee_at_rest
 (the end-effector within the rest tolerance), receptacle_open (the object's receptacle open now, not
 sticky; True for open surfaces; with ee_at_rest and holding, the skills' success), task_id,
-stage_steps, force (max contact force on the robot, when a force threshold is set).
+stage_steps, force (max contact force on the robot, when a force threshold is set), and why a
+failing step fails: released (the object dropped), fail_force (the force limit), wrong_pick (a grip
+at what the task must not grip).
 """
 from tasks.world.env import (CAMERA_MODES, CONTROL_FREQ, OBS_MODES, SIM_FREQ, STATE_DIM, TARGET_FRAMES,
                              FetchHomeEnv)

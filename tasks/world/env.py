@@ -569,13 +569,17 @@ class FetchHomeEnv(SuctionGrasp, WorldState, BaseEnv):
         B, dev = self.num_envs, self.device
         success = torch.zeros(B, dtype=torch.bool, device=dev)
         fail = torch.zeros(B, dtype=torch.bool, device=dev)
+        wrong = torch.zeros(B, dtype=torch.bool, device=dev)
         for k, spec in enumerate(self.unique_specs):
             m = self.task_id == k
             success = torch.where(m, spec.success(self), success)
             fail = torch.where(m, spec.fail(self), fail)
-        if self.force_threshold is not None:
-            fail = fail | (self.max_force > self.force_threshold)
-        return dict(success=success, fail=fail & ~success, picked=self.picked.clone(), opened=self.opened.clone(),
+            wrong = torch.where(m, spec.wrong_grasp(self), wrong)
+        force = torch.zeros_like(fail) if self.force_threshold is None else self.max_force > self.force_threshold
+        fail = (fail | force) & ~success
+        # why a failing step fails (an episode's end reason): a drop, the force limit, a wrong grasp
+        return dict(success=success, fail=fail, released=fail & self.release_event, fail_force=fail & force,
+                    wrong_pick=fail & wrong, picked=self.picked.clone(), opened=self.opened.clone(),
                     placed=self.placed.clone(), holding=self.holding_obj.clone(),
                     plan_receptacle=self.receptacle.clone(), plan_picked=self.picked.clone(),
                     plan_opened=self.opened.clone(), plan_holding=self.holding_obj.clone(),

@@ -123,7 +123,7 @@ def test_place_starts_with_object_held(envs):
         assert bool(u.holding_obj[0]) and float(torch.linalg.norm(u.obj_pos[0] - u.ee_pos[0])) < W.GRASP_DIST
         a[9] = -1.0
         env.step(a)
-        assert not bool(u.holding_obj[0])
+        assert bool(u.holding_obj[0])  # far from the goal a release is ignored (the habitat rule)
 
 
 def test_receptacle_start_states(envs):
@@ -263,15 +263,18 @@ def test_open_shaping_follows_opened_once_not_the_joint(envs):
     for _ in range(5):
         _, r, *_ = env.step(a)
         assert not bool(u.receptacle_open()[0]) and not bool(_success(u))
-        assert float(r[0]) == pytest.approx(10.0 * float(u.dist_delta["ee_rest"][0]), abs=1e-6)
+        # the joint term is a potential difference: shutting the drawer is charged once, 10 x 0.45 m
+        joint = 10.0 * float(u.dist_delta["joint_open"][0])
+        assert float(r[0]) == pytest.approx(10.0 * float(u.dist_delta["ee_rest"][0]) + joint, abs=1e-5)
         assert float(u.dist_delta["ee_rest"][0]) < 0  # moving away from rest is charged
 
 
 @pytest.mark.parametrize("env_id", ["FetchPick-v0", "FetchPickFromFridge-v0"])
-def test_dropping_the_object_ends_a_pick_episode_as_a_failure(envs, env_id):
+def test_dropping_the_object_ends_a_pick_episode_as_a_failure(env_id):
+    """Under the free release rule (under the default habitat rule a pick task keeps the object)."""
     from mani_skill.utils.structs import Pose
 
-    env = envs(env_id)
+    env = gym.make(env_id, num_envs=1, obs_mode="state", split="eval", force_threshold=None, release_rule="free")
     u = env.unwrapped
     env.reset(seed=0)
     a = np.zeros(10, dtype=np.float32)
@@ -289,7 +292,8 @@ def test_dropping_the_object_ends_a_pick_episode_as_a_failure(envs, env_id):
     assert u.holding_obj[0] and not term[0] and not info["fail"][0]
     a[9] = -1.0  # let go
     _, _, term, _, info = env.step(a)
-    assert info["fail"][0] and term[0] and not info["success"][0]
+    assert info["fail"][0] and term[0] and not info["success"][0] and info["released"][0]
+    env.close()
 
 
 def _success(u):

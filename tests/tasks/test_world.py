@@ -7,6 +7,7 @@ import sys
 import gymnasium as gym
 import numpy as np
 import pytest
+import sapien
 import torch
 
 from tasks import world as W
@@ -76,12 +77,11 @@ def test_obs_info_contract(env):
         assert info[k].shape == (1,), k
     assert info["ee_at_rest"].all()  # every episode starts with the arm at rest
     u = env.unwrapped
-    # state layout: ee->object-start, ee->goal in the start frame; holding; ee->rest; arm; egomotion
+    # state layout: ee->object-start, ee->goal in the ee frame; holding; ee->rest; arm; egomotion
     s = c["state"][0]
-    yaw = u.base_start[0, 2]
-    v = u.obj_start[0] - u.ee_pos[0]
-    rot = torch.tensor([math.cos(yaw) * v[0] + math.sin(yaw) * v[1], -math.sin(yaw) * v[0] + math.cos(yaw) * v[1], v[2]])
-    assert torch.allclose(s[0:3], rot, atol=1e-4)
+    ee = u.agent.tcp.pose
+    inv = sapien.Pose(ee.p[0].numpy(), ee.q[0].numpy()).inv()
+    assert np.allclose(s[0:3].numpy(), (inv * sapien.Pose(u.obj_start[0].numpy())).p, atol=1e-4)
     assert s[6] == 0.0
     assert torch.allclose(s[10:17], torch.tensor(W.ARM_REST), atol=0.02)
     assert torch.allclose(s[17:20], torch.zeros(3), atol=1e-3)
@@ -115,8 +115,8 @@ def test_target_frame_base_turns_with_the_robot():
         assert abs(float(s[19]) - float(wrap_angle(torch.tensor(yaw - yaw0)))) < 1e-4
     finally:
         e.close()
-    with pytest.raises(ValueError, match="unknown target_frame 'ee'"):
-        gym.make("FetchRearrange-v0", target_frame="ee")
+    with pytest.raises(ValueError, match="unknown target_frame 'hand'"):
+        gym.make("FetchRearrange-v0", target_frame="hand")
 
 
 def test_built_scene_keeps_its_layout_and_object():
@@ -170,6 +170,9 @@ def test_suction_attach_carry_release(env):
     assert torch.linalg.norm(u.obj.pose.p - u.ee_pos) == pytest.approx(torch.linalg.norm(off).item(), abs=0.03)
     a[:] = 0.0
     a[9] = -1.0
+    env.step(a)
+    assert u.holding_obj[0]  # away from the goal the release is ignored (the habitat rule)
+    u.goal_pos[:] = u.obj_pos + torch.tensor([0.0, 0.0, -0.05])  # within the success distance: released
     for _ in range(10):
         obs, r, term, trunc, info = env.step(a)
     assert not u.holding_obj[0] and info["plan_picked"][0]  # picked is sticky
@@ -427,14 +430,15 @@ def _dist(a, b) -> float:
     return float(torch.linalg.norm(a - b, dim=-1)[0])
 
 
-@pytest.mark.parametrize("env_id,slack,held_pair", [
-    ("FetchRearrange-v0", 0.005, lambda u: (u.obj_pos, u.goal_pos)),  # holding: d(obj, goal)
-    ("FetchPick-v0", 0.0, lambda u: (u.ee_pos, u.ee_rest_world())),  # holding: d(ee, rest)
+@pytest.mark.parametrize("env_id,slack,weight,held_pair", [
+    ("FetchRearrange-v0", 0.005, 1.0, lambda u: (u.obj_pos, u.goal_pos)),  # holding: d(obj, goal)
+    ("FetchPick-v0", 0.0, 2.0, lambda u: (u.ee_pos, u.ee_rest_world())),  # holding: d(ee, rest)
 ], ids=["rearrange", "pick"])
-def test_dense_reward_terms_by_hand(env_id, slack, held_pair):
-    """The appendix's terms, recomputed from positions: approach 2 * d(ee, obj) while not holding,
-    then on the attach step 2 (first pick) + 2 * d(obj, goal) (Rearrange) or 2 * d(ee, rest)
-    (Pick) while holding; plus the per-step slack (Rearrange only, the reference's +0.005)."""
+def test_dense_reward_terms_by_hand(env_id, slack, weight, held_pair):
+    """The terms, recomputed from positions: approach w * d(ee, obj) while not holding, then on the
+    attach step w (first pick) + w * d(obj, goal) (Rearrange) or w * d(ee, rest) (Pick) while
+    holding; plus the per-step slack (Rearrange only, the reference's +0.005). w = 2 in Pick (the
+    appendix), 1 in Rearrange (Habitat's move-objects reward, which the paper's runs used)."""
     e = gym.make(env_id, num_envs=1, obs_mode="state", split="eval", force_threshold=None, reward_mode="dense")
     try:
         e.reset(seed=5)
@@ -445,7 +449,7 @@ def test_dense_reward_terms_by_hand(env_id, slack, held_pair):
         _, r, *_ = e.step(a)
         change = before - _dist(u.ee_pos, u.obj_pos)
         assert abs(change) > 1e-3
-        assert float(r[0]) == pytest.approx(2.0 * change + slack, abs=1e-4)
+        assert float(r[0]) == pytest.approx(weight * change + slack, abs=1e-4)
 
         e.reset(seed=5)  # from rest again (a moving ee can shake the placed object out of reach)
         a[:] = 0.0
@@ -457,12 +461,12 @@ def test_dense_reward_terms_by_hand(env_id, slack, held_pair):
         change = before - _dist(*held_pair(u))
         assert u.holding_obj[0] and u.first_pick[0]
         success = 10.0 * float(info["success"][0])  # Pick: holding with the arm still near rest
-        assert float(r[0]) == pytest.approx(2.0 + 2.0 * change + success + slack, abs=1e-4)
+        assert float(r[0]) == pytest.approx(weight + weight * change + success + slack, abs=1e-4)
     finally:
         e.close()
 
 
-@pytest.mark.parametrize("target_frame", ["start", "base"])
+@pytest.mark.parametrize("target_frame", ["ee", "start", "base"])
 def test_restart_state_is_the_state_of_an_episode_started_there(target_frame):
     """restart_state(s, ego_h) equals the world's own state with the episode start moved to the
     base pose of step h (what a skill taking over at step h saw at its training start)."""

@@ -1,0 +1,207 @@
+"""The world's rules of the setup the paper's numbers came from (docs/fidelity.md): the release
+rule, the clamped arm step, the ee-frame target vectors and the Open tasks' reward. Each test is a
+probe that fails on the world before these rules (free release, unclamped 0.1 rad targets, start
+frame, no joint shaping)."""
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import sapien
+import torch
+
+import tasks.envs  # noqa: F401  (registers the env ids)
+from tasks.aux_tasks import aux_spec
+from tasks.observations import to_contract_obs
+from tasks.oracle import make_oracle, run_episode
+from tasks.world import DRAWER_OPEN_THRESHOLD
+from tasks.world.env import DEFAULT_ARM_STEP
+
+
+def _make(env_id, **kw):
+    return gym.make(env_id, num_envs=1, obs_mode="state", split="eval", force_threshold=None, **kw)
+
+
+def _noisy_grip_episode(env, episode, rng) -> dict:
+    """The scripted oracle, with its grip replaced by N(0.5, 0.61) noise once the object is held
+    (a learning policy's grip: mean near 0.5, the initial std), until the episode ends."""
+    env.reset(options={"episodes": [episode]})
+    oracle = make_oracle(env)
+    u = env.unwrapped
+    held_once = False
+    for _ in range(aux_spec("pick").horizon):
+        a = oracle.act()
+        held_once |= bool(u.holding_obj[0])
+        if held_once:
+            a[9] = float(rng.normal(0.5, 0.61))
+        _, _, term, trunc, info = env.step(a)
+        if bool(info["success"][0]) or bool(term[0]) or bool(trunc[0]):
+            return dict(success=bool(info["success"][0]), released=bool(info["released"][0]), held=held_once)
+    raise AssertionError("the episode did not end at its horizon")
+
+
+def test_a_noisy_grip_keeps_the_pick_under_the_habitat_release_rule():
+    rng = np.random.default_rng(0)
+    e = _make("FetchPick-v0")
+    try:
+        eps = e.unwrapped.episode_list(0)[:4]
+        outcomes = [_noisy_grip_episode(e, ep, rng) for ep in eps]
+    finally:
+        e.close()
+    assert all(o["held"] for o in outcomes)
+    assert [o["success"] for o in outcomes] == [True] * 4
+
+
+def test_the_free_release_rule_drops_the_pick_on_a_negative_grip():
+    """The old rule, kept as world.release_rule=free: the noisy grip releases and Pick fails."""
+    rng = np.random.default_rng(0)
+    e = _make("FetchPick-v0", release_rule="free")
+    try:
+        o = _noisy_grip_episode(e, e.unwrapped.episode_list(0)[0], rng)
+    finally:
+        e.close()
+    assert o["held"] and o["released"] and not o["success"]
+
+
+def test_place_releases_only_within_the_success_distance_of_its_goal():
+    e = _make("FetchPlace-v0")
+    try:
+        e.reset(seed=1)
+        u = e.unwrapped
+        assert bool(u.holding_obj[0])
+        far = float(torch.linalg.norm(u.obj_pos - u.goal_pos, dim=1)[0])
+        assert far > 1.0  # spawned >= 3 m from the goal
+        a = np.zeros(10, dtype=np.float32)
+        a[9] = -1.0
+        _, _, _, _, info = e.step(a)
+        assert bool(u.holding_obj[0]) and not bool(info["released"][0])  # far from the goal: kept
+        assert bool(u.release_blocked()[0])
+        # the same grip once the object is within the success distance of the goal: released
+        u.goal_pos[:] = u.obj_pos + torch.tensor([0.05, 0.0, 0.0])
+        e.step(a)
+        assert not bool(u.holding_obj[0])
+    finally:
+        e.close()
+
+
+def test_handles_stay_releasable():
+    e = _make("FetchOpenCabinet-v0")
+    try:
+        e.reset(seed=2)
+        u = e.unwrapped
+        u.holding_drawer[:] = True
+        a = np.zeros(10, dtype=np.float32)
+        a[9] = -1.0
+        e.step(a)
+        assert not bool(u.holding_drawer[0])
+    finally:
+        e.close()
+
+
+def _joint(u, name):
+    return [j.name for j in u.agent.robot.active_joints].index(name)
+
+
+def test_arm_target_is_clamped_to_the_joint_limits():
+    """10 steps of +1 on shoulder_lift next to its upper limit, then one of -1: the joint moves back
+    on that step. Unclamped, the target would sit 10 steps past the limit and -1 would move nothing."""
+    e = _make("FetchRearrange-v0")
+    try:
+        e.reset(seed=4)
+        u = e.unwrapped
+        j = _joint(u, "shoulder_lift_joint")
+        hi = float(u.agent.robot.get_qlimits()[0, j, 1])
+        arm = u.agent.controller.controllers["arm"]
+        up = np.zeros(10, dtype=np.float32)
+        up[1] = 1.0
+        for _ in range(10):
+            e.step(up)
+        k = list(u.arm_idx.cpu().numpy()).index(j)
+        assert float(arm._target_qpos[0, k]) == pytest.approx(hi)  # at the limit, not past it
+        q_up = float(u.robot_qpos[0, j])
+        e.step(-up)
+        assert float(arm._target_qpos[0, k]) == pytest.approx(hi - DEFAULT_ARM_STEP, abs=1e-5)
+        q_next = float(u.robot_qpos[0, j])
+        assert q_next < q_up - 0.002  # moving down on the very next step
+        for _ in range(3):
+            e.step(-up)
+        assert float(u.robot_qpos[0, j]) < q_next - 0.05  # and following the target on
+    finally:
+        e.close()
+
+
+@pytest.mark.parametrize("arm_step", [0.025, 0.1])
+def test_arm_step_scales_the_arm_action(arm_step):
+    e = _make("FetchRearrange-v0", arm_step=arm_step)
+    try:
+        e.reset(seed=4)
+        u = e.unwrapped
+        arm = u.agent.controller.controllers["arm"]
+        before = arm._target_qpos[0].clone()
+        a = np.zeros(10, dtype=np.float32)
+        a[0] = 1.0  # shoulder pan, far from its limits at rest
+        e.step(a)
+        assert float(arm._target_qpos[0, 0] - before[0]) == pytest.approx(arm_step, abs=1e-5)
+    finally:
+        e.close()
+    with pytest.raises(ValueError, match="arm_step"):
+        _make("FetchRearrange-v0", arm_step=0.2)
+
+
+def test_default_target_vectors_are_in_the_current_ee_frame():
+    e = _make("FetchPick-v0")
+    try:
+        e.reset(seed=3)
+        rng = np.random.default_rng(1)
+        for _ in range(5):
+            obs, *_ = e.step(rng.uniform(-1, 1, 10).astype(np.float32))
+        u = e.unwrapped
+        state = to_contract_obs(obs)["state"][0].numpy()
+        ee = u.agent.tcp.pose
+        inv = sapien.Pose(ee.p[0].numpy(), ee.q[0].numpy()).inv()
+        assert np.allclose(state[0:3], (inv * sapien.Pose(u.obj_start[0].numpy())).p, atol=1e-5)
+        assert np.allclose(state[3:6], (inv * sapien.Pose(u.goal_pos[0].numpy())).p, atol=1e-5)
+    finally:
+        e.close()
+
+
+def test_open_joint_shaping_pays_ten_times_the_joint_progress():
+    """The oracle's Open Cabinet episode under both open rewards: the same actions and states (the
+    reward changes nothing else), and the returns differ by 10 x the drawer's way to its threshold
+    (the drawer starts closed), in the normalized units (/ 10) the env returns."""
+    returns = {}
+    for open_reward in ("reference", "paper"):
+        e = _make("FetchOpenCabinet-v0", open_reward=open_reward)
+        try:
+            ep = e.unwrapped.episode_list(0)[0]
+            assert ep["drawer_qpos"] == 0.0
+            r = run_episode(e, ep, max_steps=600)
+            assert r["success"]
+            returns[open_reward] = r["ret"]
+        finally:
+            e.close()
+    assert returns["reference"] - returns["paper"] == pytest.approx(10.0 * DRAWER_OPEN_THRESHOLD / 10.0, abs=1e-3)
+
+
+def test_a_wrong_grasp_ends_an_open_task_with_a_penalty():
+    e = _make("FetchOpenFridge-v0")
+    try:
+        e.reset(seed=5)
+        u = e.unwrapped
+        spec = aux_spec("open_fridge")
+        assert not bool(spec.wrong_grasp(u)[0])
+        u.holding_drawer[:] = True  # the other receptacle's handle
+        info = u.evaluate()
+        assert bool(info["fail"][0]) and bool(info["wrong_pick"][0])
+        for n in u.dist_delta:
+            u.dist_delta[n].zero_()
+        assert float(spec.reward(u, info)[0]) == pytest.approx(-5.0)
+    finally:
+        e.close()
+    e = _make("FetchOpenFridge-v0", open_reward="paper")
+    try:
+        e.reset(seed=5)
+        e.unwrapped.holding_drawer[:] = True
+        assert not bool(e.unwrapped.evaluate()["fail"][0])
+    finally:
+        e.close()
