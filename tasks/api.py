@@ -66,8 +66,7 @@ import torch
 RECEPTACLE_IDS = {"open": 0, "fridge": 1, "cabinet": 2}
 # What obs["state"] means, by version; checkpoints record the version their policy saw.
 STATE_VERSIONS = {1: "holding = the object only", 2: "holding = the object or a handle",
-                  3: "the world's rules (world.*: sticky release, clamped 0.05 rad arm step, open shaping) "
-                     "and the ee-frame target vectors by default"}
+                  3: "the world's rules in world.* and ee-frame target vectors by default"}
 STATE_VERSION = max(STATE_VERSIONS)
 ACTION_DIM = 10  # 7 arm joint deltas, base forward velocity, base yaw rate, grip
 

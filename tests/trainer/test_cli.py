@@ -78,7 +78,7 @@ def test_train_then_eval_cli(tmp_path):
                                f"out={tmp_path / 'old.json'}"], cwd=REPO, env=ENV, capture_output=True,
                        text=True, timeout=120)
     assert e.returncode == 0, e.stderr[-2000:]
-    assert "state observations v1 (holding = the object only); this code's are v2" in e.stderr
+    assert "state observations v1 (holding = the object only); this code's are v3" in e.stderr
 
 
 def test_a_refused_resume_leaves_the_run_as_it_was(tmp_path):
