@@ -1,14 +1,21 @@
 """Evaluation: the policy on the main task, success and stage-wise progress (picked, opened,
-placed) per split and difficulty. The deterministic policy (the action mean) writes eval.json,
-the file the tables read; deterministic=false samples actions from the policy's Gaussian (seeded)
-and writes eval_stochastic.json beside it.
+placed) per split and difficulty, under two protocols, both written to eval.json:
+
+  stochastic     actions sampled from the policy's Gaussian, the noise of each episode drawn from
+                 a generator seeded by (noise seed, list, episode index): the paper's protocol
+                 (habitat-baselines evaluates with sampled actions) and what the tables show. An
+                 episode gets the same noise in every run, batch slot and eval-env count, so the
+                 rows of a table stay paired.
+  deterministic  the action mean; kept as a second, labelled number.
 
 CLI: auxdistill-eval checkpoint=<file or run dir> split=train|eval difficulty=easy|hard|all
-     [episodes=N] [envs=N] [deterministic=true|false]
+     [episodes=N] [envs=N] [protocol=both|stochastic|deterministic] [out=<path>]
 
 Episodes come from fixed, ordered lists per split and difficulty (run_episodes), so every policy,
 seed and eval-env count sees the same ones; without episodes= / envs= the run's own
-scale.eval_episodes / scale.eval_envs are used, which reproduces its final evaluation.
+scale.eval_episodes / scale.eval_envs are used, which reproduces its final evaluation. Results
+go into the evaluated run directory's eval.json, or where out= says; a checkpoint outside a run
+directory needs out=.
 """
 from __future__ import annotations
 
@@ -23,10 +30,26 @@ from omegaconf import OmegaConf
 
 from auxdistill.config.schema import DIFFICULTIES, SPLITS, EvalConfig, TaskConfig, TrainConfig
 from auxdistill.model import ActorCritic
-from auxdistill.rundir import EPISODE_RATES
+from auxdistill.rundir import DETERMINISTIC, EPISODE_RATES, PROTOCOLS, STOCHASTIC, eval_file, eval_protocols
 from tasks.catalog import EASY_HARD_TASK_IDS
 
 MAX_STEPS_PER_EPISODE = 20_000  # guard against an env that never finishes an episode
+# Base of the per-episode noise seeds of the stochastic protocol. Fixed (not the run's seed), so
+# every run draws the same noise for the same listed episode.
+EVAL_NOISE_SEED = 0
+
+
+class EpisodeNoise:
+    """Standard-normal action noise, one generator per batch slot, each seeded from the episode
+    that slot plays: what an episode draws does not depend on its slot or the batch size."""
+
+    def __init__(self, noise_seed: int, episode_index: List[int], action_dim: int):
+        self.action_dim = action_dim
+        self.gens = [torch.Generator().manual_seed((noise_seed * 1_000_003 + i) % (2 ** 63))
+                     for i in episode_index]
+
+    def sample(self) -> torch.Tensor:
+        return torch.stack([torch.randn(self.action_dim, generator=g) for g in self.gens])
 
 
 @torch.no_grad()
@@ -39,19 +62,23 @@ def run_episodes(model: ActorCritic, env, episodes: int, seed: int, recorder=Non
     wB .. wB+B-1 on the slots through an indexed reset and steps until each of them has ended; a
     slot whose episode ended steps on with the batch, uncounted (so are slots past the last
     episode, which replay earlier ones). deterministic: act with the action mean; otherwise sample
-    from the policy's Gaussian with a generator seeded by noise_seed (default: seed)."""
+    from the policy's Gaussian, each episode's noise seeded by (noise_seed, its index)
+    (EpisodeNoise; noise_seed default: EVAL_NOISE_SEED)."""
     B = env.num_envs
-    noise = None if deterministic else torch.Generator().manual_seed(seed if noise_seed is None else noise_seed)
+    noise_seed = EVAL_NOISE_SEED if noise_seed is None else noise_seed
     out: List[Dict] = []
     for wave, first in enumerate(range(0, episodes, B)):
         index = [(first + b) % episodes for b in range(B)]
+        noise = None if deterministic else noise_seed
         out += _run_wave(model, env, index, min(B, episodes - first), seed + wave, noise,
                          recorder if wave < record_episodes else None, wave)
     return out
 
 
-def _run_wave(model, env, index: List[int], count: int, seed: int, noise, recorder, wave: int) -> List[Dict]:
-    """One wave of run_episodes: slot b plays episode index[b]; slots 0 .. count-1 are counted."""
+def _run_wave(model, env, index: List[int], count: int, seed: int, noise_seed: Optional[int], recorder,
+              wave: int) -> List[Dict]:
+    """One wave of run_episodes: slot b plays episode index[b]; slots 0 .. count-1 are counted.
+    noise_seed None: the action mean."""
     B, device = env.num_envs, env.device
     obs, info = env.reset(seed=seed, options={"episode_index": index})
     hidden = model.initial_hidden(B, device)
@@ -63,6 +90,7 @@ def _run_wave(model, env, index: List[int], count: int, seed: int, noise, record
     picked = info["plan_picked"].clone()
     opened = info["plan_opened"].clone()
     pending = torch.arange(B, device=device) < count
+    noise = None
     records: List[Optional[Dict]] = [None] * count
     for t in range(MAX_STEPS_PER_EPISODE):
         if not bool(pending.any()):
@@ -71,8 +99,10 @@ def _run_wave(model, env, index: List[int], count: int, seed: int, noise, record
             recorder.eval_frame(wave, t, obs, 0)
         feat, hidden = model.forward_seq({k: v[None] for k, v in obs.items()}, hidden, starts[None])
         action = model.action_mean(feat[0])
-        if noise is not None:
-            action = action + model.log_std.exp() * torch.randn(action.shape, generator=noise).to(device)
+        if noise_seed is not None:
+            if noise is None:
+                noise = EpisodeNoise(noise_seed, index, action.shape[-1])
+            action = action + model.log_std.exp() * noise.sample().to(device)
         obs, _, term, trunc, info = env.step(action.clamp(-1, 1))
         ended = info["episode_done"] & pending
         succ = info["episode_success"]
@@ -136,15 +166,29 @@ def difficulty_quotas(difficulty: str, episodes: int, easy_hard: Sequence[int] =
 
 
 def evaluate_policy(model, env_for: Callable[[str], object], quotas: Dict[str, int], seed: int,
-                    recorder=None, record_episodes: int = 0, deterministic: bool = True) -> Dict[str, Dict]:
+                    recorder=None, record_episodes: int = 0, deterministic: bool = True,
+                    noise_seed: int = EVAL_NOISE_SEED) -> Dict[str, Dict]:
     """Runs quotas[d] episodes of each difficulty d (env_for(d) gives the env of difficulty d;
-    see difficulty_quotas) and summarises them."""
+    see difficulty_quotas) under one protocol and summarises them."""
     eps: List[Dict] = []
     for i, (d, n) in enumerate(quotas.items()):
         eps += run_episodes(model, env_for(d), n, seed, recorder=recorder, record_episodes=record_episodes,
-                            deterministic=deterministic, noise_seed=seed + 7919 * i)  # own noise per difficulty
+                            deterministic=deterministic, noise_seed=noise_seed + 7919 * i)  # own noise per list
         recorder, record_episodes = None, 0  # record from the first difficulty only
     return summarize_quotas(eps, quotas)
+
+
+def evaluate_protocols(model, env_for: Callable[[str], object], quotas: Dict[str, int], seed: int,
+                       protocols: Sequence[str] = PROTOCOLS, recorder=None, record_episodes: int = 0,
+                       noise_seed: int = EVAL_NOISE_SEED) -> Dict[str, Dict[str, Dict]]:
+    """protocol -> evaluate_policy's summary, for each of `protocols` (the recording, if any, is
+    of the first)."""
+    out = {}
+    for protocol in protocols:
+        out[protocol] = evaluate_policy(model, env_for, quotas, seed, recorder, record_episodes,
+                                        deterministic=protocol == DETERMINISTIC, noise_seed=noise_seed)
+        recorder, record_episodes = None, 0
+    return out
 
 
 def summarize_quotas(episodes: List[Dict], quotas: Dict[str, int]) -> Dict[str, Dict]:
@@ -205,30 +249,51 @@ def pool_cells(*cells: Dict) -> Dict:
     return out
 
 
-def write_eval_json(path: Path, step: int, checkpoint: str, split: str, results: Dict,
-                    policy: str = "deterministic") -> dict:
-    """Merges one split's results into eval.json (other splits already there are kept when they
-    belong to the same checkpoint step and policy mode). Where an easy or hard cell is replaced
-    and the split has an All cell, All is pooled again from the easy and hard cells."""
+def write_eval_json(path: Path, step: int, checkpoint: str, split: str, by_protocol: Dict[str, Dict]) -> dict:
+    """Merges one split's results, per protocol (protocol -> {difficulty: cell}), into eval.json.
+    Other splits and protocols already there are kept when they belong to the same checkpoint
+    step. Where an easy or hard cell is replaced and the split has an All cell, All is pooled
+    again from the easy and hard cells."""
     path = Path(path)
-    data = {"step": int(step), "checkpoint": str(checkpoint), "policy": policy, "results": {}}
+    merged: Dict[str, Dict] = {}
     if path.exists():
         try:
             old = json.loads(path.read_text())
-            if old.get("step") == step and old.get("policy", "deterministic") == policy:
-                data["results"] = old.get("results", {})
-        except json.JSONDecodeError:
+            if isinstance(old, dict) and old.get("step") == step:
+                merged = {p: r for p, r in eval_protocols(old).items() if isinstance(r, dict)}
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
             pass
-    cells = data["results"].setdefault(split, {})
-    cells.update(results)
-    if "all" not in results and {"all", "easy", "hard"} <= set(cells):
-        # an easy or hard re-evaluation: the All cell (the pool of both) is pooled again from them
-        cells["all"] = pool_cells(cells["easy"], cells["hard"])
+    for protocol, results in by_protocol.items():
+        if protocol not in PROTOCOLS:
+            raise ValueError(f"protocol {protocol!r} is not one of {', '.join(PROTOCOLS)}")
+        cells = merged.setdefault(protocol, {}).setdefault(split, {})
+        cells.update(results)
+        if "all" not in results and {"all", "easy", "hard"} <= set(cells):
+            # an easy or hard re-evaluation: the All cell (the pool of both) is pooled again from them
+            cells["all"] = pool_cells(cells["easy"], cells["hard"])
+    data = eval_file(merged, step=int(step), checkpoint=str(checkpoint))
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2))
-    os.replace(tmp, path)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    try:
+        tmp.write_text(json.dumps(data, indent=2))
+        os.replace(tmp, path)
+    except OSError:
+        tmp.unlink(missing_ok=True)
+        raise
     return data
+
+
+def default_eval_path(ckpt_path: Path) -> Optional[Path]:
+    """<run dir>/eval.json for a checkpoint at <run dir>/checkpoints/<name>.pt, where <run dir> is
+    a run directory (it holds .hydra/config.yaml or status.json); None for a loose checkpoint."""
+    folder = ckpt_path.resolve().parent
+    run_dir = folder.parent
+    if folder.name == "checkpoints" and any((run_dir / m).is_file() for m in (".hydra/config.yaml", "status.json")):
+        return run_dir / "eval.json"
+    return None
+
+
+EVAL_PROTOCOLS = {"both": PROTOCOLS, STOCHASTIC: (STOCHASTIC,), DETERMINISTIC: (DETERMINISTIC,)}
 
 
 def main(argv: Optional[List[str]] = None) -> None:
@@ -238,6 +303,9 @@ def main(argv: Optional[List[str]] = None) -> None:
     from auxdistill.envs.factory import TaskLayout, make_env
 
     argv = sys.argv[1:] if argv is None else argv
+    if any(a in ("-h", "--help", "help") for a in argv):
+        print(__doc__.strip())
+        return
     try:
         bad = [a for a in argv if "=" not in a]
         if bad:
@@ -251,10 +319,16 @@ def main(argv: Optional[List[str]] = None) -> None:
             raise ConfigError(f"split={ev.split!r} is not one of {', '.join(SPLITS)}")
         if ev.difficulty not in DIFFICULTIES:
             raise ConfigError(f"difficulty={ev.difficulty!r} is not one of {', '.join(DIFFICULTIES)}")
+        if ev.protocol not in EVAL_PROTOCOLS:
+            raise ConfigError(f"protocol={ev.protocol!r} is not one of {', '.join(EVAL_PROTOCOLS)}")
         for name in ("episodes", "envs"):
             if getattr(ev, name) is not None and getattr(ev, name) < 1:
                 raise ConfigError(f"{name}={getattr(ev, name)} must be >= 1")
         ckpt_path = resolve_checkpoint(ev.checkpoint)
+        out = Path(ev.out) if ev.out else default_eval_path(ckpt_path)
+        if out is None:  # evaluation writes only into the run directory it evaluated
+            raise ConfigError(f"checkpoint {ckpt_path} is not in a run directory's checkpoints/ folder: "
+                              f"give out=<path of the eval.json to write>")
         ckpt = load_checkpoint(ckpt_path)
     except ConfigError as exc:
         print(f"config error: {exc}", file=sys.stderr)
@@ -276,18 +350,16 @@ def main(argv: Optional[List[str]] = None) -> None:
     except ConfigError as exc:
         print(f"config error: {exc}", file=sys.stderr)
         sys.exit(2)
-    results = evaluate_checkpoint(ckpt, cfg, ev.split, ev.difficulty, episodes, envs, ev.seed,
-                                  TaskLayout, make_env, ev.deterministic)
-    default_name = "eval.json" if ev.deterministic else "eval_stochastic.json"
-    out = Path(ev.out) if ev.out else ckpt_path.parent.parent / default_name
-    data = write_eval_json(out, ckpt["env_steps"], str(ckpt_path), ev.split, results,
-                           "deterministic" if ev.deterministic else "stochastic")
-    print(json.dumps(data["results"], indent=2))
+    by_protocol = evaluate_checkpoint(ckpt, cfg, ev.split, ev.difficulty, episodes, envs, ev.seed,
+                                      TaskLayout, make_env, EVAL_PROTOCOLS[ev.protocol])
+    data = write_eval_json(out, ckpt["env_steps"], str(ckpt_path), ev.split, by_protocol)
+    print(json.dumps({p: r for p, r in eval_protocols(data).items()}, indent=2))
     print(f"wrote {out}")
 
 
 def evaluate_checkpoint(ckpt, cfg: TrainConfig, split, difficulty, episodes, envs, seed,
-                        TaskLayout, make_env, deterministic: bool = True):
+                        TaskLayout, make_env, protocols: Sequence[str] = PROTOCOLS) -> Dict[str, Dict]:
+    """protocol -> {difficulty: cell} of the checkpoint's policy on one split."""
     layout = TaskLayout((cfg.task.name,), (cfg.task.env_id,), (0,), (ckpt["eval_onehot"],), envs,
                         cfg.task.max_tasks)
     envs = {}
@@ -302,7 +374,7 @@ def evaluate_checkpoint(ckpt, cfg: TrainConfig, split, difficulty, episodes, env
     try:
         first = env_for(next(iter(quotas)))
         model = policy_from_checkpoint(ckpt, cfg, first.obs_shapes, first.device)
-        return evaluate_policy(model, env_for, quotas, seed, deterministic=deterministic)
+        return evaluate_protocols(model, env_for, quotas, seed, protocols)
     finally:
         for env in envs.values():
             env.close()

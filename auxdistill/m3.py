@@ -307,7 +307,7 @@ def evaluate_planner(planner: str, skills_dir: Path, run_dir: Path, seed: int, e
             finally:
                 env.close()
         results[split] = summarize_quotas(eps, quotas)
-        write_eval_json(run_dir / "eval.json", steps, checkpoints, split, results[split])
+        write_eval_json(run_dir / "eval.json", steps, checkpoints, split, {"deterministic": results[split]})
     return results
 
 

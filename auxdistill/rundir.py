@@ -29,6 +29,12 @@ STATUS_FILE = "status.json"
 # wrong pick); wrong_pick: a grip at a Category Pick distractor.
 EPISODE_RATES = ("success", "picked", "opened", "placed", "failed", "wrong_pick")
 RUNNING, COMPLETED, FAILED = "running", "completed", "failed"
+# eval.json holds two evaluation protocols (docs/run_directory.md): "results" the sampled actions,
+# their noise seeded from the episode (the paper's protocol, habitat-baselines' deterministic=False;
+# what the tables show), "results_deterministic" the action mean. A file written before both were
+# kept holds one protocol under "results", named by "policy" (absent: deterministic).
+STOCHASTIC, DETERMINISTIC = "stochastic", "deterministic"
+PROTOCOLS = (STOCHASTIC, DETERMINISTIC)
 STATUSES = (RUNNING, COMPLETED, FAILED)
 
 log = logging.getLogger(__name__)
@@ -40,8 +46,33 @@ def write_json_atomic(path: PathLike, obj: Any) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_text(json.dumps(obj, indent=1) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
+    try:
+        tmp.write_text(json.dumps(obj, indent=1) + "\n", encoding="utf-8")
+        os.replace(tmp, path)
+    except OSError:
+        tmp.unlink(missing_ok=True)  # a full disk or a lost permission leaves no temp file behind
+        raise
+
+
+def eval_protocols(data: dict) -> dict:
+    """protocol -> that protocol's results object as an eval.json stores it (not validated), for
+    current and older files."""
+    out = {}
+    if "results" in data:
+        out[data.get("policy", DETERMINISTIC)] = data["results"]
+    if "results_deterministic" in data:
+        out[DETERMINISTIC] = data["results_deterministic"]
+    return out
+
+
+def eval_file(by_protocol: dict, **head) -> dict:
+    """The eval.json object for protocol -> results (the inverse of eval_protocols)."""
+    if STOCHASTIC in by_protocol:
+        data = {**head, "policy": STOCHASTIC, "results": by_protocol[STOCHASTIC]}
+        if DETERMINISTIC in by_protocol:
+            data["results_deterministic"] = by_protocol[DETERMINISTIC]
+        return data
+    return {**head, "policy": DETERMINISTIC, "results": by_protocol.get(DETERMINISTIC, {})}
 
 
 def write_status(run_dir: PathLike, status: str, error: Optional[str] = None, steps: int = 0) -> None:

@@ -23,10 +23,10 @@ from auxdistill.distributed import (SINGLE_PROCESS, DistributedContext, aggregat
 from auxdistill.config.schema import (AuxConfig, MethodConfig, PolicyConfig, PPOConfig,
                                       ScaleConfig, TaskConfig, TrainConfig)
 from auxdistill.envs.factory import TaskLayout, layouts_for
-from auxdistill.evaluate import evaluate_policy, task_quotas, write_eval_json
+from auxdistill.evaluate import evaluate_protocols, task_quotas, write_eval_json
 from auxdistill.model import ActorCritic
 from auxdistill.relevance import Relevance
-from auxdistill.rundir import COMPLETED, FAILED, RUNNING, write_status
+from auxdistill.rundir import COMPLETED, DETERMINISTIC, FAILED, RUNNING, STOCHASTIC, write_status
 from auxdistill.runlog import MetricsLog, Recorder
 from auxdistill.storage import RolloutStorage
 from tasks.api import ACTION_DIM, STATE_VERSION
@@ -171,7 +171,8 @@ class Runner:
         self.env_steps = 0
         self.update = 0
         self.opened_at: Optional[int] = None  # the update at which the envs started fresh episodes
-        self.last_eval: Dict = {}
+        self.last_eval: Dict = {}  # split -> {difficulty: cell}, sampled actions (the tables' protocol)
+        self.last_eval_deterministic: Dict = {}  # the same for the action mean
         self.eval_envs: Dict[str, object] = {}
         self.status = None  # optional rundir.RunStatus kept up to date with env_steps
         self._checked: Optional[tuple] = None  # (path, checkpoint) that check_resume() loaded
@@ -454,16 +455,28 @@ class Runner:
                         main, 10_000 + self.seed, split, difficulty)
                 return self.eval_envs[(split, difficulty)]
 
-            res = evaluate_policy(self.model, env_for, task_quotas(self.task, self.task.difficulty,
-                                                                  self.scale.eval_episodes),
-                                  seed=10_000 + self.seed,
-                                  recorder=self.recorder if record else None,
-                                  record_episodes=self.scale.eval_record_episodes)
-            write_eval_json(self.run_dir / "eval.json", self.env_steps, str(self.ckpt_path), split, res)
-            results[split] = res
+            by_protocol = evaluate_protocols(self.model, env_for, task_quotas(self.task, self.task.difficulty,
+                                                                             self.scale.eval_episodes),
+                                             seed=10_000 + self.seed,
+                                             recorder=self.recorder if record else None,
+                                             record_episodes=self.scale.eval_record_episodes)
+            write_eval_json(self.run_dir / "eval.json", self.env_steps, str(self.ckpt_path), split, by_protocol)
+            results[split] = by_protocol[STOCHASTIC]
+            self.last_eval_deterministic[split] = by_protocol[DETERMINISTIC]
         self.model.train()
         self.last_eval = results
         return results
+
+    def _eval_row(self, results: Dict) -> Dict:
+        """metrics.jsonl keys of an evaluation: eval/<split>/<difficulty>/<metric> for sampled
+        actions, ..._deterministic for the action mean."""
+        row = {}
+        for split, res in results.items():
+            for d, m in res.items():
+                row.update({f"eval/{split}/{d}/{n}": v for n, v in m.items()})
+                det = self.last_eval_deterministic.get(split, {}).get(d, {})
+                row.update({f"eval/{split}/{d}/{n}_deterministic": v for n, v in det.items() if n != "episodes"})
+        return row
 
     # ---- main loop -------------------------------------------------------------------------------
     def run(self) -> Dict:
@@ -506,9 +519,7 @@ class Runner:
                 row = self._metrics_row(losses, t1 - t0, t2 - t1, self.ppo.lr * frac)
                 if self.scale.eval_every > 0 and self.update % self.scale.eval_every == 0 \
                         and self.update < total_updates:
-                    for split, res in self.evaluate().items():
-                        for d, m in res.items():
-                            row.update({f"eval/{split}/{d}/{n}": v for n, v in m.items()})
+                    row.update(self._eval_row(self.evaluate()))
                 self._write_metrics(row)
                 self.recorder.scalars(self.env_steps, {k: v for k, v in row.items() if "/" in k})
                 if self.update % self.scale.checkpoint_every == 0 or self.update == total_updates:
@@ -527,10 +538,7 @@ class Runner:
                 bar = None
             results = self.evaluate(splits=("train", "eval"), record=True)
             if results:
-                row = {"step": self.env_steps, "update": self.update}
-                for split, res in results.items():
-                    for d, m in res.items():
-                        row.update({f"eval/{split}/{d}/{n}": v for n, v in m.items()})
+                row = {"step": self.env_steps, "update": self.update, **self._eval_row(results)}
                 self._write_metrics(row)
                 self.recorder.scalars(self.env_steps, {k: v for k, v in row.items() if "/" in k})
             self._write_status(COMPLETED, steps=self.env_steps)

@@ -192,8 +192,8 @@ class EvalConfig:
     episodes: Optional[int] = None
     envs: Optional[int] = None  # parallel sub-envs
     seed: int = 12345
-    out: Optional[str] = None  # eval.json path; default: the run directory of the checkpoint
+    out: Optional[str] = None  # eval.json path; default: the eval.json of the checkpoint's run directory
     toy_env: Optional[bool] = None  # None: as in the training config
-    # false: actions sampled from the policy's Gaussian (seeded by `seed`), written to
-    # eval_stochastic.json; the tables read eval.json (the deterministic policy)
-    deterministic: bool = True
+    # both | stochastic (actions sampled, the noise seeded from the episode: the paper's protocol,
+    # the tables' default) | deterministic (the action mean); all go into one eval.json
+    protocol: str = "both"

@@ -125,7 +125,7 @@ def test_stochastic_evaluation_samples_the_policys_gaussian_reproducibly():
     def run(deterministic, seed):
         env = ActionLog(ToyTaskEnv(["FetchRearrange-v0"], [0, 0], [0, 0], 4))
         env.actions = []
-        out = run_episodes(model, env, episodes=6, seed=seed, deterministic=deterministic)
+        out = run_episodes(model, env, episodes=6, seed=3, deterministic=deterministic, noise_seed=seed)
         return out, torch.cat(env.actions)
 
     torch.manual_seed(0)
@@ -147,6 +147,31 @@ def test_stochastic_evaluation_samples_the_policys_gaussian_reproducibly():
     assert not torch.equal(other[:10], actions[:10])
 
 
+def test_sampled_actions_are_seeded_from_the_episode_not_the_slot():
+    """The stochastic protocol gives every listed episode the same noise whatever its batch slot
+    and the number of eval envs (the rows of a table stay paired): 7 episodes on 1, 2 or 3 envs
+    end identically. Before, one generator was shared by the batch, so the noise an episode drew
+    depended on its slot and on B."""
+    import math
+
+    import torch
+
+    from auxdistill.envs.toy import ToyTaskEnv
+    from auxdistill.evaluate import run_episodes
+
+    def toy(n):
+        return ToyTaskEnv(["FetchRearrange-v0"], [0] * n, [0] * n, 4, horizon_scale=0.5, split="eval")
+
+    model = _policy(toy(1).obs_shapes)
+    with torch.no_grad():
+        model.log_std.fill_(math.log(0.5))  # noise large enough to change the outcomes
+    runs = [run_episodes(model, toy(n), episodes=7, seed=3, deterministic=False) for n in (1, 2, 3)]
+    keyed = [[(e["episode_index"], e["length"], e["success"], round(e["return"], 4)) for e in r] for r in runs]
+    assert keyed[0] == keyed[1] == keyed[2]
+    mean = run_episodes(model, toy(3), episodes=7, seed=3)
+    assert [round(e["return"], 4) for e in mean] != [k[3] for k in keyed[0]]  # the noise mattered
+
+
 def test_pooling_the_cells_is_summarising_their_episodes_together():
     from auxdistill.evaluate import pool_cells
 
@@ -166,9 +191,9 @@ def test_an_easy_re_evaluation_pools_the_all_cell_again(tmp_path):
     path = tmp_path / "eval.json"
     easy = [ep(0, False, True)] * 2 + [ep(0, False, False)] * 2
     hard = [ep(1, True, True)] + [ep(1, True, False)] * 3
-    write_eval_json(path, 100, "ck.pt", "train", summarize(easy + hard, "all"))
+    write_eval_json(path, 100, "ck.pt", "train", {"stochastic": summarize(easy + hard, "all")})
     better_easy = [ep(0, False, True)] * 4
-    data = write_eval_json(path, 100, "ck.pt", "train", summarize(better_easy, "easy"))
+    data = write_eval_json(path, 100, "ck.pt", "train", {"stochastic": summarize(better_easy, "easy")})
     cells = data["results"]["train"]
     assert cells["easy"]["success"] == 1.0 and cells["hard"]["success"] == 0.25
     assert cells["all"] == pytest.approx(summarize(better_easy + hard, "all")["all"])
