@@ -22,7 +22,10 @@ def eval_results(train: Dict[str, float], eval_: Optional[Dict[str, float]] = No
 def make_run(root: Path, sweep: str, variant: str, seed: int, results: Optional[dict] = None,
              status: Optional[str] = "completed", error: Optional[str] = None, task: str = "rearrange",
              aux: List[str] = ("pick", "place"), metrics: Optional[List[dict]] = None,
-             variant_expr: Optional[str] = None, distill_coef: float = 0.1) -> Path:
+             variant_expr: Optional[str] = None, distill_coef: float = 0.1,
+             policy: Optional[str] = "stochastic") -> Path:
+    """policy: the protocol eval.json's results are under (None: a file from before both
+    protocols were kept, which names none and holds the action mean)."""
     run_dir = root / sweep / variant / f"seed{seed}"
     (run_dir / ".hydra").mkdir(parents=True)
     config = {
@@ -35,8 +38,10 @@ def make_run(root: Path, sweep: str, variant: str, seed: int, results: Optional[
     if status is not None:
         (run_dir / "status.json").write_text(json.dumps({"status": status, "error": error, "steps": 100}))
     if results is not None:
-        (run_dir / "eval.json").write_text(
-            json.dumps({"step": 100, "checkpoint": "checkpoints/last.pt", "results": results}))
+        head = {"step": 100, "checkpoint": "checkpoints/last.pt"}
+        if policy is not None:
+            head["policy"] = policy
+        (run_dir / "eval.json").write_text(json.dumps({**head, "results": results}))
     if metrics is not None:
         (run_dir / "metrics.jsonl").write_text("".join(json.dumps(m) + "\n" for m in metrics))
     return run_dir

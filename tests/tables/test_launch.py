@@ -31,7 +31,7 @@ def main(cfg):
             raise RuntimeError("boom at lambda 0.5")
         status.update(10)
         cells = {{d: {{"success": cfg.method.distill_coef, "episodes": 2}} for d in ("all", "easy", "hard")}}
-        (run_dir / "eval.json").write_text(json.dumps({{"step": 10, "checkpoint": "", "results": {{"train": cells, "eval": cells}}}}))
+        (run_dir / "eval.json").write_text(json.dumps({{"step": 10, "checkpoint": "", "policy": "stochastic", "results": {{"train": cells, "eval": cells}}}}))
         (run_dir / "metrics.jsonl").write_text(json.dumps({{"step": 10, "train/success/rearrange": 0.1}}) + "\\n")
 
 if __name__ == "__main__":

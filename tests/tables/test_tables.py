@@ -53,9 +53,9 @@ def results(tmp_path: Path) -> Path:
     (bad_cfg / ".hydra" / "config.yaml").write_text("sweep: [unclosed\n  variant: {")
     bad_status = make_run(root, T4, "lambda0.01", 2, eval_results({"all": 0.9}))
     (bad_status / "status.json").write_bytes(b"\x00\xff{")
-    stochastic = make_run(root, T4, "lambda0.01", 3, eval_results({"all": 0.9}))
-    data = json.loads((stochastic / "eval.json").read_text())
-    (stochastic / "eval.json").write_text(json.dumps(dict(data, policy="stochastic")))
+    unknown_policy = make_run(root, T4, "lambda0.01", 3, eval_results({"all": 0.9}))
+    data = json.loads((unknown_policy / "eval.json").read_text())
+    (unknown_policy / "eval.json").write_text(json.dumps(dict(data, policy="fancy")))
     # Table 3: Train / Eval only
     for seed, (tr, ev) in enumerate([(0.10, 0.10), (0.14, 0.12)]):
         make_run(root, T3, "auxdistill", seed, eval_results({"all": tr}, {"all": ev}),
@@ -73,7 +73,7 @@ BAD = {
     f"{T4}/lambda0.01/seed0": "corrupt eval.json",
     f"{T4}/lambda0.01/seed1": "corrupt .hydra/config.yaml",
     f"{T4}/lambda0.01/seed2": "corrupt status.json",
-    f"{T4}/lambda0.01/seed3": "holds a 'stochastic' evaluation",
+    f"{T4}/lambda0.01/seed3": "malformed eval.json (policy 'fancy' is not one of stochastic, deterministic)",
     f"{T3}/no_distill/seed0": "failed (ValueError: nan)",
 }
 
@@ -128,8 +128,9 @@ def test_markdown_and_latex_files(results, capsys):
     assert r"\textbf{$\lambda$=0.05}" in tex and r"\multicolumn{3}{c}{\textbf{Train} (Seen)}" in tex
     md3 = (results / "tables" / "table3.md").read_text()
     assert "| Method | Train (Seen) | Eval (Unseen) |" in md3
-    assert "| AuxDistill | **12.0 ± 2.8** (n=2) | **11.0 ± 1.4** (n=2) |" in md3
-    assert "| Monolithic | 8.0 (n=1) | 9.0 (n=1) |" in md3
+    # Table 3's sweep file runs seeds 0, 1, 2: the seeds without a run are counted as missing
+    assert "| AuxDistill | **12.0 ± 2.8** (n=2, 1 missing) | **11.0 ± 1.4** (n=2, 1 missing) |" in md3
+    assert "| Monolithic | 8.0 (n=1, 2 missing) | 9.0 (n=1, 2 missing) |" in md3
     assert not (results / "tables" / "table1.md").exists()  # no runs of table 1
 
 
@@ -142,7 +143,10 @@ def test_bad_run_dirs_are_skipped_with_one_warning_line_each(results, capsys):
         assert reason in hits[0]
     metrics_note = [line for line in err if "lambda0.1/seed2" in line]
     assert len(metrics_note) == 1 and "1 unreadable line(s) of metrics.jsonl" in metrics_note[0]
-    assert len(err) == len(BAD) + 1
+    # lambda0.05's seed 2 has no hard cells: named, one line each (issue 20 item 5)
+    missing = [line for line in err if "lambda0.05/seed2/eval.json: no " in line]
+    assert [m.split(": no ")[1].split(" cell")[0] for m in missing] == ["train/hard", "eval/hard"]
+    assert len(err) == len(BAD) + 1 + 2
 
 
 def test_with_paper_adds_labelled_paper_rows(results):
@@ -157,6 +161,7 @@ def test_with_paper_adds_labelled_paper_rows(results):
     assert "| λ=0.05 | **33.0 ± 3.0** (n=3) |" in md
     md3 = (results / "tables" / "table3.md").read_text()
     assert "| *AuxDistill (paper)* | 12 ± 2 | 11 ± 1 |" in md3
+    assert "| AuxDistill (No Distillation) | – (n=0, 1 failed, 2 missing) |" in md3
 
 
 def test_sweep_restricts_to_one_table(results, capsys):
