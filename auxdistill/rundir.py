@@ -186,15 +186,21 @@ class StatusCallback(Callback):  # type: ignore[misc]
             write_status(run_dir, FAILED, error, current.get("steps", 0))
 
     def on_multirun_end(self, config: Any, **kwargs: Any) -> None:
-        sweep_dir = Path(config.hydra.sweep.dir)
-        failed = []
-        for path in sorted(sweep_dir.rglob(STATUS_FILE)):
-            try:
-                status = read_status(path.parent)
-            except StatusError:
-                continue
-            if status["status"] == FAILED:
-                failed.append(f"  {path.parent}: {status['error']}")
-        if failed:
-            print(f"{len(failed)} job(s) of the sweep in {sweep_dir} failed:", file=sys.stderr)
-            print("\n".join(failed), file=sys.stderr)
+        """One line per failed job, then exit status 1 (after every job ran). With Hydra's own
+        launchers (not the guarded ones of conf/hydra/launcher/) the failures are read from the
+        sweep's status.json files."""
+        from auxdistill import multirun
+
+        if multirun.FAILURES is None:
+            sweep_dir = Path(config.hydra.sweep.dir).absolute()
+            multirun.FAILURES = []
+            for path in sorted(sweep_dir.rglob(STATUS_FILE)):
+                try:
+                    status = read_status(path.parent)
+                except StatusError:
+                    continue
+                if status["status"] == FAILED:
+                    multirun.FAILURES.append(multirun.JobFailed(str(path.parent), str(status["error"])))
+        code = multirun.report()
+        if code:
+            sys.exit(code)

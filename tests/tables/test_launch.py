@@ -54,9 +54,19 @@ hydra:
 '''
 
 
+# the guarded launchers of conf/hydra/launcher/, as the trainer's config selects them
+GUARDED = {
+    "guarded_basic": "_target_: hydra_plugins.auxdistill_launchers.launchers.GuardedBasicLauncher\n",
+    "guarded_joblib": ("defaults:\n  - joblib\n_target_: "
+                       "hydra_plugins.auxdistill_launchers.launchers.GuardedJoblibLauncher\nn_jobs: 2\n"),
+}
+
+
 def _app(tmp_path: Path, reraise: str) -> Path:
-    (tmp_path / "conf").mkdir()
+    (tmp_path / "conf" / "hydra" / "launcher").mkdir(parents=True)
     (tmp_path / "conf" / "config.yaml").write_text(CONFIG)
+    for name, text in GUARDED.items():
+        (tmp_path / "conf" / "hydra" / "launcher" / f"{name}.yaml").write_text(text)
     (tmp_path / "app.py").write_text(APP.format(reraise=reraise))
     return tmp_path / "app.py"
 
@@ -66,24 +76,56 @@ def _multirun(tmp_path, app, *extra):
                           cwd=tmp_path, capture_output=True, text=True, timeout=240)
 
 
-@pytest.mark.parametrize("launcher", [[], ["hydra/launcher=joblib", "hydra.launcher.n_jobs=2"]],
-                         ids=["basic", "joblib"])
+LAUNCHERS = [[], ["hydra/launcher=joblib", "hydra.launcher.n_jobs=2"], ["hydra/launcher=guarded_basic"],
+             ["hydra/launcher=guarded_joblib"]]
+
+
+@pytest.mark.parametrize("launcher", LAUNCHERS, ids=["basic", "joblib", "guarded_basic", "guarded_joblib"])
 def test_a_failing_job_does_not_stop_the_sweep(tmp_path, launcher, capsys):
     app = _app(tmp_path, reraise="None")
     out = _multirun(tmp_path, app, *launcher)
-    assert out.returncode == 0, out.stderr
+    # every job ran, then the multirun exits 1 (it exited 0, so a chain of sweeps went on unaware)
+    assert out.returncode == 1, out.stderr
     sweep = tmp_path / "results" / "table4_lambda"
     assert read_status(sweep / "lambda0.1" / "seed0")["status"] == "completed"
     assert read_status(sweep / "lambda1.0" / "seed0")["status"] == "completed"
     failed = read_status(sweep / "lambda0.5" / "seed0")
     assert failed == {"status": FAILED, "error": "RuntimeError: boom at lambda 0.5", "steps": 0}
-    assert "1 job(s) of the sweep" in out.stderr  # the callback's summary at the end
-    # the table script sees the two good jobs and names the failed one
+    assert "1 job(s) of the multirun failed:" in out.stderr  # the callback's summary at the end
+    assert f"{sweep / 'lambda0.5' / 'seed0'}: RuntimeError: boom at lambda 0.5" in out.stderr
+    # the table script sees the two good jobs and names the failed one, in the log and in its row
     tables_main([f"results={tmp_path / 'results'}", "sweep=table4_lambda"])
     err = capsys.readouterr().err
     assert f"skipping {sweep / 'lambda0.5' / 'seed0'}: failed (RuntimeError: boom at lambda 0.5)" in err
     md = (tmp_path / "results" / "tables" / "table4.md").read_text()
-    assert "| λ=0.1 | 10.0 (n=1)" in md and "| λ=1.0 | **100.0** (n=1)" in md and "λ=0.5 |" not in md
+    assert "| λ=0.1 | 10.0 (n=1)" in md and "| λ=1.0 | **100.0** (n=1)" in md
+    assert "| λ=0.5 | – (n=0, 1 failed) |" in md
+
+
+@pytest.mark.parametrize("launcher", ["guarded_basic", "guarded_joblib"])
+def test_a_job_that_cannot_start_fails_alone(tmp_path, launcher):
+    """A job folder Hydra cannot create (here a file in its place) ended the whole multirun with
+    a long traceback; later jobs never ran and nothing was recorded."""
+    app = _app(tmp_path, reraise="None")
+    sweep = tmp_path / "results" / "table4_lambda"
+    (sweep / "lambda0.1").mkdir(parents=True)
+    (sweep / "lambda0.1" / "seed0").write_text("in the way")
+    out = subprocess.run([sys.executable, str(app), "-m", "method.distill_coef=0.1,1.0",
+                          f"hydra/launcher={launcher}"], cwd=tmp_path, capture_output=True, text=True, timeout=240)
+    assert out.returncode == 1, out.stderr
+    assert read_status(sweep / "lambda1.0" / "seed0")["status"] == "completed"  # the later job ran
+    assert "Traceback" not in out.stderr
+    lines = [line for line in out.stderr.splitlines() if str(sweep / "lambda0.1" / "seed0") in line]
+    assert lines[0].startswith(f"job {sweep / 'lambda0.1' / 'seed0'} could not start: FileExistsError")
+    assert "1 job(s) of the multirun failed:" in out.stderr
+
+
+def test_a_sweep_without_failures_exits_0(tmp_path):
+    app = _app(tmp_path, reraise="None")
+    out = subprocess.run([sys.executable, str(app), "-m", "method.distill_coef=0.1,1.0",
+                          "hydra/launcher=guarded_basic"], cwd=tmp_path, capture_output=True, text=True, timeout=240)
+    assert out.returncode == 0, out.stderr
+    assert "failed" not in out.stderr
 
 
 def test_the_callback_records_a_job_that_raised(tmp_path):
@@ -150,3 +192,11 @@ def test_sweeps_source_exposes_only_the_sweep_group():
     assert src.is_config("sweep/table4_lambda") and not src.is_config("table4_lambda")
     assert not src.is_group("task") and not src.is_config("sweep/../pyproject")
     assert src.load_config("sweep/table4_lambda").header["package"] == "_global_"
+
+
+@pytest.mark.parametrize("launcher", [None, "basic", "parallel", "slurm", "slurm_local"])
+def test_the_trainer_uses_the_guarded_launchers(launcher):
+    from auxdistill.config.store import compose_config
+
+    cfg = compose_config([f"hydra/launcher={launcher}"] if launcher else [], return_hydra_config=True)
+    assert cfg.hydra.launcher._target_.startswith("hydra_plugins.auxdistill_launchers.launchers.Guarded")

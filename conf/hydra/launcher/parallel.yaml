@@ -7,4 +7,7 @@
 defaults:
   - joblib
 
+# Hydra's launcher, guarded: a job that cannot start fails alone (hydra_plugins/auxdistill_launchers).
+_target_: hydra_plugins.auxdistill_launchers.launchers.GuardedJoblibLauncher
+
 n_jobs: 2

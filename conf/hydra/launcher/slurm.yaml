@@ -9,6 +9,9 @@
 defaults:
   - submitit_slurm
 
+# Hydra's launcher, guarded: a job that cannot start fails alone (hydra_plugins/auxdistill_launchers).
+_target_: hydra_plugins.auxdistill_launchers.launchers.GuardedSlurmLauncher
+
 partition: null            # your cluster's GPU partition (required on most clusters)
 account: null
 qos: null

@@ -5,6 +5,9 @@
 defaults:
   - submitit_local
 
+# Hydra's launcher, guarded: a job that cannot start fails alone (hydra_plugins/auxdistill_launchers).
+_target_: hydra_plugins.auxdistill_launchers.launchers.GuardedLocalLauncher
+
 timeout_min: 60
 gpus_per_node: 0
 cpus_per_task: 2
