@@ -11,6 +11,7 @@ defaults:
   - obs: state
   - scale: cpu
   - experiment: null
+  - override hydra/launcher: sequential  # Hydra's basic launcher, guarded (conf/hydra/launcher/)
   - _self_
 
 hydra:

@@ -194,7 +194,7 @@ def test_sweeps_source_exposes_only_the_sweep_group():
     assert src.load_config("sweep/table4_lambda").header["package"] == "_global_"
 
 
-@pytest.mark.parametrize("launcher", [None, "basic", "parallel", "slurm", "slurm_local"])
+@pytest.mark.parametrize("launcher", [None, "sequential", "parallel", "slurm", "slurm_local"])
 def test_the_trainer_uses_the_guarded_launchers(launcher):
     from auxdistill.config.store import compose_config
 
