@@ -325,11 +325,11 @@ def main(argv: Optional[List[str]] = None) -> None:
             if getattr(ev, name) is not None and getattr(ev, name) < 1:
                 raise ConfigError(f"{name}={getattr(ev, name)} must be >= 1")
         ckpt_path = resolve_checkpoint(ev.checkpoint)
+        ckpt = load_checkpoint(ckpt_path)
         out = Path(ev.out) if ev.out else default_eval_path(ckpt_path)
         if out is None:  # evaluation writes only into the run directory it evaluated
             raise ConfigError(f"checkpoint {ckpt_path} is not in a run directory's checkpoints/ folder: "
                               f"give out=<path of the eval.json to write>")
-        ckpt = load_checkpoint(ckpt_path)
     except ConfigError as exc:
         print(f"config error: {exc}", file=sys.stderr)
         sys.exit(2)

@@ -21,7 +21,7 @@ import traceback
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterator, Optional, Tuple, Type, Union
+from typing import Any, Callable, Iterator, Optional, Tuple, Type, Union
 
 STATUS_FILE = "status.json"
 # The per-episode flags an eval.json cell averages (auxdistill.evaluate.summarize), beside its
@@ -78,9 +78,48 @@ def eval_file(by_protocol: dict, **head) -> dict:
 def write_status(run_dir: PathLike, status: str, error: Optional[str] = None, steps: int = 0) -> None:
     if status not in STATUSES:
         raise ValueError(f"status={status!r} is not one of {', '.join(STATUSES)}")
-    write_json_atomic(
-        Path(run_dir) / STATUS_FILE, {"status": status, "error": error, "steps": int(steps)}
-    )
+    path = Path(run_dir) / STATUS_FILE
+    data = {"status": status, "error": error, "steps": int(steps)}
+    try:
+        write_json_atomic(path, data)
+    except OSError:
+        if status == RUNNING or not path.is_file():
+            raise
+        # A full disk has no room for a second file: overwrite status.json in place (truncating it
+        # frees its blocks), so that a failure is still recorded.
+        path.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
+
+
+def remove_unused_run_dir(run_dir: PathLike, stop_at: Optional[PathLike] = None) -> bool:
+    """Removes a run directory that holds only what Hydra writes before the job starts (.hydra/
+    and train.log), then its parents left empty, up to stop_at (default: the working directory);
+    True when it was removed. A directory holding anything else (a run) is left alone."""
+    run_dir = Path(run_dir).absolute()
+    if not run_dir.is_dir():
+        return False
+    hydra_files = {"config.yaml", "hydra.yaml", "overrides.yaml"}
+    for entry in run_dir.iterdir():
+        if entry.name == ".hydra" and entry.is_dir() and {e.name for e in entry.iterdir()} <= hydra_files:
+            continue
+        if entry.name.endswith(".log") and entry.is_file():
+            continue
+        return False
+    for entry in run_dir.iterdir():
+        if entry.is_dir():
+            for f in entry.iterdir():
+                f.unlink()
+            entry.rmdir()
+        else:
+            entry.unlink()
+    stop = Path(stop_at or Path.cwd()).absolute()
+    folder = run_dir
+    while folder != stop and stop in folder.parents:
+        try:
+            folder.rmdir()
+        except OSError:  # not empty: someone else's
+            break
+        folder = folder.parent
+    return True
 
 
 class StatusError(ValueError):
@@ -121,6 +160,10 @@ class RunStatus:
     steps: int = 0
     failed: bool = False
     error: Optional[str] = None
+    progress: Optional[Callable[[], int]] = None  # the steps made so far (e.g. the runner's, resumed ones included)
+
+    def current_steps(self) -> int:
+        return int(self.progress()) if self.progress is not None else self.steps
 
     def update(self, steps: int) -> None:
         """Rewrites status.json as running with the current step count."""
@@ -128,8 +171,15 @@ class RunStatus:
         write_status(self.run_dir, RUNNING, steps=self.steps)
 
 
+ERROR_CHARS = 300
+
+
 def format_error(exc: BaseException) -> str:
-    return f"{type(exc).__name__}: {exc}".strip()
+    """An exception as one short line (status.json, the tables' warnings): its first line, cut at
+    ERROR_CHARS (torch's distribution errors carry whole tensor dumps)."""
+    text = str(exc).strip()
+    line = f"{type(exc).__name__}: {text.splitlines()[0] if text else ''}".strip().rstrip(":")
+    return line if len(line) <= ERROR_CHARS else line[: ERROR_CHARS - 3] + "..."
 
 
 @contextmanager
@@ -148,7 +198,7 @@ def record_status(run_dir: PathLike, reraise: Optional[bool] = None,
         yield handle
     except Exception as exc:  # noqa: BLE001 - recorded, then re-raised or reported
         handle.failed, handle.error = True, format_error(exc)
-        write_status(handle.run_dir, FAILED, handle.error, handle.steps)
+        write_status(handle.run_dir, FAILED, handle.error, handle.current_steps())
         if reraise if reraise is not None else not is_multirun():
             raise
         if not isinstance(exc, explained):
@@ -156,10 +206,10 @@ def record_status(run_dir: PathLike, reraise: Optional[bool] = None,
                       "".join(traceback.format_exception(exc)))
         print(f"run {handle.run_dir} failed: {handle.error}", file=sys.stderr)
     except BaseException as exc:
-        write_status(handle.run_dir, FAILED, format_error(exc) or type(exc).__name__, handle.steps)
+        write_status(handle.run_dir, FAILED, format_error(exc) or type(exc).__name__, handle.current_steps())
         raise
     else:
-        write_status(handle.run_dir, COMPLETED, None, handle.steps)
+        write_status(handle.run_dir, COMPLETED, None, handle.current_steps())
 
 
 try:  # the callback needs Hydra; the status helpers above do not

@@ -12,7 +12,7 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from auxdistill.cli import CONFIG_PATH, report_config_errors
+from auxdistill.cli import CONFIG_PATH, run_hydra_app
 from auxdistill.config import validate
 from auxdistill.config.schema import TrainConfig
 from auxdistill.rundir import EPISODE_RATES
@@ -55,16 +55,18 @@ def format_table(results: dict) -> str:
     return "\n".join(lines)
 
 
-def put_back_run_config(run_dir: Path, runner) -> None:
-    """After a refused resume of this run directory's own run: Hydra has already rewritten
+def put_back_run_config(run_dir: Path, runner=None) -> None:
+    """After a refused resume of this run directory's own run (or a refused config, runner
+    None, or a completed run left as it is): Hydra has already rewritten
     .hydra/config.yaml with the refused settings, so put back the composed config the checkpoint
     holds (the tables read the run's sweep, variant and seed from there)."""
     from auxdistill.checkpoint import CheckpointError, load_checkpoint
 
-    if runner.resume != "auto" or not runner.ckpt_path.exists():
+    ckpt_path = run_dir / "checkpoints" / "last.pt"
+    if (runner is not None and runner.resume != "auto") or not ckpt_path.exists():
         return
     try:
-        saved = load_checkpoint(runner.ckpt_path).get("config")
+        saved = load_checkpoint(ckpt_path).get("config")
     except CheckpointError:
         return
     if saved:
@@ -75,27 +77,58 @@ def _terminate(signum, frame):
     raise SystemExit(128 + signum)
 
 
+def _refuse(run_dir: Path, message: str, code: int, runner=None):
+    """Stops a job that never ran: one line; in a multirun a JobFailed (the other jobs go on),
+    otherwise exit `code`."""
+    from auxdistill.multirun import JobFailed
+    from auxdistill.rundir import is_multirun
+
+    print(message, file=sys.stderr)
+    if is_multirun():
+        return JobFailed(str(run_dir), message)
+    sys.exit(code)
+
+
+def _finished(runner, ck: dict, run_dir: Path) -> bool:
+    """The checkpoint ends the run's plan and the run was marked completed: nothing to redo."""
+    from auxdistill.rundir import COMPLETED, StatusError, read_status
+
+    try:
+        done = read_status(run_dir)["status"] == COMPLETED
+    except StatusError:
+        return False
+    return done and ck["update"] >= sum(st.updates for st in runner.stages)
+
+
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="config")
-@report_config_errors
-def main(cfg: DictConfig) -> None:
+def app(cfg: DictConfig):
     from hydra.core.hydra_config import HydraConfig
 
     from auxdistill.algorithm import NonFiniteLossError
     from auxdistill.checkpoint import CheckpointError
+    from auxdistill.config import ConfigError
     from auxdistill.distributed import init_from_environment, same_on_every_rank, shutdown
     from auxdistill.envs.factory import EnvBuildError
-    from auxdistill.rundir import is_multirun, record_status
+    from auxdistill.evaluate import check_episode_lists
+    from auxdistill.multirun import JobFailed
+    from auxdistill.rundir import format_error, record_status, remove_unused_run_dir
     from auxdistill.runlog import write_git
 
-    validate(cfg)
+    run_dir = Path(HydraConfig.get().runtime.output_dir)
+    try:
+        validate(cfg)
+        typed: TrainConfig = OmegaConf.to_object(cfg)
+        check_episode_lists(typed.task, typed.task.difficulty, typed.scale.eval_episodes,
+                            toy_env=typed.sim.toy_env)
+    except ConfigError as exc:
+        # Hydra made the run directory for a config that never ran: leave nothing behind (or, in a
+        # directory that holds a run, put back the config its checkpoint was trained with).
+        if not remove_unused_run_dir(run_dir):
+            put_back_run_config(run_dir, None)
+        return _refuse(run_dir, f"config error: {exc}", 2)
     # SIGTERM (timeout, scheduler pre-emption) unwinds like Ctrl-C: status.json says failed, env
     # worker processes are closed, and the last checkpoint stays for resume=auto.
     signal.signal(signal.SIGTERM, _terminate)
-    typed: TrainConfig = OmegaConf.to_object(cfg)
-    from auxdistill.evaluate import check_episode_lists
-
-    check_episode_lists(typed.task, typed.task.difficulty, typed.scale.eval_episodes, toy_env=typed.sim.toy_env)
-    run_dir = Path(HydraConfig.get().runtime.output_dir)
     # Under torchrun every rank runs this app; give them one shared hydra.run.dir so that they
     # resume from the same checkpoint. Only rank 0 writes the run directory's files.
     dist = init_from_environment()
@@ -110,35 +143,53 @@ def main(cfg: DictConfig) -> None:
     runner = build_runner(typed, run_dir, OmegaConf.to_container(cfg, resolve=True),
                           progress_bar=typed.progress_bar, resume=typed.resume, dist=dist)
     try:
-        runner.check_resume()
+        ck = runner.check_resume()
     except CheckpointError as exc:  # before status.json is touched: the run directory stays as it was
         if dist.is_main:
             put_back_run_config(run_dir, runner)
-        print(f"training stopped: {exc}", file=sys.stderr)
         shutdown(dist)
-        if not is_multirun():  # in a multirun the sweep goes on (as record_status does)
-            sys.exit(1)
-        return
+        return _refuse(run_dir, f"training stopped: {exc}", 1)
+    if ck is not None and _finished(runner, ck, run_dir):
+        # a re-launched sweep: its completed runs are left as they are (no second final evaluation)
+        if dist.is_main:
+            put_back_run_config(run_dir, runner)
+            print(f"run {run_dir} is already completed ({ck['env_steps']} steps); left as it is")
+        shutdown(dist)
+        return None
     if dist.is_main:
         write_git(run_dir)
     results = None
     try:
         # In a multirun a failed job is recorded in its status.json and the sweep goes on.
         with record_status(run_dir) if dist.is_main else contextlib.nullcontext() as status:
+            if status is not None:
+                status.progress = lambda: runner.env_steps  # a failure records the steps made
             runner.status = status
             results = runner.run()
-            if status is not None:
-                status.steps = runner.env_steps
-    except (NonFiniteLossError, CheckpointError, EnvBuildError) as exc:
-        print(f"training stopped: {exc}", file=sys.stderr)
+        if status is not None and status.failed:
+            return JobFailed(str(run_dir), status.error)
+    except (NonFiniteLossError, CheckpointError, EnvBuildError, OSError) as exc:
+        # explained failures (a diverged policy, a full disk, ...): one line, not a traceback
+        print(f"training stopped: {format_error(exc).splitlines()[0]}", file=sys.stderr)
         sys.exit(1)
     finally:
         shutdown(dist)
     if not dist.is_main:
-        return
+        return None
     print(f"run directory: {run_dir}")
     if results:
+        print("sampled actions (the tables' protocol):")
         print(format_table(results))
+        if runner.last_eval_deterministic:
+            print("action mean (deterministic):")
+            print(format_table(runner.last_eval_deterministic))
+    return None
+
+
+def main() -> None:
+    """auxdistill-train (also `python -m auxdistill.train`): the Hydra app, with every config
+    error, Hydra's own included, as one line and exit status 2."""
+    run_hydra_app(app)
 
 
 if __name__ == "__main__":

@@ -12,7 +12,7 @@ from auxdistill.config import schema
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 SWEEPS_DIR = Path(__file__).resolve().parents[2] / "sweeps"
 
-# group name -> schema of the config objects in that group
+# group name -> schema of the config objects in that group (the type of TrainConfig's field)
 GROUP_SCHEMAS = {
     "task": schema.TaskConfig,
     "aux": schema.AuxConfig,
@@ -26,10 +26,10 @@ GROUP_SCHEMAS = {
 
 
 def register_schemas() -> None:
-    cs = ConfigStore.instance()
-    cs.store(name="train_schema", node=schema.TrainConfig)
-    for group, node in GROUP_SCHEMAS.items():
-        cs.store(group=group, name=f"{group}_schema", node=node)
+    """Only the root schema: it types every group's node (task: TaskConfig, ...), so a group
+    file is checked against its schema when merged there. Group schemas stored in the groups
+    themselves were selectable options (method=method_schema trained as the schema defaults)."""
+    ConfigStore.instance().store(name="train_schema", node=schema.TrainConfig)
 
 
 register_schemas()

@@ -1,6 +1,4 @@
 # Category Pick (Table 3): the coordinate pick twin is always relevant (w = 1).
-defaults:
-  - aux_schema
 name: coordinate_pick
 tasks:
   - name: coordinate_pick

@@ -1,8 +1,6 @@
 # Table 2 aux set (task=rearrange_fridge: every easy episode and the closed fridge). As in
 # rearrange_all, no aux task is relevant while picking from the (already open) drawer of an easy
 # open-cabinet episode: Pick lists open receptacles only, as the paper's relevance table does.
-defaults:
-  - aux_schema
 name: fridge_all
 tasks:
   - name: pick

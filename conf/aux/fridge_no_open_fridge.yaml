@@ -1,6 +1,4 @@
 # Table 2 aux set without open_fridge (fridge-only distribution).
-defaults:
-  - aux_schema
 name: fridge_no_open_fridge
 tasks:
   - name: pick

@@ -1,6 +1,4 @@
 # Table 2 aux set without pick (fridge-only distribution).
-defaults:
-  - aux_schema
 name: fridge_no_pick
 tasks:
   - name: open_fridge

@@ -1,6 +1,4 @@
 # Table 2 aux set without pick_from_fridge (fridge-only distribution).
-defaults:
-  - aux_schema
 name: fridge_no_pick_from_fridge
 tasks:
   - name: pick

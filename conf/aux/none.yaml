@@ -1,4 +1,2 @@
-defaults:
-  - aux_schema
 name: none
 tasks: []

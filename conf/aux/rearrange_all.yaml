@@ -5,8 +5,6 @@
 # - No aux task covers the pick stage of a cabinet episode (object in the drawer, drawer open, not
 #   picked): Pick lists only open receptacles. To distil Pick there too, add `cabinet` to its
 #   receptacle list (an ablation, not the paper's table).
-defaults:
-  - aux_schema
 name: rearrange_all
 tasks:
   - name: pick

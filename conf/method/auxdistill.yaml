@@ -1,3 +1,1 @@
-defaults:
-  - method_schema
 name: auxdistill

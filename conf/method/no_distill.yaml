@@ -1,4 +1,2 @@
-defaults:
-  - method_schema
 name: no_distill
 distill_coef: 0.0

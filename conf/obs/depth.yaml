@@ -1,3 +1,1 @@
-defaults:
-  - obs_schema
 mode: depth

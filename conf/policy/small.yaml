@@ -1,3 +1,1 @@
 # CPU default: small GroupNorm ResNet (used only with camera observations), 128-unit LSTM.
-defaults:
-  - policy_schema

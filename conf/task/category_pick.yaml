@@ -1,4 +1,2 @@
-defaults:
-  - task_schema
 name: category_pick
 env_id: FetchCategoryPick-v0

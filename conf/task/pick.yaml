@@ -1,5 +1,3 @@
 # The Pick aux task trained on its own as the main task (experiment=cpu_pick).
-defaults:
-  - task_schema
 name: pick
 env_id: FetchPick-v0

@@ -1,4 +1,2 @@
-defaults:
-  - task_schema
 name: rearrange
 env_id: FetchRearrange-v0

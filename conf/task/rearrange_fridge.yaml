@@ -1,7 +1,5 @@
 # Table 2's distribution: "only the Easy episodes and Hard episodes where the object starts in the
 # fridge" (every easy kind, the open drawer included, plus the closed fridge).
-defaults:
-  - task_schema
 name: rearrange_fridge
 env_id: FetchRearrange-v0
 kinds: [plain, open_cabinet, open_fridge, closed_fridge]

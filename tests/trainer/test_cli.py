@@ -54,16 +54,19 @@ def test_train_then_eval_cli(tmp_path):
     assert data["results"]["train"]["easy"]["episodes"] == 3
     assert set(data["results"]["train"]["easy"]) == {"success", "picked", "opened", "placed", "failed",
                                                             "wrong_pick", "episodes"}
-    assert data["policy"] == "deterministic"
-    # sampled actions go to their own file beside eval.json, which the tables read
+    # both protocols in one file: sampled actions (the tables' protocol) and the action mean
+    assert data["policy"] == "stochastic" and data["results_deterministic"]["train"]["easy"]["episodes"] == 3
+    final = json.loads((run / "eval.json").read_text())  # the run's final evaluation holds both too
+    assert final["policy"] == "stochastic" and set(final["results_deterministic"]) == {"train", "eval"}
     before = (run / "eval.json").read_text()
     e = subprocess.run(EVAL + [f"checkpoint={run}", "split=train", "difficulty=easy", "episodes=3",
-                               "deterministic=false"], cwd=REPO, env=ENV, capture_output=True, text=True,
+                               "protocol=deterministic"], cwd=REPO, env=ENV, capture_output=True, text=True,
                        timeout=120)
     assert e.returncode == 0, e.stderr[-2000:]
-    stochastic = json.loads((run / "eval_stochastic.json").read_text())
-    assert stochastic["policy"] == "stochastic" and stochastic["results"]["train"]["easy"]["episodes"] == 3
-    assert (run / "eval.json").read_text() == before
+    after = json.loads((run / "eval.json").read_text())
+    assert after["results"] == json.loads(before)["results"]  # the sampled-action cells are kept
+    assert after["results_deterministic"]["train"]["easy"]["episodes"] == 3
+    assert not (run / "eval_stochastic.json").exists()
     assert "note:" not in e.stderr
     # a policy trained on an older state layout is still evaluated, with one line saying so
     import torch
