@@ -51,6 +51,10 @@ class AuxDistillPPO:
         feat = feat[0]
         mean = self.model.action_mean(feat)
         std = self.model.log_std.exp().expand_as(mean)
+        if not bool(torch.isfinite(mean).all() & torch.isfinite(std).all()):
+            # a diverged policy (e.g. a huge ppo.lr): the NaN stop, not torch's distribution error
+            raise NonFiniteLossError(f"the policy's action {'mean' if not bool(torch.isfinite(mean).all()) else 'std'} "
+                                     f"is NaN/inf after {self.num_updates_done} update(s): the policy diverged")
         if deterministic:
             action = mean
         else:
@@ -223,6 +227,9 @@ class AuxDistillPPO:
                     sums[name] += val
                 sums["grad_norm"] += float(grad_norm)
                 n += 1
+        if not bool(torch.stack([torch.isfinite(p).all() for p in self.model.parameters()]).all()):
+            # before the runner can checkpoint them: the last checkpoint keeps finite parameters
+            raise NonFiniteLossError(f"parameters are NaN/inf after update {self.num_updates_done + 1}")
         self.num_updates_done += 1
         out = {k: v / n for k, v in sums.items()}
         out["explained_variance"] = explained_variance(storage.values.flatten(), storage.returns.flatten())

@@ -60,8 +60,9 @@ def load_checkpoint(path: str | Path, map_location="cpu", required=REQUIRED) -> 
     try:
         data = torch.load(p, map_location=map_location, weights_only=False)
     except Exception as exc:  # truncated zip, pickling garbage, ...
-        raise CheckpointError(f"checkpoint {p} is corrupt or unreadable "
-                              f"({type(exc).__name__}: {exc}); not restarting silently") from exc
+        reason = (str(exc).strip().splitlines() or [""])[0][:80]
+        raise CheckpointError(f"checkpoint {p} is corrupt or unreadable ({type(exc).__name__}: {reason}); "
+                              f"remove it to start over, or resume from another") from exc
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise CheckpointError(f"checkpoint {p} is not an {FORMAT} file")
     missing = [k for k in required if k not in data]

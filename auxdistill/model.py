@@ -186,4 +186,6 @@ class ActorCritic(nn.Module):
         return vn, self.value_head.denormalize(vn, task_ids)
 
     def distribution(self, mean: torch.Tensor) -> torch.distributions.Normal:
-        return torch.distributions.Normal(mean, self.log_std.exp().expand_as(mean))
+        # No argument validation: a diverged policy's NaN/inf then reaches the loss, whose
+        # finiteness check is the NaN stop (validation raised a ValueError carrying a tensor dump).
+        return torch.distributions.Normal(mean, self.log_std.exp().expand_as(mean), validate_args=False)

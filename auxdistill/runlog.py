@@ -59,18 +59,39 @@ class MetricsLog:
             f.write(json.dumps(clean) + "\n")
 
 
+def recording_segment(path: Path) -> Path:
+    """Where this process records: `path` (recording.rrd) for a run's first process, then
+    recording.1.rrd, recording.2.rrd, ... for each resume, so that a resume never overwrites the
+    curves recorded before it (rerun-sdk cannot append to a saved file)."""
+    path = Path(path)
+    k = 0
+    candidate = path
+    while candidate.exists():
+        k += 1
+        candidate = path.with_name(f"{path.stem}.{k}{path.suffix}")
+    return candidate
+
+
 class Recorder:
-    """rerun-sdk recording saved offline to <run dir>/recording.rrd (no viewer, no network)."""
+    """rerun-sdk recording saved offline to <run dir>/recording.rrd (no viewer, no network); a
+    resumed run records a numbered segment beside it (recording_segment). Every segment of a run
+    carries one recording id (derived from the run directory), so `rerun recording*.rrd` shows
+    them as one recording."""
 
     def __init__(self, path: Optional[Path]):
         self.rec = None
+        self.path = None
         if path is None:
             return
+        import uuid
+
         import rerun as rr
 
         self.rr = rr
-        self.rec = rr.RecordingStream("auxdistill")
-        self.rec.save(str(path))
+        self.path = recording_segment(path)
+        run_id = uuid.uuid5(uuid.NAMESPACE_URL, str(Path(path).resolve().parent))
+        self.rec = rr.RecordingStream("auxdistill", recording_id=run_id)
+        self.rec.save(str(self.path))
 
     def scalars(self, step: int, values: Dict[str, float]) -> None:
         if self.rec is None:

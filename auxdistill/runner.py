@@ -102,6 +102,11 @@ def config_changes(old: dict, new: dict, keys=RESUME_KEYS) -> List[str]:
             if compared(k) and a.get(k) != b.get(k)]
 
 
+def _short(change: str, limit: int = 60) -> str:
+    """One 'key: old -> new' line of config_changes, cut for an error message."""
+    return change if len(change) <= limit else change[: limit - 3] + "..."
+
+
 # Keys added with a default other than the behaviour of the versions before them: a checkpoint
 # without the key ran this value (the full KL, before the per-dimension mean became the default).
 BEHAVIOUR_BEFORE_KEY = {("method", "distill_kl_reduction"): "sum"}
@@ -340,10 +345,9 @@ class Runner:
         changed = config_changes(with_schema_defaults(ck.get("config") or {}),
                                  with_schema_defaults(self.config_dict))
         if changed:
-            raise CheckpointError(
-                f"checkpoint {path} was trained with other settings ({'; '.join(changed[:3])}"
-                f"{'; ...' if len(changed) > 3 else ''}): resuming would mix them; use a new run "
-                f"directory (budgets and logging under scale.* may change, the env batch may not)")
+            shown = "; ".join(_short(c) for c in changed[:2]) + (f"; {len(changed) - 2} more" if len(changed) > 2 else "")
+            raise CheckpointError(f"checkpoint {path} was trained with other settings ({shown}): "
+                                  f"give a new hydra.run.dir, or resume with its settings")
         moved = state_version_change(ck, path)
         if moved:
             raise CheckpointError(f"{moved}: resuming would feed the policy inputs it was not trained "

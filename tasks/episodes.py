@@ -225,14 +225,17 @@ def load_episodes(split: str, data_dir=None) -> list:
         try:
             return read_episode_file(path)
         except EpisodeFileError as exc:
-            import warnings
+            import sys
 
-            warnings.warn(f"{exc}; regenerating it")
+            print(f"warning: {exc}; regenerating it", file=sys.stderr)  # one line (warnings.warn took two)
     eps = generate(split)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
     with os.fdopen(fd, "w") as f:
         json.dump(dict(version=EPISODES_VERSION, split=split, checksum=_checksum(eps), episodes=eps), f)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)  # mkstemp's 0600 made a shared cache unreadable to others
     os.replace(tmp, path)
     return eps
 

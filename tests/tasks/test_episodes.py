@@ -78,15 +78,19 @@ def test_episode_feasibility_geometry():
         assert (e["kind"] in ("closed_fridge", "closed_cabinet")) == (e["difficulty"] == "hard")
 
 
-def test_corrupt_cache_is_regenerated(tmp_path):
+def test_corrupt_cache_is_regenerated(tmp_path, capsys):
     path = E.cache_path("eval", tmp_path)
     eps = E.load_episodes("eval", tmp_path)
     assert path.exists()
+    assert path.stat().st_mode & 0o044 == 0o044  # readable by others (mkstemp's 0600 was not)
     text = path.read_text()
     path.write_text(text[: len(text) // 2])  # truncated
     with pytest.raises(E.EpisodeFileError, match="unreadable or not JSON"):
         E.read_episode_file(path)
+    capsys.readouterr()
     assert E.load_episodes("eval", tmp_path) == eps
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("warning: ") and "regenerating it" in err
     data = json.loads(path.read_text())
     data["episodes"][0]["spawn"][0] += 1.0  # edited: checksum fails, never half-used
     path.write_text(json.dumps(data))
