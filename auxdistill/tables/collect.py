@@ -183,12 +183,29 @@ def _resolve(cfg: dict, value):
     return OmegaConf.create(cfg).variant  # e.g. a resolver; only the variant is ever resolved here
 
 
+NEEDED = ("sweep", "variant", "seed", "task", "aux", "method")  # what the tables read of a config
+_TOP_KEY = re.compile(r"^([A-Za-z_]\w*):", re.M)
+
+
+def _parse_config(text: str) -> dict:
+    """The NEEDED top-level entries of a composed config (Hydra writes one block per top-level
+    key: parsing only these keeps a 1,000-run scan fast), or the whole config where the variant
+    refers to another entry, or the text is not in that layout."""
+    starts = [(m.start(), m.group(1)) for m in _TOP_KEY.finditer(text)]
+    if not starts or starts[0][0] != 0:
+        return yaml.load(text, Loader=_LOADER)
+    blocks = {key: text[a:b] for (a, key), (b, _) in zip(starts, starts[1:] + [(len(text), "")])}
+    cfg = yaml.load("".join(blocks[k] for k in NEEDED if k in blocks), Loader=_LOADER) or {}
+    refs = {r.split(".")[0] for r in _REF.findall(str(cfg.get("variant", "")))}
+    return cfg if refs <= set(NEEDED) else yaml.load(text, Loader=_LOADER)
+
+
 def _load_config(run_dir: Path, reader: _Reader):
     path = run_dir / ".hydra" / "config.yaml"
     if not path.is_file():
         raise SkipRun("incomplete (no .hydra/config.yaml)")
     try:
-        cfg = yaml.load(reader.text(path), Loader=_LOADER)
+        cfg = _parse_config(reader.text(path))
         if not isinstance(cfg, dict):
             raise ValueError("not a mapping")
         sweep, variant, seed = (_resolve(cfg, cfg.get(k)) for k in ("sweep", "variant", "seed"))

@@ -1,0 +1,100 @@
+"""Times auxdistill-tables on a generated results tree of run directories (issue 20: a results
+folder of 1,000 runs must tabulate in seconds).
+
+    python scripts/bench_tables.py [--runs 1000] [--rows 150] [--keep DIR]
+
+The tree holds the paper's four tables' variants at 3 seeds, with spare runs (re-runs under
+results/runs/, failed and running jobs) up to --runs; each run has a full composed config, a
+status.json, an eval.json with both protocols and a metrics.jsonl of --rows updates (about
+200k CPU-scale steps). Prints the time of the scan alone and of the whole command (tables and
+figures)."""
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import random
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from omegaconf import OmegaConf  # noqa: E402
+
+from auxdistill.config.store import compose_config  # noqa: E402
+from auxdistill.tables.cli import TablesConfig, run  # noqa: E402
+from auxdistill.tables.collect import scan  # noqa: E402
+from auxdistill.tables.plan import sweep_plan  # noqa: E402
+from auxdistill.tables.specs import TABLES  # noqa: E402
+
+TASKS = ("rearrange", "pick", "place", "open_fridge", "open_cabinet", "pick_from_fridge")
+
+
+def _cells(rng):
+    return {s: {d: {"success": rng.random(), "picked": rng.random(), "opened": rng.random(),
+                    "placed": rng.random(), "failed": rng.random(), "wrong_pick": 0.0, "episodes": 100}
+                for d in ("all", "easy", "hard")} for s in ("train", "eval")}
+
+
+def _metrics(rng, rows: int) -> str:
+    out = io.StringIO()
+    for u in range(rows):
+        row = {"step": (u + 1) * 1536, "update": u + 1, "train/stage": 0}
+        for t in TASKS:
+            for k in ("success", "return", "picked", "failed", "wrong_pick"):
+                row[f"train/{k}/{t}"] = rng.random()
+            row[f"losses/value_mean/{t}"] = rng.random()
+        row.update({f"losses/{k}": rng.random() for k in ("policy", "value", "entropy", "distill", "total")})
+        row.update({"time/rollout_s": 1.0, "time/update_s": 1.0, "time/steps_per_s": 700.0, "train/lr": 3e-4})
+        out.write(json.dumps(row) + "\n")
+    return out.getvalue()
+
+
+def make_tree(root: Path, runs: int, rows: int) -> int:
+    rng = random.Random(0)
+    base = OmegaConf.to_container(compose_config([]))
+    jobs = [(spec.sweep, v, s) for spec in TABLES.values() for v in sweep_plan(spec.sweep).variants
+            for s in (0, 1, 2)]
+    made = 0
+    while made < runs:
+        sweep, variant, seed = jobs[made % len(jobs)]
+        spare = made >= len(jobs)
+        run_dir = (root / "runs" / sweep / variant / f"seed{seed}" / f"t{made}") if spare else root / sweep / variant / f"seed{seed}"
+        (run_dir / ".hydra").mkdir(parents=True)
+        cfg = dict(base, sweep=sweep, variant=variant, seed=seed)
+        (run_dir / ".hydra" / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.create(cfg)))
+        status = "completed" if not spare or made % 3 else rng.choice(["failed", "running"])
+        (run_dir / "status.json").write_text(json.dumps({"status": status, "error": None, "steps": 200_000}))
+        if status == "completed":
+            (run_dir / "eval.json").write_text(json.dumps({"step": 200_000, "checkpoint": "x", "policy": "stochastic",
+                                                           "results": _cells(rng), "results_deterministic": _cells(rng)}))
+        (run_dir / "metrics.jsonl").write_text(_metrics(rng, rows))
+        made += 1
+    return made
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=1000)
+    ap.add_argument("--rows", type=int, default=150)
+    ap.add_argument("--keep", type=Path, default=None, help="build the tree here and keep it")
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        root = args.keep or Path(tmp) / "results"
+        t0 = time.perf_counter()
+        n = make_tree(root, args.runs, args.rows)
+        print(f"generated {n} run directories ({args.rows} metrics rows each) in {time.perf_counter() - t0:.1f} s")
+        t0 = time.perf_counter()
+        found = scan(root)
+        print(f"scan: {len(found.runs)} usable runs, {len(found.attempts)} without numbers, "
+              f"{found.files_read} files read, {time.perf_counter() - t0:.2f} s")
+        t0 = time.perf_counter()
+        written = run(TablesConfig(results=str(root)), out=io.StringIO(), err=io.StringIO())
+        print(f"auxdistill-tables (tables and figures): {len(written)} files in {time.perf_counter() - t0:.2f} s")
+
+
+if __name__ == "__main__":
+    main()
