@@ -183,13 +183,13 @@ def test_cli_refuses_more_eval_episodes_than_the_fixed_lists_hold():
 
 def test_cli_names_a_misspelled_key():
     proc = run_cli("ppo.lrr=0.1")
-    assert proc.returncode != 0
-    assert "Key 'lrr' not in 'PPOConfig'" in proc.stderr
-    assert "Traceback" not in proc.stderr
+    assert proc.returncode == 2
+    assert proc.stderr.startswith("config error: ppo.lrr=0.1: 'lrr' is not a key of ppo (keys: clip,")
+    assert proc.stderr.count("\n") == 1
 
 
 def test_cli_names_an_unknown_group_option():
     proc = run_cli("method=fancy")
-    assert proc.returncode != 0
-    assert "Could not find 'method/fancy'" in proc.stderr
-    assert "auxdistill" in proc.stderr  # Hydra lists the available options
+    assert proc.returncode == 2
+    assert proc.stderr == ("config error: method=fancy is not an option of method "
+                           "(options: auxdistill, monolithic, no_distill, rl_curriculum)\n")
