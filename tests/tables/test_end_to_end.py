@@ -52,9 +52,11 @@ def _sweep_then_tables(tmp_path: Path, *extra: str):
     assert tables.returncode == 0, tables.stderr
     assert "warning" not in tables.stderr, tables.stderr
     md = (tmp_path / "results" / "tables" / "table4.md").read_text()
-    rows = [line for line in md.splitlines() if line.startswith("| λ=")]
-    assert [r.split(" | ")[0] for r in rows] == ["| λ=0.05", "| λ=0.1"]
-    assert all(r.count("(n=1)") == 6 for r in rows), rows
+    rows = {line.split(" | ")[0][2:]: line for line in md.splitlines() if line.startswith("| λ=")}
+    # every lambda of the sweep file has a row; the two not run are marked missing
+    assert list(rows) == ["λ=0.01", "λ=0.05", "λ=0.1", "λ=0.5", "λ=1.0"]
+    assert all(rows[k].count("(n=1)") == 6 for k in ("λ=0.05", "λ=0.1")), rows
+    assert all(rows[k].count("– (n=0, 1 missing)") == 6 for k in ("λ=0.01", "λ=0.5", "λ=1.0")), rows
     assert (tmp_path / "results" / "tables" / "table4.tex").is_file()
     figure = tmp_path / "results" / "figures" / "table4_lambda_main_success.png"
     assert figure.is_file() and figure.read_bytes().startswith(b"\x89PNG"), tables.stdout
