@@ -192,3 +192,10 @@ def test_the_scan_reads_a_fixed_number_of_files_per_run(tmp_path):
         return scan(root).files_read
 
     assert reads(10) == 30 and reads(40) == 120  # config, status, eval; metrics only for figures
+
+
+def test_a_fresh_clone_tabulates_without_warnings(capsys):
+    """The committed learning-benchmark folder (a metrics.jsonl of a run, no run directory) was
+    warned about as an incomplete run on every call."""
+    repo_results = Path(__file__).resolve().parents[2] / "results"
+    assert scan(repo_results).warnings == []
