@@ -110,6 +110,10 @@ def run_hydra_app(app: Callable, argv: Optional[Sequence[str]] = None) -> None:
     try:
         return app()
     except Exception as exc:  # noqa: BLE001 - config errors become one line; others propagate
+        if isinstance(exc, OSError):  # e.g. Hydra cannot create the run directory or its log
+            where = f" {exc.filename}" if exc.filename else ""
+            print(f"error: cannot write{where}: {exc.strerror or exc}", file=sys.stderr)
+            sys.exit(1)
         line = hydra_error_line(exc, argv)
         if line is None:
             raise

@@ -180,3 +180,11 @@ def test_checkpoint_errors_are_short_and_say_what_to_do(done_run, tmp_path):
     p = _train(run, ["scale.total_steps=288"])
     line = _one_line(p.stderr)
     assert len(line) - len(str(run)) < 200 and "remove it" in line
+
+
+def test_an_unwritable_results_folder_is_one_line(tmp_path):
+    blocker = tmp_path / "results"
+    blocker.write_text("a file where the results folder should be")
+    p = _train(blocker / "run")
+    assert p.returncode == 1
+    assert _one_line(p.stderr).startswith(f"error: cannot write {blocker / 'run'}")
