@@ -6,8 +6,8 @@ folder of 1,000 runs must tabulate in seconds).
 The tree holds the paper's four tables' variants at 3 seeds, with spare runs (re-runs under
 results/runs/, failed and running jobs) up to --runs; each run has a full composed config, a
 status.json, an eval.json with both protocols and a metrics.jsonl of --rows updates (about
-200k CPU-scale steps). Prints the time of the scan alone and of the whole command (tables and
-figures)."""
+200k CPU-scale steps). Prints the time of the scan alone, of the tables alone (figures=false) and
+of the whole command (tables and figures)."""
 from __future__ import annotations
 
 import argparse
@@ -91,6 +91,9 @@ def main() -> None:
         found = scan(root)
         print(f"scan: {len(found.runs)} usable runs, {len(found.attempts)} without numbers, "
               f"{found.files_read} files read, {time.perf_counter() - t0:.2f} s")
+        t0 = time.perf_counter()
+        written = run(TablesConfig(results=str(root), figures=False), out=io.StringIO(), err=io.StringIO())
+        print(f"auxdistill-tables figures=false: {len(written)} files in {time.perf_counter() - t0:.2f} s")
         t0 = time.perf_counter()
         written = run(TablesConfig(results=str(root)), out=io.StringIO(), err=io.StringIO())
         print(f"auxdistill-tables (tables and figures): {len(written)} files in {time.perf_counter() - t0:.2f} s")
