@@ -1,13 +1,15 @@
 """Times auxdistill-tables on a generated results tree of run directories (issue 20: a results
 folder of 1,000 runs must tabulate in seconds).
 
-    python scripts/bench_tables.py [--runs 1000] [--rows 150] [--keep DIR]
+    python scripts/bench_tables.py [--runs 1000] [--rows 150] [--keep DIR] [--tree DIR]
 
 The tree holds the paper's four tables' variants at 3 seeds, with spare runs (re-runs under
 results/runs/, failed and running jobs) up to --runs; each run has a full composed config, a
 status.json, an eval.json with both protocols and a metrics.jsonl of --rows updates (about
 200k CPU-scale steps). Prints the time of the scan alone, of the tables alone (figures=false) and
-of the whole command (tables and figures)."""
+of the whole command (tables and figures), each as wall-clock and CPU seconds (on a shared machine the CPU time is the
+comparable number). --tree times an existing tree (e.g. one kept with --keep) without
+generating one."""
 from __future__ import annotations
 
 import argparse
@@ -81,22 +83,26 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=1000)
     ap.add_argument("--rows", type=int, default=150)
     ap.add_argument("--keep", type=Path, default=None, help="build the tree here and keep it")
+    ap.add_argument("--tree", type=Path, default=None, help="time this existing tree instead")
     args = ap.parse_args()
+
+    def timed(label, fn):
+        w, c = time.perf_counter(), time.process_time()
+        value = fn()
+        print(f"{label}: {time.perf_counter() - w:.2f} s wall, {time.process_time() - c:.2f} s CPU")
+        return value
+
     with tempfile.TemporaryDirectory() as tmp:
-        root = args.keep or Path(tmp) / "results"
-        t0 = time.perf_counter()
-        n = make_tree(root, args.runs, args.rows)
-        print(f"generated {n} run directories ({args.rows} metrics rows each) in {time.perf_counter() - t0:.1f} s")
-        t0 = time.perf_counter()
-        found = scan(root)
-        print(f"scan: {len(found.runs)} usable runs, {len(found.attempts)} without numbers, "
-              f"{found.files_read} files read, {time.perf_counter() - t0:.2f} s")
-        t0 = time.perf_counter()
-        written = run(TablesConfig(results=str(root), figures=False), out=io.StringIO(), err=io.StringIO())
-        print(f"auxdistill-tables figures=false: {len(written)} files in {time.perf_counter() - t0:.2f} s")
-        t0 = time.perf_counter()
-        written = run(TablesConfig(results=str(root)), out=io.StringIO(), err=io.StringIO())
-        print(f"auxdistill-tables (tables and figures): {len(written)} files in {time.perf_counter() - t0:.2f} s")
+        root = args.tree or args.keep or Path(tmp) / "results"
+        if args.tree is None:
+            timed(f"generating {args.runs} run directories ({args.rows} metrics rows each)",
+                      lambda: make_tree(root, args.runs, args.rows))
+        found = timed("scan", lambda: scan(root))
+        print(f"  {len(found.runs)} usable runs, {len(found.attempts)} without numbers, {found.files_read} files read")
+        for label, figures in (("auxdistill-tables figures=false", False), ("auxdistill-tables", True)):
+            written = timed(label, lambda: run(TablesConfig(results=str(root), figures=figures),
+                                               out=io.StringIO(), err=io.StringIO()))
+            print(f"  {len(written)} files written")
 
 
 if __name__ == "__main__":
