@@ -40,10 +40,14 @@ def save_checkpoint(path: str | Path, payload: dict) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    torch.save({"format": FORMAT, **payload}, tmp)
-    with open(tmp, "rb") as f:
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    try:
+        torch.save({"format": FORMAT, **payload}, tmp)
+        with open(tmp, "rb") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)  # a full disk (or a kill signal) leaves the last checkpoint and no temp file
+        raise
     return path
 
 
@@ -62,8 +66,9 @@ def load_checkpoint(path: str | Path, map_location="cpu", required=REQUIRED) -> 
     try:
         data = torch.load(p, map_location=map_location, weights_only=False)
     except Exception as exc:  # truncated zip, pickling garbage, ...
-        raise CheckpointError(f"checkpoint {p} is corrupt or unreadable "
-                              f"({type(exc).__name__}: {exc}); not restarting silently") from exc
+        reason = (str(exc).strip().splitlines() or [""])[0][:80]
+        raise CheckpointError(f"checkpoint {p} is corrupt or unreadable ({type(exc).__name__}: {reason}); "
+                              f"remove it to start over, or resume from another") from exc
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise CheckpointError(f"checkpoint {p} is not an {FORMAT} file")
     missing = [k for k in required if k not in data]

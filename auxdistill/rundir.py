@@ -21,7 +21,7 @@ import traceback
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterator, Optional, Tuple, Type, Union
+from typing import Any, Callable, Iterator, Optional, Tuple, Type, Union
 
 STATUS_FILE = "status.json"
 # The per-episode flags an eval.json cell averages (auxdistill.evaluate.summarize), beside its
@@ -29,6 +29,12 @@ STATUS_FILE = "status.json"
 # wrong pick); wrong_pick: a grip at a Category Pick distractor.
 EPISODE_RATES = ("success", "picked", "opened", "placed", "failed", "wrong_pick")
 RUNNING, COMPLETED, FAILED = "running", "completed", "failed"
+# eval.json holds two evaluation protocols (docs/run_directory.md): "results" the sampled actions,
+# their noise seeded from the episode (the paper's protocol, habitat-baselines' deterministic=False;
+# what the tables show), "results_deterministic" the action mean. A file written before both were
+# kept holds one protocol under "results", named by "policy" (absent: deterministic).
+STOCHASTIC, DETERMINISTIC = "stochastic", "deterministic"
+PROTOCOLS = (STOCHASTIC, DETERMINISTIC)
 STATUSES = (RUNNING, COMPLETED, FAILED)
 
 log = logging.getLogger(__name__)
@@ -40,16 +46,80 @@ def write_json_atomic(path: PathLike, obj: Any) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_text(json.dumps(obj, indent=1) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
+    try:
+        tmp.write_text(json.dumps(obj, indent=1) + "\n", encoding="utf-8")
+        os.replace(tmp, path)
+    except OSError:
+        tmp.unlink(missing_ok=True)  # a full disk or a lost permission leaves no temp file behind
+        raise
+
+
+def eval_protocols(data: dict) -> dict:
+    """protocol -> that protocol's results object as an eval.json stores it (not validated), for
+    current and older files."""
+    out = {}
+    if "results" in data:
+        out[data.get("policy", DETERMINISTIC)] = data["results"]
+    if "results_deterministic" in data:
+        out[DETERMINISTIC] = data["results_deterministic"]
+    return out
+
+
+def eval_file(by_protocol: dict, **head) -> dict:
+    """The eval.json object for protocol -> results (the inverse of eval_protocols)."""
+    if STOCHASTIC in by_protocol:
+        data = {**head, "policy": STOCHASTIC, "results": by_protocol[STOCHASTIC]}
+        if DETERMINISTIC in by_protocol:
+            data["results_deterministic"] = by_protocol[DETERMINISTIC]
+        return data
+    return {**head, "policy": DETERMINISTIC, "results": by_protocol.get(DETERMINISTIC, {})}
 
 
 def write_status(run_dir: PathLike, status: str, error: Optional[str] = None, steps: int = 0) -> None:
     if status not in STATUSES:
         raise ValueError(f"status={status!r} is not one of {', '.join(STATUSES)}")
-    write_json_atomic(
-        Path(run_dir) / STATUS_FILE, {"status": status, "error": error, "steps": int(steps)}
-    )
+    path = Path(run_dir) / STATUS_FILE
+    data = {"status": status, "error": error, "steps": int(steps)}
+    try:
+        write_json_atomic(path, data)
+    except OSError:
+        if status == RUNNING or not path.is_file():
+            raise
+        # A full disk has no room for a second file: overwrite status.json in place (truncating it
+        # frees its blocks), so that a failure is still recorded.
+        path.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
+
+
+def remove_unused_run_dir(run_dir: PathLike, stop_at: Optional[PathLike] = None) -> bool:
+    """Removes a run directory that holds only what Hydra writes before the job starts (.hydra/
+    and train.log), then its parents left empty, up to stop_at (default: the working directory);
+    True when it was removed. A directory holding anything else (a run) is left alone."""
+    run_dir = Path(run_dir).absolute()
+    if not run_dir.is_dir():
+        return False
+    hydra_files = {"config.yaml", "hydra.yaml", "overrides.yaml"}
+    for entry in run_dir.iterdir():
+        if entry.name == ".hydra" and entry.is_dir() and {e.name for e in entry.iterdir()} <= hydra_files:
+            continue
+        if entry.name.endswith(".log") and entry.is_file():
+            continue
+        return False
+    for entry in run_dir.iterdir():
+        if entry.is_dir():
+            for f in entry.iterdir():
+                f.unlink()
+            entry.rmdir()
+        else:
+            entry.unlink()
+    stop = Path(stop_at or Path.cwd()).absolute()
+    folder = run_dir
+    while folder != stop and stop in folder.parents:
+        try:
+            folder.rmdir()
+        except OSError:  # not empty: someone else's
+            break
+        folder = folder.parent
+    return True
 
 
 class StatusError(ValueError):
@@ -90,6 +160,10 @@ class RunStatus:
     steps: int = 0
     failed: bool = False
     error: Optional[str] = None
+    progress: Optional[Callable[[], int]] = None  # the steps made so far (e.g. the runner's, resumed ones included)
+
+    def current_steps(self) -> int:
+        return int(self.progress()) if self.progress is not None else self.steps
 
     def update(self, steps: int) -> None:
         """Rewrites status.json as running with the current step count."""
@@ -97,8 +171,15 @@ class RunStatus:
         write_status(self.run_dir, RUNNING, steps=self.steps)
 
 
+ERROR_CHARS = 300
+
+
 def format_error(exc: BaseException) -> str:
-    return f"{type(exc).__name__}: {exc}".strip()
+    """An exception as one short line (status.json, the tables' warnings): its first line, cut at
+    ERROR_CHARS (torch's distribution errors carry whole tensor dumps)."""
+    text = str(exc).strip()
+    line = f"{type(exc).__name__}: {text.splitlines()[0] if text else ''}".strip().rstrip(":")
+    return line if len(line) <= ERROR_CHARS else line[: ERROR_CHARS - 3] + "..."
 
 
 @contextmanager
@@ -117,7 +198,7 @@ def record_status(run_dir: PathLike, reraise: Optional[bool] = None,
         yield handle
     except Exception as exc:  # noqa: BLE001 - recorded, then re-raised or reported
         handle.failed, handle.error = True, format_error(exc)
-        write_status(handle.run_dir, FAILED, handle.error, handle.steps)
+        write_status(handle.run_dir, FAILED, handle.error, handle.current_steps())
         if reraise if reraise is not None else not is_multirun():
             raise
         if not isinstance(exc, explained):
@@ -125,10 +206,10 @@ def record_status(run_dir: PathLike, reraise: Optional[bool] = None,
                       "".join(traceback.format_exception(exc)))
         print(f"run {handle.run_dir} failed: {handle.error}", file=sys.stderr)
     except BaseException as exc:
-        write_status(handle.run_dir, FAILED, format_error(exc) or type(exc).__name__, handle.steps)
+        write_status(handle.run_dir, FAILED, format_error(exc) or type(exc).__name__, handle.current_steps())
         raise
     else:
-        write_status(handle.run_dir, COMPLETED, None, handle.steps)
+        write_status(handle.run_dir, COMPLETED, None, handle.current_steps())
 
 
 try:  # the callback needs Hydra; the status helpers above do not
@@ -155,15 +236,21 @@ class StatusCallback(Callback):  # type: ignore[misc]
             write_status(run_dir, FAILED, error, current.get("steps", 0))
 
     def on_multirun_end(self, config: Any, **kwargs: Any) -> None:
-        sweep_dir = Path(config.hydra.sweep.dir)
-        failed = []
-        for path in sorted(sweep_dir.rglob(STATUS_FILE)):
-            try:
-                status = read_status(path.parent)
-            except StatusError:
-                continue
-            if status["status"] == FAILED:
-                failed.append(f"  {path.parent}: {status['error']}")
-        if failed:
-            print(f"{len(failed)} job(s) of the sweep in {sweep_dir} failed:", file=sys.stderr)
-            print("\n".join(failed), file=sys.stderr)
+        """One line per failed job, then exit status 1 (after every job ran). With Hydra's own
+        launchers (not the guarded ones of conf/hydra/launcher/) the failures are read from the
+        sweep's status.json files."""
+        from auxdistill import multirun
+
+        if multirun.FAILURES is None:
+            sweep_dir = Path(config.hydra.sweep.dir).absolute()
+            multirun.FAILURES = []
+            for path in sorted(sweep_dir.rglob(STATUS_FILE)):
+                try:
+                    status = read_status(path.parent)
+                except StatusError:
+                    continue
+                if status["status"] == FAILED:
+                    multirun.FAILURES.append(multirun.JobFailed(str(path.parent), str(status["error"])))
+        code = multirun.report()
+        if code:
+            sys.exit(code)
