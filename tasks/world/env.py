@@ -12,6 +12,7 @@ from typing import Any, Optional, Sequence
 import numpy as np
 import sapien
 import torch
+from gymnasium.utils import seeding
 
 from mani_skill.agents.robots.fetch.fetch import FETCH_WHEELS_COLLISION_BIT
 from mani_skill.envs.sapien_env import BaseEnv
@@ -28,7 +29,8 @@ from tasks import layout as L
 from tasks.layout import into_frame, wrap_angle
 from tasks.objects import CATEGORIES
 from tasks.world.grasp import GRASP_DIST, HANDLE_COLLISION_BIT, SuctionGrasp
-from tasks.world.robot import ARM_REST, EE_REST_BASE, GRIPPER_LINKS, HEAD_TILT, MAX_ARM_STEP, TORSO, SuctionFetch
+from tasks.world.robot import (ARM_REST, CONTROL_MODES, EE_REST_BASE, GRIPPER_LINKS, HEAD_TILT, MAX_ARM_STEP,
+                               REFUSED_FETCH_MODES, SUCTION_CTRL, TORSO, SuctionFetch)
 from tasks.world.scene import (LayoutGeometry, build_cabinet, build_fridge, build_goal_marker, build_object,
                                build_static)
 from tasks.world.state import WorldState
@@ -88,9 +90,11 @@ class FetchHomeEnv(SuctionGrasp, WorldState, BaseEnv):
             kwargs["render_backend"] = "sapien_cpu"
         if obs_mode is not None and obs_mode not in OBS_MODES:
             raise ValueError(f"unknown obs_mode {obs_mode!r}: expected one of {OBS_MODES}")
-        if control_mode not in (None, "suction_ctrl"):
-            raise ValueError(f"unknown control_mode {control_mode!r}: this env only supports 'suction_ctrl' "
-                             "(10-D action: 7 arm deltas, base forward, base yaw, grip)")
+        control_mode = SUCTION_CTRL if control_mode is None else control_mode
+        if control_mode not in CONTROL_MODES:
+            why = f"this world cannot run it: {REFUSED_FETCH_MODES[control_mode]}" \
+                if control_mode in REFUSED_FETCH_MODES else "unknown"
+            raise ValueError(f"control_mode {control_mode!r} ({why}): expected one of {CONTROL_MODES}")
         if not isinstance(camera_size, int) or camera_size < 8:
             raise ValueError(f"camera_size must be an int >= 8, got {camera_size!r}")
         if target_frame not in TARGET_FRAMES:
@@ -149,12 +153,13 @@ class FetchHomeEnv(SuctionGrasp, WorldState, BaseEnv):
         if self._freezes_gc:
             gc.freeze()
         super().__init__(*args, robot_uids=robot_uids, num_envs=num_envs, reconfiguration_freq=reconfiguration_freq,
-                         control_mode="suction_ctrl", obs_mode=obs_mode, **kwargs)
-        import gymnasium as gym
-        from gymnasium.vector.utils import batch_space
-        self.single_action_space = gym.spaces.Box(-1.0, 1.0, (10,), np.float32)
-        self.action_space = batch_space(self.single_action_space, n=self.num_envs) if self.num_envs > 1 \
-            else self.single_action_space
+                         control_mode=control_mode, obs_mode=obs_mode, **kwargs)
+        if control_mode == SUCTION_CTRL:  # the 10-D action; Fetch's modes keep the agent's own space
+            import gymnasium as gym
+            from gymnasium.vector.utils import batch_space
+            self.single_action_space = gym.spaces.Box(-1.0, 1.0, (10,), np.float32)
+            self.action_space = batch_space(self.single_action_space, n=self.num_envs) if self.num_envs > 1 \
+                else self.single_action_space
 
     # ------------------------------------------------------------------------------------------
     @property
@@ -322,6 +327,8 @@ class FetchHomeEnv(SuctionGrasp, WorldState, BaseEnv):
         return zlib.crc32(f"{self.split}/{self._spec_of(env).name}/{ep['id']}".encode()) % 2**31
 
     def reset(self, seed=None, options=None):
+        if seed is not None:
+            self._seed_np_random(seed)
         options = dict(options) if options else {}
         if "episode_index" in options:  # positions in episode_list(): a fixed, ordered episode set
             if "episodes" in options:
@@ -350,11 +357,24 @@ class FetchHomeEnv(SuctionGrasp, WorldState, BaseEnv):
         info.update(self.get_info())
         return obs, info
 
+    def _seed_np_random(self, seed) -> None:
+        """Seed gymnasium's `np_random` as gymnasium.Env.reset does (ManiSkill's reset never does;
+        gymnasium's env checker requires it). A list of per-sub-env seeds seeds it as one sequence."""
+        if isinstance(seed, (int, np.integer)):
+            self._np_random, self._np_random_seed = seeding.np_random(int(seed))
+        else:
+            self._np_random = np.random.Generator(np.random.PCG64(np.random.SeedSequence([int(s) for s in seed])))
+            self._np_random_seed = -1  # gymnasium's marker for a generator not seeded from one int
+
     def _controller_targets(self) -> dict:
         """Copies of the accumulated joint targets of the controllers (the arm's use_target)."""
         subs = getattr(self.agent.controller, "controllers", {})
-        return {(name, attr): getattr(c, attr).clone() for name, c in subs.items()
+        kept = {(name, attr): getattr(c, attr).clone() for name, c in subs.items()
                 for attr in ("_start_qpos", "_target_qpos") if isinstance(getattr(c, attr, None), torch.Tensor)}
+        # the ee controllers' accumulated target pose (Fetch's pd_ee_target_* modes)
+        kept.update({(name, "_target_pose"): c._target_pose.raw_pose.clone() for name, c in subs.items()
+                     if isinstance(getattr(c, "_target_pose", None), Pose)})
+        return kept
 
     def _restore_controller_targets(self, kept: dict, env_idx) -> None:
         """ManiSkill's partial reset ends by resetting every controller of every sub-env (its reset
@@ -365,7 +385,7 @@ class FetchHomeEnv(SuctionGrasp, WorldState, BaseEnv):
         subs = self.agent.controller.controllers
         for (name, attr), old in kept.items():
             cur = getattr(subs[name], attr)
-            cur[running] = old[running]
+            (cur.raw_pose if attr == "_target_pose" else cur)[running] = old[running]
 
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
         idx = env_idx.cpu().numpy().tolist()
@@ -468,6 +488,8 @@ class FetchHomeEnv(SuctionGrasp, WorldState, BaseEnv):
     def _step_action(self, action):
         if action is None:
             return super()._step_action(None)
+        if self.control_mode != SUCTION_CTRL:
+            return self._step_fetch_action(action)
         a = torch.as_tensor(np.asarray(action) if not isinstance(action, torch.Tensor) else action,
                             dtype=torch.float32, device=self.device)
         if a.ndim == 1:
@@ -487,6 +509,20 @@ class FetchHomeEnv(SuctionGrasp, WorldState, BaseEnv):
         full[:, 12] = a[:, 8]
         super()._step_action(full)
         self._update_grasp(a[:, 9])
+        self._update_progress()
+        return a
+
+    def _step_fetch_action(self, action):
+        """An action of one of ManiSkill's Fetch modes: Fetch's own controllers take all of it (arm,
+        fingers, head, torso, base, as on stock Fetch); the gripper dimension also drives the suction
+        grasp: commanding the fingers closed (< 0; 1 opens them, -1 closes them) grips."""
+        width = self.single_action_space.shape[0]
+        if not isinstance(action, dict) and np.shape(action)[-1:] != (width,):
+            raise ValueError(f"action must have {width} entries in control_mode {self.control_mode!r} "
+                             f"({self.agent.controller.action_mapping}), got shape {tuple(np.shape(action))}")
+        a = super()._step_action(action)  # batched [B, D]
+        start, _ = self.agent.controller.action_mapping["gripper"]
+        self._update_grasp(-a[:, start].to(self.device).float())
         self._update_progress()
         return a
 

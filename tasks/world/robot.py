@@ -1,6 +1,6 @@
-"""The world's robot: ManiSkill's Fetch as `fetch_suction` (one head camera, the `suction_ctrl`
-controller with joint targets clamped to the limits) and its fixed body configuration (torso, head
-tilt, arm rest pose)."""
+"""The world's robot: ManiSkill's Fetch as `fetch_suction` (one head camera; the world's own
+`suction_ctrl` controller, with joint targets clamped to the limits, beside every control mode of
+ManiSkill's Fetch, unchanged) and its start configuration (torso, head tilt, arm rest pose)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -25,6 +25,19 @@ BASE_YAW_SCALE = 1.5
 # The arm controller's largest joint step per control step (rad); the env scales the policy's arm
 # action to its own `arm_step` (<= this), so one controller serves every step size.
 MAX_ARM_STEP = 0.1
+# The world's own controller and action (the paper's 10-D action; tasks/world/__init__.py).
+SUCTION_CTRL = "suction_ctrl"
+# The control modes of ManiSkill's Fetch (mani_skill/agents/robots/fetch/fetch.py) that the world
+# runs, with Fetch's own controllers, ranges and action layouts (tests/tasks/test_control_modes.py).
+FETCH_MODES = ("pd_joint_delta_pos", "pd_joint_pos", "pd_ee_delta_pos", "pd_ee_delta_pose", "pd_joint_target_delta_pos",
+               "pd_ee_target_delta_pos", "pd_ee_target_delta_pose", "pd_joint_vel", "pd_joint_delta_pos_vel",
+               "pd_joint_delta_pos_stiff_body")
+# Fetch's other modes, which fail on stock Fetch too (mani-skill 3.0.1), so the world refuses them.
+REFUSED_FETCH_MODES = {
+    "pd_ee_delta_pose_align": "its 'ee_align' frame raises in ManiSkill's PDEEPoseController.compute_target_pose",
+    "pd_joint_pos_vel": "it scales [-1, 1] to the joint limits, infinite for Fetch's roll joints, so targets are NaN",
+}
+CONTROL_MODES = (SUCTION_CTRL,) + FETCH_MODES
 GRIPPER_LINKS = ("gripper_link", "l_gripper_finger_link", "r_gripper_finger_link", "wrist_roll_link")
 
 
@@ -52,8 +65,9 @@ class ClampedDeltaJointPosControllerConfig(PDJointPosControllerConfig):
 
 @register_agent()
 class SuctionFetch(Fetch):
-    """ManiSkill's Fetch with one head camera and the `suction_ctrl` controller (arm target-delta
-    joint PD, open fingers, torso/head at absolute targets, base forward/yaw velocity)."""
+    """ManiSkill's Fetch with one head camera, the `suction_ctrl` controller (arm target-delta joint
+    PD, open fingers, torso/head at absolute targets, base forward/yaw velocity) and Fetch's own
+    control modes (FETCH_MODES)."""
 
     uid = "fetch_suction"
     camera_size = 64
@@ -75,4 +89,5 @@ class SuctionFetch(Fetch):
         body = PDJointPosControllerConfig(self.body_joint_names, None, None, 1e5, 1e4, 1e5, normalize_action=False)
         base = PDBaseForwardVelControllerConfig(self.base_joint_names, lower=[-1, -BASE_YAW_SCALE],
                                                 upper=[1, BASE_YAW_SCALE], damping=1000, force_limit=500)
-        return dict(suction_ctrl=dict(arm=arm, gripper=grip, body=body, base=base))  # built fresh each call
+        fetch = super()._controller_configs  # Fetch's modes, a fresh copy each call
+        return {SUCTION_CTRL: dict(arm=arm, gripper=grip, body=body, base=base), **{m: fetch[m] for m in FETCH_MODES}}
