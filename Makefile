@@ -25,6 +25,8 @@ $(INSTALLED): pyproject.toml constraints.txt
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --disable-pip-version-check "$(TORCH_SPEC)"
 	$(BIN)/python -m pip install -q --disable-pip-version-check -c constraints.txt -e ".[dev]"
+	@# gymnasium >= 1.0 reads no plugin entry points: a startup hook registers the env ids instead
+	$(BIN)/python -m tasks.registration --install-startup-hook
 	@touch $@
 
 # Installs Mesa lavapipe (CPU Vulkan) when SAPIEN cannot render and apt is usable as root.

@@ -80,11 +80,11 @@ from functools import lru_cache
 
 import numpy as np
 import torch
-from mani_skill.utils.registration import register_env
 
 from tasks import episodes as E
 from tasks import layout as L
 from tasks import specs as S
+from tasks.registration import register_world_env
 from tasks.world import FetchHomeEnv
 
 AUX_EPISODES_VERSION = 1
@@ -462,35 +462,35 @@ class _SingleTaskEnv(FetchHomeEnv):
         super().__init__(*args, **kwargs)
 
 
-@register_env("FetchPick-v0", max_episode_steps=700)
+@register_world_env("FetchPick-v0")
 class FetchPickEnv(_SingleTaskEnv):
     """Aux task Pick (see tasks/aux_tasks.py)."""
 
     default_task = "pick"
 
 
-@register_env("FetchPlace-v0", max_episode_steps=700)
+@register_world_env("FetchPlace-v0")
 class FetchPlaceEnv(_SingleTaskEnv):
     """Aux task Place (see tasks/aux_tasks.py)."""
 
     default_task = "place"
 
 
-@register_env("FetchOpenFridge-v0", max_episode_steps=600)
+@register_world_env("FetchOpenFridge-v0")
 class FetchOpenFridgeEnv(_SingleTaskEnv):
     """Aux task Open-Fridge (see tasks/aux_tasks.py)."""
 
     default_task = "open_fridge"
 
 
-@register_env("FetchOpenCabinet-v0", max_episode_steps=600)
+@register_world_env("FetchOpenCabinet-v0")
 class FetchOpenCabinetEnv(_SingleTaskEnv):
     """Aux task Open-Cabinet (see tasks/aux_tasks.py)."""
 
     default_task = "open_cabinet"
 
 
-@register_env("FetchPickFromFridge-v0", max_episode_steps=700)
+@register_world_env("FetchPickFromFridge-v0")
 class FetchPickFromFridgeEnv(_SingleTaskEnv):
     """Aux task Pick from Fridge (see tasks/aux_tasks.py)."""
 

@@ -52,12 +52,12 @@ from typing import Optional, Sequence
 import numpy as np
 import sapien
 import torch
-from mani_skill.utils.registration import register_env
 from mani_skill.utils.structs import Actor, Pose
 
 import tasks.aux_tasks  # noqa: F401  (the category / coordinate pick specs)
 from tasks import layout as L
 from tasks.objects import CATEGORIES, NUM_CATEGORIES
+from tasks.registration import register_world_env
 from tasks.world import GRASP_DIST, FetchHomeEnv, STATE_DIM
 from tasks.world.scene import object_builder
 
@@ -236,14 +236,14 @@ class FetchCategoryPickEnv(FetchHomeEnv):
         return out
 
 
-@register_env("FetchCategoryPick-v0", max_episode_steps=700)
+@register_world_env("FetchCategoryPick-v0")
 class FetchCategoryPickTaskEnv(FetchCategoryPickEnv):
     """Main task of Table 3: pick the object of the one-hot category (RGB, distractors)."""
 
     default_task = "category_pick"
 
 
-@register_env("FetchCoordinatePick-v0", max_episode_steps=700)
+@register_world_env("FetchCoordinatePick-v0")
 class FetchCoordinatePickEnv(FetchCategoryPickEnv):
     """Category Pick's auxiliary twin: the same scenes, with the coordinate sensor."""
 

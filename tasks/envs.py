@@ -1,16 +1,18 @@
-"""Registers the world's environments with ManiSkill (`import tasks.envs`, then gym.make(...)).
+"""Registers the world's environments with ManiSkill and gymnasium (`import tasks.envs`, then
+gym.make(...)); tasks/registration.py also registers the ids without this import, in any process.
 
 Kept out of tasks/__init__.py so that `tasks.catalog` stays import-light.
 """
 from __future__ import annotations
 
-from mani_skill.utils.registration import REGISTERED_ENVS, register_env
+from mani_skill.utils.registration import REGISTERED_ENVS
 
 from tasks import episodes as E
+from tasks.registration import register_world_env
 from tasks.world import FetchHomeEnv
 
 
-@register_env("FetchRearrange-v0", max_episode_steps=1500)
+@register_world_env("FetchRearrange-v0")
 class FetchRearrangeEnv(FetchHomeEnv):
     """Main task (paper: Object-Rearrangement). kwargs: split, difficulty, receptacles, camera_size,
     force_threshold, num_tasks_max, onehot_index, data_dir, plus ManiSkill's standard kwargs."""
@@ -23,7 +25,7 @@ class FetchRearrangeEnv(FetchHomeEnv):
         super().__init__(*args, **kwargs)
 
 
-@register_env("FetchHome-v0", max_episode_steps=1500)
+@register_world_env("FetchHome-v0")
 class FetchHomeMixEnv(FetchHomeEnv):
     """The world with any task mix: task_names=[...] (one per sub-scene, or one for all)."""
 

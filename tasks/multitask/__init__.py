@@ -103,7 +103,7 @@ __all__ = ["MULTITASK_ENV_ID", "WORLD_MIX_ENV_ID", "OBS_MODES", "SIM_BACKENDS", 
            "episode_seed", "register_obs_adapter", "generic_contract_obs", "resolve_obs_adapter",
            "import_registrations", "env_make_kwargs", "make_multitask_env"]
 
-MULTITASK_ENV_ID = "FetchMultiTask-v0"
+from tasks.catalog import MULTITASK_ENV_ID  # noqa: E402
 OBS_MODES = ("state", "depth", "rgb", "rgbd")
 SIM_BACKENDS = ("physx_cpu", "physx_cuda")
 

@@ -13,10 +13,36 @@ ManiSkill's own scene builders do), so physx_cuda batched views work. The fridge
 carry a stiff PD drive whose target is latched, so they never move on their own (settled); holding
 a handle moves the drive target.
 
-Robot and action: the env's action space is 10-D in [-1, 1]: 7 arm joint deltas (x 0.1 rad, on a
-target-accumulating PD controller so the arm does not sag), base forward velocity (x 1 m/s), base
-yaw rate (x 1.5 rad/s), grip. It is expanded to the 13-D `suction_ctrl` controller of the
-`fetch_suction` agent (torso and head held at fixed absolute targets, the fingers open).
+Robot and action (`control_mode`): the default, `suction_ctrl`, is the paper's 10-D action in
+[-1, 1]: 7 arm joint deltas (x `arm_step` rad, default 0.05, on a target-accumulating PD controller
+whose target is clamped to the joint limits, so the arm neither sags nor winds up), base forward
+velocity (x 1 m/s), base yaw rate (x 1.5 rad/s), grip (> 0 grips). It is expanded to the 13-D
+`suction_ctrl` controller of the `fetch_suction` agent (torso and head held at their start targets,
+the fingers open).
+Every control mode of ManiSkill's Fetch also runs (tasks.world.robot.FETCH_MODES), with Fetch's own
+controllers, ranges and action layout [arm | gripper | head pan, head tilt, torso | base forward,
+base yaw], as on stock Fetch envs (`arm_step` and the clamp are suction_ctrl's only):
+  pd_joint_delta_pos, pd_joint_target_delta_pos, pd_joint_delta_pos_stiff_body: 13-D, arm 7 joint
+      deltas (x 0.1 rad; the target variant accumulates its target; stiff_body takes head/torso as
+      absolute positions, unnormalised);
+  pd_joint_pos: 13-D, arm 7 absolute joint positions (rad, unnormalised, bounded by the joint limits);
+  pd_joint_vel: 13-D, arm 7 joint velocities (x 1 rad/s);  pd_joint_delta_pos_vel: 20-D, arm 7 joint
+      deltas (x 0.1 rad) + 7 joint velocities;
+  pd_ee_delta_pos / pd_ee_target_delta_pos: 9-D, arm = ee position delta (x 0.1 m, in the arm's root
+      frame); pd_ee_delta_pose / pd_ee_target_delta_pose: 12-D, ee position delta (x 0.1 m) + rotation
+      delta (x 0.1 rad).
+  In all of them the gripper dimension is Fetch's finger target (1 open, -1 closed) and also drives
+  the suction grasp: below 0 (the fingers closing) grips, >= 0 releases, by the same rules as
+  suction_ctrl's grip. Head and torso are Fetch's body deltas (x 0.1 rad / m per step; the torso
+  stays within its 0..0.386 m range): they move, and the head camera moves with the head; every
+  episode still starts at TORSO / HEAD_TILT, and the ee's rest point (EE_REST_BASE, measured at
+  TORSO) stays fixed in the base frame, so a raised torso moves the ee away from it. Base: forward
+  velocity (x 1 m/s) and yaw rate (x 3.14 rad/s), Fetch's ranges. The observation is the same in
+  every mode (below).
+  Fetch's other two modes are refused, as they fail on stock Fetch too (mani-skill 3.0.1):
+  pd_ee_delta_pose_align (its frame raises in ManiSkill's controller) and pd_joint_pos_vel (its
+  normalised positions span Fetch's infinite roll-joint limits: NaN targets). An unknown or refused
+  mode raises one line naming the accepted ones.
 
 Suction grasp: see tasks/world/grasp.py. In short, grip > 0 attaches the ee to the object or a
 handle within GRASP_DIST (0.15 m), never to an object enclosed behind a closed door or drawer; a
@@ -38,13 +64,13 @@ GPU (num_envs > 1) the default is 0 (layouts fixed for the run, one per sub-scen
 
 Physics: sim 60 Hz, control 20 Hz (3 substeps; SIM_FREQ / CONTROL_FREQ).
 
-kwargs (besides ManiSkill's num_envs, obs_mode, control_mode (only "suction_ctrl"), reward_mode,
+kwargs (besides ManiSkill's num_envs, obs_mode, control_mode (see above), reward_mode,
 render_mode, sim_backend, reconfiguration_freq, sensor_configs, ...): task_names, split ("train" |
 "eval"), difficulty ("easy" | "hard" | "all"), receptacles (subset of the object receptacles, or
 None), kinds (subset of the episode kinds of tasks.episodes.KINDS, or None), camera_size (head
 camera resolution, default 64), force_threshold (newtons; "auto" = 30 kN on the train split and
 none on eval, as in the paper; None disables), target_frame ("ee" | "start" | "base", the frame of
-the target vectors in the state, see Observations), arm_step (rad per control step at arm action 1,
+the target vectors in the state, see Observations), arm_step (suction_ctrl's rad per control step at arm action 1,
 default 0.05, at most 0.1; the arm's joint targets are clamped to the joint limits), release_rule
 ("habitat": pick tasks keep a held object, place / rearrange release it only within 0.15 m of the
 goal; "free": any grip <= 0 releases), open_reward ("reference" | "paper", the Open tasks' reward;
