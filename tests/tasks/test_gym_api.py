@@ -117,9 +117,11 @@ CLIENT_LOOP = """
     """
 
 
+@pytest.mark.slow
 def test_a_standard_client_loop_runs_every_id_in_a_fresh_process():
     """AsyncVectorEnv (forkserver) over CPUGymWrapper, ManiSkill's standard kwargs, 2 envs x 100
-    random steps per id, in a process that imports gymnasium and mani_skill only."""
+    random steps per id, in a process that imports gymnasium and mani_skill only. Slow: 27 env
+    builds (AsyncVectorEnv builds one in the parent and one per worker)."""
     ids = sorted(MAX_EPISODE_STEPS)
     code = textwrap.dedent(CLIENT_LOOP).replace("STEPS", "100")
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
