@@ -19,7 +19,7 @@ whose target is clamped to the joint limits, so the arm neither sags nor winds u
 velocity (x 1 m/s), base yaw rate (x 1.5 rad/s), grip (> 0 grips). It is expanded to the 13-D
 `suction_ctrl` controller of the `fetch_suction` agent (torso and head held at their start targets,
 the fingers open).
-Every control mode of ManiSkill's Fetch also runs (tasks.world.robot.FETCH_MODES), with Fetch's own
+ManiSkill's Fetch modes also run (all but two, below; tasks.world.robot.FETCH_MODES), with Fetch's own
 controllers, ranges and action layout [arm | gripper | head pan, head tilt, torso | base forward,
 base yaw], as on stock Fetch envs (`arm_step` and the clamp are suction_ctrl's only):
   pd_joint_delta_pos, pd_joint_target_delta_pos, pd_joint_delta_pos_stiff_body: 13-D, arm 7 joint
