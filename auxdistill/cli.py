@@ -110,15 +110,15 @@ def run_hydra_app(app: Callable, argv: Optional[Sequence[str]] = None) -> None:
     try:
         return app()
     except Exception as exc:  # noqa: BLE001 - config errors become one line; others propagate
+        line = hydra_error_line(exc, argv)  # first: Hydra's MissingConfigException is an OSError too
+        if line is not None:
+            print(f"config error: {line}", file=sys.stderr)
+            sys.exit(2)
         if isinstance(exc, OSError):  # e.g. Hydra cannot create the run directory or its log
             where = f" {exc.filename}" if exc.filename else ""
             print(f"error: cannot write{where}: {exc.strerror or exc}", file=sys.stderr)
             sys.exit(1)
-        line = hydra_error_line(exc, argv)
-        if line is None:
-            raise
-        print(f"config error: {line}", file=sys.stderr)
-        sys.exit(2)
+        raise
     finally:
         if old is None:
             os.environ.pop("HYDRA_FULL_ERROR", None)

@@ -34,6 +34,7 @@ update_cases:
   cpu_state: ['scale=cpu', 'ppo.rollout_steps=128']
   depth_64: ['scale=cpu', 'obs=depth', 'obs.camera_size=64', 'ppo.rollout_steps=16']
 defaults:
+  - bench_schema
   - sim: cpu
   - _self_
 hydra:

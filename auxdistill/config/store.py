@@ -29,7 +29,10 @@ def register_schemas() -> None:
     """Only the root schema: it types every group's node (task: TaskConfig, ...), so a group
     file is checked against its schema when merged there. Group schemas stored in the groups
     themselves were selectable options (method=method_schema trained as the schema defaults)."""
-    ConfigStore.instance().store(name="train_schema", node=schema.TrainConfig)
+    cs = ConfigStore.instance()
+    cs.store(name="train_schema", node=schema.TrainConfig)
+    # auxdistill-bench's root: its sim group typed as training's (the bench's own keys are its yaml's)
+    cs.store(name="bench_schema", node={"sim": schema.SimConfig})
 
 
 register_schemas()

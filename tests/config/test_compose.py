@@ -81,7 +81,7 @@ def test_scale_sets_budget_and_model_in_one_place():
 def test_experiment_budget_gives_way_to_a_command_line_scale():
     pick = compose_train(["experiment=cpu_pick"])
     assert (pick.task.name, pick.method.name, pick.aux.tasks) == ("pick", "monolithic", [])
-    assert (pick.scale.name, pick.scale.total_steps, pick.scale.envs_per_task) == ("cpu_pick", 2_000_000, 8)
+    assert (pick.scale.name, pick.scale.total_steps, pick.scale.envs_per_task) == ("cpu_pick", 1_000_000, 8)
     assert (pick.ppo.lr, pick.ppo.epochs) == (1e-3, 4)  # ppo=small_budget
     assert pick.ppo.gamma_main == 0.99  # Pick's aux-task discount, not Rearrange's 0.999
     assert compose_train(["experiment=cpu_pick", "ppo.gamma_main=0.999"]).ppo.gamma_main == 0.999
