@@ -218,7 +218,7 @@ def test_resume_refuses_changed_settings_but_takes_a_longer_budget(tmp_path):
                           (["scale.envs_per_task=1"], "scale.envs_per_task: 2 -> 1")):
         with pytest.raises(CheckpointError, match="trained with other settings") as err:
             make_runner(tiny_cfg([STEPS3, *extra]), run).run()
-        assert change in str(err.value) and "use a new run directory" in str(err.value)
+        assert change in str(err.value) and "give a new hydra.run.dir" in str(err.value)
         assert read_status(run)["status"] == "completed"  # refused before anything is written
     # 3 -> 5 updates (a budget change) in passes of 2 envs (the same update in less memory)
     longer = make_runner(tiny_cfg(["scale.total_steps=480", "ppo.micro_batch_envs=2"]), run)
