@@ -1,0 +1,3 @@
+- experiment=cpu_pick
+- seed=0
+- progress_bar=false
