@@ -205,3 +205,24 @@ def test_a_wrong_grasp_ends_an_open_task_with_a_penalty():
         assert not bool(e.unwrapped.evaluate()["fail"][0])
     finally:
         e.close()
+
+
+def test_the_configs_world_keys_mirror_the_worlds_own():
+    """auxdistill/config/schema.py restates the world's choices and defaults (the learner imports no
+    world module to validate a config): they must stay the world's."""
+    import inspect
+
+    from auxdistill.config import schema
+    from tasks import specs
+    from tasks.world import env as world_env
+    from tasks.world.robot import MAX_ARM_STEP
+
+    assert schema.TARGET_FRAMES == world_env.TARGET_FRAMES
+    assert schema.RELEASE_RULES == world_env.RELEASE_RULES
+    assert schema.OPEN_REWARDS == specs.OPEN_REWARDS
+    defaults = inspect.signature(world_env.FetchHomeEnv.__init__).parameters
+    cfg = schema.WorldConfig()
+    assert (cfg.arm_step, cfg.release_rule, cfg.open_reward) == tuple(
+        defaults[k].default for k in ("arm_step", "release_rule", "open_reward"))
+    assert schema.ObsConfig().target_frame == defaults["target_frame"].default
+    assert schema.LEGACY_WORLD.arm_step == MAX_ARM_STEP  # the old world's step is the controller's range
