@@ -1,8 +1,9 @@
 # @package _global_
-# The learning benchmark of the trainer (issue 5): the Pick aux task learned on its own with state
-# observations on CPU, at scale=cpu_pick (2M env steps). A scale=... given on the command line
-# replaces that budget (e.g. scale=smoke). Pick learns with 0.99, the discount it has as an aux task
-# and as an M3 skill (the main task's 0.999 would stretch the effective horizon tenfold).
+# The learning benchmark: the Pick aux task learned on its own with state observations on CPU, at
+# scale=cpu_pick (1M env steps). The other skills' benchmarks (cpu_place, cpu_open_fridge, ...) are
+# this setup with another task. A scale=... on the command line replaces the budget (e.g.
+# scale=smoke). A skill learns with 0.99, the discount it has as an aux task and as an M3 skill (the
+# main task's 0.999 would stretch the effective horizon tenfold).
 defaults:
   - override /task: pick
   - override /aux: none

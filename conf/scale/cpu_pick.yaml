@@ -1,5 +1,5 @@
 # @package _global_
-# The budget of experiment=cpu_pick (the Pick aux task alone on CPU): 1M env steps, 8 envs,
+# The budget of each skill alone on CPU (experiment=cpu_pick, cpu_place, ...): 1M env steps, 8 envs,
 # evaluated on 50 episodes per split (the learning benchmark's protocol).
 scale:
   name: cpu_pick

@@ -38,8 +38,8 @@ def test_group_file_composes(group, name):
         overrides.append("method=monolithic")
     if group == "aux" and name == "coordinate_pick":
         overrides += ["task=category_pick", "obs=rgb"]
-    if group == "task" and name == "pick":
-        overrides += ["aux=none", "method=monolithic"]
+    if group == "task" and name in ("pick", "place", "open_fridge", "open_cabinet", "pick_from_fridge"):
+        overrides += ["aux=none", "method=monolithic"]  # a skill alone: the default aux set holds it
     if group == "task" and name == "category_pick":
         overrides += ["aux=coordinate_pick", "obs=rgb"]
     cfg = compose_train(overrides)
@@ -88,6 +88,29 @@ def test_experiment_budget_gives_way_to_a_command_line_scale():
     smoke = compose_train(["experiment=cpu_pick", "scale=smoke"])
     assert (smoke.scale.name, smoke.scale.total_steps) == ("smoke", 1536)
     assert smoke.task.name == "pick" and smoke.ppo.lr == 1e-3
+
+
+@pytest.mark.parametrize("skill,env_id", [("place", "FetchPlace-v0"), ("open_fridge", "FetchOpenFridge-v0"),
+                                          ("open_cabinet", "FetchOpenCabinet-v0"),
+                                          ("pick_from_fridge", "FetchPickFromFridge-v0")])
+def test_each_skill_benchmark_is_the_pick_benchmark_with_its_own_task(skill, env_id):
+    pick = OmegaConf.to_container(compose_train(["experiment=cpu_pick"]))
+    alone = OmegaConf.to_container(compose_train([f"experiment=cpu_{skill}"]))
+    assert (alone["task"]["name"], alone["task"]["env_id"]) == (skill, env_id)
+    pick.pop("task"), alone.pop("task")
+    assert alone == pick
+
+
+def test_the_rearrange_benchmark_pairs_auxdistill_with_no_distill_on_easy_episodes():
+    ours = compose_train(["experiment=cpu_rearrange"])
+    assert (ours.task.env_id, ours.task.difficulty, ours.method.name) == ("FetchRearrange-v0", "easy", "auxdistill")
+    assert [t.name for t in ours.aux.tasks] == ["pick", "place", "open_fridge", "open_cabinet", "pick_from_fridge"]
+    assert ours.ppo.gamma_main == 0.999 and ours.scale.total_steps == 5_000_000
+    validate(ours)
+    theirs = OmegaConf.to_container(compose_train(["experiment=cpu_rearrange", "method=no_distill"]))
+    ours = OmegaConf.to_container(ours)
+    assert (ours.pop("method")["distill_coef"], theirs.pop("method")["distill_coef"]) == (0.1, 0.0)
+    assert ours == theirs
 
 
 def test_validated_config_is_read_only():

@@ -1,0 +1,5 @@
+# @package _global_
+# The learning benchmark of Open Cabinet alone: the setup of experiment=cpu_pick with this task.
+defaults:
+  - cpu_pick
+  - override /task: open_cabinet
