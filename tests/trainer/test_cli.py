@@ -5,7 +5,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -129,29 +128,12 @@ def test_sigkill_then_resume_reaches_identical_parameters(tmp_path):
     assert p.returncode == 0, p.stderr[-2000:]
 
     run = tmp_path / "killed"
-    proc = subprocess.Popen(TRAIN + TOY + steps + [f"hydra.run.dir={run}"], cwd=REPO, env=ENV,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    ck = run / "checkpoints" / "last.pt"
-    killed_at = None
-    try:
-        deadline = time.monotonic() + 180
-        while time.monotonic() < deadline and proc.poll() is None:
-            if ck.exists():
-                try:
-                    u = load_checkpoint(ck)["update"]
-                except Exception:
-                    u = 0
-                if u >= 3:
-                    proc.send_signal(signal.SIGKILL)
-                    killed_at = u
-                    break
-            time.sleep(0.05)
-    finally:
-        if proc.poll() is None and killed_at is None:
-            proc.kill()
-        proc.wait()
-    if killed_at is None or load_checkpoint(ck)["update"] >= 20:
-        pytest.skip("training finished before it could be killed")
+    # the child kills itself with SIGKILL right after its 3rd checkpoint, far from the 20 updates
+    killed = subprocess.run([sys.executable, "-m", "tests.trainer.kill_after_checkpoint", "3", *TOY, *steps,
+                             f"hydra.run.dir={run}"], cwd=REPO, env=ENV, capture_output=True, text=True,
+                            timeout=240)
+    assert killed.returncode == -signal.SIGKILL, killed.stderr[-2000:]
+    assert load_checkpoint(run / "checkpoints" / "last.pt")["update"] == 3
     assert json.loads((run / "status.json").read_text())["status"] == "running"  # no clean exit
     p2 = _train(run, steps)  # same command and run dir: resume=auto
     assert p2.returncode == 0, p2.stderr[-2000:]
