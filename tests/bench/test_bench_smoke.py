@@ -10,6 +10,7 @@ import pytest
 ROOT = Path(__file__).parents[2]
 
 
+@pytest.mark.slow
 def test_bench_runs_and_writes_every_measurement(tmp_path):
     name = "pytest_smoke"
     out = ROOT / "results" / "bench" / f"{name}.json"
@@ -62,6 +63,7 @@ def test_gpu_rows_put_each_task_beside_the_reference_batch():
 
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("override,message", [
     ("train_rounds=0", "config error: train_rounds=0 must be >= 1"),
     ("tasks=[FetchRearange-v0]", "config error: unknown env ids ['FetchRearange-v0']"),

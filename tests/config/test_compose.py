@@ -165,6 +165,7 @@ def run_cli(*overrides: str) -> subprocess.CompletedProcess:
     )
 
 
+@pytest.mark.slow
 def test_cli_reports_bad_value_in_one_line_and_exits_2():
     proc = run_cli("method.distill_coef=-1")
     assert proc.returncode == 2
@@ -173,6 +174,7 @@ def test_cli_reports_bad_value_in_one_line_and_exits_2():
     assert "Traceback" not in proc.stderr
 
 
+@pytest.mark.slow
 def test_cli_refuses_more_eval_episodes_than_the_fixed_lists_hold():
     """The eval split holds 300 hard Rearrange episodes: 600 episodes at 1 : 2 would need 400. The
     run stops before training, in one line."""
@@ -184,6 +186,7 @@ def test_cli_refuses_more_eval_episodes_than_the_fixed_lists_hold():
                      "evaluate fewer episodes"]
 
 
+@pytest.mark.slow
 def test_cli_names_a_misspelled_key():
     proc = run_cli("ppo.lrr=0.1")
     assert proc.returncode == 2
@@ -191,6 +194,7 @@ def test_cli_names_a_misspelled_key():
     assert proc.stderr.count("\n") == 1
 
 
+@pytest.mark.slow
 def test_cli_names_an_unknown_group_option():
     proc = run_cli("method=fancy")
     assert proc.returncode == 2

@@ -24,6 +24,7 @@ def torchrun(script: Path, *args: str, nproc: int = 2, timeout: int = 300) -> st
     return proc.stdout + proc.stderr
 
 
+@pytest.mark.slow
 def test_parameters_identical_and_metrics_weighted_across_ranks(tmp_path):
     torchrun(HERE / "dist_worker.py", str(tmp_path))
     r0 = torch.load(tmp_path / "rank0.pt")
@@ -48,6 +49,7 @@ def test_gpu_runs_use_nccl_for_cuda_tensors_and_gloo_for_cpu_ones():
     assert default_backend(cuda=False) == "gloo"
 
 
+@pytest.mark.slow
 def test_runner_data_parallel_keeps_ranks_identical_and_logs_once(tmp_path):
     """Two ranks of the real Runner (toy env): different rollouts, identical parameters and PopArt
     statistics after every update, and one metrics log (rank 0) counting both ranks' steps."""
@@ -70,6 +72,7 @@ def test_runner_data_parallel_keeps_ranks_identical_and_logs_once(tmp_path):
     assert written == ["checkpoints/last.rank1.pt"], "rank 1 writes only its own part of the checkpoint"
 
 
+@pytest.mark.slow
 def test_data_parallel_resume_continues_every_rank_identically(tmp_path):
     """A 2-rank run stopped after update 2 and resumed (each rank from its own rollout state and
     RNGs) ends exactly where the uninterrupted run ends, on both ranks, episode windows included."""
@@ -104,6 +107,7 @@ def test_data_parallel_resume_continues_every_rank_identically(tmp_path):
         torch.testing.assert_close(a, b, rtol=0, atol=0)
 
 
+@pytest.mark.slow
 def test_a_nan_on_one_rank_stops_every_rank(tmp_path):
     torchrun(HERE / "nan_worker.py", str(tmp_path), timeout=120)  # a hang would time out
     own, other = (tmp_path / "stop1.txt").read_text(), (tmp_path / "stop0.txt").read_text()
@@ -111,6 +115,7 @@ def test_a_nan_on_one_rank_stops_every_rank(tmp_path):
     assert other.startswith("update 1: another rank hit a NaN/inf loss or value target at update 2"), other
 
 
+@pytest.mark.slow
 def test_each_rank_gets_its_own_gpu():
     from dataclasses import replace
 

@@ -3,11 +3,10 @@ scale=smoke) through the joblib launcher (hydra/launcher=parallel) with the real
 auxdistill-tables: a Table 4 with exactly those rows and the learning-curve figures.
 
 The toy-env variant needs only the trainer (sim.toy_env=true replaces the ManiSkill envs by their
-toy twins); it is skipped only while the trainer module auxdistill.runner cannot be imported. The
-ManiSkill variant also needs the world's envs registered and is skipped until they are."""
+toy twins); the ManiSkill variant also needs the world's envs registered. Both are in-tree, so
+neither is ever a reason to skip."""
 from __future__ import annotations
 
-import importlib
 import subprocess
 import sys
 from pathlib import Path
@@ -17,23 +16,14 @@ import pytest
 BIN = Path(sys.executable).parent
 
 
-def _require_trainer():
-    try:
-        importlib.import_module("auxdistill.runner")
-    except ImportError as exc:
-        pytest.skip(f"the trainer (auxdistill.runner) cannot be imported yet: {exc}")
-
-
 def _require_world_envs():
     import gymnasium as gym
 
-    import tasks.multitask as mt
+    import tasks.envs  # noqa: F401  (registers the envs; an ImportError here is a failure)
 
-    mt.import_registrations()
     missing = [e for e in ("FetchRearrange-v0", "FetchPick-v0", "FetchPlace-v0", "FetchOpenFridge-v0",
                            "FetchPickFromFridge-v0") if e not in gym.registry]
-    if missing:
-        pytest.skip(f"the world's ManiSkill envs are not registered yet: {missing}")
+    assert not missing, f"the world's ManiSkill envs are not registered: {missing}"
 
 
 def _sweep_then_tables(tmp_path: Path, *extra: str):
@@ -64,12 +54,10 @@ def _sweep_then_tables(tmp_path: Path, *extra: str):
 
 @pytest.mark.slow
 def test_sweep_to_table_with_toy_envs(tmp_path):
-    _require_trainer()
     _sweep_then_tables(tmp_path, "sim.toy_env=true")
 
 
 @pytest.mark.slow
 def test_sweep_to_table_with_maniskill_envs(tmp_path):
-    _require_trainer()
     _require_world_envs()
     _sweep_then_tables(tmp_path)

@@ -80,6 +80,7 @@ LAUNCHERS = [[], ["hydra/launcher=joblib", "hydra.launcher.n_jobs=2"], ["hydra/l
              ["hydra/launcher=guarded_joblib"]]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("launcher", LAUNCHERS, ids=["basic", "joblib", "guarded_basic", "guarded_joblib"])
 def test_a_failing_job_does_not_stop_the_sweep(tmp_path, launcher, capsys):
     app = _app(tmp_path, reraise="None")
@@ -102,6 +103,7 @@ def test_a_failing_job_does_not_stop_the_sweep(tmp_path, launcher, capsys):
     assert "| λ=0.5 | – (n=0, 1 failed) |" in md
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("launcher", ["guarded_basic", "guarded_joblib"])
 def test_a_job_that_cannot_start_fails_alone(tmp_path, launcher):
     """A job folder Hydra cannot create (here a file in its place) ended the whole multirun with
@@ -120,6 +122,7 @@ def test_a_job_that_cannot_start_fails_alone(tmp_path, launcher):
     assert "1 job(s) of the multirun failed:" in out.stderr
 
 
+@pytest.mark.slow
 def test_a_sweep_without_failures_exits_0(tmp_path):
     app = _app(tmp_path, reraise="None")
     out = subprocess.run([sys.executable, str(app), "-m", "method.distill_coef=0.1,1.0",
@@ -128,6 +131,7 @@ def test_a_sweep_without_failures_exits_0(tmp_path):
     assert "failed" not in out.stderr
 
 
+@pytest.mark.slow
 def test_the_callback_records_a_job_that_raised(tmp_path):
     """Without record_status (reraise=True) Hydra re-raises after the batch; the failure is still
     recorded in the run directory by the callback."""

@@ -3,7 +3,6 @@ the stage budget, a fresh LSTM state for a skill taking over, each skill's own t
 toy-env evaluation that writes Table 1 rows."""
 from __future__ import annotations
 
-import importlib
 import json
 import shutil
 import subprocess
@@ -289,10 +288,6 @@ def test_m3_evaluates_as_many_episodes_as_table_1_at_the_skills_scale():
 
 @pytest.mark.slow
 def test_m3_evaluation_writes_table1_rows(tmp_path):
-    try:
-        importlib.import_module("auxdistill.runner")
-    except ImportError as exc:
-        pytest.skip(f"the trainer (auxdistill.runner) cannot be imported yet: {exc}")
     bin_dir = Path(sys.executable).parent
     # one tiny toy-env skill run stands in for all five skills (the sequencing is what is tested)
     train = subprocess.run([str(bin_dir / "auxdistill-train"), "+sweep=table1_m3_skills",

@@ -161,6 +161,7 @@ def test_a_command_line_value_beats_the_sweep():
     assert (cfg.seed, cfg.variant) == (7, "lambda0.2")
 
 
+@pytest.mark.slow
 def test_sweep_group_is_found_from_any_working_directory(tmp_path):
     exe = Path(sys.executable).with_name("auxdistill-train")
     out = subprocess.run([str(exe), "+sweep=table4_lambda", "scale=smoke", "--cfg", "job"],

@@ -222,6 +222,7 @@ def test_cli_rejects_bad_options(capsys):
     assert "table4_lambda" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_console_script(results):
     exe = Path(sys.executable).with_name("auxdistill-tables")
     out = subprocess.run([str(exe), f"results={results}", f"sweep={T3}"], capture_output=True, text=True,

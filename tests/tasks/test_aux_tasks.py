@@ -50,6 +50,7 @@ def _episodes(env):
 
 
 # ---------------------------------------------------------------------------------------------
+@pytest.mark.slow
 @pytest.mark.parametrize("env_id", list(AUX_IDS))
 def test_resets_steps_finite(envs, env_id):
     env = envs(env_id)
@@ -94,6 +95,7 @@ def test_spawn_bounds_of_derived_episodes(eval_eps):
     assert {e["layout"] for e in a} <= set(E.EVAL_LAYOUTS)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("env_id,ref,lo,hi", [("FetchPick-v0", "obj", 3.0, math.inf),
                                               ("FetchPlace-v0", "goal", 3.0, math.inf),
                                               ("FetchPickFromFridge-v0", "obj", 0.0, 2.0),
@@ -109,6 +111,7 @@ def test_spawn_bounds_in_env(envs, env_id, ref, lo, hi):
         assert lo <= d < hi + 1e-3, (env_id, d)
 
 
+@pytest.mark.slow
 def test_place_starts_with_object_held(envs):
     env = envs("FetchPlace-v0")
     u = env.unwrapped
@@ -126,6 +129,7 @@ def test_place_starts_with_object_held(envs):
         assert bool(u.holding_obj[0])  # far from the goal a release is ignored (the habitat rule)
 
 
+@pytest.mark.slow
 def test_receptacle_start_states(envs):
     u = envs("FetchPickFromFridge-v0").unwrapped
     for s in range(3):
@@ -140,6 +144,7 @@ def test_receptacle_start_states(envs):
         assert int(env.unwrapped.receptacle[0]) == (1 if attr == "fridge_qpos" else 2)
 
 
+@pytest.mark.slow
 def test_category_pick_observations_and_distractors(envs):
     cat, coord = envs("FetchCategoryPick-v0"), envs("FetchCoordinatePick-v0")
     for env, masked in ((cat, True), (coord, False)):
@@ -161,6 +166,7 @@ def test_category_pick_observations_and_distractors(envs):
             assert float(d.pose.p[0, 2]) > 0.5  # on a receptacle surface, not the floor
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("grip,target_in_reach", [(1.0, False), (-1.0, False), (1.0, True)])
 def test_a_grip_at_a_distractor_ends_the_category_pick_episode_as_a_failure(envs, grip, target_in_reach):
     """A distractor held just under the ee: a step with grip on is a wrong pick (failure, episode
@@ -191,6 +197,7 @@ def test_a_grip_at_a_distractor_ends_the_category_pick_episode_as_a_failure(envs
     assert not bool(info["wrong_pick"][0]) and not bool(info["fail"][0])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("env_id", list(AUX_IDS))
 def test_oracle_succeeds(envs, env_id):
     env = envs(env_id)
@@ -204,6 +211,7 @@ def test_oracle_succeeds(envs, env_id):
     assert type(make_oracle(env)).__name__ == "AuxOracle"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("env_id,held_attr", [("FetchOpenFridge-v0", "holding_fridge"),
                                                ("FetchPick-v0", "holding_obj")])
 def test_holding_sensor_is_on_while_anything_is_held(envs, env_id, held_attr):
@@ -229,6 +237,7 @@ def test_holding_sensor_is_on_while_anything_is_held(envs, env_id, held_attr):
         assert any(s == 0.0 for s, _, _ in rows[first:])  # and off again once the oracle lets go
 
 
+@pytest.mark.slow
 def test_open_events_paid_once(envs):
     env = envs("FetchOpenCabinet-v0")
     eps = _episodes(env)
@@ -244,6 +253,7 @@ def test_open_events_paid_once(envs):
     assert bool(info["success"][0]) and opens == 1 and grasps >= 1
 
 
+@pytest.mark.slow
 def test_open_shaping_follows_opened_once_not_the_joint(envs):
     """Once the drawer has been open, the shaping is the rest term (10 d(ee, rest)) even if the
     drawer closes again, so toggling it across the threshold cannot farm the two terms."""
@@ -269,6 +279,7 @@ def test_open_shaping_follows_opened_once_not_the_joint(envs):
         assert float(u.dist_delta["ee_rest"][0]) < 0  # moving away from rest is charged
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("env_id", ["FetchPick-v0", "FetchPickFromFridge-v0"])
 def test_dropping_the_object_ends_a_pick_episode_as_a_failure(env_id):
     """Under the free release rule (under the default habitat rule a pick task keeps the object)."""
@@ -303,6 +314,7 @@ def _success(u):
 # ---------------------------------------------------------------------------------------------
 # bad input: one clear error each
 
+@pytest.mark.slow
 def test_category_id_out_of_range():
     for bad in (20, -1, 3.0, True):
         with pytest.raises(ValueError, match="out of range"):
@@ -313,6 +325,7 @@ def test_category_id_out_of_range():
         gym.make("FetchCategoryPick-v0", num_envs=1, obs_mode="state", split="eval", categories=[3, 20])
 
 
+@pytest.mark.slow
 def test_unknown_task_name():
     with pytest.raises(ValueError, match="unknown aux task 'fly'"):
         A.aux_spec("fly")
@@ -322,11 +335,13 @@ def test_unknown_task_name():
         gym.make("FetchCategoryPick-v0", num_envs=1, obs_mode="state", split="eval", task_names=["pick"])
 
 
+@pytest.mark.slow
 def test_category_pick_needs_its_env():
     with pytest.raises(ValueError, match="needs the Category Pick env"):
         gym.make("FetchHome-v0", num_envs=1, obs_mode="state", split="eval", task_names=["category_pick"])
 
 
+@pytest.mark.slow
 def test_category_filter(envs):
     env = gym.make("FetchCategoryPick-v0", num_envs=1, obs_mode="state", split="eval", categories=[4])
     try:
@@ -338,6 +353,7 @@ def test_category_filter(envs):
         env.close()
 
 
+@pytest.mark.slow
 def test_category_pick_rgb(needs_render):
     env = gym.make("FetchCategoryPick-v0", num_envs=1, split="eval")
     try:

@@ -40,6 +40,7 @@ def delta_env():
     e.close()
 
 
+@pytest.mark.slow
 def test_the_world_takes_every_fetch_mode_but_the_two_broken_ones(delta_env):
     fetch_modes = Fetch._controller_configs.fget(delta_env.unwrapped.agent)
     assert set(FETCH_MODES) | set(REFUSED_FETCH_MODES) == set(fetch_modes)
@@ -47,6 +48,7 @@ def test_the_world_takes_every_fetch_mode_but_the_two_broken_ones(delta_env):
     assert CONTROL_MODES[0] == SUCTION_CTRL
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", ["pd_ee_delta_pose_align", "pd_joint_pos_vel", "joystick"])
 def test_a_mode_the_world_cannot_run_is_refused_in_one_line(mode):
     with pytest.raises(ValueError) as e:
@@ -55,6 +57,7 @@ def test_a_mode_the_world_cannot_run_is_refused_in_one_line(mode):
     assert "\n" not in msg and repr(mode) in msg and str(CONTROL_MODES) in msg
 
 
+@pytest.mark.slow
 def test_default_is_the_10d_suction_ctrl():
     env = _make(None)
     try:
@@ -64,6 +67,7 @@ def test_default_is_the_10d_suction_ctrl():
         env.close()
 
 
+@pytest.mark.slow
 def test_fetch_layout_of_pd_joint_delta_pos(delta_env):
     u = delta_env.unwrapped
     assert u.agent.controller.action_mapping == {"arm": (0, 7), "gripper": (7, 8), "body": (8, 11), "base": (11, 13)}
@@ -72,6 +76,7 @@ def test_fetch_layout_of_pd_joint_delta_pos(delta_env):
         delta_env.step(np.zeros(10, dtype=np.float32))
 
 
+@pytest.mark.slow
 def test_every_dimension_of_pd_joint_delta_pos_moves_its_joint(delta_env):
     """Each of the 13 dimensions at +1 (the rest neutral: fingers open) moves its own joint by
     Fetch's range, and the torso and head hold still at a neutral action."""
@@ -115,6 +120,7 @@ def test_every_dimension_of_pd_joint_delta_pos_moves_its_joint(delta_env):
     assert _base_yaw(u) - yaw0 > 0.1
 
 
+@pytest.mark.slow
 def test_pd_joint_pos_moves_the_arm_to_the_commanded_positions():
     env = _make("pd_joint_pos")
     try:
@@ -146,6 +152,7 @@ def _object_at_ee(u):
     u._invalidate()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", ["pd_joint_delta_pos", "pd_ee_delta_pos"])
 def test_closing_the_gripper_grips_with_suction_and_opening_releases(mode):
     env = _make(mode, force_threshold=30000.0)
@@ -172,6 +179,7 @@ def test_closing_the_gripper_grips_with_suction_and_opening_releases(mode):
         env.close()
 
 
+@pytest.mark.slow
 def test_pd_ee_delta_pos_moves_the_ee_along_the_commanded_axis():
     env = _make("pd_ee_delta_pos")
     try:
@@ -190,6 +198,7 @@ def test_pd_ee_delta_pos_moves_the_ee_along_the_commanded_axis():
         env.close()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", FETCH_MODES)
 def test_every_accepted_mode_runs_random_actions(mode):
     env = _make(mode)

@@ -11,7 +11,7 @@ import tasks.envs  # noqa: F401  (registers the env ids)
 from tasks import world as W
 from tests.marks import PHYSX_CUDA
 
-pytestmark = PHYSX_CUDA
+pytestmark = [*PHYSX_CUDA, pytest.mark.slow]
 
 MIX = ["rearrange", "pick", "place", "open_fridge", "open_cabinet", "pick_from_fridge", "rearrange", "pick"]
 

@@ -55,6 +55,7 @@ def _fresh(code: str, timeout: float) -> subprocess.CompletedProcess:
                           timeout=timeout, cwd=ROOT, env=env)
 
 
+@pytest.mark.slow
 def test_a_fresh_process_knows_the_ids_after_importing_gymnasium_alone():
     r = _fresh("""
         import sys
@@ -66,6 +67,7 @@ def test_a_fresh_process_knows_the_ids_after_importing_gymnasium_alone():
     assert r.stdout.split() == ["700", "tasks.multitask:_make_from_gym"]
 
 
+@pytest.mark.slow
 def test_the_startup_hook_line_survives_a_removed_package(tmp_path):
     """The .pth line of a stale hook (package uninstalled) is silent."""
     r = subprocess.run([sys.executable, "-S", "-c", registration.HOOK_LINE], capture_output=True, text=True,
@@ -75,6 +77,7 @@ def test_the_startup_hook_line_survives_a_removed_package(tmp_path):
     assert (tmp_path / registration.HOOK_FILE).read_text() == registration.HOOK_LINE
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("env_id", sorted(MAX_EPISODE_STEPS))
 def test_gymnasiums_env_checker_passes(env_id):
     """check_env on the CPUGymWrapper env. Its render and close checks re-create the env from

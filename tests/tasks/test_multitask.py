@@ -46,6 +46,7 @@ def _actions(n, a0=0.0, terminate=()):
     return a
 
 
+@pytest.mark.slow
 def test_layout_and_ids(pool):
     assert pool.num_envs == M * len(TASKS)
     assert pool.task_index.tolist() == [0, 0, 1, 1, 2, 2]
@@ -61,6 +62,7 @@ def test_layout_and_ids(pool):
         assert info[k].shape == (6,), k
 
 
+@pytest.mark.slow
 def test_custom_onehot_ids(pool):
     pool.set_onehot_index([7, 1, 2])  # e.g. the RL Curriculum's main task under a fresh id
     try:
@@ -74,6 +76,7 @@ def test_custom_onehot_ids(pool):
         pool.set_onehot_index([0, 1, 2])
 
 
+@pytest.mark.slow
 def test_slot_tasks_survive_partial_resets(pool):
     pool.reset(seed=3)
     gen = torch.Generator().manual_seed(0)
@@ -95,6 +98,7 @@ def test_slot_tasks_survive_partial_resets(pool):
     assert (dones > 0).all() and len(set(dones.tolist())) > 1
 
 
+@pytest.mark.slow
 def test_auto_reset_and_episode_stats(pool):
     obs, _ = pool.reset(seed=11)
     x0 = obs["state"][:, 0].clone()
@@ -156,6 +160,7 @@ def _rollout(env, seed, steps=12):
     return out
 
 
+@pytest.mark.slow
 def test_determinism_same_seed_any_worker_count(pool):
     first = _rollout(pool, seed=5)
     again = _rollout(pool, seed=5)
@@ -173,6 +178,7 @@ def test_determinism_same_seed_any_worker_count(pool):
     assert episode_seed(5, 0, 0) != episode_seed(5, 1, 0) != episode_seed(5, 0, 1)
 
 
+@pytest.mark.slow
 def test_vector_backend_matches_pool(pool):
     """The single-batch (GPU-path) wrapper, run here on CPU with the test env hosting every task
     in its sub-scenes via scene_tasks, gives exactly the pool's rollout."""
@@ -186,6 +192,7 @@ def test_vector_backend_matches_pool(pool):
         vec.close()
 
 
+@pytest.mark.slow
 def test_failed_and_wrong_pick_episodes_on_both_backends(pool):
     """The world's fail / wrong_pick on an episode's last step become episode_failed /
     episode_wrong_pick (read before the auto-reset; the test env fails on a[2] > 0.5 and calls
@@ -209,6 +216,7 @@ def test_failed_and_wrong_pick_episodes_on_both_backends(pool):
         vec.close()
 
 
+@pytest.mark.slow
 def test_episode_index_starts_the_listed_episodes_on_both_backends(pool):
     """reset(options={"episode_index": ...}) starts episode i of each slot's fixed list (the test
     env's x0 = i / 1000) on every worker and on the single batch; later episodes auto-reset as
@@ -227,6 +235,7 @@ def test_episode_index_starts_the_listed_episodes_on_both_backends(pool):
         vec.close()
 
 
+@pytest.mark.slow
 def test_episode_index_bad_input(pool):
     with pytest.raises(ValueError, match="6 slots"):
         pool.reset(options={"episode_index": [0, 1]})
@@ -242,6 +251,7 @@ def test_episode_index_bad_input(pool):
         stock.close()
 
 
+@pytest.mark.slow
 def test_bad_input():
     with pytest.raises(ValueError, match="unknown env ids.*NoSuchTask-v0"):
         make_multitask_env([A, "NoSuchTask-v0"], 1)
@@ -255,6 +265,7 @@ def test_bad_input():
         make_multitask_env([A], 1, obs_mode="pointcloud")
 
 
+@pytest.mark.slow
 def test_close_and_gc_leave_no_workers():
     env = make_multitask_env([A, Bv], 1, num_workers=2)
     procs = env.worker_processes
@@ -273,6 +284,7 @@ def test_close_and_gc_leave_no_workers():
     assert _gone(procs)
 
 
+@pytest.mark.slow
 def test_worker_crash_names_worker_and_env():
     env = make_multitask_env([A, Bv], 1, num_workers=2, env_kwargs={Bv: {"crash_at_step": 2}})
     procs = env.worker_processes
@@ -285,6 +297,7 @@ def test_worker_crash_names_worker_and_env():
         env.step(torch.zeros(2, 10))
 
 
+@pytest.mark.slow
 def test_worker_exception_is_reported():
     env = make_multitask_env([A, Bv], 1, num_workers=1, env_kwargs={A: {"raise_at_step": 1}})
     procs = env.worker_processes
@@ -294,11 +307,13 @@ def test_worker_exception_is_reported():
     assert _gone(procs)
 
 
+@pytest.mark.slow
 def test_env_construction_error_is_reported():
     with pytest.raises(WorkerError, match=r"worker 1 .*slot 1 \(AuxDistillTestEnvB-v0\)(.|\n)*unknown test variant"):
         make_multitask_env([A, Bv], 1, num_workers=2, env_kwargs={Bv: {"variant": "nope"}})
 
 
+@pytest.mark.slow
 def test_depth_obs_through_shared_memory():
     env = make_multitask_env([A, Bv], 1, num_workers=2, obs_mode="depth", camera_size=6)
     try:
@@ -312,6 +327,7 @@ def test_depth_obs_through_shared_memory():
         env.close()
 
 
+@pytest.mark.slow
 def test_maniskill_pickcube_pool():
     env = make_multitask_env(["PickCube-v1"], 2, num_workers=2, seed=0)
     try:
@@ -333,6 +349,7 @@ def test_world_envs_get_the_world_kwargs():
     assert kw["reward_mode"] == "normalized_dense"  # stated, not left to ManiSkill's default
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("device,sim,render", [("cuda:3", "physx_cuda:3", "sapien_cuda:3"),
                                                 ("cuda", "physx_cuda", None), (None, "physx_cuda", None)])
 def test_a_gpu_index_places_simulation_and_rendering_on_that_gpu(monkeypatch, device, sim, render):
@@ -357,6 +374,7 @@ def test_a_gpu_index_places_simulation_and_rendering_on_that_gpu(monkeypatch, de
     assert {kw.get("render_backend") for kw in seen.values()} == {render}
 
 
+@pytest.mark.slow
 def test_the_learners_reward_is_the_dense_reward_over_ten():
     rewards = {}
     for mode in ("dense", "normalized_dense"):
@@ -372,6 +390,7 @@ def test_the_learners_reward_is_the_dense_reward_over_ten():
     torch.testing.assert_close(rewards["normalized_dense"], rewards["dense"] / 10.0)
 
 
+@pytest.mark.slow
 def test_vector_backend_with_maniskill_env_on_cpu():
     """The GPU-path wrapper around a real ManiSkill env (physx_cpu, one sub-scene): per-slot
     horizon from the registry, partial reset through env_idx, seeds through reset(seed=[...])."""
@@ -406,6 +425,7 @@ def test_vector_backend_with_maniskill_env_on_cpu():
         env.close()
 
 
+@pytest.mark.slow
 def test_rebuild_draws_new_scenes_in_a_batch_that_builds_once():
     """reset(options={"rebuild": True}) builds the sub-scenes anew. Here a world env on CPU built
     once like a GPU batch (reconfiguration_freq=0): seeded resets alone keep its layout and object,
@@ -447,13 +467,12 @@ def test_rebuild_draws_new_scenes_in_a_batch_that_builds_once():
         other.close()
 
 
+@pytest.mark.slow
 def test_world_env_in_pool():
-    """The real world env (tasks/envs.py), when it is registered: contract state, plan info."""
-    import tasks.multitask as mt
+    """The real world env (tasks/envs.py) in the pool: contract state, plan info."""
+    import tasks.envs  # noqa: F401  (registers the envs; an ImportError here is a failure)
 
-    mt.import_registrations()
-    if "FetchRearrange-v0" not in gym.registry:
-        pytest.skip("the world env is not registered")
+    assert "FetchRearrange-v0" in gym.registry
     env = make_multitask_env(["FetchRearrange-v0"], 1, num_workers=1, seed=0)
     try:
         obs, info = env.reset()
@@ -466,6 +485,7 @@ def test_world_env_in_pool():
         env.close()
 
 
+@pytest.mark.slow
 @needs_physx_cuda
 def test_gpu_pickcube_batch():
     env = make_multitask_env(["PickCube-v1"], 8, sim_backend="physx_cuda", seed=0)
@@ -483,6 +503,7 @@ def test_gpu_pickcube_batch():
         env.close()
 
 
+@pytest.mark.slow
 @needs_physx_cuda
 def test_gpu_determinism():
     env = make_multitask_env(["PickCube-v1"], 4, sim_backend="physx_cuda", seed=3)

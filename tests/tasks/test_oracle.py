@@ -13,6 +13,7 @@ EASY_IDS = (0, 4, 2)  # plain, open_fridge, open_cabinet
 HARD_IDS = (3, 1)  # closed_cabinet, closed_fridge
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ep_id", EASY_IDS)
 def test_oracle_solves_easy(env, eval_episodes, ep_id):
     res = run_episode(env, eval_episodes[ep_id], seed=0)
@@ -20,6 +21,7 @@ def test_oracle_solves_easy(env, eval_episodes, ep_id):
     assert np.isfinite(res["ret"]) and res["ret"] > 1.0
 
 
+@pytest.mark.slow
 def test_oracle_closed_cabinet_opens_drawer_through_handle(env, eval_episodes):
     u = env.unwrapped
     seen = dict(held=False, stages=[], q_when_released=None)
@@ -35,6 +37,7 @@ def test_oracle_closed_cabinet_opens_drawer_through_handle(env, eval_episodes):
     assert u.drawer_qpos[0] >= 0.45 - 1e-3  # opened by pulling the handle
 
 
+@pytest.mark.slow
 def test_oracle_closed_fridge_plan_state(env, eval_episodes):
     u = env.unwrapped
     log = []
@@ -63,6 +66,7 @@ def test_oracle_closed_fridge_plan_state(env, eval_episodes):
     assert all(np.isfinite(x["r"]) for x in log)
 
 
+@pytest.mark.slow
 def test_oracle_beats_random_return(env, eval_episodes):
     ep = eval_episodes[EASY_IDS[0]]
     oracle = run_episode(env, ep, seed=1)["ret"]
@@ -77,6 +81,7 @@ def test_oracle_beats_random_return(env, eval_episodes):
     assert oracle > ret + 1.0
 
 
+@pytest.mark.slow
 def test_oracle_cli_last_line(capsys):
     from auxdistill.oracle import main
 

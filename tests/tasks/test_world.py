@@ -21,6 +21,7 @@ from tests.marks import needs_physx_cuda
 GRASP_FILE = world_grasp.__file__
 
 
+@pytest.mark.slow
 def test_seeded_reset_determinism(env):
     o1, i1 = env.reset(seed=11)
     u = env.unwrapped
@@ -35,6 +36,7 @@ def test_seeded_reset_determinism(env):
     assert not torch.allclose(o1, o3)
 
 
+@pytest.mark.slow
 def test_episode_index_plays_the_fixed_episode_list(env, eval_episodes):
     """options={"episode_index": [i]} starts the i-th episode of the task's ordered list (the
     eval split's cache order), the same one whatever the seed; an index past the list is refused."""
@@ -56,6 +58,7 @@ def test_episode_index_plays_the_fixed_episode_list(env, eval_episodes):
         env.reset(options={"episode_index": [0], "episodes": [eps[0]]})
 
 
+@pytest.mark.slow
 def test_kinds_restrict_the_episode_list():
     e = gym.make("FetchRearrange-v0", num_envs=1, obs_mode="state", split="eval", force_threshold=None,
                  difficulty="hard", kinds=["closed_fridge"])
@@ -66,6 +69,7 @@ def test_kinds_restrict_the_episode_list():
         e.close()
 
 
+@pytest.mark.slow
 def test_obs_info_contract(env):
     obs, info = env.reset(seed=3)
     assert env.action_space.shape == (10,)
@@ -95,6 +99,7 @@ def _rotate_into(yaw, v):
     return torch.tensor([c * v[0] + s * v[1], -s * v[0] + c * v[1], v[2]])
 
 
+@pytest.mark.slow
 def test_target_frame_base_turns_with_the_robot():
     e = gym.make("FetchRearrange-v0", num_envs=1, obs_mode="state", split="eval", force_threshold=None,
                  target_frame="base")
@@ -119,6 +124,7 @@ def test_target_frame_base_turns_with_the_robot():
         gym.make("FetchRearrange-v0", target_frame="hand")
 
 
+@pytest.mark.slow
 def test_built_scene_keeps_its_layout_and_object():
     """Without reconfiguration (as on GPU) episodes come from the built layout with the built
     object's category: the episode's placement was checked for that object's size."""
@@ -150,6 +156,7 @@ def _put_object_at_ee(u, offset=(0.0, 0.0, 0.1)):
     u._invalidate()
 
 
+@pytest.mark.slow
 def test_suction_attach_carry_release(env):
     env.reset(seed=5)
     u = env.unwrapped
@@ -189,6 +196,7 @@ def _batched_route(monkeypatch):
     monkeypatch.setattr(W.FetchHomeEnv, "_may_apply", lambda self, mask: True)
 
 
+@pytest.mark.slow
 def test_the_grasp_update_reads_the_host_once_a_step_on_the_gpu_route(env, monkeypatch):
     """On the GPU every host read of a tensor stalls the batch: the grasp update (attach, handle
     drives, the held object's follow) makes one a step, whatever is held. Counted here as the
@@ -219,6 +227,7 @@ def test_the_grasp_update_reads_the_host_once_a_step_on_the_gpu_route(env, monke
     assert u.holding_obj[0]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("env_id", ["FetchOpenFridge-v0", "FetchOpenCabinet-v0", "FetchPick-v0"])
 def test_the_gpu_route_of_the_grasp_update_changes_nothing(env_id, monkeypatch):
     """The oracle's episode (a handle drive, or a pick and carry) is bit-identical on the CPU route
@@ -242,6 +251,7 @@ def test_the_gpu_route_of_the_grasp_update_changes_nothing(env_id, monkeypatch):
     assert torch.equal(trajectory(), cpu_route)
 
 
+@pytest.mark.slow
 def test_an_enclosed_object_cannot_be_grasped(env):
     """The gripper passes through the drawer and door panels; an object inside a closed
     receptacle must still be out of its reach."""
@@ -263,6 +273,7 @@ def test_an_enclosed_object_cannot_be_grasped(env):
     assert u.holding_obj[0]
 
 
+@pytest.mark.slow
 def test_objects_in_closed_receptacles_are_enclosed(env, eval_episodes):
     by_kind = {}
     for ep in eval_episodes.values():
@@ -289,6 +300,7 @@ def test_objects_in_closed_receptacles_are_enclosed(env, eval_episodes):
         assert not u.obj_enclosed()[0], kind
 
 
+@pytest.mark.slow
 def test_articulations_stay_settled(env, eval_episodes):
     closed_fridge = next(e for e in eval_episodes.values() if e["kind"] == "closed_fridge")
     env.reset(seed=0, options={"episodes": [closed_fridge]})
@@ -298,6 +310,7 @@ def test_articulations_stay_settled(env, eval_episodes):
     assert abs(u.fridge_qpos[0].item()) < 1e-3 and abs(u.drawer_qpos[0].item()) < 1e-3
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("env_id", ["FetchRearrange-v0", "FetchCategoryPick-v0"])
 def test_reset_zeroes_each_dynamic_body_once(env_id):
     """The world's velocity reset goes through the merged views (one write per view on GPU, not
@@ -328,6 +341,7 @@ def test_reset_zeroes_each_dynamic_body_once(env_id):
         e.close()
 
 
+@pytest.mark.slow
 def test_close_frees_the_scene():
     import gc
     import weakref
@@ -340,6 +354,7 @@ def test_close_frees_the_scene():
     assert scene() is None
 
 
+@pytest.mark.slow
 def test_bad_input():
     with pytest.raises(TypeError, match="unknown keyword argument.*'colour'"):
         gym.make("FetchRearrange-v0", colour="red")
@@ -359,12 +374,14 @@ def test_bad_input():
         to_contract_obs("nope")
 
 
+@pytest.mark.slow
 def test_bad_action_shape(env):
     env.reset(seed=0)
     with pytest.raises(ValueError, match="action must have 10 entries"):
         env.step(np.zeros(13, dtype=np.float32))
 
 
+@pytest.mark.slow
 def test_wrappers():
     from mani_skill.utils.wrappers import CPUGymWrapper
     from mani_skill.vector.wrappers.gymnasium import ManiSkillVectorEnv
@@ -382,6 +399,7 @@ def test_wrappers():
     v.close()
 
 
+@pytest.mark.slow
 def test_record_episode_wrapper(tmp_path):
     from mani_skill.utils.wrappers import RecordEpisode
 
@@ -394,6 +412,7 @@ def test_record_episode_wrapper(tmp_path):
     assert list(tmp_path.glob("*.h5")) and list(tmp_path.glob("*.json"))
 
 
+@pytest.mark.slow
 @pytest.mark.render
 def test_depth_observation(needs_render):
     e = gym.make("FetchRearrange-v0", num_envs=1, obs_mode="depth", camera_size=16, split="eval")
@@ -407,6 +426,7 @@ def test_depth_observation(needs_render):
     e.close()
 
 
+@pytest.mark.slow
 @needs_physx_cuda
 def test_gpu_batch_topology():
     e = gym.make("FetchHome-v0", num_envs=8, obs_mode="state", sim_backend="physx_cuda", split="train")
@@ -430,6 +450,7 @@ def _dist(a, b) -> float:
     return float(torch.linalg.norm(a - b, dim=-1)[0])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("env_id,slack,weight,held_pair", [
     ("FetchRearrange-v0", 0.005, 1.0, lambda u: (u.obj_pos, u.goal_pos)),  # holding: d(obj, goal)
     ("FetchPick-v0", 0.0, 2.0, lambda u: (u.ee_pos, u.ee_rest_world())),  # holding: d(ee, rest)
@@ -466,6 +487,7 @@ def test_dense_reward_terms_by_hand(env_id, slack, weight, held_pair):
         e.close()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("target_frame", ["ee", "start", "base"])
 def test_restart_state_is_the_state_of_an_episode_started_there(target_frame):
     """restart_state(s, ego_h) equals the world's own state with the episode start moved to the

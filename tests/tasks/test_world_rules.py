@@ -40,6 +40,7 @@ def _noisy_grip_episode(env, episode, rng) -> dict:
     raise AssertionError("the episode did not end at its horizon")
 
 
+@pytest.mark.slow
 def test_a_noisy_grip_keeps_the_pick_under_the_habitat_release_rule():
     rng = np.random.default_rng(0)
     e = _make("FetchPick-v0")
@@ -52,6 +53,7 @@ def test_a_noisy_grip_keeps_the_pick_under_the_habitat_release_rule():
     assert [o["success"] for o in outcomes] == [True] * 4
 
 
+@pytest.mark.slow
 def test_the_free_release_rule_drops_the_pick_on_a_negative_grip():
     """The old rule, kept as world.release_rule=free: the noisy grip releases and Pick fails."""
     rng = np.random.default_rng(0)
@@ -63,6 +65,7 @@ def test_the_free_release_rule_drops_the_pick_on_a_negative_grip():
     assert o["held"] and o["released"] and not o["success"]
 
 
+@pytest.mark.slow
 def test_place_releases_only_within_the_success_distance_of_its_goal():
     e = _make("FetchPlace-v0")
     try:
@@ -84,6 +87,7 @@ def test_place_releases_only_within_the_success_distance_of_its_goal():
         e.close()
 
 
+@pytest.mark.slow
 def test_handles_stay_releasable():
     e = _make("FetchOpenCabinet-v0")
     try:
@@ -102,6 +106,7 @@ def _joint(u, name):
     return [j.name for j in u.agent.robot.active_joints].index(name)
 
 
+@pytest.mark.slow
 def test_arm_target_is_clamped_to_the_joint_limits():
     """10 steps of +1 on shoulder_lift next to its upper limit, then one of -1: the joint moves back
     on that step. Unclamped, the target would sit 10 steps past the limit and -1 would move nothing."""
@@ -130,6 +135,7 @@ def test_arm_target_is_clamped_to_the_joint_limits():
         e.close()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("arm_step", [0.025, 0.1])
 def test_arm_step_scales_the_arm_action(arm_step):
     e = _make("FetchRearrange-v0", arm_step=arm_step)
@@ -148,6 +154,7 @@ def test_arm_step_scales_the_arm_action(arm_step):
         _make("FetchRearrange-v0", arm_step=0.2)
 
 
+@pytest.mark.slow
 def test_default_target_vectors_are_in_the_current_ee_frame():
     e = _make("FetchPick-v0")
     try:
@@ -165,6 +172,7 @@ def test_default_target_vectors_are_in_the_current_ee_frame():
         e.close()
 
 
+@pytest.mark.slow
 def test_open_joint_shaping_pays_ten_times_the_joint_progress():
     """The oracle's Open Cabinet episode under both open rewards: the same actions and states (the
     reward changes nothing else), and the returns differ by 10 x the drawer's way to its threshold
@@ -183,6 +191,7 @@ def test_open_joint_shaping_pays_ten_times_the_joint_progress():
     assert returns["reference"] - returns["paper"] == pytest.approx(10.0 * DRAWER_OPEN_THRESHOLD / 10.0, abs=1e-3)
 
 
+@pytest.mark.slow
 def test_a_wrong_grasp_ends_an_open_task_with_a_penalty():
     e = _make("FetchOpenFridge-v0")
     try:

@@ -20,6 +20,8 @@ TOY = ["sim.toy_env=true", "scale=smoke", "scale.envs_per_task=2", "ppo.rollout_
        "scale.eval_episodes=2", "scale.checkpoint_every=1", "scale.eval_every=0"]
 ENV = {**os.environ, "OMP_NUM_THREADS": "1", "HYDRA_FULL_ERROR": "0"}
 
+pytestmark = pytest.mark.slow  # every test launches the console entry points
+
 
 def _train(run_dir, extra=(), **kw):
     return subprocess.run(TRAIN + TOY + [f"hydra.run.dir={run_dir}", *extra], cwd=REPO, env=ENV,

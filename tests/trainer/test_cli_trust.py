@@ -13,6 +13,8 @@ import torch
 
 from .test_cli import ENV, EVAL, REPO, TOY, TRAIN, _train
 
+pytestmark = pytest.mark.slow  # every test launches the console entry points
+
 
 @pytest.fixture(scope="module")
 def done_run(tmp_path_factory):

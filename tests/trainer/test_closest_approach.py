@@ -32,6 +32,7 @@ def pick_run(tmp_path_factory):
     return run_dir
 
 
+@pytest.mark.slow
 def test_prints_each_episode_and_their_median(pick_run, capsys, monkeypatch):
     made = []
     real_make = gym.make
@@ -62,6 +63,7 @@ def test_prints_each_episode_and_their_median(pick_run, capsys, monkeypatch):
         env.close()
 
 
+@pytest.mark.slow
 def test_episode_is_deterministic_and_closest_is_a_minimum(pick_run):
     from auxdistill.evaluate import policy_from_checkpoint, train_config_of
     from tasks.observations import obs_shapes

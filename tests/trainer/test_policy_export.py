@@ -10,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 import torch
 
 from auxdistill.checkpoint import load_checkpoint
@@ -26,6 +27,7 @@ def _run(args, timeout=240):
                           timeout=timeout)
 
 
+@pytest.mark.slow
 def test_outcomes_std_and_an_exported_policy_that_evaluates_like_its_checkpoint(tmp_path):
     run = tmp_path / "run"
     p = _run(["auxdistill.train", *TOY, "scale.total_steps=480", f"hydra.run.dir={run}"])

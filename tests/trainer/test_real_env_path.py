@@ -6,10 +6,8 @@ import json
 import pytest
 
 from auxdistill.config.schema import AuxTaskSpec, TrainConfig
+from tasks import multitask, testing
 from tests.trainer.conftest import make_runner, params, same_params
-
-multitask = pytest.importorskip("tasks.multitask")
-testing = pytest.importorskip("tasks.testing")
 
 
 def _cfg(method_overrides=None) -> TrainConfig:
@@ -31,6 +29,7 @@ def _cfg(method_overrides=None) -> TrainConfig:
     return cfg
 
 
+@pytest.mark.slow
 def test_runner_trains_on_the_cpu_worker_pool(tmp_path):
     cfg = _cfg()
     r = make_runner(cfg, tmp_path / "a")
@@ -46,6 +45,7 @@ def test_runner_trains_on_the_cpu_worker_pool(tmp_path):
     assert same_params(params(r.model), params(r2.model))  # the pool is deterministic too
 
 
+@pytest.mark.slow
 def test_curriculum_second_stage_uses_a_fresh_onehot_on_the_pool(tmp_path):
     cfg = _cfg({"name": "rl_curriculum", "distill_coef": 0.0, "curriculum_aux_fraction": 0.4})
     cfg.scale.total_steps = 96
