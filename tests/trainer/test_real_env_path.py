@@ -6,7 +6,7 @@ import json
 import pytest
 
 from auxdistill.config.schema import AuxTaskSpec, TrainConfig
-from tasks import multitask, testing
+from tasks import testing
 from tests.trainer.conftest import make_runner, params, same_params
 
 
