@@ -7,9 +7,11 @@ the optimizer and the rollout in progress) small enough to keep in git:
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import torch
+from omegaconf import MISSING
 
 FORMAT = "auxdistill-checkpoint-v1"
 REQUIRED = ("format", "model", "optimizer", "update", "env_steps", "config")
@@ -84,18 +86,26 @@ def export_policy(src: str | Path, dst: str | Path) -> Path:
     return save_checkpoint(dst, {k: ckpt[k] for k in keep if k in ckpt and k != "format"})
 
 
+@dataclass
+class ExportOptions:
+    source: str = MISSING  # a checkpoint file or a run directory (its checkpoints/last.pt)
+    out: str = MISSING  # the policy file to write
+
+
 def main(argv=None) -> int:
     import sys
 
+    from auxdistill.cli import UsageError, parse_options, print_help, usage_error, wants_help
+
     args = sys.argv[1:] if argv is None else list(argv)
-    if len(args) != 2 or args[0] in ("-h", "--help"):
-        print(__doc__.strip().splitlines()[-1].strip(), file=sys.stderr if len(args) != 2 else sys.stdout)
-        return 0 if args[:1] in (["-h"], ["--help"]) else 2
+    if wants_help(args):
+        print_help(__doc__, ExportOptions, positional=("source", "out"))
+        return 0
     try:
-        out = export_policy(args[0], args[1])
-    except CheckpointError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        opts = parse_options(ExportOptions, args, positional=("source", "out"))
+        out = export_policy(opts.source, opts.out)
+    except (UsageError, CheckpointError) as exc:
+        return usage_error("python -m auxdistill.checkpoint", exc)
     print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB)")
     return 0
 

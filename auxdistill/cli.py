@@ -1,11 +1,16 @@
-"""Shared helpers for the Hydra entry points: compose-time registration and error reporting."""
+"""The command lines' one style (docs/architecture.md): options are key=value pairs. The Hydra apps
+(auxdistill-train, auxdistill-bench) take them as overrides; every other command declares its
+options as a dataclass and reads them with parse_options. Bad input is one line on stderr and exit
+status 2; -h/--help prints the usage and the options and exits 0."""
 from __future__ import annotations
 
+import dataclasses
 import functools
 import os
 import re
 import sys
-from typing import Callable, List, Optional, Sequence
+import typing
+from typing import Callable, List, Optional, Sequence, Type, TypeVar
 
 from auxdistill.config import ConfigError
 from auxdistill.config import store  # noqa: F401  (registers the schemas before Hydra composes)
@@ -16,6 +21,115 @@ CONFIG_PATH = str(store.CONF_DIR)
 class UsageError(ValueError):
     """A bad key=value argument of a plain (non-Hydra) command line; its main() prints it in one
     line and exits with status 2."""
+
+
+T = TypeVar("T")
+HELP = ("-h", "--help", "help")
+
+
+def wants_help(argv: Sequence[str]) -> bool:
+    return any(a in HELP for a in argv)
+
+
+def options_text(schema: Type, positional: Sequence[str] = ()) -> str:
+    """The options of a schema, one a line: name=default (positional ones marked)."""
+    lines = []
+    for f in dataclasses.fields(schema):
+        if f.default is not dataclasses.MISSING:
+            default = f.default
+        elif f.default_factory is not dataclasses.MISSING:  # type: ignore[misc]
+            default = f.default_factory()  # type: ignore[misc]
+        else:
+            default = "<required>"
+        if default == "???":  # omegaconf.MISSING
+            default = "<required>"
+        if isinstance(default, bool):
+            default = str(default).lower()
+        where = " (or positional)" if f.name in positional else ""
+        lines.append(f"  {f.name}={'' if default is None else default}{where}")
+    return "options (key=value; --key value is the same):\n" + "\n".join(lines)
+
+
+def print_help(doc: Optional[str], schema: Optional[Type] = None, positional: Sequence[str] = ()) -> None:
+    print((doc or "").strip())
+    if schema is not None:
+        print()
+        print(options_text(schema, positional))
+
+
+def _normalise(argv: Sequence[str], schema: Type, positional: Sequence[str]):
+    """(key=value strings, {positional field: value}) from argv; `--key value`, `--key=value` and
+    a bare `--flag` of a bool option are spellings of key=value."""
+    hints = typing.get_type_hints(schema)
+    names = [f.name for f in dataclasses.fields(schema)]
+    pairs, loose, argv, i = [], [], list(argv), 0
+    while i < len(argv):
+        arg = argv[i]
+        i += 1
+        if arg.startswith("--") and len(arg) > 2:
+            key, eq, value = arg[2:].partition("=")
+            key = key.replace("-", "_")
+            if not eq:
+                if hints.get(key) in (bool, Optional[bool]):
+                    value = "true"
+                elif i < len(argv):
+                    value, i = argv[i], i + 1
+                else:
+                    raise UsageError(f"--{arg[2:]} needs a value")
+            pairs.append(f"{key}={value}")
+        elif "=" in arg and not arg.startswith("-"):
+            pairs.append(arg.lstrip("+"))  # `+key=value`, as Hydra spells an addition
+        else:
+            loose.append(arg)
+    for k, pair in enumerate(pairs):
+        key, _, value = pair.partition("=")
+        if key not in names:
+            raise UsageError(f"unknown argument {key!r}; known: {sorted(names)}")
+        if not value and hints.get(key) is str:  # `key=` is the empty string, as a shell user means
+            pairs[k] = f"{key}=''"
+    given = {}
+    if loose:
+        if not positional:
+            raise UsageError(f"arguments are key=value, got {loose[0]!r}")
+        many = typing.get_origin(hints.get(positional[-1])) in (list, List)
+        if len(loose) > len(positional) and not many:
+            raise UsageError(f"unexpected argument {loose[len(positional)]!r}")
+        given = dict(zip(positional, loose))
+        if many:
+            given[positional[-1]] = loose[len(positional) - 1:]
+    return pairs, given, hints
+
+
+def parse_options(schema: Type[T], argv: Sequence[str], positional: Sequence[str] = ()) -> T:
+    """argv (key=value pairs; positional values for the fields named in `positional`, the last of
+    which may be a list) as an instance of the dataclass `schema`, typed and checked by OmegaConf.
+    UsageError names the first problem."""
+    from omegaconf import OmegaConf
+    from omegaconf.errors import MissingMandatoryValue, OmegaConfBaseException
+
+    pairs, given, hints = _normalise(argv, schema, positional)
+    try:
+        cfg = OmegaConf.merge(OmegaConf.structured(schema), OmegaConf.from_dotlist(pairs))
+        for key, value in given.items():
+            cfg[key] = value
+        return OmegaConf.to_object(cfg)
+    except MissingMandatoryValue as exc:
+        key = getattr(exc, "full_key", None) or ""
+        raise UsageError(f"missing {key}=<value>" if key else str(exc).splitlines()[0]) from None
+    except OmegaConfBaseException as exc:
+        key = getattr(exc, "full_key", None)
+        hint = ""
+        if key and typing.get_origin(hints.get(key)) in (list, List):
+            defaults = OmegaConf.structured(schema)
+            example = (not OmegaConf.is_missing(defaults, key) and defaults[key]) or ["a", "b"]
+            hint = f" (a list, e.g. {key}=[{','.join(map(str, example))}])"
+        raise UsageError(f"{f'{key}: ' if key else ''}{str(exc).splitlines()[0]}{hint}") from None
+
+
+def usage_error(prefix: str, problem: BaseException | str) -> int:
+    """Prints one line `<prefix>: <problem>` on stderr; returns the exit status 2."""
+    print(f"{prefix}: {problem}", file=sys.stderr)
+    return 2
 
 
 def report_config_errors(fn: Callable) -> Callable:
@@ -32,10 +146,11 @@ def report_config_errors(fn: Callable) -> Callable:
     return wrapper
 
 
-def hydra_error_line(exc: BaseException, argv: Sequence[str]) -> Optional[str]:
+def hydra_error_line(exc: BaseException, argv: Sequence[str], root: Optional[Type] = None) -> Optional[str]:
     """One line for a config error Hydra raised while composing (an unknown key, an unknown
     option of a group, a value of the wrong type, an override it cannot parse): the key, the value
-    and what is allowed. None for other exceptions."""
+    and what is allowed (the keys listed from `root`'s schema, the training config by default). None
+    for other exceptions."""
     from hydra.errors import ConfigCompositionException, HydraException, MissingConfigException, OverrideParseException
     from omegaconf.errors import ConfigAttributeError, ConfigKeyError, OmegaConfBaseException, ValidationError
 
@@ -64,7 +179,7 @@ def hydra_error_line(exc: BaseException, argv: Sequence[str]) -> Optional[str]:
         key = key.group(1) if key else None
         if isinstance(cause, (ConfigAttributeError, ConfigKeyError)) and key:
             parent, _, leaf = key.rpartition(".")
-            known = schema_keys(parent)
+            known = schema_keys(parent, root)
             return (f"{given(key)}: {leaf!r} is not a key of {parent or 'the config'}"
                     + (f" (keys: {', '.join(known)})" if known else ""))
         if isinstance(cause, ValidationError) and key:
@@ -83,14 +198,12 @@ def group_options(group: str) -> List[str]:
     return sorted(p.stem for p in folder.glob("*.yaml"))
 
 
-def schema_keys(dotted: str) -> List[str]:
-    """The keys of the training config's node at `dotted` ("" for the root), from the schema."""
-    import dataclasses
-    import typing
-
+def schema_keys(dotted: str, root: Optional[Type] = None) -> List[str]:
+    """The keys of the node at `dotted` ("" for the root) of the schema `root` (default: the
+    training config)."""
     from auxdistill.config.schema import TrainConfig
 
-    tp = TrainConfig
+    tp = root or TrainConfig
     for part in [p for p in dotted.split(".") if p]:
         hints = typing.get_type_hints(tp) if dataclasses.is_dataclass(tp) else {}
         tp = hints.get(part)
@@ -99,7 +212,7 @@ def schema_keys(dotted: str) -> List[str]:
     return sorted(typing.get_type_hints(tp))
 
 
-def run_hydra_app(app: Callable, argv: Optional[Sequence[str]] = None) -> None:
+def run_hydra_app(app: Callable, argv: Optional[Sequence[str]] = None, root: Optional[Type] = None) -> None:
     """Runs a @hydra.main app with Hydra's composition errors as one line and exit status 2
     (Hydra prints them in 7-15 lines with status 1). HYDRA_FULL_ERROR=1 keeps Hydra's report."""
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -110,7 +223,7 @@ def run_hydra_app(app: Callable, argv: Optional[Sequence[str]] = None) -> None:
     try:
         return app()
     except Exception as exc:  # noqa: BLE001 - config errors become one line; others propagate
-        line = hydra_error_line(exc, argv)  # first: Hydra's MissingConfigException is an OSError too
+        line = hydra_error_line(exc, argv, root)  # first: Hydra's MissingConfigException is an OSError too
         if line is not None:
             print(f"config error: {line}", file=sys.stderr)
             sys.exit(2)

@@ -304,23 +304,20 @@ EVAL_PROTOCOLS = {"both": PROTOCOLS, STOCHASTIC: (STOCHASTIC,), DETERMINISTIC: (
 def main(argv: Optional[List[str]] = None) -> None:
     from auxdistill.checkpoint import (POLICY_KEYS, CheckpointError, load_checkpoint, resolve_checkpoint,
                                       state_version_change)
+    from auxdistill.cli import UsageError, parse_options, print_help, wants_help
     from auxdistill.config import ConfigError
     from auxdistill.config.validate import check_task_difficulty
     from auxdistill.envs.factory import TaskLayout, make_env
 
     argv = sys.argv[1:] if argv is None else argv
-    if any(a in ("-h", "--help", "help") for a in argv):
-        print(__doc__.strip())
+    if wants_help(argv):
+        print_help(__doc__, EvalConfig, positional=("checkpoint",))
         return
     try:
-        bad = [a for a in argv if "=" not in a]
-        if bad:
-            raise ConfigError(f"arguments must be key=value, got {bad}")
         try:
-            ecfg = OmegaConf.merge(OmegaConf.structured(EvalConfig), OmegaConf.from_dotlist(argv))
-            ev: EvalConfig = OmegaConf.to_object(ecfg)
-        except Exception as exc:  # unknown key, wrong type, missing checkpoint=
-            raise ConfigError(str(exc).splitlines()[0]) from exc
+            ev: EvalConfig = parse_options(EvalConfig, argv, positional=("checkpoint",))
+        except UsageError as exc:
+            raise ConfigError(str(exc)) from None
         if ev.split not in SPLITS:
             raise ConfigError(f"split={ev.split!r} is not one of {', '.join(SPLITS)}")
         if ev.difficulty not in DIFFICULTIES:

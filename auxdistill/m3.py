@@ -338,23 +338,20 @@ def run(cfg: M3Config) -> int:
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
+    from auxdistill.cli import UsageError, parse_options, print_help, usage_error, wants_help
+
     argv = list(sys.argv[1:] if argv is None else argv)
-    if any(a in ("-h", "--help") for a in argv):
-        print(__doc__)
+    if wants_help(argv):
+        print_help(__doc__, M3Config)
         return 0
     try:
-        cfg = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(M3Config),
-                                                  OmegaConf.from_dotlist(argv)))
-    except Exception as exc:  # unknown key or wrong type
-        key = getattr(exc, "full_key", None)
-        hint = " (a list, e.g. seeds=[0,1])" if key in ("seeds", "planners") else ""
-        print(f"config error: {f'{key}: ' if key else ''}{str(exc).splitlines()[0]}{hint}", file=sys.stderr)
-        return 2
+        cfg = parse_options(M3Config, argv)
+    except UsageError as exc:
+        return usage_error("config error", exc)
     try:
         failures = run(cfg)
     except ValueError as exc:  # check_config: nothing was written
-        print(f"config error: {exc}", file=sys.stderr)
-        return 2
+        return usage_error("config error", exc)
     return 1 if failures else 0
 
 

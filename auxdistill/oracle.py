@@ -12,35 +12,31 @@ an mp4 of the top-down view (needs a working Vulkan renderer).
 from __future__ import annotations
 
 import sys
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
-from auxdistill.cli import UsageError
+from auxdistill.cli import UsageError, parse_options, print_help, usage_error, wants_help
 
-DEFAULTS = dict(env_id="FetchRearrange-v0", split="eval", difficulty="all", episodes="10", record="false",
-                policy="oracle", seed="0", out="results/oracle", data_dir="")
+
+@dataclass
+class OracleOptions:
+    env_id: str = "FetchRearrange-v0"
+    split: str = "eval"
+    difficulty: str = "all"
+    episodes: int = 10
+    record: bool = False
+    policy: str = "oracle"  # oracle or random
+    seed: int = 0
+    out: str = "results/oracle"
+    data_dir: str = ""  # empty: the world's default episode cache
 
 
 def parse_args(argv):
-    args = dict(DEFAULTS)
-    for a in argv:
-        if "=" not in a:
-            raise UsageError(f"arguments are key=value, got {a!r}")
-        k, v = a.split("=", 1)
-        k = k.lstrip("+")
-        if k not in DEFAULTS:
-            raise UsageError(f"unknown argument {k!r}; known: {sorted(DEFAULTS)}")
-        args[k] = v
-    if args["record"].lower() not in ("true", "false", "1", "0"):
-        raise UsageError(f"record must be true or false, got {args['record']!r}")
+    args = asdict(parse_options(OracleOptions, argv))
     if args["policy"] not in ("oracle", "random"):
         raise UsageError(f"policy must be oracle or random, got {args['policy']!r}")
-    try:
-        args["episodes"], args["seed"] = int(args["episodes"]), int(args["seed"])
-    except ValueError as exc:
-        raise UsageError(f"episodes and seed must be integers ({exc})")
-    args["record"] = args["record"].lower() in ("true", "1")
     if args["episodes"] < 1:
         raise UsageError(f"episodes must be >= 1, got {args['episodes']}")
     from auxdistill.config.schema import DIFFICULTIES, SPLITS
@@ -104,14 +100,13 @@ class _Recorder:
 
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    if any(a in ("-h", "--help") for a in argv):
-        print(__doc__)
+    if wants_help(argv):
+        print_help(__doc__, OracleOptions)
         return 0
     try:
         args = parse_args(argv)
     except UsageError as exc:
-        print(f"auxdistill-oracle: {exc}", file=sys.stderr)
-        return 2
+        return usage_error("auxdistill-oracle", exc)
     import gymnasium as gym
 
     import tasks.envs  # noqa: F401  (registers the envs)

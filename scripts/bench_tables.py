@@ -12,20 +12,22 @@ comparable number). --tree times an existing tree (e.g. one kept with --keep) wi
 generating one."""
 from __future__ import annotations
 
-import argparse
 import io
 import json
 import random
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Optional, Sequence
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from omegaconf import OmegaConf  # noqa: E402
 
+from auxdistill.cli import UsageError, parse_options, print_help, usage_error, wants_help  # noqa: E402
 from auxdistill.config.store import compose_config  # noqa: E402
 from auxdistill.tables.cli import TablesConfig, run  # noqa: E402
 from auxdistill.tables.collect import scan  # noqa: E402
@@ -78,13 +80,24 @@ def make_tree(root: Path, runs: int, rows: int) -> int:
     return made
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", type=int, default=1000)
-    ap.add_argument("--rows", type=int, default=150)
-    ap.add_argument("--keep", type=Path, default=None, help="build the tree here and keep it")
-    ap.add_argument("--tree", type=Path, default=None, help="time this existing tree instead")
-    args = ap.parse_args()
+@dataclass
+class BenchOptions:
+    runs: int = 1000
+    rows: int = 150
+    keep: Optional[str] = None  # build the tree here and keep it
+    tree: Optional[str] = None  # time this existing tree instead
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if wants_help(argv):
+        print_help(__doc__, BenchOptions)
+        return 0
+    try:
+        args = parse_options(BenchOptions, argv)
+    except UsageError as exc:
+        return usage_error("scripts/bench_tables.py", exc)
+    args.keep, args.tree = (Path(p) if p else None for p in (args.keep, args.tree))
 
     def timed(label, fn):
         w, c = time.perf_counter(), time.process_time()
@@ -103,7 +116,8 @@ def main() -> None:
             written = timed(label, lambda: run(TablesConfig(results=str(root), figures=figures),
                                                out=io.StringIO(), err=io.StringIO()))
             print(f"  {len(written)} files written")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -11,7 +11,6 @@ whether the object was picked; then the median closest approach, beside the gras
 """
 from __future__ import annotations
 
-import argparse
 import statistics
 import sys
 from dataclasses import dataclass
@@ -19,8 +18,10 @@ from pathlib import Path
 from typing import Optional, Sequence
 
 import torch
+from omegaconf import MISSING
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+PROG = "scripts/closest_approach.py"
 
 
 @dataclass
@@ -64,24 +65,42 @@ def run_episode(model, env, seed: int, gen: Optional[torch.Generator] = None) ->
     return Approach(start, best, picked, steps)
 
 
+@dataclass
+class ApproachOptions:
+    checkpoint: str = MISSING  # a checkpoint file or a run directory, positional
+    episodes: int = 10
+    split: str = "eval"  # train or eval
+    sampled: bool = False  # sample actions instead of the mean
+    seed: int = 1000
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Bad options exit with status 2 through SystemExit; a missing checkpoint returns 2."""
     import gymnasium as gym
 
     import tasks.envs  # noqa: F401  (registers the env ids)
     from auxdistill.checkpoint import CheckpointError, load_checkpoint, resolve_checkpoint
+    from auxdistill.cli import UsageError, parse_options, print_help, usage_error, wants_help
     from auxdistill.evaluate import policy_from_checkpoint, train_config_of
     from tasks.observations import obs_shapes
     from tasks.world import GRASP_DIST
 
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("checkpoint")
-    ap.add_argument("--episodes", type=int, default=10)
-    ap.add_argument("--split", choices=("train", "eval"), default="eval")
-    ap.add_argument("--sampled", action="store_true", help="sample actions instead of the mean")
-    ap.add_argument("--seed", type=int, default=1000)
-    args = ap.parse_args(argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if wants_help(argv):
+        print_help(__doc__, ApproachOptions, positional=("checkpoint",))
+        return 0
+
+    def fail(problem):
+        sys.exit(usage_error(PROG, problem))
+
+    try:
+        args = parse_options(ApproachOptions, argv, positional=("checkpoint",))
+    except UsageError as exc:
+        fail(exc)
+    if args.split not in ("train", "eval"):
+        fail(f"--split must be train or eval, got {args.split!r}")
     if args.episodes < 1:
-        ap.error(f"--episodes must be >= 1, got {args.episodes}")
+        fail(f"--episodes must be >= 1, got {args.episodes}")
     try:
         ck = load_checkpoint(resolve_checkpoint(args.checkpoint))
     except CheckpointError as exc:
@@ -89,7 +108,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         return 2
     cfg = train_config_of(ck)
     if cfg.obs.mode != "state":
-        ap.error(f"the checkpoint was trained on obs.mode={cfg.obs.mode!r}; this script runs state only")
+        fail(f"the checkpoint was trained on obs.mode={cfg.obs.mode!r}; this script runs state only")
     K = cfg.task.max_tasks
     env = gym.make(cfg.task.env_id, num_tasks_max=K, onehot_index=ck["eval_onehot"], split=args.split,
                    target_frame=cfg.obs.target_frame)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 import shutil
-from dataclasses import replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import List, Optional
 
@@ -20,9 +20,9 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
 from auxdistill.bench import measure
-from auxdistill.cli import CONFIG_PATH, report_config_errors
+from auxdistill.cli import CONFIG_PATH, report_config_errors, run_hydra_app
 from auxdistill.config import ConfigError
-from auxdistill.config.schema import PPOConfig
+from auxdistill.config.schema import PPOConfig, SimConfig
 
 BENCH_DIR = Path("results/bench")
 TRAIN_ROLLOUT_STEPS = PPOConfig().rollout_steps  # a training run's rollout length (the paper's 128)
@@ -238,14 +238,26 @@ def format_table(result: dict) -> str:
     return "\n".join(lines)
 
 
+@dataclass
+class _BenchKeys:
+    """The bench's typed keys, for naming them in an error (the others are conf/bench.yaml's)."""
+    sim: SimConfig = field(default_factory=SimConfig)
+
+
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="bench")
 @report_config_errors
-def main(cfg: DictConfig) -> None:
+def app(cfg: DictConfig) -> None:
     path = BENCH_DIR / f"{cfg.name}.json"
     result = run_bench(cfg, path)
     print()
     print(format_table(result))
     print(f"written {path}")
+
+
+def main() -> None:
+    """auxdistill-bench (also `python -m auxdistill.bench.app`): the Hydra app, with its config
+    errors, Hydra's own included, as one line and exit status 2."""
+    run_hydra_app(app, root=_BenchKeys)
 
 
 if __name__ == "__main__":

@@ -24,10 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import List, Optional
 
-from omegaconf import OmegaConf
-from omegaconf.errors import OmegaConfBaseException
-
-from auxdistill.cli import UsageError
+from auxdistill.cli import UsageError, parse_options, print_help, usage_error, wants_help
 from auxdistill.rundir import DETERMINISTIC, STOCHASTIC
 from auxdistill.tables.collect import episode_count_warnings, scan
 from auxdistill.tables.figures import aux_success_figure, main_success_figure
@@ -51,15 +48,7 @@ class TablesConfig:
 
 
 def parse_args(argv: List[str]) -> TablesConfig:
-    for arg in argv:
-        if "=" not in arg or arg.startswith("-"):
-            raise UsageError(f"expected key=value, got {arg!r}")
-    try:
-        cfg = OmegaConf.merge(OmegaConf.structured(TablesConfig), OmegaConf.from_dotlist(argv))
-    except OmegaConfBaseException as exc:
-        options = ", ".join(TablesConfig.__dataclass_fields__)
-        raise UsageError(f"{str(exc).splitlines()[0]} (options: {options})") from None
-    cfg = OmegaConf.to_object(cfg)
+    cfg = parse_options(TablesConfig, argv)
     if cfg.sweep is not None and cfg.sweep not in TABLES:
         raise UsageError(f"sweep={cfg.sweep!r} is not one of {', '.join(TABLES)}")
     if cfg.protocol not in TABLE_PROTOCOLS:
@@ -123,17 +112,15 @@ def run(cfg: TablesConfig, out=None, err=None) -> List[Path]:
 
 def main(argv: Optional[List[str]] = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    if any(a in ("-h", "--help", "help") for a in argv):
-        print(__doc__)
+    if wants_help(argv):
+        print_help(__doc__, TablesConfig)
         return 0
     try:
         cfg = parse_args(argv)
     except UsageError as exc:
-        print(f"auxdistill-tables: {exc}", file=sys.stderr)
-        return 2
+        return usage_error("auxdistill-tables", exc)
     if not Path(cfg.results).is_dir():
-        print(f"auxdistill-tables: no results directory {cfg.results}", file=sys.stderr)
-        return 2
+        return usage_error("auxdistill-tables", f"no results directory {cfg.results}")
     try:
         run(cfg)
     except OutputError as exc:

@@ -14,7 +14,6 @@ metrics.jsonl that is not JSON (e.g. one being written) is skipped and counted i
 """
 from __future__ import annotations
 
-import argparse
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,10 +21,13 @@ from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 from matplotlib.figure import Figure
+from omegaconf import MISSING
 
 from auxdistill.tables.collect import load_metrics
 from auxdistill.tables.figures import Series as Curve
 from auxdistill.tables.figures import metric_series, save_figure
+
+PROG = "python -m auxdistill.tables.curves"
 
 
 PER_DIMENSION = "train/action_std/"  # one curve per action dimension, not per task: --tasks does not apply
@@ -118,23 +120,41 @@ def figure(runs: Sequence[RunCurves], metrics: Sequence[str], path: Path) -> Non
     save_figure(fig, path, dpi=110)
 
 
+@dataclass
+class CurvesOptions:
+    runs: List[str] = MISSING  # run directories (each with metrics.jsonl), positional
+    out: str = MISSING  # output prefix: writes <out>.png and <out>.md
+    labels: Optional[str] = None  # comma-separated labels, one per run
+    metrics: str = "success,return"  # train/<metric>/<task> families to show
+    tasks: Optional[str] = None  # comma-separated task names to show (default: all)
+    milestones: str = "100000,500000,1000000,2000000"  # env steps for the table
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m auxdistill.tables.curves", description=__doc__.split("\n\n")[0])
-    ap.add_argument("runs", nargs="+", type=Path, help="run directories (each with metrics.jsonl)")
-    ap.add_argument("--out", type=Path, required=True, help="output prefix: writes <out>.png and <out>.md")
-    ap.add_argument("--labels", default=None, help="comma-separated labels, one per run")
-    ap.add_argument("--metrics", default="success,return", help="train/<metric>/<task> families to show")
-    ap.add_argument("--tasks", default=None, help="comma-separated task names to show (default: all)")
-    ap.add_argument("--milestones", default="100000,500000,1000000,2000000", help="env steps for the table")
-    args = ap.parse_args(argv)
+    """Bad options exit with status 2 through SystemExit; a run without the metrics returns 2."""
+    from auxdistill.cli import UsageError, parse_options, print_help, usage_error, wants_help
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if wants_help(argv):
+        print_help(__doc__, CurvesOptions, positional=("runs",))
+        return 0
+
+    def fail(problem):
+        sys.exit(usage_error(PROG, problem))
+
+    try:
+        args = parse_options(CurvesOptions, argv, positional=("runs",))
+    except UsageError as exc:
+        fail(exc)
+    args.runs, args.out = [Path(r) for r in args.runs], Path(args.out)
     metrics = [m for m in args.metrics.split(",") if m]
     try:
         milestones = [int(float(m)) for m in args.milestones.split(",") if m]
     except ValueError:
-        ap.error(f"--milestones must be comma-separated numbers, got {args.milestones!r}")
+        fail(f"--milestones must be comma-separated numbers, got {args.milestones!r}")
     labels = args.labels.split(",") if args.labels else default_labels(args.runs)
     if len(labels) != len(args.runs):
-        ap.error(f"--labels has {len(labels)} entries for {len(args.runs)} runs")
+        fail(f"--labels has {len(labels)} entries for {len(args.runs)} runs")
     try:
         tasks = args.tasks.split(",") if args.tasks else None
         runs = [load_run(d, lab, metrics, tasks) for d, lab in zip(args.runs, labels)]

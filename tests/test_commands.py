@@ -1,0 +1,112 @@
+"""The command lines' one style (docs/architecture.md): key=value options read by
+auxdistill.cli.parse_options, --help that lists them and exits 0, bad input as one line and exit 2."""
+from __future__ import annotations
+
+import importlib.util
+import subprocess
+import sys
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import List, Optional
+
+import pytest
+from omegaconf import MISSING
+
+from auxdistill import checkpoint, evaluate, m3, oracle
+from auxdistill.cli import UsageError, parse_options
+from auxdistill.tables import cli as tables_cli
+from auxdistill.tables import curves
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _script(name):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # its dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module
+
+
+@dataclass
+class Options:
+    runs: List[str] = MISSING
+    out: str = MISSING
+    episodes: int = 3
+    sampled: bool = False
+    labels: Optional[str] = None
+    name: str = "x"
+
+
+def test_every_spelling_of_an_option_reads_the_same():
+    got = parse_options(Options, ["a", "b c", "--out", "o", "--sampled", "episodes=5", "--labels=p,q", "name="],
+                        positional=("runs",))
+    assert got == Options(runs=["a", "b c"], out="o", episodes=5, sampled=True, labels="p,q", name="")
+    assert parse_options(Options, ["runs=[a]", "+out=o"]) == Options(runs=["a"], out="o")
+
+
+@pytest.mark.parametrize("argv,problem", [
+    (["a"], "missing out=<value>"),
+    (["a", "out=o", "episodes=x"], "episodes: Value 'x' of type 'str' could not be converted to Integer"),
+    (["a", "out=o", "colour=red"], "unknown argument 'colour'; known: ['episodes', 'labels', 'name', 'out', 'runs', 'sampled']"),
+    (["out=o", "runs=3"], "runs: Invalid value assigned"),
+    (["a", "--out"], "--out needs a value"),
+])
+def test_bad_input_names_the_problem(argv, problem):
+    with pytest.raises(UsageError) as exc:
+        parse_options(Options, argv, positional=("runs",))
+    assert str(exc.value).startswith(problem)
+
+
+def test_a_command_without_positionals_wants_key_value():
+    with pytest.raises(UsageError, match="arguments are key=value, got 'a'"):
+        parse_options(Options, ["a", "out=o", "runs=[b]"])
+
+
+def _commands():
+    return {
+        "auxdistill-oracle": (oracle.main, oracle.OracleOptions),
+        "auxdistill-tables": (tables_cli.main, tables_cli.TablesConfig),
+        "auxdistill-eval": (evaluate.main, evaluate.EvalConfig),
+        "auxdistill.m3": (m3.main, m3.M3Config),
+        "auxdistill.checkpoint": (checkpoint.main, checkpoint.ExportOptions),
+        "auxdistill.tables.curves": (curves.main, curves.CurvesOptions),
+        "closest_approach": lambda: ((m := _script("closest_approach")).main, m.ApproachOptions),
+        "bench_tables": lambda: ((m := _script("bench_tables")).main, m.BenchOptions),
+    }
+
+
+def _run(main, argv, capsys):
+    try:
+        status = main(argv)
+    except SystemExit as exc:
+        status = exc.code
+    out, err = capsys.readouterr()
+    return (0 if status is None else status), out, err
+
+
+@pytest.mark.parametrize("name", list(_commands()))
+def test_help_lists_every_option_and_exits_0(name, capsys):
+    command = _commands()[name]
+    main, schema = command() if callable(command) else command
+    status, out, _ = _run(main, ["--help"], capsys)
+    assert status == 0
+    for f in fields(schema):
+        assert f"\n  {f.name}=" in out, f.name
+
+
+@pytest.mark.parametrize("name", list(_commands()))
+def test_an_unknown_option_is_one_line_and_exit_2(name, capsys):
+    command = _commands()[name]
+    main, _ = command() if callable(command) else command
+    status, out, err = _run(main, ["bogus=1"], capsys)
+    assert status == 2
+    assert err.count("\n") == 1 and "unknown argument 'bogus'" in err, err
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("module", ["auxdistill.train", "auxdistill.bench.app"])
+def test_the_hydra_apps_have_help_too(module):
+    p = subprocess.run([sys.executable, "-m", module, "--help"], capture_output=True, text=True, timeout=120,
+                       cwd=ROOT)
+    assert p.returncode == 0 and "Config groups" in p.stdout, p.stderr[-2000:]
