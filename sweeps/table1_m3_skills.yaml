@@ -17,7 +17,7 @@
 # horizon) runs out. The evaluator (python -m auxdistill.m3) writes
 # results/table1_methods/{m3,m3_oracle}/seed<k>/ (seed k uses skill seed k) in the run-directory
 # format of docs/run_directory.md, so auxdistill-tables shows them as Table 1 rows. See the
-# README's "M3 and M3 (Oracle)" section.
+# "M3 and M3 (Oracle)" section of docs/reproducing.md.
 # Discount: 0.99 (ppo.gamma_main here), the discount these tasks learn with as aux tasks in every
 # other table; the paper does not give the skills' (0.999 is for Rearrange's longer horizon).
 defaults:
