@@ -16,6 +16,8 @@ ARGS ?=
 run: setup
 	$(BIN)/auxdistill-train $(ARGS)
 
+# The whole suite; ARGS="-m 'not slow'" leaves out the tests that launch processes, CPU worker pools
+# or real ManiSkill envs (a quick loop).
 test: setup
 	$(BIN)/python -m pytest $(ARGS)
 
