@@ -109,4 +109,4 @@ def test_an_unknown_option_is_one_line_and_exit_2(name, capsys):
 def test_the_hydra_apps_have_help_too(module):
     p = subprocess.run([sys.executable, "-m", module, "--help"], capture_output=True, text=True, timeout=120,
                        cwd=ROOT)
-    assert p.returncode == 0 and "Config groups" in p.stdout, p.stderr[-2000:]
+    assert p.returncode == 0 and "== Config" in p.stdout, p.stderr[-2000:]
