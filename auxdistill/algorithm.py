@@ -16,7 +16,7 @@ from auxdistill.config.schema import PPOConfig
 from auxdistill.distill import distill_loss, relevant_steps
 from auxdistill.distributed import SINGLE_PROCESS, DistributedContext, all_reduce_sum, average_gradients
 from auxdistill.model import ActorCritic
-from auxdistill.ppo import explained_variance, gae, ppo_terms
+from auxdistill.losses import explained_variance, gae, ppo_terms
 from auxdistill.relevance import Relevance
 from auxdistill.storage import Batch, RolloutStorage
 
@@ -74,18 +74,18 @@ class AuxDistillPPO:
         return self.model.value(feat[0], obs["task_onehot"], onehot_index)[1]
 
     # ---- learning ----------------------------------------------------------------------------
-    def compute_returns(self, storage: RolloutStorage, gamma: torch.Tensor) -> None:
+    def compute_returns(self, storage: RolloutStorage) -> None:
         adv, ret = gae(storage.rewards, storage.values, storage.last_values, storage.terminated,
-                       storage.truncated, storage.final_values, gamma, self.cfg.gae_lambda)
+                       storage.truncated, storage.final_values, storage.gamma, self.cfg.gae_lambda)
         storage.advantages.copy_(adv)
         storage.returns.copy_(ret)
 
     def _distills(self) -> bool:
         return self.relevance is not None and len(self.aux_onehot_ids) > 0 and self.distill_coef != 0.0
 
-    def _relevant_main_steps(self, storage: RolloutStorage, idx: torch.Tensor, is_main: torch.Tensor):
+    def _relevant_main_steps(self, storage: RolloutStorage, idx: torch.Tensor):
         """Main-task steps of the env columns idx where some aux task is relevant."""
-        cols = idx[is_main[idx]]
+        cols = idx[storage.is_main[idx]]
         return relevant_steps(self.relevance(storage.plan_receptacle[:, cols], storage.plan_picked[:, cols],
                                              storage.plan_opened[:, cols]))
 
@@ -156,18 +156,18 @@ class AuxDistillPPO:
         if problem is not None:
             raise NonFiniteLossError(problem)
 
-    def _accumulate_gradients(self, storage: RolloutStorage, idx: torch.Tensor, onehot_index, is_main):
+    def _accumulate_gradients(self, storage: RolloutStorage, idx: torch.Tensor):
         """Backward of the minibatch idx, in parts of ppo.micro_batch_envs envs (one part if
         unset). Returns the minibatch's terms (detached) and diagnostics."""
         parts = idx.split(self.cfg.micro_batch_envs) if self.cfg.micro_batch_envs else (idx,)
-        num_relevant = (self._relevant_main_steps(storage, idx, is_main)
+        num_relevant = (self._relevant_main_steps(storage, idx)
                         if len(parts) > 1 and self._distills() else None)
         terms: Dict[str, torch.Tensor] = {}
         diag: Dict[str, float] = defaultdict(float)
         problem = None
         for part in parts:
             share = len(part) / len(idx)
-            part_terms, part_diag = self.loss(storage.batch(part, onehot_index, is_main), share, num_relevant)
+            part_terms, part_diag = self.loss(storage.batch(part), share, num_relevant)
             problem = problem or next((f"loss term {name!r} is {float(val.detach())} at update "
                                        f"{self.num_updates_done + 1}" for name, val in part_terms.items()
                                        if not torch.isfinite(val)), None)
@@ -181,10 +181,10 @@ class AuxDistillPPO:
         self._stop_if_any_rank(problem, terms["total"].device)
         return terms, dict(diag)
 
-    def update(self, storage: RolloutStorage, onehot_index: torch.Tensor, is_main: torch.Tensor,
-               gamma: torch.Tensor) -> Dict[str, float]:
+    def update(self, storage: RolloutStorage) -> Dict[str, float]:
         c = self.cfg
-        self.compute_returns(storage, gamma)
+        onehot_index = storage.onehot_index
+        self.compute_returns(storage)
         problem = None
         if not bool(torch.isfinite(storage.returns).all()):
             bad = "rewards" if not bool(torch.isfinite(storage.rewards).all()) else "values"
@@ -212,9 +212,9 @@ class AuxDistillPPO:
         sums: Dict[str, float] = defaultdict(float)
         n = 0
         for _ in range(c.epochs):
-            for idx in storage.minibatch_indices(c.num_minibatches, self.generator, onehot_index):
+            for idx in storage.minibatch_indices(c.num_minibatches, self.generator):
                 self.optimizer.zero_grad(set_to_none=True)
-                terms, diag = self._accumulate_gradients(storage, idx, onehot_index, is_main)
+                terms, diag = self._accumulate_gradients(storage, idx)
                 average_gradients(self.model.parameters(), self.dist)  # no-op on one process
                 grad_norm = nn.utils.clip_grad_norm_(self.model.parameters(), c.max_grad_norm)
                 if not torch.isfinite(grad_norm):

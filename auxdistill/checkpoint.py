@@ -6,10 +6,11 @@ the optimizer and the rollout in progress) small enough to keep in git:
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import torch
+
+from auxdistill.rundir import RunDir, write_atomic
 
 FORMAT = "auxdistill-checkpoint-v1"
 REQUIRED = ("format", "model", "optimizer", "update", "env_steps", "config")
@@ -37,25 +38,12 @@ def state_version_change(ckpt: dict, path) -> str | None:
 
 
 def save_checkpoint(path: str | Path, payload: dict) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    try:
-        torch.save({"format": FORMAT, **payload}, tmp)
-        with open(tmp, "rb") as f:
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)  # a full disk (or a kill signal) leaves the last checkpoint and no temp file
-        raise
-    return path
+    return write_atomic(path, lambda tmp: torch.save({"format": FORMAT, **payload}, tmp), fsync=True)
 
 
 def resolve_checkpoint(path: str | Path) -> Path:
     """A checkpoint file, or a run directory holding checkpoints/last.pt."""
-    p = Path(path)
-    if p.is_dir():
-        p = p / "checkpoints" / "last.pt"
+    p = RunDir.checkpoint_of(path)
     if not p.is_file():
         raise CheckpointError(f"checkpoint {p} does not exist")
     return p

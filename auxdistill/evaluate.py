@@ -20,23 +20,40 @@ directory needs out=.
 from __future__ import annotations
 
 import json
-import os
 import sys
 from pathlib import Path
-from typing import Callable, Dict, List, Optional, Sequence
+from typing import Any, Callable, Dict, List, Optional, Protocol, Sequence, Tuple
 
 import torch
 from omegaconf import OmegaConf
 
 from auxdistill.config.schema import DIFFICULTIES, LEGACY_WORLD, SPLITS, EvalConfig, TaskConfig, TrainConfig
 from auxdistill.model import ActorCritic
-from auxdistill.rundir import DETERMINISTIC, EPISODE_RATES, PROTOCOLS, STOCHASTIC, eval_file, eval_protocols
+from auxdistill.rundir import (DETERMINISTIC, EPISODE_RATES, PROTOCOLS, STOCHASTIC, eval_protocols,  # noqa: F401
+                               pool_cells, write_eval_json)
 from tasks.catalog import EASY_HARD_TASK_IDS
 
 MAX_STEPS_PER_EPISODE = 20_000  # guard against an env that never finishes an episode
 # Base of the per-episode noise seeds of the stochastic protocol. Fixed (not the run's seed), so
 # every run draws the same noise for the same listed episode.
 EVAL_NOISE_SEED = 0
+
+
+class EvalPolicy(Protocol):
+    """What evaluation plays: a trained policy (model.ActorCritic) or a plan of skills
+    (m3.SequencedPolicy)."""
+
+    def initial_hidden(self, batch: int, device=None) -> Any: ...
+
+    def act(self, obs: Dict[str, torch.Tensor], hidden: Any, starts: torch.Tensor,
+            info: dict) -> Tuple[torch.Tensor, Any]:
+        """Action means [B, A] for obs, given the env's info that came with it (the plan state a
+        planner reads), and the next hidden state."""
+        ...
+
+    def action_std(self) -> torch.Tensor:
+        """[A]: the scale of the stochastic protocol's action noise."""
+        ...
 
 
 class EpisodeNoise:
@@ -53,7 +70,7 @@ class EpisodeNoise:
 
 
 @torch.no_grad()
-def run_episodes(model: ActorCritic, env, episodes: int, seed: int, recorder=None,
+def run_episodes(policy: EvalPolicy, env, episodes: int, seed: int, recorder=None,
                  record_episodes: int = 0, deterministic: bool = True,
                  noise_seed: Optional[int] = None) -> List[Dict]:
     """Plays episodes 0 .. episodes-1 of the env's fixed episode list (its split and difficulty:
@@ -70,18 +87,18 @@ def run_episodes(model: ActorCritic, env, episodes: int, seed: int, recorder=Non
     for wave, first in enumerate(range(0, episodes, B)):
         index = [(first + b) % episodes for b in range(B)]
         noise = None if deterministic else noise_seed
-        out += _run_wave(model, env, index, min(B, episodes - first), seed + wave, noise,
+        out += _run_wave(policy, env, index, min(B, episodes - first), seed + wave, noise,
                          recorder if wave < record_episodes else None, wave)
     return out
 
 
-def _run_wave(model, env, index: List[int], count: int, seed: int, noise_seed: Optional[int], recorder,
+def _run_wave(policy: EvalPolicy, env, index: List[int], count: int, seed: int, noise_seed: Optional[int], recorder,
               wave: int) -> List[Dict]:
     """One wave of run_episodes: slot b plays episode index[b]; slots 0 .. count-1 are counted.
     noise_seed None: the action mean."""
     B, device = env.num_envs, env.device
     obs, info = env.reset(seed=seed, options={"episode_index": index})
-    hidden = model.initial_hidden(B, device)
+    hidden = policy.initial_hidden(B, device)
     starts = torch.ones(B, dtype=torch.bool, device=device)
     rec = info["plan_receptacle"].clone()
     # A hard episode starts with its receptacle closed (easy ones, an already-open fridge or
@@ -97,12 +114,11 @@ def _run_wave(model, env, index: List[int], count: int, seed: int, noise_seed: O
             break
         if recorder is not None and bool(pending[0]):
             recorder.eval_frame(wave, t, obs, 0)
-        feat, hidden = model.forward_seq({k: v[None] for k, v in obs.items()}, hidden, starts[None])
-        action = model.action_mean(feat[0])
+        action, hidden = policy.act(obs, hidden, starts, info)
         if noise_seed is not None:
             if noise is None:
                 noise = EpisodeNoise(noise_seed, index, action.shape[-1])
-            action = action + model.log_std.exp() * noise.sample().to(device)
+            action = action + policy.action_std() * noise.sample().to(device)
         obs, _, term, trunc, info = env.step(action.clamp(-1, 1))
         ended = info["episode_done"] & pending
         succ = info["episode_success"]
@@ -165,27 +181,27 @@ def difficulty_quotas(difficulty: str, episodes: int, easy_hard: Sequence[int] =
     return {"easy": easy, "hard": max(1, episodes - easy)}
 
 
-def evaluate_policy(model, env_for: Callable[[str], object], quotas: Dict[str, int], seed: int,
+def evaluate_policy(policy: EvalPolicy, env_for: Callable[[str], object], quotas: Dict[str, int], seed: int,
                     recorder=None, record_episodes: int = 0, deterministic: bool = True,
                     noise_seed: int = EVAL_NOISE_SEED) -> Dict[str, Dict]:
     """Runs quotas[d] episodes of each difficulty d (env_for(d) gives the env of difficulty d;
     see difficulty_quotas) under one protocol and summarises them."""
     eps: List[Dict] = []
     for i, (d, n) in enumerate(quotas.items()):
-        eps += run_episodes(model, env_for(d), n, seed, recorder=recorder, record_episodes=record_episodes,
+        eps += run_episodes(policy, env_for(d), n, seed, recorder=recorder, record_episodes=record_episodes,
                             deterministic=deterministic, noise_seed=noise_seed + 7919 * i)  # own noise per list
         recorder, record_episodes = None, 0  # record from the first difficulty only
     return summarize_quotas(eps, quotas)
 
 
-def evaluate_protocols(model, env_for: Callable[[str], object], quotas: Dict[str, int], seed: int,
+def evaluate_protocols(policy: EvalPolicy, env_for: Callable[[str], object], quotas: Dict[str, int], seed: int,
                        protocols: Sequence[str] = PROTOCOLS, recorder=None, record_episodes: int = 0,
                        noise_seed: int = EVAL_NOISE_SEED) -> Dict[str, Dict[str, Dict]]:
     """protocol -> evaluate_policy's summary, for each of `protocols` (the recording, if any, is
     of the first)."""
     out = {}
     for protocol in protocols:
-        out[protocol] = evaluate_policy(model, env_for, quotas, seed, recorder, record_episodes,
+        out[protocol] = evaluate_policy(policy, env_for, quotas, seed, recorder, record_episodes,
                                         deterministic=protocol == DETERMINISTIC, noise_seed=noise_seed)
         recorder, record_episodes = None, 0
     return out
@@ -241,50 +257,6 @@ def policy_from_checkpoint(ckpt: dict, cfg: TrainConfig, obs_shapes: dict, devic
                         cfg.ppo.popart_beta).to(device)
     model.load_state_dict(ckpt["model"])
     return model.eval()
-
-
-def pool_cells(*cells: Dict) -> Dict:
-    """The summary of the union of the cells' episodes: each rate weighted by its cell's episodes
-    (the rates every cell holds)."""
-    n = sum(int(c["episodes"]) for c in cells)
-    rates = [m for m in EPISODE_RATES if all(m in c for c in cells)]
-    out = {m: sum(c[m] * int(c["episodes"]) for c in cells) / max(1, n) for m in rates}
-    out["episodes"] = n
-    return out
-
-
-def write_eval_json(path: Path, step: int, checkpoint: str, split: str, by_protocol: Dict[str, Dict]) -> dict:
-    """Merges one split's results, per protocol (protocol -> {difficulty: cell}), into eval.json.
-    Other splits and protocols already there are kept when they belong to the same checkpoint
-    step. Where an easy or hard cell is replaced and the split has an All cell, All is pooled
-    again from the easy and hard cells."""
-    path = Path(path)
-    merged: Dict[str, Dict] = {}
-    if path.exists():
-        try:
-            old = json.loads(path.read_text())
-            if isinstance(old, dict) and old.get("step") == step:
-                merged = {p: r for p, r in eval_protocols(old).items() if isinstance(r, dict)}
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
-            pass
-    for protocol, results in by_protocol.items():
-        if protocol not in PROTOCOLS:
-            raise ValueError(f"protocol {protocol!r} is not one of {', '.join(PROTOCOLS)}")
-        cells = merged.setdefault(protocol, {}).setdefault(split, {})
-        cells.update(results)
-        if "all" not in results and {"all", "easy", "hard"} <= set(cells):
-            # an easy or hard re-evaluation: the All cell (the pool of both) is pooled again from them
-            cells["all"] = pool_cells(cells["easy"], cells["hard"])
-    data = eval_file(merged, step=int(step), checkpoint=str(checkpoint))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    try:
-        tmp.write_text(json.dumps(data, indent=2))
-        os.replace(tmp, path)
-    except OSError:
-        tmp.unlink(missing_ok=True)
-        raise
-    return data
 
 
 def default_eval_path(ckpt_path: Path) -> Optional[Path]:

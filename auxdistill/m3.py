@@ -35,13 +35,15 @@ from omegaconf import OmegaConf
 
 from auxdistill.checkpoint import POLICY_KEYS, CheckpointError
 from auxdistill.rundir import record_status
-from tasks.api import RECEPTACLE_IDS
-from tasks.observations import EGO, restart_state
+from tasks.api import EGO, RECEPTACLE_IDS, restart_state
+from tasks.catalog import MAX_EPISODE_STEPS
 
-SKILLS = ("pick", "place", "open_fridge", "open_cabinet", "pick_from_fridge")
-# steps a skill may run before the plan moves on (the aux tasks' horizons in the paper's appendix)
-STAGE_BUDGET = {"pick": 700, "place": 700, "open_fridge": 600, "open_cabinet": 600,
-                "pick_from_fridge": 700}
+# The skills by their task names (the sweep's run folders), with the env each is trained on.
+SKILL_ENV_IDS = {"pick": "FetchPick-v0", "place": "FetchPlace-v0", "open_fridge": "FetchOpenFridge-v0",
+                 "open_cabinet": "FetchOpenCabinet-v0", "pick_from_fridge": "FetchPickFromFridge-v0"}
+SKILLS = tuple(SKILL_ENV_IDS)
+# steps a skill may run before the plan moves on: its task's horizon (as in the paper's appendix)
+STAGE_BUDGET = {name: MAX_EPISODE_STEPS[env_id] for name, env_id in SKILL_ENV_IDS.items()}
 PICK_SKILLS = ("pick", "pick_from_fridge")
 OPEN_SKILLS = ("open_fridge", "open_cabinet")
 FRIDGE, CABINET = RECEPTACLE_IDS["fridge"], RECEPTACLE_IDS["cabinet"]
@@ -64,34 +66,11 @@ def oracle_plan(receptacle: int, opened: bool) -> Tuple[str, ...]:
 PLANNERS: Dict[str, Callable[[int, bool], Tuple[str, ...]]] = {"m3": fixed_plan, "m3_oracle": oracle_plan}
 
 
-class InfoTap:
-    """Passes an env through and keeps the info of the latest reset / step (the plan state of the
-    observation the policy is about to act on)."""
-
-    def __init__(self, env):
-        self.env = env
-        self.last_info: Optional[dict] = None
-
-    def reset(self, seed: Optional[int] = None, options: Optional[dict] = None):
-        obs, info = self.env.reset(seed=seed, options=options)
-        self.last_info = info
-        return obs, info
-
-    def step(self, action):
-        out = self.env.step(action)
-        self.last_info = out[-1]
-        return out
-
-    def __getattr__(self, name):
-        return getattr(self.env, name)
-
-
 class SequencedPolicy:
-    """Duck-types the parts of ActorCritic that auxdistill.evaluate.run_episodes uses
-    (initial_hidden, forward_seq, action_mean); forward_seq returns the chosen skills' action
-    means in place of features."""
+    """The plan's current skill acting on each slot (an auxdistill.evaluate.EvalPolicy, evaluated
+    with the action mean): act() reads the plan state from the env's info."""
 
-    def __init__(self, skills: Dict[str, Tuple[torch.nn.Module, int]], plan_of, env: InfoTap,
+    def __init__(self, skills: Dict[str, Tuple[torch.nn.Module, int]], plan_of,
                  budgets: Optional[Dict[str, int]] = None, restart_frame: Optional[str] = None):
         """restart_frame: the skills' obs.target_frame, for a world env's state: a skill then sees
         the state re-based to where it took over (tasks.observations.restart_state: egomotion
@@ -101,7 +80,6 @@ class SequencedPolicy:
         self.restart_frame = restart_frame
         self.restart_ego: Optional[torch.Tensor] = None  # [B, 3]: each slot's egomotion at its hand-over
         self.plan_of = plan_of
-        self.env = env
         self.budgets = dict(STAGE_BUDGET, **(budgets or {}))
         self.plans: List[Tuple[str, ...]] = []
         self.stage: List[int] = []
@@ -119,8 +97,7 @@ class SequencedPolicy:
     def current(self) -> List[str]:
         return [plan[i] for plan, i in zip(self.plans, self.stage)]
 
-    def _advance(self, starts: torch.Tensor) -> List[bool]:
-        info = self.env.last_info
+    def _advance(self, starts: torch.Tensor, info: dict) -> List[bool]:
         rec, opened = info["plan_receptacle"].tolist(), info["plan_opened"].tolist()
         holding, is_open = info["plan_holding"].tolist(), info["receptacle_open"].tolist()
         at_rest = info["ee_at_rest"].tolist()
@@ -146,14 +123,14 @@ class SequencedPolicy:
         return switched
 
     @torch.no_grad()
-    def forward_seq(self, obs: Dict[str, torch.Tensor], hidden, starts: torch.Tensor):
+    def act(self, obs: Dict[str, torch.Tensor], hidden, starts: torch.Tensor, info: dict):
         """Each skill runs on the slots it acts for only (one policy's cost per step, not five).
         A skill's LSTM state of the other slots is left as it was: it is reset when the skill
         takes over a slot, and a plan never returns to a skill it left."""
-        switched = self._advance(starts[0])
-        fresh_all = starts[0] | torch.tensor(switched, device=starts.device)
+        switched = self._advance(starts, info)
+        fresh_all = starts | torch.tensor(switched, device=starts.device)
         if self.restart_frame is not None:
-            ego = obs["state"][0, :, EGO]
+            ego = obs["state"][:, EGO]
             kept = self.restart_ego if self.restart_ego is not None else ego  # first step: every slot is fresh
             self.restart_ego = torch.where(fresh_all[:, None], ego, kept)
         current = self.current()
@@ -165,7 +142,7 @@ class SequencedPolicy:
                 new_hidden[name] = hidden[name]
                 continue
             idx = torch.tensor(rows, device=starts.device)
-            skill_obs = {k: v[:, idx] for k, v in obs.items()}
+            skill_obs = {k: v[None, idx] for k, v in obs.items()}
             if self.restart_frame is not None:
                 skill_obs["state"] = restart_state(skill_obs["state"][0], self.restart_ego[idx],
                                                    self.restart_frame)[None]
@@ -182,10 +159,10 @@ class SequencedPolicy:
             actions[idx] = mean
         for b in range(len(self.t_stage)):
             self.t_stage[b] += 1
-        return actions[None], new_hidden
+        return actions, new_hidden
 
-    def action_mean(self, selected: torch.Tensor) -> torch.Tensor:
-        return selected
+    def action_std(self) -> torch.Tensor:
+        raise NotImplementedError("M3 is evaluated with the skills' action means only")
 
     def eval(self):
         for model, _ in self.skills.values():
@@ -295,14 +272,14 @@ def evaluate_planner(planner: str, skills_dir: Path, run_dir: Path, seed: int, e
     for split in ("train", "eval"):
         eps = []
         for difficulty, n in quotas.items():
-            env = InfoTap(make_env(layout, task, obs_cfg, sim, 10_000 + seed, world=ref.world, split=split,
-                                   difficulty=difficulty, training=False))
+            env = make_env(layout, task, obs_cfg, sim, 10_000 + seed, world=ref.world, split=split,
+                           difficulty=difficulty, training=False)
             try:
                 models = {}
                 for name, (ckpt, cfg, _) in loaded.items():
                     models[name] = (policy_from_checkpoint(ckpt, cfg, env.obs_shapes, env.device),
                                     int(ckpt["eval_onehot"]))
-                policy = SequencedPolicy(models, PLANNERS[planner], env,
+                policy = SequencedPolicy(models, PLANNERS[planner],
                                          restart_frame=None if sim.toy_env else obs_cfg.target_frame)
                 eps += run_episodes(policy, env, n, seed=10_000 + seed)
             finally:

@@ -176,6 +176,16 @@ class ActorCritic(nn.Module):
     def action_mean(self, feat: torch.Tensor) -> torch.Tensor:
         return self.actor_mean(feat)
 
+    @torch.no_grad()
+    def act(self, obs: Dict[str, torch.Tensor], hidden: Hidden, starts: torch.Tensor, info=None):
+        """One evaluation step (auxdistill.evaluate.EvalPolicy): the action means [B, A] for obs
+        [B, ...] (starts [B]: the slots that begin an episode) and the next hidden state."""
+        feat, hidden = self.forward_seq({k: v[None] for k, v in obs.items()}, hidden, starts[None])
+        return self.action_mean(feat[0]), hidden
+
+    def action_std(self) -> torch.Tensor:
+        return self.log_std.exp()
+
     def values_normalized(self, feat: torch.Tensor, onehot: torch.Tensor) -> torch.Tensor:
         """All K normalised values [..., K]."""
         return self.value_head(self.critic_body(torch.cat([feat, onehot], dim=-1)))

@@ -11,12 +11,12 @@ into float metres. Depth that is not whole millimetres would be rounded, so the 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Dict, Iterator
+from typing import Dict, Iterator, Optional
 
 import torch
 
 from auxdistill.config.schema import DEPTH_STORAGE
-from tasks.observations import depth_m_to_mm, depth_mm_to_m
+from tasks.api import depth_m_to_mm, depth_mm_to_m
 
 
 class DepthStorageError(ValueError):
@@ -40,12 +40,26 @@ class Batch:
     plan_opened: torch.Tensor
 
 
+@dataclass(frozen=True)
+class Columns:
+    """What each env column of the rollout is, [B] each: the one-hot id its task shows, whether
+    it runs the main task, and its discount."""
+
+    onehot_index: torch.Tensor
+    is_main: torch.Tensor
+    gamma: torch.Tensor
+
+
 class RolloutStorage:
     def __init__(self, T: int, B: int, obs_shapes: dict, obs_dtypes: dict, action_dim: int,
-                 num_layers: int, hidden: int, device, depth_storage: str):
+                 num_layers: int, hidden: int, device, depth_storage: str,
+                 columns: Optional[Columns] = None):
+        """columns: the env columns' layout, which the update reads (None: a storage that is only
+        filled or sized, never learned from)."""
         if depth_storage not in DEPTH_STORAGE:
             raise ValueError(f"depth_storage={depth_storage!r} is not one of {DEPTH_STORAGE}")
         self.T, self.B = T, B
+        self.columns = columns
         self.depth_in_mm = depth_storage == "int16_mm" and "depth" in obs_shapes
         z = lambda *s, dtype=torch.float32: torch.zeros(*s, dtype=dtype, device=device)  # noqa: E731
         stored_dtype = dict(obs_dtypes, **({"depth": torch.int16} if self.depth_in_mm else {}))
@@ -66,6 +80,23 @@ class RolloutStorage:
         self.last_values = z(B)
         self.advantages = z(T, B)
         self.returns = z(T, B)
+
+    @property
+    def onehot_index(self) -> torch.Tensor:
+        return self._columns().onehot_index
+
+    @property
+    def is_main(self) -> torch.Tensor:
+        return self._columns().is_main
+
+    @property
+    def gamma(self) -> torch.Tensor:
+        return self._columns().gamma
+
+    def _columns(self) -> Columns:
+        if self.columns is None:
+            raise ValueError("this rollout storage was built without its columns' layout")
+        return self.columns
 
     def nbytes(self) -> int:
         """Bytes of all the buffers (exact also for a storage on the "meta" device, which allocates
@@ -111,19 +142,18 @@ class RolloutStorage:
         self.truncated[t].copy_(truncated)
         self.final_values[t].copy_(final_values)
 
-    def minibatch_indices(self, num_minibatches: int, generator: torch.Generator,
-                          task_ids: torch.Tensor) -> Iterator[torch.Tensor]:
+    def minibatch_indices(self, num_minibatches: int, generator: torch.Generator) -> Iterator[torch.Tensor]:
         """A random split of the env columns into num_minibatches index sets, stratified by task:
         each set holds the same share of every task's envs (to within one env), so every gradient
         step averages over all tasks, as the paper's loss does. (An unstratified split of 6 tasks
         x 2 envs into 2 halves puts both main-task envs in one half 45% of the time.)"""
         perm = torch.randperm(self.B, generator=generator)
-        grouped = perm[torch.argsort(task_ids.cpu()[perm], stable=True)]  # each task's envs shuffled
+        grouped = perm[torch.argsort(self.onehot_index.cpu()[perm], stable=True)]  # each task's envs shuffled
         dealt = [grouped[j::num_minibatches] for j in range(num_minibatches)]  # equal sizes
         for j in torch.randperm(num_minibatches, generator=generator).tolist():  # no set always first
             yield dealt[j].to(self.starts.device)
 
-    def batch(self, idx: torch.Tensor, onehot_index, is_main) -> Batch:
+    def batch(self, idx: torch.Tensor) -> Batch:
         """The env columns idx (gathered: a copy)."""
         return Batch(
             obs={k: self.stored_obs(k, idx) for k in self.obs},
@@ -134,14 +164,9 @@ class RolloutStorage:
             values=self.values[:, idx],
             advantages=self.advantages[:, idx],
             returns=self.returns[:, idx],
-            onehot_index=onehot_index[idx],
-            is_main=is_main[idx],
+            onehot_index=self.onehot_index[idx],
+            is_main=self.is_main[idx],
             plan_receptacle=self.plan_receptacle[:, idx],
             plan_picked=self.plan_picked[:, idx],
             plan_opened=self.plan_opened[:, idx],
         )
-
-    def minibatches(self, num_minibatches: int, onehot_index, is_main,
-                    generator: torch.Generator) -> Iterator[Batch]:
-        for idx in self.minibatch_indices(num_minibatches, generator, onehot_index):
-            yield self.batch(idx, onehot_index, is_main)

@@ -3,7 +3,6 @@ builders and the Runner (the only place things are instantiated), trains, evalua
 small success table. Also `python -m auxdistill.train`."""
 from __future__ import annotations
 
-import contextlib
 import signal
 import sys
 from dataclasses import replace
@@ -19,11 +18,14 @@ from auxdistill.rundir import EPISODE_RATES
 
 
 def build_runner(cfg: TrainConfig, run_dir: Path, config_dict: dict, with_eval: bool = True,
-                 **kwargs):
+                 progress_bar: bool = False, resume: str = "auto", on_update=None, dist=None):
     """Runner for a validated, typed config, with env builders over auxdistill.envs.make_env
-    (with_eval=False: no evaluation episodes, e.g. for timing)."""
+    (with_eval=False: no evaluation episodes, e.g. for timing); config_dict: the composed config
+    its checkpoints keep and a resume compares."""
+    from auxdistill.distributed import SINGLE_PROCESS
     from auxdistill.envs.factory import make_env
-    from auxdistill.runner import Runner
+    from auxdistill.resume import ResumeSettings
+    from auxdistill.runner import EnvBuilders, Runner, RunnerConfig, RunOptions
 
     def env_builder(layout, seed):
         return make_env(layout, cfg.task, cfg.obs, cfg.sim, seed, training=True, world=cfg.world)
@@ -32,10 +34,10 @@ def build_runner(cfg: TrainConfig, run_dir: Path, config_dict: dict, with_eval: 
         return make_env(layout, cfg.task, cfg.obs, cfg.sim, seed, world=cfg.world, split=split,
                         difficulty=difficulty, training=False)
 
-    return Runner(task=cfg.task, aux=cfg.aux, method=cfg.method, policy=cfg.policy, ppo=cfg.ppo,
-                  scale=cfg.scale, seed=cfg.seed, run_dir=run_dir, env_builder=env_builder,
-                  eval_builder=eval_builder if with_eval else None, config_dict=config_dict,
-                  record_rerun=cfg.record_rerun, rebuild_every=cfg.sim.rebuild_every, **kwargs)
+    return Runner(RunnerConfig.of(cfg), EnvBuilders(env_builder, eval_builder if with_eval else None), run_dir,
+                  ResumeSettings(resume, config_dict or {}),
+                  RunOptions(record_rerun=cfg.record_rerun, progress_bar=progress_bar, on_update=on_update),
+                  dist or SINGLE_PROCESS)
 
 
 def config_for_rank(cfg: TrainConfig, dist) -> TrainConfig:
@@ -53,24 +55,6 @@ def format_table(results: dict) -> str:
             lines.append(f"{split:<6} {d:<10} " + " ".join(f"{m[r]:>10.2f}" for r in EPISODE_RATES)
                          + f" {m['episodes']:>8d}")
     return "\n".join(lines)
-
-
-def put_back_run_config(run_dir: Path, runner=None) -> None:
-    """After a refused resume of this run directory's own run (or a refused config, runner
-    None, or a completed run left as it is): Hydra has already rewritten
-    .hydra/config.yaml with the refused settings, so put back the composed config the checkpoint
-    holds (the tables read the run's sweep, variant and seed from there)."""
-    from auxdistill.checkpoint import CheckpointError, load_checkpoint
-
-    ckpt_path = run_dir / "checkpoints" / "last.pt"
-    if (runner is not None and runner.resume != "auto") or not ckpt_path.exists():
-        return
-    try:
-        saved = load_checkpoint(ckpt_path).get("config")
-    except CheckpointError:
-        return
-    if saved:
-        OmegaConf.save(OmegaConf.create(saved), run_dir / ".hydra" / "config.yaml")
 
 
 def _terminate(signum, frame):
@@ -97,7 +81,7 @@ def _finished(runner, ck: dict, run_dir: Path) -> bool:
         done = read_status(run_dir)["status"] == COMPLETED
     except StatusError:
         return False
-    return done and ck["update"] >= sum(st.updates for st in runner.stages)
+    return done and ck["update"] >= runner.planned_updates
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="config")
@@ -111,10 +95,16 @@ def app(cfg: DictConfig):
     from auxdistill.envs.factory import EnvBuildError
     from auxdistill.evaluate import check_episode_lists
     from auxdistill.multirun import JobFailed
-    from auxdistill.rundir import format_error, record_status, remove_unused_run_dir
-    from auxdistill.runlog import write_git
+    from auxdistill.resume import restore_trained_config
+    from auxdistill.rundir import RunDir, format_error, is_multirun, remove_unused_run_dir, report_failure, write_git
 
     run_dir = Path(HydraConfig.get().runtime.output_dir)
+
+    def keep_trained_config() -> None:
+        # Hydra rewrote .hydra/config.yaml before this job started: a job that does not run in a
+        # directory holding a run puts back the config that run was trained with.
+        restore_trained_config(RunDir(run_dir))
+
     try:
         validate(cfg)
         typed: TrainConfig = OmegaConf.to_object(cfg)
@@ -124,7 +114,7 @@ def app(cfg: DictConfig):
         # Hydra made the run directory for a config that never ran: leave nothing behind (or, in a
         # directory that holds a run, put back the config its checkpoint was trained with).
         if not remove_unused_run_dir(run_dir):
-            put_back_run_config(run_dir, None)
+            keep_trained_config()
         return _refuse(run_dir, f"config error: {exc}", 2)
     # SIGTERM (timeout, scheduler pre-emption) unwinds like Ctrl-C: status.json says failed, env
     # worker processes are closed, and the last checkpoint stays for resume=auto.
@@ -145,14 +135,15 @@ def app(cfg: DictConfig):
     try:
         ck = runner.check_resume()
     except CheckpointError as exc:  # before status.json is touched: the run directory stays as it was
-        if dist.is_main:
-            put_back_run_config(run_dir, runner)
+        if dist.is_main and typed.resume == "auto":
+            keep_trained_config()
         shutdown(dist)
         return _refuse(run_dir, f"training stopped: {exc}", 1)
     if ck is not None and _finished(runner, ck, run_dir):
         # a re-launched sweep: its completed runs are left as they are (no second final evaluation)
         if dist.is_main:
-            put_back_run_config(run_dir, runner)
+            if typed.resume == "auto":
+                keep_trained_config()
             print(f"run {run_dir} is already completed ({ck['env_steps']} steps); left as it is")
         shutdown(dist)
         return None
@@ -160,14 +151,13 @@ def app(cfg: DictConfig):
         write_git(run_dir)
     results = None
     try:
-        # In a multirun a failed job is recorded in its status.json and the sweep goes on.
-        with record_status(run_dir) if dist.is_main else contextlib.nullcontext() as status:
-            if status is not None:
-                status.progress = lambda: runner.env_steps  # a failure records the steps made
-            runner.status = status
-            results = runner.run()
-        if status is not None and status.failed:
-            return JobFailed(str(run_dir), status.error)
+        try:
+            results = runner.run()  # it records its status in status.json, a failure included
+        except Exception as exc:  # noqa: BLE001 - in a multirun the sweep goes on past a failed job
+            if not (is_multirun() and dist.is_main):
+                raise
+            report_failure(run_dir, format_error(exc), exc)
+            return JobFailed(str(run_dir), format_error(exc))
     except (NonFiniteLossError, CheckpointError, EnvBuildError, OSError) as exc:
         # explained failures (a diverged policy, a full disk, ...): one line, not a traceback
         print(f"training stopped: {format_error(exc).splitlines()[0]}", file=sys.stderr)

@@ -63,7 +63,12 @@ from typing import Protocol
 
 import torch
 
+from tasks.observations import EGO, depth_m_to_mm, depth_mm_to_m, restart_state  # noqa: F401  (the learner's view)
+
 RECEPTACLE_IDS = {"open": 0, "fridge": 1, "cabinet": 2}
+# The named parts of obs["state"] (its layout above), for readers that pick one out.
+STATE_PARTS = {"object": slice(0, 3), "goal": slice(3, 6), "holding": slice(6, 7), "rest": slice(7, 10),
+               "arm_joints": slice(10, 17), "ego": slice(17, 20)}
 # What obs["state"] means, by version; checkpoints record the version their policy saw.
 STATE_VERSIONS = {1: "holding = the object only", 2: "holding = the object or a handle",
                   3: "the world's rules in world.* and ee-frame target vectors by default"}

@@ -9,7 +9,6 @@ AuxDistill update <= 1.3x No-Distill; on one H100 >= 10k env steps/s with 128x12
 >= 5k steps/s end to end. Speed is never asserted by tests."""
 from __future__ import annotations
 
-import json
 import shutil
 from dataclasses import replace
 from pathlib import Path
@@ -124,10 +123,9 @@ def _batched_task_rows(cfg: DictConfig, add, sample_memory=lambda: None) -> dict
 
 
 def write_result(result: dict, path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(result, indent=2))
-    tmp.replace(path)
+    from auxdistill.rundir import write_json_atomic
+
+    write_json_atomic(path, result, indent=2, newline=False)
 
 
 def run_bench(cfg: DictConfig, path: Optional[Path] = None) -> dict:

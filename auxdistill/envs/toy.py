@@ -17,8 +17,7 @@ from typing import Sequence
 
 import torch
 
-from tasks.api import ACTION_DIM, RECEPTACLE_IDS, episode_index_option
-from tasks.observations import depth_m_to_mm, depth_mm_to_m
+from tasks.api import ACTION_DIM, RECEPTACLE_IDS, depth_m_to_mm, depth_mm_to_m, episode_index_option
 
 STATE_DIM = 20
 NUM_CATEGORIES = 4

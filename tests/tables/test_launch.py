@@ -29,7 +29,7 @@ def main(cfg):
     with record_status(run_dir, reraise={reraise}) as status:
         if cfg.method.distill_coef == 0.5:
             raise RuntimeError("boom at lambda 0.5")
-        status.update(10)
+        status.steps = 10
         cells = {{d: {{"success": cfg.method.distill_coef, "episodes": 2}} for d in ("all", "easy", "hard")}}
         (run_dir / "eval.json").write_text(json.dumps({{"step": 10, "checkpoint": "", "policy": "stochastic", "results": {{"train": cells, "eval": cells}}}}))
         (run_dir / "metrics.jsonl").write_text(json.dumps({{"step": 10, "train/success/rearrange": 0.1}}) + "\\n")
@@ -140,7 +140,7 @@ def test_the_callback_records_a_job_that_raised(tmp_path):
 def test_record_status(tmp_path):
     with record_status(tmp_path / "ok", reraise=True) as status:
         assert read_status(tmp_path / "ok")["status"] == "running"
-        status.update(42)
+        status.steps = 42
     assert read_status(tmp_path / "ok") == {"status": "completed", "error": None, "steps": 42}
     with pytest.raises(ValueError):
         with record_status(tmp_path / "bad", reraise=True):

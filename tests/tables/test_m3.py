@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from auxdistill.m3 import InfoTap, SequencedPolicy, fixed_plan, oracle_plan
+from auxdistill.m3 import SequencedPolicy, fixed_plan, oracle_plan
 from tasks.api import RECEPTACLE_IDS
 from tasks.observations import EGO, STATE_DIM, restart_state
 
@@ -63,15 +63,15 @@ NAMES = ("pick", "place", "open_fridge", "open_cabinet", "pick_from_fridge")
 def _policy(plan, B, budgets=None, restart_frame=None):
     skills = {n: (FakeSkill(float(i)), i + 1) for i, n in enumerate(NAMES)}
     env = FakeEnv(B)
-    return SequencedPolicy(skills, plan, env, budgets, restart_frame=restart_frame), env, skills
+    return SequencedPolicy(skills, plan, budgets, restart_frame=restart_frame), env, skills
 
 
 def _step(policy, env, hidden, rec, holding, opened, starts, at_rest=None, is_open=None, state=None):
     env.set(rec, holding, opened, at_rest, is_open)
     state = torch.zeros(len(rec), 3) if state is None else state
-    obs = {"task_onehot": torch.zeros(1, len(rec), 8), "state": state[None]}
-    act, hidden = policy.forward_seq(obs, hidden, torch.tensor(starts)[None])
-    return [NAMES[int(a)] for a in act[0, :, 0]], hidden
+    obs = {"task_onehot": torch.zeros(len(rec), 8), "state": state}
+    act, hidden = policy.act(obs, hidden, torch.tensor(starts), env.last_info)
+    return [NAMES[int(a)] for a in act[:, 0]], hidden
 
 
 def test_plans():
@@ -175,14 +175,14 @@ def test_batched_sequencing_equals_each_slot_alone():
 
     def run(slots):
         env = FakeEnv(len(slots))
-        policy = SequencedPolicy(skills, oracle_plan, env)
+        policy = SequencedPolicy(skills, oracle_plan)
         h = policy.initial_hidden(len(slots))
         out = []
         for t in range(T):
             env.set([rec[b] for b in slots], [picked[t][b] for b in slots], [opened[t][b] for b in slots])
-            obs = {"task_onehot": torch.zeros(1, len(slots), K), "state": states[t, slots][None]}
-            act, h = policy.forward_seq(obs, h, torch.tensor([t == 0] * len(slots))[None])
-            out.append(act[0])
+            obs = {"task_onehot": torch.zeros(len(slots), K), "state": states[t, slots]}
+            act, h = policy.act(obs, h, torch.tensor([t == 0] * len(slots)), env.last_info)
+            out.append(act)
         return torch.stack(out), policy.history
 
     batched, history = run([0, 1, 2])
@@ -201,23 +201,6 @@ def test_fixed_plan_never_opens_and_moves_on_after_the_budget():
         acting, h = _step(policy, env, h, [FRIDGE], [False], [False], [t == 0])
         seen += acting
     assert seen == ["pick", "pick", "place", "place", "place"]  # budget 2, then the last skill stays
-
-
-def test_info_tap_keeps_the_latest_info():
-    class Env:
-        num_envs = 2
-
-        def reset(self, seed=None, options=None):
-            return {"o": 0}, {"i": "reset"}
-
-        def step(self, a):
-            return {"o": 1}, 0.0, False, False, {"i": "step"}
-
-    tap = InfoTap(Env())
-    tap.reset(seed=0)
-    assert tap.last_info == {"i": "reset"} and tap.num_envs == 2
-    tap.step(None)
-    assert tap.last_info == {"i": "step"}
 
 
 def _rename_skill(ckpt_path: Path, name: str) -> None:

@@ -49,12 +49,12 @@ def _runner_with_rollout(tmp_path, lam, extra=()):
     r = make_runner(cfg, tmp_path / f"lam{lam}")
     r._open_stage(0)
     r._rollout()
-    r.algo.compute_returns(r.storage, r.gamma)
+    r.algo.compute_returns(r.storage)
     return cfg, r
 
 
 def _first_batch(r):
-    return next(r.storage.minibatches(1, r.onehot_index, r.is_main, torch.Generator().manual_seed(0)))
+    return r.storage.batch(next(r.storage.minibatch_indices(1, torch.Generator().manual_seed(0))))
 
 
 @pytest.mark.parametrize("plan,obs", [("all_picked", "state"), ("random", "state"), ("random", "depth")])
@@ -167,7 +167,7 @@ def test_micro_batches_make_the_same_update(tmp_path, micro):
         passes = []
         loss = r.algo.loss
         r.algo.loss = lambda batch, *a: passes.append(batch.starts.shape[1]) or loss(batch, *a)
-        metrics = r.algo.update(r.storage, r.onehot_index, r.is_main, r.gamma)
+        metrics = r.algo.update(r.storage)
         out[m] = (params(r.model), metrics, passes)
     (p1, m1, passes1), (p2, m2, passes2) = out[None], out[micro]
     per_minibatch = r.storage.B // cfg.ppo.num_minibatches
@@ -189,5 +189,5 @@ def test_a_non_finite_part_stops_the_update_before_its_step(tmp_path):
     _, r = _runner_with_rollout(tmp_path, 0.5, ["ppo.micro_batch_envs=2"])
     r.storage.log_probs[:, 5] = float("nan")  # one env column: one part of one minibatch
     with pytest.raises(NonFiniteLossError, match="loss term .* is nan at update 1"):
-        r.algo.update(r.storage, r.onehot_index, r.is_main, r.gamma)
+        r.algo.update(r.storage)
     assert all(torch.isfinite(v).all() for v in params(r.model).values())

@@ -2,7 +2,7 @@
 no bootstrap on termination, no leakage across episode boundaries."""
 import torch
 
-from auxdistill.ppo import gae
+from auxdistill.losses import gae
 
 
 def test_gae_hand_computed_truncation_and_termination():

@@ -4,7 +4,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from auxdistill.storage import DepthStorageError, RolloutStorage
+from auxdistill.storage import Columns, DepthStorageError, RolloutStorage
 from tasks.observations import depth_m_to_mm, depth_mm_to_m, to_contract_obs
 
 from .conftest import make_runner, params, same_params, tiny_cfg
@@ -20,7 +20,8 @@ def test_every_int16_millimetre_survives_the_round_trip():
 def _storage(depth_storage: str, size: int = 4) -> RolloutStorage:
     shapes = {"state": (20,), "task_onehot": (6,), "depth": (1, size, size)}
     dtypes = {k: torch.float32 for k in shapes}
-    return RolloutStorage(3, 2, shapes, dtypes, 10, 1, 8, "cpu", depth_storage)
+    return RolloutStorage(3, 2, shapes, dtypes, 10, 1, 8, "cpu", depth_storage,
+                          Columns(torch.zeros(2, dtype=torch.long), torch.ones(2, dtype=torch.bool), torch.ones(2)))
 
 
 def _insert(st: RolloutStorage, t: int, depth: torch.Tensor) -> None:
@@ -41,7 +42,7 @@ def test_camera_depth_is_stored_in_half_the_bytes_and_read_back_unchanged():
         frames.append(depth)
         _insert(st, t, depth)
     assert st.obs["depth"].dtype == torch.int16 and st.obs["depth"].element_size() == 2
-    batch = st.batch(torch.tensor([1, 0]), torch.zeros(2, dtype=torch.long), torch.ones(2, dtype=torch.bool))
+    batch = st.batch(torch.tensor([1, 0]))
     expected = torch.stack(frames)[:, [1, 0]]
     assert batch.obs["depth"].dtype == torch.float32
     assert torch.equal(batch.obs["depth"], expected)
@@ -79,10 +80,11 @@ def test_int16_and_float32_depth_storage_make_the_same_update(tmp_path):
 def test_minibatches_hold_every_task_in_equal_shares(per_task, num_tasks, num_minibatches):
     B = per_task * num_tasks
     task_ids = torch.arange(num_tasks).repeat_interleave(per_task)[torch.randperm(B, generator=torch.Generator().manual_seed(1))]
-    st = RolloutStorage(2, B, {"state": (20,)}, {"state": torch.float32}, 10, 1, 4, "cpu", "int16_mm")
+    st = RolloutStorage(2, B, {"state": (20,)}, {"state": torch.float32}, 10, 1, 4, "cpu", "int16_mm",
+                        Columns(task_ids, task_ids == 0, torch.ones(B)))
     splits = set()
     for seed in range(20):
-        sets = list(st.minibatch_indices(num_minibatches, torch.Generator().manual_seed(seed), task_ids))
+        sets = list(st.minibatch_indices(num_minibatches, torch.Generator().manual_seed(seed)))
         assert sorted(torch.cat(sets).tolist()) == list(range(B))  # a partition of the env columns
         assert all(len(idx) == B // num_minibatches for idx in sets)
         counts = torch.stack([torch.bincount(task_ids[idx], minlength=num_tasks) for idx in sets])

@@ -281,7 +281,7 @@ def test_scenes_are_rebuilt_every_k_updates_with_fresh_episodes(tmp_path, monkey
 
 
 def test_metrics_log_truncation_keeps_the_checkpointed_updates(tmp_path):
-    from auxdistill.runlog import MetricsLog
+    from auxdistill.rundir import MetricsLog
 
     log = MetricsLog(tmp_path)
     for u in (1, 2, 3):
@@ -296,7 +296,7 @@ def test_metrics_log_truncation_keeps_the_checkpointed_updates(tmp_path):
 def test_a_checkpoint_from_before_a_new_config_key_resumes_under_its_default():
     """A key added to the schema later (task.kinds, say) is missing from older checkpoints: it
     compares as its default, which keeps the old behaviour, while a real change is still seen."""
-    from auxdistill.runner import config_changes, with_schema_defaults
+    from auxdistill.resume import config_changes, with_schema_defaults
 
     new = with_schema_defaults({"task": {"name": "rearrange"}})
     old = {k: v for k, v in new.items()}
@@ -315,7 +315,7 @@ def test_a_checkpoint_from_before_the_kl_reduction_key_ran_the_full_kl():
     from omegaconf import OmegaConf
 
     from auxdistill.config.schema import TrainConfig
-    from auxdistill.runner import config_changes, with_schema_defaults
+    from auxdistill.resume import config_changes, with_schema_defaults
 
     new = OmegaConf.to_container(OmegaConf.structured(TrainConfig))  # a run of today's defaults
     assert new["method"]["distill_kl_reduction"] == "mean"
@@ -336,12 +336,12 @@ def test_tiny_run_on_cuda(tmp_path):
 def test_runner_takes_an_env_object(tmp_path):
     """Dependency injection: any object following tasks/api.py can be trained on directly."""
     from auxdistill.envs.toy import ToyTaskEnv
-    from auxdistill.runner import Runner
+    from auxdistill.runner import EnvBuilders, Runner, RunnerConfig, RunOptions
 
     cfg = tiny_cfg([STEPS3, "method=monolithic", "aux=none", "task=pick"])
     env = ToyTaskEnv(["FetchPick-v0"], [0] * 2, [0] * 2, cfg.task.max_tasks)
-    r = Runner(task=cfg.task, aux=cfg.aux, method=cfg.method, policy=cfg.policy, ppo=cfg.ppo,
-               scale=cfg.scale, seed=0, run_dir=tmp_path / "obj", env_builder=env,
-               record_rerun=False)
+    r = Runner(RunnerConfig(task=cfg.task, aux=cfg.aux, method=cfg.method, policy=cfg.policy, ppo=cfg.ppo,
+                            scale=cfg.scale, seed=0), EnvBuilders(env), tmp_path / "obj",
+               options=RunOptions(record_rerun=False))
     r.run()
     assert r.update == 288 // (2 * 8)
