@@ -226,7 +226,7 @@ def check_episode_lists(task: TaskConfig, difficulty: str, episodes: int, splits
 
     if toy_env:
         return
-    from tasks.envs import episode_list_sizes
+    from auxdistill.envs.factory import episode_list_sizes
 
     quotas = task_quotas(task, difficulty, episodes)
     for split in splits:

@@ -1,5 +1,5 @@
 """How a multirun reports its failed jobs: every job runs, then the command exits non-zero when
-any failed (issue 20: a script chaining sweeps must be able to notice).
+any failed (so a script chaining sweeps can notice).
 
 A job fails when its task function raised, when it returned a JobFailed (what the trainer
 returns in a multirun instead of raising, so that Hydra goes on with the other jobs; a refused

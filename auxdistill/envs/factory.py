@@ -126,6 +126,15 @@ def make_env(layout: TaskLayout, task: TaskConfig, obs: ObsConfig, sim: SimConfi
         raise EnvBuildError(f"cannot build the env for {used_env_ids}: {first}") from exc
 
 
+def episode_list_sizes(env_id: str, split: str, difficulties: Sequence[str], receptacles: Sequence[str],
+                       kinds: Sequence[str]) -> dict:
+    """difficulty -> episodes in the world's fixed list of env_id (ValueError where the filters
+    leave none)."""
+    from tasks.envs import episode_list_sizes as sizes
+
+    return sizes(env_id, split, tuple(difficulties), list(receptacles), list(kinds))
+
+
 def layouts_for(task_names: Sequence[str], env_ids: Sequence[str], envs_per_task: int,
                 num_tasks_max: int, train_aux_tasks: bool, curriculum: bool) -> List[TaskLayout]:
     """One layout per training stage over M * (N + 1) envs in all (M = envs_per_task), as the
