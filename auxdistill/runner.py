@@ -23,7 +23,8 @@ from auxdistill.metrics import EpisodeWindows, update_row
 from auxdistill.model import ActorCritic
 from auxdistill.relevance import Relevance
 from auxdistill.resume import ResumeCheck, ResumeSettings, rank_state_of
-from auxdistill.rundir import COMPLETED, FAILED, RUNNING, STOCHASTIC, MetricsLog, RunDir, format_error, write_status
+from auxdistill.rundir import (COMPLETED, DETERMINISTIC, FAILED, RUNNING, STOCHASTIC, MetricsLog, RunDir, format_error,
+                               write_status)
 from auxdistill.runlog import Recorder
 from auxdistill.storage import Columns, RolloutStorage
 from auxdistill.training_eval import TrainingEvaluator, eval_row
@@ -409,7 +410,7 @@ class Runner:
         results = self.evaluator.evaluate(self.model, self.env_steps, splits,
                                           self.recorder if record else None)
         self.last_eval = {s: r[STOCHASTIC] for s, r in results.items()}
-        self.last_eval_deterministic.update({s: r["deterministic"] for s, r in results.items()})
+        self.last_eval_deterministic.update({s: r[DETERMINISTIC] for s, r in results.items()})
         return results
 
     def _log(self, row: Dict) -> None:
