@@ -1,6 +1,6 @@
 """The import rules of docs/architecture.md, read from the source with `ast` (nothing is imported):
-the world (tasks/) never imports the learner (auxdistill/), the learning core sees the world only
-through the contract modules, and no module imports itself back at import time."""
+the world (tasks/) never imports the learner (auxdistill/), the learner sees the world only
+through the contract modules (but for its named doors), and no module imports itself back at import time."""
 from __future__ import annotations
 
 import ast
@@ -13,21 +13,14 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("auxdistill", "tasks")
 CONTRACT = {"tasks.api", "tasks.catalog"}
 
-# auxdistill/ modules outside the learning core: the commands, the env adapters that build the
-# world's envs, and the tooling around runs. Every other auxdistill module, a new one included, is
-# core and may import from tasks/ only the contract.
-OUTSIDE_CORE = (
-    "auxdistill.train", "auxdistill.evaluate", "auxdistill.oracle", "auxdistill.m3", "auxdistill.cli",
-    "auxdistill.bench", "auxdistill.envs", "auxdistill.tables", "auxdistill.config",
-    "auxdistill.checkpoint", "auxdistill.rundir", "auxdistill.runlog", "auxdistill.multirun",
-    "auxdistill.distributed",
-)
+# The learner's doors to the world's own envs: the env factory builds them, the benchmarks time them,
+# the oracle command runs the world's scripted controllers. Every other auxdistill module, a new one
+# included, may import from tasks/ only the contract.
+WORLD_DOORS = ("auxdistill.envs.factory", "auxdistill.bench", "auxdistill.oracle")
 
 # Imports of the learning core that break the rule today. This list must shrink to empty: remove an
 # entry with the import it names, never add one.
-KNOWN_CORE_VIOLATIONS: Set[Tuple[str, str]] = {
-    ("auxdistill.storage", "tasks.observations"),  # the camera's int16-millimetre conversion
-}
+KNOWN_CORE_VIOLATIONS: Set[Tuple[str, str]] = set()
 
 
 def module_name(path: Path) -> str:
@@ -94,8 +87,9 @@ def imports_in(module: str, path: Path, source: str, top_level_only: bool = Fals
 
 
 def is_core(module: str) -> bool:
+    """An auxdistill module that is not one of the world's doors."""
     return module.startswith("auxdistill.") and not any(
-        module == m or module.startswith(m + ".") for m in OUTSIDE_CORE)
+        module == m or module.startswith(m + ".") for m in WORLD_DOORS)
 
 
 def test_the_world_never_imports_the_learner():
@@ -115,8 +109,8 @@ def test_the_learning_core_sees_the_world_only_through_the_contract():
 
 
 def test_the_core_list_names_real_modules():
-    for name in OUTSIDE_CORE:
-        assert name in MODULES, f"OUTSIDE_CORE names {name}, which is not a module"
+    for name in WORLD_DOORS:
+        assert name in MODULES, f"WORLD_DOORS names {name}, which is not a module"
     assert {"auxdistill.algorithm", "auxdistill.storage", "auxdistill.model", "auxdistill.runner"} <= {
         m for m in MODULES if is_core(m)}
 
