@@ -1,0 +1,107 @@
+"""Regression hashes of the world: a short seeded trajectory per task, with fixed pseudo-random
+actions (arm, base and grip), must give the same observations, rewards, episode ends and info as
+when the hashes were recorded. A refactor of the world or its task specs must leave them in place;
+a change that is meant to alter the world updates them in the same commit, saying why."""
+from __future__ import annotations
+
+import hashlib
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+import tasks.envs  # noqa: F401  (registers the env ids)
+
+INFO_KEYS = ("success", "fail", "released", "fail_force", "wrong_pick", "picked", "opened", "placed", "holding",
+             "plan_receptacle", "plan_picked", "plan_opened", "plan_holding", "plan_stage", "ee_at_rest",
+             "receptacle_open", "stage_steps", "task_id", "force")
+STEPS = 30
+
+GOLDEN = {
+    "FetchRearrange-v0": "821bf4c421417a9cd296f85a01853bc212e3dd9e803cbef474f401d99a3b416f",
+    "FetchPick-v0": "4940a379ca7b0a5423d48e3e16462501aba4181b6f0e4f937b712c2b12441cce",
+    "FetchPlace-v0": "a370b4763f0bb707e21d866ae9cd9c6cffa2732f71b8d8c489c82c0b3e8d862b",
+    "FetchOpenFridge-v0": "1e5cc165ec173fc901b8788b36be2fafd837fd49fa799fbfbea6cd75edf1f92f",
+    "FetchOpenCabinet-v0": "cda051c9feab63da7498bf3e615efd6ce2bc89edd4180726ddb88b96ae0423b4",
+    "FetchPickFromFridge-v0": "074c83534ad0d20a36b85d198a2c26482914f1dbaf16dfe2431941e9fca3174f",
+    "FetchCoordinatePick-v0": "9b8dfe0d5fee2ae220de13d0f302d1f154ac887fd99a15bd56aff2aefabba154",
+}
+
+ORACLE_STEPS = 400
+ORACLE_GOLDEN = {
+    ("FetchRearrange-v0", 1): "c4d5157dc696b62d1bf48c391863a3c076143b7d1fbe468dd1a8a3c23d35f4d1",
+    ("FetchOpenCabinet-v0", 0): "354464db33bde4845d6ca32af105144f1366f791cb5d3d63880d2d053ec7aa01",
+    ("FetchPlace-v0", 0): "6c9d1151766ff2c7af45066d2c006e47c61ef2a6ba1e8f060856405244838873",
+}
+
+
+def _update(h, x) -> None:
+    a = np.ascontiguousarray(torch.as_tensor(x).detach().cpu().numpy())
+    h.update(str((a.dtype, a.shape)).encode())
+    h.update(a.tobytes())
+
+
+def trajectory_hash(env_id: str, seed: int = 3) -> str:
+    env = gym.make(env_id, num_envs=1, obs_mode="state", split="eval", force_threshold=30000.0)
+    try:
+        h = hashlib.sha256()
+        obs, info = env.reset(seed=seed)
+        _update(h, obs)
+        for k in INFO_KEYS:
+            _update(h, info[k])
+        rng = np.random.default_rng(seed)
+        for t in range(STEPS):
+            a = rng.uniform(-1.0, 1.0, 10).astype(np.float32)
+            a[9] = 1.0 if (t // 5) % 2 == 0 else -1.0  # grip on and off in runs of 5 steps
+            obs, reward, terminated, truncated, info = env.step(a)
+            for x in (obs, reward, terminated, truncated):
+                _update(h, x)
+            for k in INFO_KEYS:
+                _update(h, info[k])
+            if bool(terminated[0]) or bool(truncated[0]):
+                obs, info = env.reset(seed=seed + t + 1)
+                _update(h, obs)
+        return h.hexdigest()
+    finally:
+        env.close()
+
+
+def oracle_hash(env_id: str, episode_index: int) -> str:
+    """The scripted oracle's episode: it grasps, drives handles, places and pays every reward term."""
+    from tasks.oracle import run_episode
+
+    env = gym.make(env_id, num_envs=1, obs_mode="state", split="eval", force_threshold=None)
+    try:
+        h = hashlib.sha256()
+
+        def on_step(env_, obs, info, a):
+            _update(h, obs)
+            _update(h, a)
+            for k in INFO_KEYS:
+                _update(h, info[k])
+
+        u = env.unwrapped
+        u.reset(seed=0)
+        res = run_episode(env, u.episode_list(0)[episode_index], seed=0, max_steps=ORACLE_STEPS, on_step=on_step)
+        h.update(repr((res["success"], res["steps"], res["ret"])).encode())
+        return h.hexdigest()
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("env_id,episode_index", sorted(ORACLE_GOLDEN))
+def test_an_oracle_episode_keeps_its_hash(env_id, episode_index):
+    assert oracle_hash(env_id, episode_index) == ORACLE_GOLDEN[env_id, episode_index]
+
+
+@pytest.mark.parametrize("env_id", sorted(GOLDEN))
+def test_a_seeded_trajectory_keeps_its_hash(env_id):
+    assert trajectory_hash(env_id) == GOLDEN[env_id]
+
+
+if __name__ == "__main__":  # prints the table above, to record it
+    for env_id in sorted(GOLDEN):
+        print(f'    "{env_id}": "{trajectory_hash(env_id)}",')
+    for env_id, i in sorted(ORACLE_GOLDEN):
+        print(f'    ("{env_id}", {i}): "{oracle_hash(env_id, i)}",')
