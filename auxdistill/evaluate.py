@@ -210,7 +210,7 @@ def check_episode_lists(task: TaskConfig, difficulty: str, episodes: int, splits
 
     if toy_env:
         return
-    from tasks.envs import episode_list_sizes
+    from tasks.registry import episode_list_sizes
 
     quotas = task_quotas(task, difficulty, episodes)
     for split in splits:

@@ -114,8 +114,8 @@ def main(argv=None) -> int:
         return 2
     import gymnasium as gym
 
-    import tasks.envs  # noqa: F401  (registers the envs)
-    from tasks.oracle import run_episode
+    import tasks.world_envs  # noqa: F401  (registers the envs)
+    from tasks.scripted import run_episode
 
     kw = dict(split=args["split"], difficulty=args["difficulty"], obs_mode="state", force_threshold=None)
     if args["data_dir"]:

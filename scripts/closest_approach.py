@@ -32,7 +32,7 @@ class Approach:
 
 
 def ee_object_distance(world) -> float:
-    from tasks.specs import DISTANCES
+    from tasks.world.env import DISTANCE_FNS as DISTANCES
 
     return float(DISTANCES["ee_obj"](world)[0])
 
@@ -67,7 +67,7 @@ def run_episode(model, env, seed: int, gen: Optional[torch.Generator] = None) ->
 def main(argv: Optional[Sequence[str]] = None) -> int:
     import gymnasium as gym
 
-    import tasks.envs  # noqa: F401  (registers the env ids)
+    import tasks.world_envs  # noqa: F401  (registers the env ids)
     from auxdistill.checkpoint import CheckpointError, load_checkpoint, resolve_checkpoint
     from auxdistill.evaluate import policy_from_checkpoint, train_config_of
     from tasks.observations import obs_shapes

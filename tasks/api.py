@@ -63,14 +63,14 @@ from typing import Protocol
 
 import torch
 
-RECEPTACLE_IDS = {"open": 0, "fridge": 1, "cabinet": 2}
+from tasks.catalog import ACTION_DIM, RECEPTACLE_IDS, STATE_DIM
+
+__all__ = ["ACTION_DIM", "RECEPTACLE_IDS", "STATE_DIM", "STATE_VERSION", "STATE_VERSIONS", "RESET_OPTIONS",
+           "BatchedTaskEnv", "episode_index_option", "rebuild_option"]
 # What obs["state"] means, by version; checkpoints record the version their policy saw.
 STATE_VERSIONS = {1: "holding = the object only", 2: "holding = the object or a handle",
                   3: "the world's rules in world.* and ee-frame target vectors by default"}
 STATE_VERSION = max(STATE_VERSIONS)
-ACTION_DIM = 10  # 7 arm joint deltas, base forward velocity, base yaw rate, grip
-
-
 RESET_OPTIONS = ("episode_index", "rebuild")
 
 

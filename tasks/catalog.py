@@ -1,25 +1,62 @@
-"""Names of every environment this package registers (kept import-light for config validation)."""
+"""The world's facts that other code reads without building it: env ids, their tasks and horizons,
+and the names and sizes of the contract (tasks/api.py). The standard library only: config
+validation and interpreter start-up read it."""
+
+# env id -> (task spec name, horizon in control steps, the env class that hosts it). The host
+# "category" is the Category Pick env (distractors, target one-hot); "home" the plain world.
+WORLD_ENVS = {
+    "FetchRearrange-v0": ("rearrange", 1500, "home"),
+    "FetchPick-v0": ("pick", 700, "home"),
+    "FetchPlace-v0": ("place", 700, "home"),
+    "FetchOpenFridge-v0": ("open_fridge", 600, "home"),
+    "FetchOpenCabinet-v0": ("open_cabinet", 600, "home"),
+    "FetchPickFromFridge-v0": ("pick_from_fridge", 700, "home"),
+    "FetchCategoryPick-v0": ("category_pick", 700, "category"),
+    "FetchCoordinatePick-v0": ("coordinate_pick", 700, "category"),
+}
+MIX_ENV_ID = "FetchHome-v0"  # the world with any task mix (task_names=[...])
+MULTITASK_ENV_ID = "FetchMultiTask-v0"  # the batched multi-task env (tasks/multitask/)
 
 MAIN_TASK_IDS = ("FetchRearrange-v0", "FetchCategoryPick-v0")
-AUX_TASK_IDS = (
-    "FetchPick-v0",
-    "FetchPlace-v0",
-    "FetchOpenFridge-v0",
-    "FetchOpenCabinet-v0",
-    "FetchPickFromFridge-v0",
-    "FetchCoordinatePick-v0",
-)
+AUX_TASK_IDS = tuple(i for i in WORLD_ENVS if i not in MAIN_TASK_IDS)
 TASK_IDS = MAIN_TASK_IDS + AUX_TASK_IDS
+TASK_OF_ENV = {env_id: task for env_id, (task, _, _) in WORLD_ENVS.items()}
+TASK_OF_ENV[MIX_ENV_ID] = "rearrange"  # its task without task_names
+TASK_HORIZONS = {task: steps for task, steps, _ in WORLD_ENVS.values()}  # spec name -> horizon
+# Every world env id with its horizon (ManiSkill's max_episode_steps); tasks.registration registers them.
+MAX_EPISODE_STEPS = {env_id: steps for env_id, (_, steps, _) in WORLD_ENVS.items()}
+MAX_EPISODE_STEPS = {"FetchRearrange-v0": MAX_EPISODE_STEPS.pop("FetchRearrange-v0"),
+                     MIX_ENV_ID: TASK_HORIZONS["rearrange"], **MAX_EPISODE_STEPS}
 # Tasks whose episodes come in easy (receptacle open at the start) and hard (closed) kinds; the
 # others ignore the difficulty and are evaluated on one episode list.
-# Every world env id with its horizon (ManiSkill's max_episode_steps), the one place it is stated:
-# tasks.registration registers these ids, in any process (see there).
-MAX_EPISODE_STEPS = {
-    "FetchRearrange-v0": 1500, "FetchHome-v0": 1500, "FetchPick-v0": 700, "FetchPlace-v0": 700,
-    "FetchOpenFridge-v0": 600, "FetchOpenCabinet-v0": 600, "FetchPickFromFridge-v0": 700,
-    "FetchCategoryPick-v0": 700, "FetchCoordinatePick-v0": 700,
-}
-MULTITASK_ENV_ID = "FetchMultiTask-v0"  # the batched multi-task env (tasks/multitask/)
 EASY_HARD_TASK_IDS = ("FetchRearrange-v0",)
 # Tasks whose target is named by its category (shape, size and colour): only a colour camera shows it.
 RGB_ONLY_TASK_IDS = ("FetchCategoryPick-v0",)
+
+# Episodes
+SPLITS = ("train", "eval")
+DIFFICULTIES = ("easy", "hard", "all")
+EASY_KINDS = ("plain", "open_cabinet", "open_fridge")
+HARD_KINDS = ("closed_fridge", "closed_cabinet")
+KINDS = EASY_KINDS + HARD_KINDS
+RECEPTACLE_IDS = {"open": 0, "fridge": 1, "cabinet": 2}  # where an episode's object starts
+
+# The contract's observation and action
+STATE_DIM = 20  # obs["state"]: tasks/api.py lists its parts
+ACTION_DIM = 10  # 7 arm joint deltas, base forward velocity, base yaw rate, grip
+CAMERA_MODES = ("depth", "rgb", "rgb+depth", "rgbd", "sensor_data")  # the world's modes with its head camera
+WORLD_OBS_MODES = ("state", "state_dict", "none") + CAMERA_MODES  # what FetchHomeEnv takes
+CONTRACT_OBS_MODES = ("state", "depth", "rgb", "rgbd")  # what the learner may ask the batched env for
+
+# The world's rules (FetchHomeEnv kwargs)
+# Frame of the ee->object-start and ee->goal vectors: the end-effector now (Habitat's object-start
+# and goal sensors), the robot's base at the episode start, or its base now.
+TARGET_FRAMES = ("ee", "start", "base")
+# "habitat": the object's release is ignored where the task says so (pick tasks: once held; place
+# and rearrange: unless the object is within the success distance of its goal), as Habitat's
+# rearrangement tasks do; "free": any grip <= 0 releases. Handles are released by grip <= 0 always.
+RELEASE_RULES = ("habitat", "free")
+# The Open tasks' reward: "reference" adds, as the setup the paper's numbers came from, 10 x the
+# per-step decrease of |joint - open threshold| until the receptacle has been opened and ends an
+# episode on a wrong grasp (penalty 5); "paper" is the appendix's formula alone.
+OPEN_REWARDS = ("reference", "paper")

@@ -1,48 +1,10 @@
-"""Category Pick (paper Table 3, appendix "Category Pick") and its auxiliary twin Coordinate Pick.
-
-`FetchCategoryPick-v0` (spec "category_pick") and `FetchCoordinatePick-v0` (spec
-"coordinate_pick") are one env class, a FetchHomeEnv subclass that adds, per sub-scene,
-`num_distractors` (default 3) distractor objects of other categories and the observation
-`extra["target_onehot"]` [B, 20]: the target object's category over the 20 categories of
-tasks/objects.py. Both tasks share the Pick spec of tasks/aux_tasks.py: object on an open surface,
-robot spawned < 2 m from it, success = holding the target and the ee within 0.15 m of rest,
-reward 10 succ + 2 d(ee,obj) [not holding] + 2 d(ee,rest) [holding] + 2 pick_event, horizon 700.
-The default observation is the head RGB camera (obs_mode="rgb"; any world obs mode is accepted).
-
-The two differ only in the coordinate sensor: in "category_pick" sub-scenes the ee->object-start
-entries of `extra["state"]` (state[:, 0:3]) are zero, so the target is known only through the
-one-hot and the camera; "coordinate_pick" keeps them (and also shows the one-hot, so that the two
-tasks have the same observation keys and can be batched together, as the paper trains them).
-
-Distractors: distractor j of a sub-scene whose target has category c has category
-(c + 1 + 6 j) mod 20 (distinct, never c; fixed per built scene, like the target's). At every
-episode start one distractor goes on the target's receptacle and the others on random plain
-receptacles, at least 0.3 m (xy) from the target and from each other, resting upright at a random
-yaw. They are ordinary dynamic bodies (they can be pushed). Gripping at a distractor is a wrong
-pick and ends the episode as a failure, as a wrong pick does in Habitat's pick task: on a step where
-nothing was held, grip > 0, neither the target nor a handle attached and a distractor's centre is
-within the grasp distance (tasks.world.GRASP_DIST) of the ee. The target within reach attaches
-even where a distractor is nearer (the world's grasp, which takes the target first), so only a
-grip with the target out of reach is a wrong pick. Without this the policy could try every object
-until the holding flag turns on, and the task would not need the category at all. info
-"wrong_pick" reports it. No reward term is added (the paper gives Category Pick Pick's reward);
-ending the episode forfeits the rest of it.
-
-kwargs besides the world's: `categories` (target category ids to keep, each in [0, 20); default
-all), `num_distractors` (0..19).
-
-Where ManiSkill / this world forces a difference from the paper:
-  * Objects are 20 primitive categories (shape x size x colour) rather than YCB meshes; several
-    share a colour or a shape, none both.
-  * Spawn "< 2 m to the target receptacle" is measured to the target object itself (straight-line,
-    xy), which implies it.
-  * A category's episodes come from the rearrange episode cache, whose categories cycle over the
-    20; on CPU a layout (and the target category) is rebuilt every 10 episodes (the world's
-    reconfiguration), the target is the built object's category (the one-hot follows it).
-  * FetchHome-v0 has no distractors: a "category_pick" / "coordinate_pick" sub-scene there raises
-    a clear error. The GPU multi-task path (tasks/multitask/) hosts a Category Pick +
-    Coordinate Pick mix in this env instead (class attribute `mix_env_id`); a mix of these with
-    other tasks in one GPU batch is not supported.
+"""Category Pick (paper Table 3) and its auxiliary twin Coordinate Pick: FetchCategoryHomeEnv, the
+world with `num_distractors` distractor objects per sub-scene and the observation
+`extra["target_onehot"]` [B, 20] (the target's category). In "category_pick" sub-scenes the
+ee->object-start entries of the state are zero; "coordinate_pick" keeps them. A grip at a
+distractor with the target out of reach ends the episode as a failure (info "wrong_pick").
+kwargs besides the world's: `categories` (target category ids to keep), `num_distractors`.
+docs/world.md has the details and the differences from the paper.
 """
 from __future__ import annotations
 
@@ -54,10 +16,8 @@ import sapien
 import torch
 from mani_skill.utils.structs import Actor, Pose
 
-import tasks.aux_tasks  # noqa: F401  (the category / coordinate pick specs)
-from tasks import layout as L
+from tasks import layout
 from tasks.objects import CATEGORIES, NUM_CATEGORIES
-from tasks.registration import register_world_env
 from tasks.world import GRASP_DIST, FetchHomeEnv, STATE_DIM
 from tasks.world.scene import object_builder
 
@@ -85,10 +45,11 @@ def distractor_categories(target: int, n: int) -> list:
     return [(target + 1 + DISTRACTOR_STRIDE * j) % NUM_CATEGORIES for j in range(n)]
 
 
-class FetchCategoryPickEnv(FetchHomeEnv):
+class FetchCategoryHomeEnv(FetchHomeEnv):
     """Category Pick / Coordinate Pick host (see the module docstring)."""
 
     default_task = "category_pick"
+    hosts_distractors = True
     mix_env_id = "FetchCategoryPick-v0"  # hosts category/coordinate pick mixes (tasks/multitask/, GPU)
 
     def __init__(self, *args, categories: Optional[Sequence[int]] = None, num_distractors: int = NUM_DISTRACTORS,
@@ -142,7 +103,6 @@ class FetchCategoryPickEnv(FetchHomeEnv):
         self._coord_mask = torch.tensor([self.unique_specs[k].coordinate_sensor for k in self._task_of_env],
                                         dtype=torch.bool, device=self.device)
         self.distractor_pos = torch.zeros(self.num_envs, self.num_distractors, 3, device=self.device)
-        self.wrong_pick = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
 
     # ------------------------------------------------------------------------------------------
     def _distractor_layout(self, i: int, rng) -> list:
@@ -153,12 +113,13 @@ class FetchCategoryPickEnv(FetchHomeEnv):
         out = []
         for j, c in enumerate(self.distractor_cats[i]):
             cat = CATEGORIES[c]
-            recs = [ep["obj_receptacle"]] if j == 0 and ep["obj_receptacle"] in L.PLAIN_RECEPTACLES else []
-            recs += [L.PLAIN_RECEPTACLES[int(k)] for k in rng.permutation(len(L.PLAIN_RECEPTACLES))]
+            plain = layout.PLAIN_RECEPTACLES
+            recs = [ep["obj_receptacle"]] if j == 0 and ep["obj_receptacle"] in plain else []
+            recs += [plain[int(k)] for k in rng.permutation(len(plain))]
             pos = None
             for rec in recs:
                 for _ in range(20):
-                    lx, ly = L.sample_surface_point(lay, rec, rng, cat.half_extent)
+                    lx, ly = layout.sample_surface_point(lay, rec, rng, cat.half_extent)
                     xy = lay.pieces[rec].to_world(np.array([lx, ly]))
                     if all(np.linalg.norm(xy - p) >= MIN_SEPARATION for p in placed):
                         pos = [float(xy[0]), float(xy[1]), lay.surface_z(rec) + cat.half_height + 0.002]
@@ -173,7 +134,7 @@ class FetchCategoryPickEnv(FetchHomeEnv):
 
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
         super()._initialize_episode(env_idx, options)
-        self.wrong_pick[env_idx] = False
+        self.distractor_grip[env_idx] = False
         if not self.num_distractors:
             return
         idx = env_idx.cpu().numpy().tolist()
@@ -196,16 +157,17 @@ class FetchCategoryPickEnv(FetchHomeEnv):
         free = ~self.holding_anything()  # before this step's grasp update
         a = super()._step_action(action)
         if action is None or not self.num_distractors:
-            self.wrong_pick = torch.zeros_like(free)
-            return a
-        d = torch.stack([actor.pose.p for actor in self.distractors], 1) - self.ee_pos[:, None]  # [B, K, 3]
-        at_distractor = (torch.linalg.norm(d, dim=2) < GRASP_DIST).any(1)
-        self.wrong_pick = free & (a[:, 9] > 0) & ~self.holding_anything() & at_distractor
+            self.distractor_grip = torch.zeros_like(free)
+        else:
+            d = torch.stack([actor.pose.p for actor in self.distractors], 1) - self.ee_pos[:, None]  # [B, K, 3]
+            at_distractor = (torch.linalg.norm(d, dim=2) < GRASP_DIST).any(1)
+            self.distractor_grip = free & (a[:, 9] > 0) & ~self.holding_anything() & at_distractor
+        self.record.distractor_grip = self.distractor_grip
         return a
 
     def evaluate(self) -> dict:
         info = super().evaluate()
-        info["wrong_pick"] = self.wrong_pick.clone()
+        info["wrong_pick"] = self.distractor_grip.clone()
         return info
 
     def _get_obs_extra(self, info: dict):
@@ -235,16 +197,3 @@ class FetchCategoryPickEnv(FetchHomeEnv):
         out["target_onehot"] = torch.as_tensor(tgt).float()
         return out
 
-
-@register_world_env("FetchCategoryPick-v0")
-class FetchCategoryPickTaskEnv(FetchCategoryPickEnv):
-    """Main task of Table 3: pick the object of the one-hot category (RGB, distractors)."""
-
-    default_task = "category_pick"
-
-
-@register_world_env("FetchCoordinatePick-v0")
-class FetchCoordinatePickEnv(FetchCategoryPickEnv):
-    """Category Pick's auxiliary twin: the same scenes, with the coordinate sensor."""
-
-    default_task = "coordinate_pick"

@@ -32,17 +32,14 @@ from pathlib import Path
 
 import numpy as np
 
-from tasks import layout as L
+from tasks.layout import (ALL_RECEPTACLES, DRAWER_DEPTH, FRIDGE_WALL, Layout, PLAIN_RECEPTACLES, Piece,
+                          approach_pose, in_nav_box, make_layout, pre_approach_pose, sample_surface_point)
+from tasks.catalog import DIFFICULTIES, EASY_KINDS, HARD_KINDS, KINDS, SPLITS
 from tasks.objects import CATEGORIES, NUM_CATEGORIES
 
 EPISODES_VERSION = 2  # 2: every layout holds every kind (1 tied kinds to layouts)
 TRAIN_LAYOUTS = tuple(range(0, 64))
 EVAL_LAYOUTS = tuple(range(1000, 1020))
-SPLITS = ("train", "eval")
-DIFFICULTIES = ("easy", "hard", "all")
-EASY_KINDS = ("plain", "open_cabinet", "open_fridge")
-HARD_KINDS = ("closed_fridge", "closed_cabinet")
-KINDS = EASY_KINDS + HARD_KINDS
 SPLIT_SIZES = {"train": 12000, "eval": 600}
 FRIDGE_OPEN_QPOS = 1.75
 DRAWER_OPEN_QPOS = 0.45
@@ -75,17 +72,17 @@ def check_difficulty(difficulty):
 # ----------------------------------------------------------------------------------------------
 # geometry helpers
 
-def _circle_hits_piece(xy, r, piece: L.Piece) -> bool:
+def _circle_hits_piece(xy, r, piece: Piece) -> bool:
     return bool(piece.footprint_distance_sq(xy[0], xy[1]) < r * r)
 
 
-def robot_pose_free(lay: L.Layout, xy, r: float = ROBOT_RADIUS) -> bool:
+def robot_pose_free(lay: Layout, xy, r: float = ROBOT_RADIUS) -> bool:
     if abs(xy[0]) > lay.width / 2 - r or abs(xy[1]) > lay.depth / 2 - r:
         return False
     return not any(_circle_hits_piece(xy, r, p) for p in lay.pieces.values())
 
 
-def object_world(lay: L.Layout, receptacle: str, local, category: int, drawer_qpos: float = 0.0):
+def object_world(lay: Layout, receptacle: str, local, category: int, drawer_qpos: float = 0.0):
     p = lay.pieces[receptacle]
     lx = local[0] + (drawer_qpos if receptacle == "cabinet" else 0.0)
     xy = p.to_world(np.array([lx, local[1]]))
@@ -93,7 +90,7 @@ def object_world(lay: L.Layout, receptacle: str, local, category: int, drawer_qp
     return [float(xy[0]), float(xy[1]), float(z)]
 
 
-def pick_lateral(lay: L.Layout, receptacle: str, local) -> float:
+def pick_lateral(lay: Layout, receptacle: str, local) -> float:
     """Lateral (piece local y) offset of the robot's approach pose for an object at `local`."""
     if receptacle == "fridge":
         return 0.0
@@ -101,19 +98,19 @@ def pick_lateral(lay: L.Layout, receptacle: str, local) -> float:
 
 
 def _approach_ok(lay, receptacle, local, extra=0.0) -> bool:
-    pose = L.approach_pose(lay, receptacle, pick_lateral(lay, receptacle, local), extra=extra)
-    pre = L.pre_approach_pose(lay, receptacle, pick_lateral(lay, receptacle, local))
-    return robot_pose_free(lay, pose[:2], 0.33) and L.in_nav_box(lay, pre[:2], -0.06)
+    pose = approach_pose(lay, receptacle, pick_lateral(lay, receptacle, local), extra=extra)
+    pre = pre_approach_pose(lay, receptacle, pick_lateral(lay, receptacle, local))
+    return robot_pose_free(lay, pose[:2], 0.33) and in_nav_box(lay, pre[:2], -0.06)
 
 
 # ----------------------------------------------------------------------------------------------
 
-def _one_episode(lay: L.Layout, kind: str, category: int, rng: np.random.Generator, ep_id: int):
+def _one_episode(lay: Layout, kind: str, category: int, rng: np.random.Generator, ep_id: int):
     cat = CATEGORIES[category]
     difficulty = "easy" if kind in EASY_KINDS else "hard"
     fridge_q, drawer_q = 0.0, 0.0
     if kind == "plain":
-        rec = str(rng.choice(L.PLAIN_RECEPTACLES))
+        rec = str(rng.choice(PLAIN_RECEPTACLES))
     elif kind.endswith("fridge"):
         rec = "fridge"
         fridge_q = FRIDGE_OPEN_QPOS if kind.startswith("open") else 0.0
@@ -121,9 +118,9 @@ def _one_episode(lay: L.Layout, kind: str, category: int, rng: np.random.Generat
         rec = "cabinet"
         drawer_q = DRAWER_OPEN_QPOS if kind.startswith("open") else 0.0
     for _ in range(50):
-        obj_local = L.sample_surface_point(lay, rec, rng, cat.half_extent)
-        goal_rec = str(rng.choice([r for r in L.PLAIN_RECEPTACLES if r != rec]))
-        goal_local = L.sample_surface_point(lay, goal_rec, rng, cat.half_extent)
+        obj_local = sample_surface_point(lay, rec, rng, cat.half_extent)
+        goal_rec = str(rng.choice([r for r in PLAIN_RECEPTACLES if r != rec]))
+        goal_local = sample_surface_point(lay, goal_rec, rng, cat.half_extent)
         obj_pos = object_world(lay, rec, obj_local, category, drawer_q)
         goal_pos = object_world(lay, goal_rec, goal_local, category)
         if np.linalg.norm(np.subtract(obj_pos[:2], goal_pos[:2])) < 0.8:
@@ -151,12 +148,12 @@ def _one_episode(lay: L.Layout, kind: str, category: int, rng: np.random.Generat
 def _surface_ok(lay, rec, local, cat) -> bool:
     p = lay.pieces[rec]
     if rec == "fridge":
-        hx, hy = p.size[0] / 2 - L.FRIDGE_WALL, p.size[1] / 2 - L.FRIDGE_WALL
+        hx, hy = p.size[0] / 2 - FRIDGE_WALL, p.size[1] / 2 - FRIDGE_WALL
         x_front = p.size[0] / 2
     elif rec == "cabinet":
-        hx, hy = L.DRAWER_DEPTH / 2, p.size[1] / 2 - 0.06
+        hx, hy = DRAWER_DEPTH / 2, p.size[1] / 2 - 0.06
         x_front = p.size[0] / 2
-        local = (local[0] - (x_front - L.DRAWER_DEPTH / 2 - 0.02), local[1])
+        local = (local[0] - (x_front - DRAWER_DEPTH / 2 - 0.02), local[1])
         return abs(local[0]) + cat.half_extent < hx - 0.02 and abs(local[1]) + cat.half_extent < hy
     else:
         hx, hy = p.size[0] / 2, p.size[1] / 2
@@ -167,7 +164,7 @@ def generate(split: str) -> list:
     """All episodes of a split (deterministic)."""
     seeds = layout_seeds(split)
     n = SPLIT_SIZES[split]
-    layouts = [L.make_layout(s) for s in seeds]
+    layouts = [make_layout(s) for s in seeds]
     rng = np.random.default_rng([EPISODES_VERSION, 7, SPLITS.index(split)])
     episodes = []
     for i, (layout_index, kind) in enumerate(episode_plan(n, len(layouts))):
@@ -255,11 +252,11 @@ def filter_episodes(episodes: list, difficulty: str = "all", receptacles=None, k
         allowed = set()
         for r in receptacles:
             if r == "open":
-                allowed.update(L.PLAIN_RECEPTACLES)
-            elif r in L.ALL_RECEPTACLES:
+                allowed.update(PLAIN_RECEPTACLES)
+            elif r in ALL_RECEPTACLES:
                 allowed.add(r)
             else:
-                raise ValueError(f"unknown receptacle {r!r}: expected 'open' or one of {L.ALL_RECEPTACLES}")
+                raise ValueError(f"unknown receptacle {r!r}: expected 'open' or one of {ALL_RECEPTACLES}")
         out = [e for e in out if e["obj_receptacle"] in allowed]
     if not out:
         raise ValueError(f"no episodes left for difficulty={difficulty!r} receptacles={receptacles!r} "

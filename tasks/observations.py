@@ -18,9 +18,11 @@ import math
 import numpy as np
 import torch
 
+from tasks.catalog import STATE_DIM, TARGET_FRAMES
 from tasks.layout import into_frame, wrap_angle
 
-STATE_DIM = 20
+__all__ = ["CAMERA", "EGO", "STATE_DIM", "TARGETS", "depth_m_to_mm", "depth_mm_to_m", "obs_shapes", "restart_state",
+           "to_contract_obs"]
 # Parts of the state vector (tasks/api.py; built by FetchHomeEnv._get_obs_extra).
 TARGETS = slice(0, 6)  # ee->object-start, ee->goal (3 each), in the target frame
 # state[:, 6]: holding, 1 while the ee grasps anything (the object or a handle); [7:10] ee->rest; [10:17] arm
@@ -81,7 +83,7 @@ def restart_state(state: torch.Tensor, ego_at_restart: torch.Tensor, target_fram
     target_frame "start", the target vectors in that pose's frame (for "ee" and "base" they are in
     the current ee / base frame already). An egomotion of zeros changes nothing. This is what a skill
     taking over mid-episode saw at the start of its own training episodes (M3)."""
-    if target_frame not in ("ee", "start", "base"):
+    if target_frame not in TARGET_FRAMES:
         raise ValueError(f"target_frame={target_frame!r} must be 'ee', 'start' or 'base'")
     yaw0 = ego_at_restart[:, 2:3]
     c, s = torch.cos(yaw0), torch.sin(yaw0)

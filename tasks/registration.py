@@ -1,8 +1,8 @@
 """The world's env ids in gymnasium's registry, in any process of the installed environment.
 
 `register_gym_envs()` puts every id of tasks.catalog.MAX_EPISODE_STEPS into gymnasium's registry
-without importing the world: each spec builds its env through `make_env`, which imports
-tasks.envs (ManiSkill's registration) on first use. The spec is the one ManiSkill's register_env
+without importing the world: each spec builds its env through `make_env`, which registers the
+world's env classes with ManiSkill (tasks.world_envs) on first use. The spec is the one ManiSkill's register_env
 gives (horizon, ManiSkill's TimeLimitWrapper, env checker off), except that its entry points name
 this module, so a spec pickled into a forkserver / spawn worker builds there too.
 
@@ -13,7 +13,7 @@ How it is called:
     `python -m tasks.registration --install-startup-hook` (run by `make setup`) writes the one-line
     `auxdistill_gym_envs.pth` into site-packages: at interpreter start it adds an import hook
     (`install_import_hook`) that runs register_gym_envs right after `gymnasium.envs` is imported;
-  * `import tasks.envs` registers the ids itself (`register_world_env`), as before.
+  * `import tasks.world_envs` registers the ids itself (`register_world_env`).
 
 Import-light on purpose (it runs at interpreter start): the standard library at module level only.
 """
@@ -33,17 +33,21 @@ HOOK_LINE = ("import importlib.util as _u; _s = _u.find_spec('tasks') and _u.fin
 
 def make_env(env_id: str, **kwargs):
     """gymnasium entry point of a world id: ManiSkill's make, after the world registered its ids."""
-    import tasks.envs  # noqa: F401
     from mani_skill.utils.registration import make
 
+    from tasks.world_envs import register_world_envs
+
+    register_world_envs()
     return make(env_id, **kwargs)
 
 
 def make_vec_env(env_id: str, **kwargs):
     """gymnasium vector entry point of a world id (ManiSkill's make_vec: a ManiSkillVectorEnv)."""
-    import tasks.envs  # noqa: F401
     from mani_skill.utils.registration import make_vec
 
+    from tasks.world_envs import register_world_envs
+
+    register_world_envs()
     return make_vec(env_id, **kwargs)
 
 

@@ -1,17 +1,11 @@
-"""Tasks as data: a TaskSpec says how a sub-scene's episode starts, how it is rewarded, when it succeeds
-or fails, its horizon and its plan stages. FetchHomeEnv (tasks/world/) evaluates any mix of specs,
-one per sub-scene, with batched tensor ops (`torch.where` over the sub-scenes of each spec).
+"""Tasks as data: a TaskSpec says which episodes a task runs and how they start, and, as functions
+of the world-state record (tasks/world_record.py), its plan stage, success, failure and reward.
+A world backend evaluates any mix of specs, one per sub-scene (`torch.where` over each spec's
+sub-scenes). A spec reads the record only; it never changes the world.
 
-Reward terms are reusable functions of the env (all batched [B]):
-  distance deltas  `delta(env, name)` = previous - current distance (positive when closing in), for
-                   name in DISTANCES: "ee_obj", "obj_goal", "ee_rest", "ee_handle";
-  indicators       `pick_event` (first grasp of the object), `place_event` (first release within
-                   0.15 m of the goal), `grasp_handle` (holding the receptacle's handle),
-                   `is_open` (receptacle joint past its threshold), `holding`.
-A spec lists the distances it needs in `distances`; the env tracks them (prev/delta) each step.
-
-Adding a task (e.g. the aux tasks of issue 4) = subclass TaskSpec, override what differs
-(`filter_episodes`, `initialize`, `reward`, `success`, `stage`), and add it to TASK_SPECS.
+Reward terms use the record's distance deltas `w.delta[name]` (previous - current, positive when
+closing in; the spec lists the names it needs in `distances`) and its one-step events
+(`first_pick`, `first_place`, `first_open`, `first_handle_grasp`).
 """
 from __future__ import annotations
 
@@ -20,112 +14,66 @@ from dataclasses import dataclass
 
 import torch
 
-from tasks import episodes as E
+from tasks import episodes
+from tasks.catalog import TASK_HORIZONS
+from tasks.world_record import WorldRecord
 
 PLACE_DIST = 0.15
 REST_DIST = 0.15
-# The Open tasks' reward: "reference" adds, as the setup the paper's numbers came from, 10 x the
-# per-step decrease of |joint - open threshold| until the receptacle has been opened and ends an
-# episode on a wrong grasp (penalty 5); "paper" is the appendix's formula alone.
-OPEN_REWARDS = ("reference", "paper")
 
 
-# ---------------------------------------------------------------------------------------------
-# distances and indicators
-
-def _dist(a, b):
-    return torch.linalg.norm(a - b, dim=1)
+def object_at_goal(w: WorldRecord) -> torch.Tensor:
+    return (w.dist_obj_goal < PLACE_DIST) & ~w.holding_obj & (w.obj_speed < 0.2)
 
 
-DISTANCES = {
-    "ee_obj": lambda env: _dist(env.ee_pos, env.obj_pos),
-    "obj_goal": lambda env: _dist(env.obj_pos, env.goal_pos),
-    "ee_rest": lambda env: _dist(env.ee_pos, env.ee_rest_world()),
-    "ee_handle": lambda env: _dist(env.ee_pos, env.receptacle_handle_pos()),
-    "joint_open": lambda env: env.receptacle_joint_to_open(),
-}
+def ee_at_rest(w: WorldRecord) -> torch.Tensor:
+    return w.dist_ee_rest < REST_DIST
 
 
-def delta(env, name: str) -> torch.Tensor:
-    return env.dist_delta[name]
+def _zeros(w: WorldRecord, dtype=torch.bool) -> torch.Tensor:
+    return torch.zeros(w.num_envs, dtype=dtype, device=w.device)
 
-
-def pick_event(env) -> torch.Tensor:
-    return env.first_pick
-
-
-def place_event(env) -> torch.Tensor:
-    return env.first_place
-
-
-def holding(env) -> torch.Tensor:
-    return env.holding_obj
-
-
-def grasp_handle(env) -> torch.Tensor:
-    return torch.where(env.receptacle == 1, env.holding_fridge, env.holding_drawer)
-
-
-def is_open(env) -> torch.Tensor:
-    return env.receptacle_open()
-
-
-def object_at_goal(env) -> torch.Tensor:
-    return (_dist(env.obj_pos, env.goal_pos) < PLACE_DIST) & ~env.holding_obj & \
-        (torch.linalg.norm(env.obj_vel, dim=1) < 0.2)
-
-
-def ee_at_rest(env) -> torch.Tensor:
-    return _dist(env.ee_pos, env.ee_rest_world()) < REST_DIST
-
-
-# ---------------------------------------------------------------------------------------------
 
 @dataclass(frozen=True)
 class TaskSpec:
     name: str = "base"
-    horizon: int = 1500
     stage_names: tuple = ("task",)
     stage_caps: tuple = (1500,)
     distances: tuple = ()
     slack: float = 0.0  # per-step reward the world adds to `reward` every step
+    # how an episode starts, beyond the episode's own poses (the world sets these up)
+    starts_holding: bool = False  # the object starts in the gripper, the arm at rest
+    start_receptacle: str | None = None  # the target receptacle is this one, closed
+    needs_distractors: bool = False  # only a world with distractor objects can host the task
 
-    # --- episodes -------------------------------------------------------------------------
-    def filter_episodes(self, episodes, difficulty, receptacles, kinds=None):
-        return E.filter_episodes(episodes, difficulty, receptacles, kinds)
+    @property
+    def horizon(self) -> int:
+        return TASK_HORIZONS[self.name]
 
-    def initialize(self, env, env_idx, eps) -> None:
-        """Task-specific start state after the common reset (robot, object, receptacles)."""
+    def filter_episodes(self, eps, difficulty, receptacles, kinds=None):
+        return episodes.filter_episodes(eps, difficulty, receptacles, kinds)
 
-    # --- per-task bookkeeping (the env tracks the distances in `distances` itself) ------------
-    def reset_flags(self, env, env_idx):
-        """Per-task state of the sub-envs env_idx at reset, after the distances are reset."""
+    def stage(self, w: WorldRecord) -> torch.Tensor:
+        return _zeros(w, torch.long)
 
-    def update_flags(self, env):
-        """Per-step bookkeeping of this task after the world updated the distance deltas."""
+    def success(self, w: WorldRecord) -> torch.Tensor:
+        return _zeros(w)
 
-    # --- evaluation -------------------------------------------------------------------------
-    def stage(self, env) -> torch.Tensor:
-        return torch.zeros(env.num_envs, dtype=torch.long, device=env.device)
+    def fail(self, w: WorldRecord) -> torch.Tensor:
+        caps = _stage_caps(self.stage_caps, str(w.device))
+        return w.stage_steps >= caps[w.stage.clamp(0, len(self.stage_caps) - 1)]
 
-    def success(self, env) -> torch.Tensor:
-        return torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
+    def reward(self, w: WorldRecord, success: torch.Tensor) -> torch.Tensor:
+        return _zeros(w, torch.float32)
 
-    def fail(self, env) -> torch.Tensor:
-        caps = _stage_caps(self.stage_caps, str(env.device))
-        return env.stage_steps >= caps[env.stage.clamp(0, len(self.stage_caps) - 1)]
-
-    def reward(self, env, info) -> torch.Tensor:
-        return torch.zeros(env.num_envs, device=env.device)
-
-    def wrong_grasp(self, env) -> torch.Tensor:
+    def wrong_grasp(self, w: WorldRecord) -> torch.Tensor:
         """Where the ee grips what the task must not grip (a failure; see the Open tasks)."""
-        return torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
+        return _zeros(w)
 
-    def release_blocked(self, env) -> torch.Tensor:
+    def release_blocked(self, dist_obj_goal: torch.Tensor) -> torch.Tensor:
         """Where a grip <= 0 keeps the held object under the world's "habitat" release rule: by
         default (place, rearrange) unless the object is within the success distance of its goal."""
-        return _dist(env.obj_pos, env.goal_pos) >= PLACE_DIST
+        return dist_obj_goal >= PLACE_DIST
 
 
 @functools.lru_cache(maxsize=None)
@@ -138,18 +86,14 @@ def _stage_caps(caps: tuple, device: str) -> torch.Tensor:
 class RearrangeSpec(TaskSpec):
     """Main task: move the object from its start to the goal (within 0.15 m, released, at rest).
 
-    Stages: 0 open (object in a closed fridge / drawer, not opened yet), 1 pick, 2 place.
-    Reward (the paper does not write it out; Habitat's move-objects reward as the paper's
-    experiments configured it): dist_weight * d(ee->object) while not holding and not placed,
-    dist_weight * d(object->goal) while holding, + pick_bonus on the first pick, + place_bonus on the
-    first release within 0.15 m of the goal, + 10 on success, + `slack` per step (+0.005), where
-    d(.) is a distance delta (positive when closing in). Before the world's rules matched that
-    setup the weights were 2 / 2 / 5. Per-stage step caps (600 open, 700 pick, 700 place) end an episode
-    as a failure, as in Habitat; the horizon is 1,500 steps.
+    Stages: 0 open (object in a closed fridge / drawer, not opened yet), 1 pick, 2 place, each
+    capped (600, 700, 700 steps; running out is a failure, as in Habitat). Reward, Habitat's
+    move-objects reward as the paper's experiments configured it: dist_weight * d(ee, object) while
+    neither holding nor placed, dist_weight * d(object, goal) while holding, + pick_bonus on the
+    first pick, + place_bonus on the first place, + 10 on success, + `slack` every step.
     """
 
     name: str = "rearrange"
-    horizon: int = 1500
     stage_names: tuple = ("open", "pick", "place")
     stage_caps: tuple = (600, 700, 700)
     distances: tuple = ("ee_obj", "obj_goal")
@@ -158,16 +102,13 @@ class RearrangeSpec(TaskSpec):
     pick_bonus: float = 1.0
     place_bonus: float = 1.0
 
-    def stage(self, env):
-        return torch.where(~env.opened & ~env.picked, 0, torch.where(~env.picked, 1, 2)).long()
+    def stage(self, w):
+        return torch.where(~w.opened & ~w.picked, 0, torch.where(~w.picked, 1, 2)).long()
 
-    def success(self, env):
-        return object_at_goal(env)
+    def success(self, w):
+        return object_at_goal(w)
 
-    def reward(self, env, info):
-        hold = holding(env)
-        r = self.dist_weight * (delta(env, "ee_obj") * (~hold & ~env.placed) + delta(env, "obj_goal") * hold)
-        return r + self.pick_bonus * pick_event(env) + self.place_bonus * place_event(env) + 10.0 * info["success"]
-
-
-TASK_SPECS = {s.name: s for s in (RearrangeSpec(),)}  # tasks/aux_tasks.py adds the aux specs
+    def reward(self, w, success):
+        hold = w.holding_obj
+        r = self.dist_weight * (w.delta["ee_obj"] * (~hold & ~w.placed) + w.delta["obj_goal"] * hold)
+        return r + self.pick_bonus * w.first_pick + self.place_bonus * w.first_place + 10.0 * success

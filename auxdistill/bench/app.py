@@ -59,7 +59,7 @@ def compose_bench_configs(cfg: DictConfig):
     import gymnasium as gym
     import mani_skill.envs  # noqa: F401  (registers the stock tasks)
 
-    import tasks.envs  # noqa: F401  (registers ours)
+    import tasks.world_envs  # noqa: F401  (registers ours)
 
     for key, low in (("env_steps", 1), ("depth_steps", 0), ("train_rounds", 1), ("update_repeats", 1),
                      ("gpu_batch", 1), ("camera_size", 16)):

@@ -27,7 +27,7 @@ def single_env_rates(envs: Dict[str, Tuple[str, dict]], steps: int, rounds: int 
     import gymnasium as gym
     import mani_skill.envs  # noqa: F401  (registers the stock tasks)
 
-    import tasks.envs  # noqa: F401  (registers ours)
+    import tasks.world_envs  # noqa: F401  (registers ours)
 
     built = {}
     try:

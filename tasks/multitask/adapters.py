@@ -9,14 +9,6 @@ import torch
 from tasks.multitask.envspec import is_world_env
 from tasks.observations import depth_mm_to_m, to_contract_obs
 
-_OBS_ADAPTERS: dict[str, Callable] = {}
-
-
-def register_obs_adapter(env_id: str, fn: Callable) -> None:
-    """Use ``fn(raw_obs) -> dict`` of contract keys for ``env_id`` (must be registered in each
-    worker too: do it at import time of the module that defines the env)."""
-    _OBS_ADAPTERS[env_id] = fn
-
 
 def _flat_leaves(x, out: list) -> None:
     if isinstance(x, dict):
@@ -53,7 +45,7 @@ def resolve_obs_adapter(env, env_id: str) -> Callable:
     Whatever it returns, "task_onehot" is dropped: the multi-task env adds its own."""
     fn = getattr(env.unwrapped, "contract_obs", None)
     if not callable(fn):
-        fn = _OBS_ADAPTERS.get(env_id)
+        fn = None
     if fn is None and is_world_env(env_id):
         fn = to_contract_obs
     if fn is None:

@@ -4,24 +4,19 @@ keyword arguments it is built with."""
 from __future__ import annotations
 
 import importlib
-import warnings
 
 import gymnasium as gym
 
 from tasks.catalog import TASK_IDS
 
-# Imported in the parent before checking env ids (the world env registers its ids on import).
-REGISTRATION_MODULES = ("mani_skill.envs", "tasks", "tasks.envs", "tasks.aux_tasks")
-
 
 def import_registrations() -> None:
-    for mod in REGISTRATION_MODULES:
-        try:
-            importlib.import_module(mod)
-        except ImportError:
-            pass
-        except Exception as exc:  # a broken world module must not hide the other envs
-            warnings.warn(f"importing {mod} to register its envs failed: {exc!r}")
+    """ManiSkill's own env ids and the world's, registered (before env ids are checked)."""
+    import mani_skill.envs  # noqa: F401  (registers ManiSkill's ids on import)
+
+    from tasks.world_envs import register_world_envs
+
+    register_world_envs()
 
 
 def entry_object(env_id: str):

@@ -7,12 +7,11 @@ import numpy as np
 import torch
 
 from tasks.api import ACTION_DIM, rebuild_option
+from tasks.catalog import MIX_ENV_ID
 from tasks.multitask.adapters import resolve_obs_adapter
 from tasks.multitask.base import FINAL_FLAGS, PLAN_KEYS, BatchedBase, episode_seed, fit_action
 from tasks.multitask.envspec import entry_object, env_flag, registered_horizon
 
-# The world env that hosts any mix of task specs, one per sub-scene (task_names=[...]).
-WORLD_MIX_ENV_ID = "FetchHome-v0"
 TORCH_DTYPES = {np.dtype(np.bool_): torch.bool, np.dtype(np.int64): torch.long,
                  np.dtype(np.float32): torch.float32, np.dtype(np.uint8): torch.uint8}
 
@@ -31,9 +30,9 @@ class VectorTaskEnv(BatchedBase):
             slot_ids = [env_ids[i // int(envs_per_task)] for i in range(B)]
             if len(set(env_ids)) > 1:
                 specs = [getattr(entry_object(e), "default_task", None) for e in slot_ids]
-                if all(sp is not None for sp in specs) and WORLD_MIX_ENV_ID in gym.registry:
+                if all(sp is not None for sp in specs) and MIX_ENV_ID in gym.registry:
                     # the world's task-mix env, or the one the main env's class names (mix_env_id)
-                    main, kw["task_names"] = getattr(entry_object(main), "mix_env_id", None) or WORLD_MIX_ENV_ID, specs
+                    main, kw["task_names"] = getattr(entry_object(main), "mix_env_id", None) or MIX_ENV_ID, specs
                 elif env_flag(main, "accepts_scene_tasks"):
                     kw["scene_tasks"] = slot_ids
                 else:

@@ -1,12 +1,11 @@
-"""FetchHomeEnv, the home world's ManiSkill env (see the package docstring, tasks/world/__init__.py):
-construction and checks, scene loading, episodes and resets, the action, per-step progress,
-evaluation, rewards and observations. The scene's bodies are built in tasks/world/scene.py, the
-grasp in tasks/world/grasp.py, the state reads in tasks/world/state.py."""
+"""FetchHomeEnv, the home world's ManiSkill env (docs/world.md): construction and its checks, scene
+loading, episodes and resets. The action, the step's progress and evaluation, the observation
+and the episode lists are mixins (actions.py, progress.py, state_obs.py, episode_lists.py); the
+scene's bodies are built in scene.py, the grasp in grasp.py, the state reads in state.py."""
 from __future__ import annotations
 
 import gc
 import math
-import zlib
 from typing import Any, Optional, Sequence
 
 import numpy as np
@@ -17,36 +16,31 @@ from gymnasium.utils import seeding
 from mani_skill.agents.robots.fetch.fetch import FETCH_WHEELS_COLLISION_BIT
 from mani_skill.envs.sapien_env import BaseEnv
 from mani_skill.sensors.camera import CameraConfig
-from mani_skill.utils.geometry.rotation_conversions import quaternion_apply
 from mani_skill.utils import sapien_utils
 from mani_skill.utils.building.ground import build_ground
 from mani_skill.utils.structs import Actor, Articulation, Pose
 from mani_skill.utils.structs.base import BaseStruct
 from mani_skill.utils.structs.types import GPUMemoryConfig, SimConfig
 
-from tasks import episodes as E
-from tasks import layout as L
-from tasks.layout import into_frame, wrap_angle
+from tasks import episodes, layout
+from tasks.catalog import ACTION_DIM, RECEPTACLE_IDS, WORLD_OBS_MODES as OBS_MODES
+from tasks.catalog import RELEASE_RULES, TARGET_FRAMES  # noqa: F401  (read here as the world's rules)
 from tasks.objects import CATEGORIES
-from tasks.world.grasp import GRASP_DIST, HANDLE_COLLISION_BIT, SuctionGrasp
-from tasks.world.robot import (ARM_REST, CONTROL_MODES, EE_REST_BASE, GRIPPER_LINKS, HEAD_TILT, MAX_ARM_STEP,
-                               REFUSED_FETCH_MODES, SUCTION_CTRL, TORSO, SuctionFetch)
+from tasks.registry import TASK_SPECS
+from tasks.world.actions import SuctionActions
+from tasks.world.episode_lists import EpisodeLists
+from tasks.world.grasp import HANDLE_COLLISION_BIT, SuctionGrasp
+from tasks.world.options import (check_maniskill_kwargs, check_modes, check_rules, force_limit, onehot_per_env,
+                                 tasks_per_env)
+from tasks.world.progress import DISTANCE_FNS, TaskProgress
+from tasks.world.robot import (ARM_REST, EE_REST_BASE, GRIPPER_LINKS, HEAD_TILT, SUCTION_CTRL, TORSO, SuctionFetch,
+                               controller_targets, restore_controller_targets)
 from tasks.world.scene import (LayoutGeometry, build_cabinet, build_fridge, build_goal_marker, build_object,
                                build_static)
-from tasks.world.state import WorldState
+from tasks.world.state import StateReads
+from tasks.world.state_obs import StateObservation
 
-STATE_DIM = 20
 SIM_FREQ, CONTROL_FREQ = 60, 20  # 3 physics substeps per control step
-CAMERA_MODES = ("depth", "rgb", "rgb+depth", "rgbd", "sensor_data")
-OBS_MODES = ("state", "state_dict", "none") + CAMERA_MODES
-# Frame of the ee->object-start and ee->goal vectors: the end-effector now (Habitat's object-start
-# and goal sensors: the inverse ee transform applied to the point every step), the robot's base at
-# the episode start, or its base now.
-TARGET_FRAMES = ("ee", "start", "base")
-# "habitat": the object's release is ignored where the task says so (pick tasks: once held; place
-# and rearrange: unless the object is within the success distance of its goal), as Habitat's
-# rearrangement tasks do; "free": any grip <= 0 releases. Handles are released by grip <= 0 always.
-RELEASE_RULES = ("habitat", "free")
 # Arm joint step per control step at action 1 (rad); see docs/fidelity.md for how it was chosen.
 DEFAULT_ARM_STEP = 0.05
 
@@ -57,15 +51,16 @@ def _views_and_the_rest(views: dict, registered: dict) -> list:
     return list(views.values()) + [r for r in registered.values() if not all(id(o) in in_view for o in r._objs)]
 
 
-class FetchHomeEnv(SuctionGrasp, WorldState, BaseEnv):
-    """Base env of the home world; see the package docstring (tasks/world/__init__.py). Tasks come
-    from tasks.specs."""
+class FetchHomeEnv(SuctionActions, TaskProgress, StateObservation, EpisodeLists, SuctionGrasp, StateReads,
+                   BaseEnv):
+    """Base env of the home world (docs/world.md); each sub-scene runs a task spec of tasks.registry."""
 
     SUPPORTED_ROBOTS = ["fetch_suction"]
     SUPPORTED_OBS_MODES = OBS_MODES
     SUPPORTED_REWARD_MODES = ("normalized_dense", "dense", "sparse", "none")
     agent: SuctionFetch
     default_task = "rearrange"
+    hosts_distractors = False  # the Category Pick env's distractor objects (tasks/category_pick.py)
 
     def __init__(self, *args, robot_uids="fetch_suction", task_names: Optional[Sequence[str]] = None,
                  split: str = "train", difficulty: str = "all", receptacles: Optional[Sequence[str]] = None,
@@ -75,65 +70,27 @@ class FetchHomeEnv(SuctionGrasp, WorldState, BaseEnv):
                  num_tasks_max: int = 1, onehot_index: Any = 0, data_dir: Optional[str] = None, num_envs: int = 1,
                  reconfiguration_freq: Optional[int] = None, control_mode: Optional[str] = None,
                  obs_mode: Optional[str] = None, **kwargs):
-        from tasks import specs as S  # local import: specs imports this module
-
-        E.check_split(split)
-        E.check_difficulty(difficulty)
-        allowed = {"render_mode", "shader_dir", "enable_shadow", "sensor_configs", "human_render_camera_configs",
-                   "viewer_camera_configs", "robot_init_qpos_noise", "sim_config", "reward_mode", "sim_backend",
-                   "render_backend", "parallel_in_single_scene", "enhanced_determinism"}
-        unknown = sorted(set(kwargs) - allowed)
-        if unknown:
-            raise TypeError(f"{type(self).__name__}: unknown keyword argument(s) {unknown}")
-        if "render_backend" not in kwargs and not torch.cuda.is_available():
-            # ManiSkill's default asks for a CUDA renderer and warns once per env when it falls back
-            kwargs["render_backend"] = "sapien_cpu"
-        if obs_mode is not None and obs_mode not in OBS_MODES:
-            raise ValueError(f"unknown obs_mode {obs_mode!r}: expected one of {OBS_MODES}")
-        control_mode = SUCTION_CTRL if control_mode is None else control_mode
-        if control_mode not in CONTROL_MODES:
-            why = f"this world cannot run it: {REFUSED_FETCH_MODES[control_mode]}" \
-                if control_mode in REFUSED_FETCH_MODES else "unknown"
-            raise ValueError(f"control_mode {control_mode!r} ({why}): expected one of {CONTROL_MODES}")
-        if not isinstance(camera_size, int) or camera_size < 8:
-            raise ValueError(f"camera_size must be an int >= 8, got {camera_size!r}")
-        if target_frame not in TARGET_FRAMES:
-            raise ValueError(f"unknown target_frame {target_frame!r}: expected one of {TARGET_FRAMES}")
-        self.target_frame = target_frame
-        if isinstance(arm_step, bool) or not isinstance(arm_step, (int, float)) or not 0 < arm_step <= MAX_ARM_STEP:
-            raise ValueError(f"arm_step must be a number in (0, {MAX_ARM_STEP}] rad, got {arm_step!r}")
-        self.arm_step = float(arm_step)
-        if release_rule not in RELEASE_RULES:
-            raise ValueError(f"unknown release_rule {release_rule!r}: expected one of {RELEASE_RULES}")
-        self.release_rule = release_rule
-        if open_reward not in S.OPEN_REWARDS:
-            raise ValueError(f"unknown open_reward {open_reward!r}: expected one of {S.OPEN_REWARDS}")
-        self.open_reward = open_reward
-        names = list(task_names) if task_names is not None else [self.default_task]
-        if len(names) not in (1, num_envs):
-            raise ValueError(f"task_names has {len(names)} entries; give 1 or num_envs={num_envs}")
-        names = names * num_envs if len(names) == 1 else names
-        for n in names:
-            if n not in S.TASK_SPECS:
-                raise ValueError(f"unknown task {n!r}: expected one of {sorted(S.TASK_SPECS)}")
-        self.unique_specs = [S.TASK_SPECS[n] for n in dict.fromkeys(names)]
+        episodes.check_split(split)
+        episodes.check_difficulty(difficulty)
+        check_maniskill_kwargs(type(self).__name__, kwargs)
+        control_mode = check_modes(obs_mode, control_mode)
+        check_rules(camera_size, target_frame, arm_step, release_rule, open_reward)
+        self.target_frame, self.arm_step = target_frame, float(arm_step)
+        self.release_rule, self.open_reward = release_rule, open_reward
+        names = tasks_per_env(task_names, self.default_task, num_envs, TASK_SPECS)
+        self.unique_specs = [TASK_SPECS[n] for n in dict.fromkeys(names)]
+        for spec in self.unique_specs:
+            if spec.needs_distractors and not self.hosts_distractors:
+                raise ValueError(f"task {spec.name!r} needs the Category Pick env (distractors, target one-hot): "
+                                 "use FetchCategoryPick-v0 / FetchCoordinatePick-v0 (tasks/category_pick.py), "
+                                 "with task_names=[...] for a mix of the two")
         self._task_of_env = np.array([[s.name for s in self.unique_specs].index(n) for n in names])
-        self._distance_fns = {d: S.DISTANCES[d] for s in self.unique_specs for d in s.distances}
-        self._ee_at_rest = S.ee_at_rest  # the skills' success condition, reported in info (M3 hands over on it)
-        if isinstance(onehot_index, int):
-            onehot_index = [onehot_index] * num_envs
-        onehot_index = list(onehot_index)
-        if len(onehot_index) != num_envs or any(not (0 <= i < num_tasks_max) for i in onehot_index):
-            raise ValueError(f"onehot_index must be num_envs={num_envs} ints in [0, num_tasks_max={num_tasks_max})")
+        self._distance_fns = {d: DISTANCE_FNS[d] for s in self.unique_specs for d in s.distances}
+        self._onehot_index_list = onehot_per_env(onehot_index, num_envs, num_tasks_max)
         self.num_tasks_max = int(num_tasks_max)
-        self._onehot_index_list = onehot_index
         self.split, self.difficulty = split, difficulty
-        if force_threshold == "auto":
-            force_threshold = 30000.0 if split == "train" else None
-        if force_threshold is not None and not (isinstance(force_threshold, (int, float)) and force_threshold > 0):
-            raise ValueError(f"force_threshold must be a positive number, None or 'auto', got {force_threshold!r}")
-        self.force_threshold = force_threshold
-        all_eps = E.load_episodes(split, data_dir)
+        self.force_threshold = force_limit(force_threshold, split)
+        all_eps = episodes.load_episodes(split, data_dir)
         self.episodes = {}  # spec name -> filtered list
         for spec in self.unique_specs:
             self.episodes[spec.name] = spec.filter_episodes(all_eps, difficulty, receptacles, kinds)
@@ -157,7 +114,7 @@ class FetchHomeEnv(SuctionGrasp, WorldState, BaseEnv):
         if control_mode == SUCTION_CTRL:  # the 10-D action; Fetch's modes keep the agent's own space
             import gymnasium as gym
             from gymnasium.vector.utils import batch_space
-            self.single_action_space = gym.spaces.Box(-1.0, 1.0, (10,), np.float32)
+            self.single_action_space = gym.spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
             self.action_space = batch_space(self.single_action_space, n=self.num_envs) if self.num_envs > 1 \
                 else self.single_action_space
 
@@ -180,45 +137,11 @@ class FetchHomeEnv(SuctionGrasp, WorldState, BaseEnv):
         super()._load_agent(options, sapien.Pose())
 
     # ------------------------------------------------------------------------------------------
-    def _index_episodes(self):
-        """Episode indices of each task by layout and by (layout, object category)."""
-        self._by_layout = {name: {} for name in self.episodes}
-        self._by_layout_category = {name: {} for name in self.episodes}
-        for name, eps in self.episodes.items():
-            for i, e in enumerate(eps):
-                self._by_layout[name].setdefault(e["layout"], []).append(i)
-                self._by_layout_category[name].setdefault((e["layout"], e["category"]), []).append(i)
-
-    def _spec_of(self, env: int):
-        """The task spec sub-env `env` runs."""
-        return self.unique_specs[self._task_of_env[env]]
-
-    def _choose_episode(self, env: int, rng: np.random.RandomState, layout: Optional[int] = None,
-                        category: Optional[int] = None):
-        """An episode for sub-env `env`; on a built scene (layout and the built object's category
-        given) one of that layout with that object where the task has one, since the episode's
-        placement was checked for its object's size."""
-        spec = self._spec_of(env)
-        eps = self.episodes[spec.name]
-        if layout is None:
-            return eps[int(rng.randint(len(eps)))]
-        idxs = self._by_layout_category[spec.name].get((layout, category)) or \
-            self._by_layout[spec.name].get(layout)
-        if not idxs:  # this task has no episode on the built layout: keep the layout, any episode
-            return dict(eps[int(rng.randint(len(eps)))])
-        return eps[idxs[int(rng.randint(len(idxs)))]]
 
     def close(self):
-        """Frees the scene (and its GPU buffers) even while this object lives on: drops this
-        env's handles into the scene and its episode lists, and lets ManiSkill's gc.collect()
-        reach what __init__ froze. gc.freeze() cannot pick objects: the re-freeze also pins the
-        current scene of any other live world env in this process, which then outlives that
-        env's next rebuild: at most one scene per other env per construction or close of an env
-        that freezes (a CPU worker builds its envs once, so a few single-sub-scene scenes at
-        start-up; batched envs do not freeze). Measured: an env that freezes (reconfiguration_freq
-        1) keeps its last scene alive after close() while the env object lives (its objects stay
-        reachable through frozen ones); a CPU worker exits right after closing, so only a process
-        that builds many such envs in turn (the test suite) holds them."""
+        """Frees the scene (and its GPU buffers) even while this object lives on: drops this env's
+        handles into the scene and its episode lists, and lets ManiSkill's gc.collect() reach what
+        __init__ froze (docs/world.md: close() and the garbage collector)."""
         for name, value in list(vars(self).items()):  # obj, fridge, ..., segmentation_id_map
             items = value.values() if isinstance(value, dict) else value
             if isinstance(value, BaseStruct) or (isinstance(value, (list, tuple, dict)) and value
@@ -245,7 +168,7 @@ class FetchHomeEnv(SuctionGrasp, WorldState, BaseEnv):
             else:
                 ep = self._choose_episode(i, self._batched_episode_rng[i])
             self._pending[i] = ep
-            self.layouts.append(L.make_layout(ep["layout"]))
+            self.layouts.append(layout.make_layout(ep["layout"]))
             self.categories.append(int(ep["category"]))
         self.ground = build_ground(self.scene, floor_width=30)
         self.ground.set_collision_group_bit(group=2, bit_idx=FETCH_WHEELS_COLLISION_BIT, bit=1)
@@ -289,6 +212,10 @@ class FetchHomeEnv(SuctionGrasp, WorldState, BaseEnv):
         self.grasp_event, self.place_event, self.release_event = z(torch.bool), z(torch.bool), z(torch.bool)
         self.first_pick, self.first_place = z(torch.bool), z(torch.bool)
         self.stage, self.stage_steps, self.max_force = z(torch.long), z(torch.long), z()
+        # the receptacle seen open / its handle held since the episode start, and this step's first time
+        self.open_seen, self.handle_grasped = z(torch.bool), z(torch.bool)
+        self.first_open, self.first_handle_grasp = z(torch.bool), z(torch.bool)
+        self.distractor_grip = z(torch.bool)  # stays False without distractors
         self.receptacle = z(torch.long)
         self.hold_offset = Pose.create_from_pq(torch.zeros(B, 3, device=dev),
                                                torch.tensor([[1.0, 0, 0, 0]] * B, device=dev))
@@ -298,33 +225,11 @@ class FetchHomeEnv(SuctionGrasp, WorldState, BaseEnv):
         self.fridge_target, self.drawer_target = z(), z()
         self._zeros3 = torch.zeros(1, 3)
         self.ee_rest_base = torch.tensor(EE_REST_BASE, dtype=torch.float32, device=dev)
-        self._snap = {}  # the state-read cache (WorldState), empty once the rebuilt scene is set up
+        self._snap = {}  # the state-read cache (StateReads), empty once the rebuilt scene is set up
         self.dist_prev = {}
         self.dist_delta = {}
+        self.record = None  # the world-state record the task specs read, filled every step
         self.current_episodes = [None] * B
-
-    def episode_list(self, env: int) -> list:
-        """The ordered episodes of sub-env `env`'s task for this env's split and difficulty (cache
-        order: round-robin over the layouts, balanced over the episode kinds; see
-        tasks.episodes.episode_plan). options={"episode_index": [...]} indexes into it."""
-        return self.episodes[self._spec_of(env).name]
-
-    def _indexed_episodes(self, index) -> list:
-        """The episode dicts of options["episode_index"] (one index per sub-env)."""
-        index = [int(i) for i in np.asarray(index).reshape(-1)]
-        if len(index) != self.num_envs:
-            raise ValueError(f"options['episode_index'] needs {self.num_envs} indices, got {len(index)}")
-        out = []
-        for env, i in enumerate(index):
-            eps = self.episode_list(env)
-            if not 0 <= i < len(eps):
-                raise ValueError(f"episode_index {i} is out of range: task {self._spec_of(env).name} has "
-                                 f"{len(eps)} {self.split} episodes of difficulty {self.difficulty}")
-            out.append(eps[i])
-        return out
-
-    def _listed_episode_seed(self, env: int, ep: dict) -> int:
-        return zlib.crc32(f"{self.split}/{self._spec_of(env).name}/{ep['id']}".encode()) % 2**31
 
     def reset(self, seed=None, options=None):
         if seed is not None:
@@ -350,10 +255,15 @@ class FetchHomeEnv(SuctionGrasp, WorldState, BaseEnv):
             # a seeded reset fully determines the episode, layout included (pass
             # options={"reconfigure": False} to keep the built layout, e.g. from a worker pool)
             options["reconfigure"] = True
-        kept = self._controller_targets() if "env_idx" in options else None
+        kept = controller_targets(self.agent.controller) if "env_idx" in options else None
         obs, info = super().reset(seed=seed, options=options)
         if kept is not None:
-            self._restore_controller_targets(kept, options["env_idx"])
+            # ManiSkill's partial reset ends by resetting every controller of every sub-env (its
+            # reset mask is all ones again by then), which would snap the arm targets of the
+            # sub-envs still running to their current, sagged joint positions
+            running = torch.ones(self.num_envs, dtype=torch.bool, device=self.device)
+            running[torch.as_tensor(options["env_idx"], device=self.device).long()] = False
+            restore_controller_targets(self.agent.controller, kept, running)
         info.update(self.get_info())
         return obs, info
 
@@ -365,27 +275,6 @@ class FetchHomeEnv(SuctionGrasp, WorldState, BaseEnv):
         else:
             self._np_random = np.random.Generator(np.random.PCG64(np.random.SeedSequence([int(s) for s in seed])))
             self._np_random_seed = -1  # gymnasium's marker for a generator not seeded from one int
-
-    def _controller_targets(self) -> dict:
-        """Copies of the accumulated joint targets of the controllers (the arm's use_target)."""
-        subs = getattr(self.agent.controller, "controllers", {})
-        kept = {(name, attr): getattr(c, attr).clone() for name, c in subs.items()
-                for attr in ("_start_qpos", "_target_qpos") if isinstance(getattr(c, attr, None), torch.Tensor)}
-        # the ee controllers' accumulated target pose (Fetch's pd_ee_target_* modes)
-        kept.update({(name, "_target_pose"): c._target_pose.raw_pose.clone() for name, c in subs.items()
-                     if isinstance(getattr(c, "_target_pose", None), Pose)})
-        return kept
-
-    def _restore_controller_targets(self, kept: dict, env_idx) -> None:
-        """ManiSkill's partial reset ends by resetting every controller of every sub-env (its reset
-        mask is all ones again by then), which would snap the arm targets of the sub-envs still
-        running to their current, sagged joint positions. Put those sub-envs' targets back."""
-        running = torch.ones(self.num_envs, dtype=torch.bool, device=self.device)
-        running[torch.as_tensor(env_idx, device=self.device).long()] = False
-        subs = self.agent.controller.controllers
-        for (name, attr), old in kept.items():
-            cur = getattr(subs[name], attr)
-            (cur.raw_pose if attr == "_target_pose" else cur)[running] = old[running]
 
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
         idx = env_idx.cpu().numpy().tolist()
@@ -445,8 +334,7 @@ class FetchHomeEnv(SuctionGrasp, WorldState, BaseEnv):
             self.obj_start[env_idx] = obj_p
             self.goal_pos[env_idx] = goal
             self.base_start[env_idx] = spawn
-            self.receptacle[env_idx] = torch.tensor([{"fridge": 1, "cabinet": 2}.get(e["obj_receptacle"], 0)
-                                                     for e in eps])
+            self.receptacle[env_idx] = torch.tensor([RECEPTACLE_IDS.get(e["obj_receptacle"], 0) for e in eps])
             for name in ("holding_obj", "holding_fridge", "holding_drawer", "picked", "placed", "grasp_event",
                          "place_event", "release_event", "first_pick", "first_place"):
                 getattr(self, name)[env_idx] = False
@@ -457,7 +345,7 @@ class FetchHomeEnv(SuctionGrasp, WorldState, BaseEnv):
             for k, spec in enumerate(self.unique_specs):
                 sel = [j for j, i in enumerate(idx) if self._task_of_env[i] == k]
                 if sel:
-                    spec.initialize(self, env_idx[sel], [eps[j] for j in sel])
+                    self._task_start_state(spec, env_idx[sel], [eps[j] for j in sel])
         if self.gpu_sim_enabled:  # apply the new state and refresh link poses (no physics step)
             self.scene._gpu_apply_all()
             self.scene.px.gpu_update_articulation_kinematics()
@@ -465,66 +353,37 @@ class FetchHomeEnv(SuctionGrasp, WorldState, BaseEnv):
         self.agent.controller.reset()
         self._invalidate()
         self.prev_ee[env_idx] = self.ee_pos[env_idx]
-        self.stage[env_idx] = self._compute_stage()[env_idx]
         for n, dist in self._distance_fns.items():  # each distance once, as in _update_progress
             cur = dist(self)
             if n not in self.dist_prev:
                 self.dist_prev[n], self.dist_delta[n] = cur.clone(), torch.zeros_like(cur)
             self.dist_prev[n][env_idx] = cur[env_idx]
             self.dist_delta[n][env_idx] = 0.0
-        for spec in self.unique_specs:
-            spec.reset_flags(self, env_idx)
+        self.open_seen[env_idx] = self.receptacle_open()[env_idx]
+        self.handle_grasped[env_idx] = self._holding_handle()[env_idx]
+        self.first_open[env_idx] = False
+        self.first_handle_grasp[env_idx] = False
+        record = self._fill_record()
+        self.stage[env_idx] = self._plan_stage(record)[env_idx]
+        record.stage, record.stage_steps = self.stage, self.stage_steps
+
+    def _task_start_state(self, spec, env_idx, eps) -> None:
+        """What a task's episodes start with beyond the episode's poses (its spec says which)."""
+        if spec.starts_holding:
+            self._start_holding(env_idx, [e["spawn"] for e in eps])
+        if spec.start_receptacle is not None:
+            self.receptacle[env_idx] = RECEPTACLE_IDS[spec.start_receptacle]
+            self.opened[env_idx] = False
 
     def _object_start(self, i, ep):
         lay = self.layouts[i]
-        return E.object_world(lay, ep["obj_receptacle"], ep["obj_local"], self.categories[i], ep["drawer_qpos"])[:2] + \
+        return episodes.object_world(lay, ep["obj_receptacle"], ep["obj_local"], self.categories[i],
+                                     ep["drawer_qpos"])[:2] + \
             [lay.surface_z(ep["obj_receptacle"]) + CATEGORIES[self.categories[i]].half_height + 0.002]
 
     def _goal_world(self, i, ep):
         lay = self.layouts[i]
-        return E.object_world(lay, ep["goal_receptacle"], ep["goal_local"], self.categories[i])
-
-    # ------------------------------------------------------------------------------------------
-    def _step_action(self, action):
-        if action is None:
-            return super()._step_action(None)
-        if self.control_mode != SUCTION_CTRL:
-            return self._step_fetch_action(action)
-        a = torch.as_tensor(np.asarray(action) if not isinstance(action, torch.Tensor) else action,
-                            dtype=torch.float32, device=self.device)
-        if a.ndim == 1:
-            a = a[None].expand(self.num_envs, -1)
-        if a.shape[-1] != 10:
-            raise ValueError(f"action must have 10 entries (7 arm, base forward, base yaw, grip), "
-                             f"got shape {tuple(a.shape)}")
-        a = a.clamp(-1.0, 1.0)
-        B = a.shape[0]
-        full = torch.zeros(B, 13, device=self.device)
-        full[:, :7] = a[:, :7] * (self.arm_step / MAX_ARM_STEP)
-        full[:, 7] = 1.0  # fingers open
-        full[:, 8] = 0.0  # head pan
-        full[:, 9] = HEAD_TILT
-        full[:, 10] = TORSO
-        full[:, 11] = a[:, 7]
-        full[:, 12] = a[:, 8]
-        super()._step_action(full)
-        self._update_grasp(a[:, 9])
-        self._update_progress()
-        return a
-
-    def _step_fetch_action(self, action):
-        """An action of one of ManiSkill's Fetch modes: Fetch's own controllers take all of it (arm,
-        fingers, head, torso, base, as on stock Fetch); the gripper dimension also drives the suction
-        grasp: commanding the fingers closed (< 0; 1 opens them, -1 closes them) grips."""
-        width = self.single_action_space.shape[0]
-        if not isinstance(action, dict) and np.shape(action)[-1:] != (width,):
-            raise ValueError(f"action must have {width} entries in control_mode {self.control_mode!r} "
-                             f"({self.agent.controller.action_mapping}), got shape {tuple(np.shape(action))}")
-        a = super()._step_action(action)  # batched [B, D]
-        start, _ = self.agent.controller.action_mapping["gripper"]
-        self._update_grasp(-a[:, start].to(self.device).float())
-        self._update_progress()
-        return a
+        return episodes.object_world(lay, ep["goal_receptacle"], ep["goal_local"], self.categories[i])
 
     def velocity_reset_targets(self):
         """(dynamic actors, articulations) whose velocities a reset zeroes: the merged views, plus
@@ -553,120 +412,3 @@ class FetchHomeEnv(SuctionGrasp, WorldState, BaseEnv):
         if self.gpu_sim_enabled:
             self.scene._gpu_apply_all()
             self.scene._gpu_fetch_all()
-
-
-    def _update_progress(self):
-        self.first_pick = self.grasp_event & ~self.picked
-        self.picked |= self.holding_obj
-        self.opened |= self.receptacle_open()
-        d_goal = torch.linalg.norm(self.obj_pos - self.goal_pos, dim=1)
-        self.place_event = self.release_event & (d_goal < GRASP_DIST)
-        self.first_place = self.place_event & ~self.placed
-        self.placed |= self.place_event
-        new_stage = self._compute_stage()
-        self.stage_steps = torch.where(new_stage == self.stage, self.stage_steps + 1,
-                                       torch.zeros_like(self.stage_steps))
-        self.stage = new_stage
-        if self.force_threshold is not None:
-            f = self.agent.robot.get_net_contact_forces(self._force_links)
-            self.max_force = torch.linalg.norm(f, dim=-1).max(dim=1).values
-        # each distance once per step: specs share names (ee_obj, ee_rest, ...), and a second
-        # update in the same step would see prev == cur and zero the delta
-        for n, dist in self._distance_fns.items():
-            cur = dist(self)
-            self.dist_delta[n] = self.dist_prev[n] - cur
-            self.dist_prev[n] = cur
-        for spec in self.unique_specs:
-            spec.update_flags(self)
-
-    @property
-    def _force_links(self):
-        if not hasattr(self, "_force_link_names"):
-            self._force_link_names = [l.name for l in self.agent.robot.links if "wheel" not in l.name]
-        return self._force_link_names
-
-    def release_blocked(self) -> torch.Tensor:
-        """[B] bool: a grip <= 0 does not release the held object (release_rule "habitat")."""
-        out = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
-        if self.release_rule == "free":
-            return out
-        for k, spec in enumerate(self.unique_specs):
-            out = torch.where(self.task_id == k, spec.release_blocked(self), out)
-        return out
-
-    def _compute_stage(self) -> torch.Tensor:
-        out = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)
-        for k, spec in enumerate(self.unique_specs):
-            out = torch.where(self.task_id == k, spec.stage(self), out)
-        return out
-
-    # ------------------------------------------------------------------------------------------
-    def evaluate(self) -> dict:
-        B, dev = self.num_envs, self.device
-        success = torch.zeros(B, dtype=torch.bool, device=dev)
-        fail = torch.zeros(B, dtype=torch.bool, device=dev)
-        wrong = torch.zeros(B, dtype=torch.bool, device=dev)
-        for k, spec in enumerate(self.unique_specs):
-            m = self.task_id == k
-            success = torch.where(m, spec.success(self), success)
-            fail = torch.where(m, spec.fail(self), fail)
-            wrong = torch.where(m, spec.wrong_grasp(self), wrong)
-        force = torch.zeros_like(fail) if self.force_threshold is None else self.max_force > self.force_threshold
-        fail = (fail | force) & ~success
-        # why a failing step fails (an episode's end reason): a drop, the force limit, a wrong grasp
-        return dict(success=success, fail=fail, released=fail & self.release_event, fail_force=fail & force,
-                    wrong_pick=fail & wrong, picked=self.picked.clone(), opened=self.opened.clone(),
-                    placed=self.placed.clone(), holding=self.holding_obj.clone(),
-                    plan_receptacle=self.receptacle.clone(), plan_picked=self.picked.clone(),
-                    plan_opened=self.opened.clone(), plan_holding=self.holding_obj.clone(),
-                    plan_stage=self.stage.clone(), ee_at_rest=self._ee_at_rest(self),
-                    receptacle_open=self.receptacle_open(),
-                    stage_steps=self.stage_steps.clone(),
-                    task_id=self.task_id.clone(), force=self.max_force.clone())
-
-    def compute_dense_reward(self, obs: Any, action: torch.Tensor, info: dict):
-        r = torch.zeros(self.num_envs, device=self.device)
-        for k, spec in enumerate(self.unique_specs):
-            r = torch.where(self.task_id == k, spec.reward(self, info) + spec.slack, r)
-        return r
-
-    def compute_normalized_dense_reward(self, obs: Any, action: torch.Tensor, info: dict):
-        return self.compute_dense_reward(obs, action, info) / 10.0
-
-    def compute_sparse_reward(self, obs: Any, action: torch.Tensor, info: dict):
-        return info["success"].float()
-
-    # ------------------------------------------------------------------------------------------
-    def _get_obs_agent(self):
-        return dict()
-
-    def contract_obs(self, raw_obs) -> dict:
-        """The learner's contract keys (tasks/api.py) from a raw observation of this env."""
-        from tasks.observations import to_contract_obs
-        return to_contract_obs(raw_obs)
-
-    def _get_obs_extra(self, info: dict):
-        qpos = self.robot_qpos
-        base, s0 = qpos[:, 0:3], self.base_start
-        ee = self.ee_pos
-        c0, sn0 = torch.cos(s0[:, 2:3]), torch.sin(s0[:, 2:3])
-        c, s = torch.cos(base[:, 2:3]), torch.sin(base[:, 2:3])
-        # [ee->obj_start, ee->goal] rotated into the target frame; ee - base into the base frame
-        v = torch.stack([self.obj_start - ee, self.goal_pos - ee], 1)  # [B, 2, 3]
-        vx, vy = v[..., 0], v[..., 1]
-        if self.target_frame == "ee":
-            q_inv = self.agent.tcp.pose.inv().q[:, None].expand(-1, 2, -1)
-            v_target = quaternion_apply(q_inv, v).reshape(-1, 6)
-        else:
-            ct, st = (c0, sn0) if self.target_frame == "start" else (c, s)
-            v_target = torch.stack([*into_frame(vx, vy, ct, st), v[..., 2]], 2).reshape(-1, 6)
-        rx, ry = ee[:, 0:1] - base[:, 0:1], ee[:, 1:2] - base[:, 1:2]
-        ee_base = torch.cat([*into_frame(rx, ry, c, s), ee[:, 2:3]], 1)
-        dx, dy = base[:, 0:1] - s0[:, 0:1], base[:, 1:2] - s0[:, 1:2]
-        ego = torch.cat([*into_frame(dx, dy, c0, sn0), wrap_angle(base[:, 2:3] - s0[:, 2:3])], 1)
-        # holding: the ee grasps anything, the object or a handle (the paper's holding sensor; not
-        # the object-only plan_holding / info "holding")
-        state = torch.cat([v_target, self.holding_anything().float()[:, None], self.ee_rest_base[None] - ee_base,
-                           qpos[:, self.arm_idx], ego], 1)
-        return dict(state=state, task_onehot=self._onehot)
-

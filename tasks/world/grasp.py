@@ -24,7 +24,7 @@ from __future__ import annotations
 import torch
 from mani_skill.utils.structs import Pose
 
-from tasks import layout as L
+from tasks.layout import DRAWER_OPEN_MAX, FRIDGE_OPEN_MAX
 
 GRASP_DIST = 0.15
 HANDLE_BREAK_DIST = 0.4
@@ -34,8 +34,57 @@ MAX_DOOR_STEP = 0.12
 HANDLE_COLLISION_BIT = 28
 
 
+# ee orientation at the arm's rest pose in the base frame (w, x, y, z), measured on physx_cpu
+EE_REST_QUAT_BASE = (-0.52318, -0.45981, 0.50311, -0.51161)
+# The pose of an object that starts held, in the ee frame: the one a Rearrange-oracle pick from a
+# table front leaves (measured), so Place starts in the state the main task reaches after picking.
+HELD_OFFSET_EE = ((0.0165, -0.0884, 0.1052), (0.0184, 0.6943, 0.5538, 0.4593))
+
+
+def _quat_mul(a, b):
+    aw, ax, ay, az = a.unbind(-1)
+    bw, bx, by, bz = b.unbind(-1)
+    return torch.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                        aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], -1)
+
+
 class SuctionGrasp:
     """Grasp mechanics of FetchHomeEnv (see the module docstring)."""
+
+    def _start_holding(self, env_idx, spawns) -> None:
+        """Put the object in the gripper of the sub-envs env_idx, the arm at rest at the spawns
+        [x, y, yaw]: its pose from the analytic ee rest pose (valid on GPU too, where link poses
+        are stale until the next physics step)."""
+        dev = self.device
+        b = len(spawns)
+        spawn = torch.tensor(spawns, dtype=torch.float32, device=dev)
+        yaw = spawn[:, 2]
+        c, s = torch.cos(yaw), torch.sin(yaw)
+        r = self.ee_rest_base
+        ee_p = torch.stack([spawn[:, 0] + c * r[0] - s * r[1], spawn[:, 1] + s * r[0] + c * r[1],
+                            torch.full_like(yaw, float(r[2]))], 1)
+        qyaw = torch.stack([torch.cos(yaw / 2), torch.zeros_like(yaw), torch.zeros_like(yaw), torch.sin(yaw / 2)], 1)
+        ee_q = _quat_mul(qyaw, torch.tensor(EE_REST_QUAT_BASE, device=dev).expand(b, 4))
+        ee_pose = Pose.create_from_pq(ee_p, ee_q)
+        off = Pose.create_from_pq(torch.tensor([HELD_OFFSET_EE[0]], device=dev).expand(b, 3),
+                                  torch.tensor([HELD_OFFSET_EE[1]], device=dev).expand(b, 4))
+        obj_pose = ee_pose * off
+        obj_p = obj_pose.p
+        mask = torch.zeros(self.num_envs, dtype=torch.bool, device=dev)
+        mask[env_idx] = True
+
+        def setter(m):
+            self.obj.set_pose(obj_pose)
+            self.obj.set_linear_velocity(torch.zeros(b, 3, device=dev))
+            self.obj.set_angular_velocity(torch.zeros(b, 3, device=dev))
+        self._set_masked(mask, setter)
+        hp, hq = self.hold_offset.p.clone(), self.hold_offset.q.clone()
+        hp[env_idx], hq[env_idx] = off.p, off.q
+        self.hold_offset = Pose.create_from_pq(hp, hq)
+        self.holding_obj[env_idx] = True
+        self.picked[env_idx] = True
+        self.obj_start[env_idx] = obj_p
+        self._invalidate()
 
     def holding_anything(self) -> torch.Tensor:
         """The ee holds the object or a handle (the state's holding sensor, state[:, 6])."""
@@ -132,7 +181,7 @@ class SuctionGrasp:
         """A held drawer handle: the drive target moves by the ee's motion along the slide axis;
         the grip breaks beyond HANDLE_BREAK_DIST from the handle."""
         step = ((ee - self.prev_ee) * self.geom.cabinet_axis).sum(1).clamp(-MAX_DRAWER_STEP, MAX_DRAWER_STEP)
-        tgt = (self.drawer_target + step).clamp(0.0, L.DRAWER_OPEN_MAX)
+        tgt = (self.drawer_target + step).clamp(0.0, DRAWER_OPEN_MAX)
         self.drawer_target = torch.where(self.holding_drawer, tgt, self.drawer_target)
         d_d = torch.linalg.norm(self.drawer_handle_pos() - ee, dim=1)
         self.holding_drawer = self.holding_drawer & (d_d < HANDLE_BREAK_DIST)
@@ -146,7 +195,7 @@ class SuctionGrasp:
         cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
         dot = (a * b).sum(1)
         step = (self.geom.fridge_sign * torch.atan2(cross, dot)).clamp(-MAX_DOOR_STEP, MAX_DOOR_STEP)
-        tgt = (self.fridge_target + step).clamp(0.0, L.FRIDGE_OPEN_MAX)
+        tgt = (self.fridge_target + step).clamp(0.0, FRIDGE_OPEN_MAX)
         self.fridge_target = torch.where(self.holding_fridge, tgt, self.fridge_target)
         self.holding_fridge = self.holding_fridge & \
             ((torch.linalg.norm(b, dim=1) - self.geom.fridge_handle_radius).abs() < HANDLE_BREAK_DIST)

@@ -91,3 +91,22 @@ class SuctionFetch(Fetch):
                                                 upper=[1, BASE_YAW_SCALE], damping=1000, force_limit=500)
         fetch = super()._controller_configs  # Fetch's modes, a fresh copy each call
         return {SUCTION_CTRL: dict(arm=arm, gripper=grip, body=body, base=base), **{m: fetch[m] for m in FETCH_MODES}}
+
+
+def controller_targets(controller) -> dict:
+    """Copies of the accumulated targets of an agent's controllers: joint targets (the arm's
+    use_target) and the ee controllers' target pose (Fetch's pd_ee_target_* modes)."""
+    subs = getattr(controller, "controllers", {})
+    kept = {(name, attr): getattr(c, attr).clone() for name, c in subs.items()
+            for attr in ("_start_qpos", "_target_qpos") if isinstance(getattr(c, attr, None), torch.Tensor)}
+    kept.update({(name, "_target_pose"): c._target_pose.raw_pose.clone() for name, c in subs.items()
+                 if isinstance(getattr(c, "_target_pose", None), Pose)})
+    return kept
+
+
+def restore_controller_targets(controller, kept: dict, running: torch.Tensor) -> None:
+    """Put the targets of controller_targets() back in the sub-envs where `running` holds."""
+    subs = controller.controllers
+    for (name, attr), old in kept.items():
+        cur = getattr(subs[name], attr)
+        (cur.raw_pose if attr == "_target_pose" else cur)[running] = old[running]

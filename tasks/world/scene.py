@@ -11,7 +11,9 @@ import numpy as np
 import sapien
 import torch
 
-from tasks import layout as L
+from tasks.layout import (DRAWER_BOTTOM_Z, DRAWER_DEPTH, DRAWER_HANDLE_Z, DRAWER_OPEN_MAX, DRAWER_WALL_H,
+                          FRIDGE_DOOR_T, FRIDGE_HANDLE_Z, FRIDGE_OPEN_MAX, FRIDGE_SHELF_Z, FRIDGE_WALL, Layout,
+                          WALL_HEIGHT, WALL_THICK)
 
 
 def quat_yaw(yaw: float) -> list:
@@ -22,12 +24,12 @@ def material(rgba) -> sapien.render.RenderMaterial:
     return sapien.render.RenderMaterial(base_color=list(rgba))
 
 
-def build_static(scene, i: int, lay: L.Layout):
+def build_static(scene, i: int, lay: Layout):
     """Walls, furniture, the cabinet and fridge carcasses of sub-scene i: one static actor."""
     b = scene.create_actor_builder()
     b.set_scene_idxs([i])
     b.initial_pose = sapien.Pose()  # shapes carry their own poses (room frame at the origin)
-    W, D, T, H = lay.width, lay.depth, L.WALL_THICK, L.WALL_HEIGHT
+    W, D, T, H = lay.width, lay.depth, WALL_THICK, WALL_HEIGHT
     wall_col = material((0.8, 0.78, 0.72, 1))
     for cx, cy, hx, hy in ((0, D / 2 + T / 2, W / 2 + T, T / 2), (0, -D / 2 - T / 2, W / 2 + T, T / 2),
                            (W / 2 + T / 2, 0, T / 2, D / 2), (-W / 2 - T / 2, 0, T / 2, D / 2)):
@@ -53,7 +55,7 @@ def build_static(scene, i: int, lay: L.Layout):
     p = lay.pieces["cabinet"]
     d, w, h = p.size
     col = (0.75, 0.75, 0.78, 1)
-    z0 = L.DRAWER_BOTTOM_Z - 0.08
+    z0 = DRAWER_BOTTOM_Z - 0.08
     box(p, [0, 0, z0 / 2], [d / 2, w / 2, z0 / 2], col)
     box(p, [0, 0, h - 0.02], [d / 2, w / 2, 0.02], col)
     box(p, [0, w / 2 - 0.02, (z0 + h) / 2], [d / 2, 0.02, (h - z0) / 2], col)
@@ -62,14 +64,14 @@ def build_static(scene, i: int, lay: L.Layout):
     # fridge carcass: back, sides, top, bottom, one shelf
     p = lay.pieces["fridge"]
     d, w, h = p.size
-    t = L.FRIDGE_WALL
+    t = FRIDGE_WALL
     col = (0.92, 0.92, 0.95, 1)
     box(p, [-d / 2 + t / 2, 0, h / 2], [t / 2, w / 2, h / 2], col)
     box(p, [0, w / 2 - t / 2, h / 2], [d / 2, t / 2, h / 2], col)
     box(p, [0, -w / 2 + t / 2, h / 2], [d / 2, t / 2, h / 2], col)
     box(p, [0, 0, h - t / 2], [d / 2, w / 2, t / 2], col)
     box(p, [0, 0, 0.1], [d / 2, w / 2, 0.1], col)
-    box(p, [0, 0, L.FRIDGE_SHELF_Z - 0.015], [d / 2 - t, w / 2 - t, 0.015], (0.8, 0.85, 0.9, 1))
+    box(p, [0, 0, FRIDGE_SHELF_Z - 0.015], [d / 2 - t, w / 2 - t, 0.015], (0.8, 0.85, 0.9, 1))
     return b.build_static(name=f"static_{i}")
 
 
@@ -84,7 +86,7 @@ def _articulation_root(scene, i: int, p):
     return ab, root
 
 
-def build_fridge(scene, i: int, lay: L.Layout):
+def build_fridge(scene, i: int, lay: Layout):
     """The fridge of sub-scene i: a fixed body with a hinged door and its handle."""
     p = lay.pieces["fridge"]
     d, w, h = p.size
@@ -92,24 +94,24 @@ def build_fridge(scene, i: int, lay: L.Layout):
     ab, root = _articulation_root(scene, i, p)
     door = ab.create_link_builder(root)
     door.set_name("door")
-    T = L.FRIDGE_DOOR_T
+    T = FRIDGE_DOOR_T
     col = material((0.85, 0.88, 0.92, 1))
     panel = sapien.Pose([T / 2, -s * w / 2, h / 2 + 0.01])
     door.add_box_collision(panel, [T / 2, w / 2 - 0.005, h / 2 - 0.02], density=200)
     door.add_box_visual(panel, [T / 2, w / 2 - 0.005, h / 2 - 0.02], material=col)
-    handle = sapien.Pose([T + 0.025, -s * (w - 0.07), L.FRIDGE_HANDLE_Z])
+    handle = sapien.Pose([T + 0.025, -s * (w - 0.07), FRIDGE_HANDLE_Z])
     door.add_box_collision(handle, [0.025, 0.015, 0.12], density=200)
     door.add_box_visual(handle, [0.025, 0.015, 0.12], material=material((0.2, 0.2, 0.2, 1)))
     # joint axis (joint frame x) = s * z: positive angles swing the door outwards
     q = [0.7071068, 0, -0.7071068, 0] if s > 0 else [0.7071068, 0, 0.7071068, 0]
     door.set_joint_name("door_hinge")
-    door.set_joint_properties("revolute", limits=[[0.0, L.FRIDGE_OPEN_MAX]],
+    door.set_joint_properties("revolute", limits=[[0.0, FRIDGE_OPEN_MAX]],
                               pose_in_parent=sapien.Pose([d / 2 + 0.003, s * w / 2, 0.0], q),
                               pose_in_child=sapien.Pose([0, 0, 0], q), friction=0.0, damping=0.0)
     return ab.build(name=f"fridge_{i}", fix_root_link=True)
 
 
-def build_cabinet(scene, i: int, lay: L.Layout):
+def build_cabinet(scene, i: int, lay: Layout):
     """The cabinet of sub-scene i: a fixed body with a sliding drawer and its handle."""
     p = lay.pieces["cabinet"]
     d, w, h = p.size
@@ -117,7 +119,7 @@ def build_cabinet(scene, i: int, lay: L.Layout):
     dr = ab.create_link_builder(root)
     dr.set_name("drawer")
     col = material((0.65, 0.5, 0.35, 1))
-    DD, zb, wh = L.DRAWER_DEPTH, L.DRAWER_BOTTOM_Z, L.DRAWER_WALL_H
+    DD, zb, wh = DRAWER_DEPTH, DRAWER_BOTTOM_Z, DRAWER_WALL_H
     cx = d / 2 - DD / 2 - 0.02
     iw = w / 2 - 0.045
     parts = [([cx, 0, zb - 0.01], [DD / 2, iw, 0.01]),  # bottom
@@ -128,11 +130,11 @@ def build_cabinet(scene, i: int, lay: L.Layout):
     for c, half in parts:
         dr.add_box_collision(sapien.Pose(c), half, density=200)
         dr.add_box_visual(sapien.Pose(c), half, material=col)
-    handle = sapien.Pose([d / 2 + 0.025, 0, L.DRAWER_HANDLE_Z])
+    handle = sapien.Pose([d / 2 + 0.025, 0, DRAWER_HANDLE_Z])
     dr.add_box_collision(handle, [0.025, 0.1, 0.015], density=200)
     dr.add_box_visual(handle, [0.025, 0.1, 0.015], material=material((0.2, 0.2, 0.2, 1)))
     dr.set_joint_name("drawer_slide")
-    dr.set_joint_properties("prismatic", limits=[[0.0, L.DRAWER_OPEN_MAX]], pose_in_parent=sapien.Pose(),
+    dr.set_joint_properties("prismatic", limits=[[0.0, DRAWER_OPEN_MAX]], pose_in_parent=sapien.Pose(),
                             pose_in_child=sapien.Pose(), friction=0.0, damping=0.0)
     return ab.build(name=f"cabinet_{i}", fix_root_link=True)
 
@@ -192,14 +194,14 @@ class LayoutGeometry:
             p = lay.pieces["fridge"]
             d, w, _ = p.size
             hinge = p.to_world(np.array([d / 2 + 0.003, p.hinge_side * w / 2]))
-            handle = p.to_world(np.array([d / 2 + 0.003 + L.FRIDGE_DOOR_T + 0.025,
+            handle = p.to_world(np.array([d / 2 + 0.003 + FRIDGE_DOOR_T + 0.025,
                                           p.hinge_side * w / 2 - p.hinge_side * (w - 0.07)]))
-            rows["fridge_hinge"].append([hinge[0], hinge[1], L.FRIDGE_HANDLE_Z])
+            rows["fridge_hinge"].append([hinge[0], hinge[1], FRIDGE_HANDLE_Z])
             rows["fridge_sign"].append(float(p.hinge_side))
             rows["fridge_handle_bearing"].append(math.atan2(handle[1] - hinge[1], handle[0] - hinge[0]))
             rows["fridge_handle_radius"].append(float(np.hypot(handle[1] - hinge[1], handle[0] - hinge[0])))
             c = lay.pieces["cabinet"]
             rows["cabinet_axis"].append([math.cos(c.yaw), math.sin(c.yaw), 0.0])
             closed = c.to_world(np.array([c.size[0] / 2 + 0.025, 0.0]))
-            rows["drawer_handle_closed"].append([closed[0], closed[1], L.DRAWER_HANDLE_Z])
+            rows["drawer_handle_closed"].append([closed[0], closed[1], DRAWER_HANDLE_Z])
         return cls(**{k: torch.tensor(v, dtype=torch.float32, device=device) for k, v in rows.items()})

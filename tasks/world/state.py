@@ -10,7 +10,7 @@ FRIDGE_OPEN_THRESHOLD = 1.22
 DRAWER_OPEN_THRESHOLD = 0.45
 
 
-class WorldState:
+class StateReads:
     """State accessors of FetchHomeEnv (see the module docstring)."""
 
     def _cached(self, key, fn):

@@ -9,7 +9,7 @@ from pathlib import Path
 import gymnasium as gym
 import pytest
 
-import tasks.envs  # noqa: F401  (registers the env ids)
+import tasks.world_envs  # noqa: F401  (registers the env ids)
 from tasks import episodes as E
 
 ROOT = Path(__file__).resolve().parents[2]

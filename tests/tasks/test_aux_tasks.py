@@ -1,5 +1,5 @@
 """Aux tasks (tasks/aux_tasks.py), Category / Coordinate Pick (tasks/category_pick.py) and their
-oracles (tasks/aux_oracle.py), on CPU (physx_cpu, state observations unless stated)."""
+oracles (tasks/scripted/aux.py), on CPU (physx_cpu, state observations unless stated)."""
 from __future__ import annotations
 
 import math
@@ -10,14 +10,14 @@ import pytest
 import torch
 from mani_skill.utils.structs import Pose
 
-import tasks.envs  # noqa: F401  (registers the env ids)
+import tasks.world_envs  # noqa: F401  (registers the env ids)
 from tasks import aux_tasks as A
 from tasks import category_pick as CP
 from tasks import episodes as E
 from tasks import world as W
 from tasks.multitask.base import FINAL_FLAGS, plan_info_numpy
 from tasks.objects import NUM_CATEGORIES
-from tasks.oracle import make_oracle, run_episode
+from tasks.scripted import make_oracle, run_episode
 
 AUX_IDS = {"FetchPick-v0": "pick", "FetchPlace-v0": "place", "FetchOpenFridge-v0": "open_fridge",
            "FetchOpenCabinet-v0": "open_cabinet", "FetchPickFromFridge-v0": "pick_from_fridge",
@@ -234,11 +234,10 @@ def test_open_events_paid_once(envs):
     eps = _episodes(env)
     env.reset(seed=0, options={"episodes": [eps[0]]})
     oracle, opens, grasps = make_oracle(env), 0, 0
-    spec = env.unwrapped.unique_specs[0]
     for _ in range(600):
         _, r, term, trunc, info = env.step(oracle.act())
-        opens += int(spec.open_event(env.unwrapped)[0])
-        grasps += int(spec.grasp_event(env.unwrapped)[0])
+        opens += int(env.unwrapped.record.first_open[0])
+        grasps += int(env.unwrapped.record.first_handle_grasp[0])
         if bool(info["success"][0]):
             break
     assert bool(info["success"][0]) and opens == 1 and grasps >= 1
@@ -297,7 +296,7 @@ def test_dropping_the_object_ends_a_pick_episode_as_a_failure(env_id):
 
 
 def _success(u):
-    return u.unique_specs[0].success(u)[0]
+    return u.unique_specs[0].success(u.record)[0]
 
 
 # ---------------------------------------------------------------------------------------------

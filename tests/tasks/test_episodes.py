@@ -142,7 +142,7 @@ def test_open_receptacle_category_selects_every_open_surface():
 def test_episode_counts_follow_the_cache_file(tmp_path):
     """episode_list_sizes keeps a cache file's episodes while the file is unchanged, and reads
     them again once it changes."""
-    import tasks.envs as TE
+    import tasks.registry as TE
 
     eps = E.load_episodes("eval")
     path = E.cache_path("eval", tmp_path)

@@ -7,7 +7,7 @@ import gymnasium as gym
 import pytest
 import torch
 
-import tasks.envs  # noqa: F401  (registers the env ids)
+import tasks.world_envs  # noqa: F401  (registers the env ids)
 from tasks import world as W
 from tests.marks import PHYSX_CUDA
 

@@ -99,7 +99,7 @@ CLIENT_LOOP = """
     from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper
 
     multiprocessing.set_forkserver_preload(["gymnasium", "mani_skill.envs"])
-    assert "tasks.envs" not in sys.modules  # the ids are known without the world (AsyncVectorEnv builds one)
+    assert "tasks.world_envs" not in sys.modules  # the ids are known without the world (AsyncVectorEnv builds one)
     kwargs = dict(obs_mode="state", control_mode="pd_joint_delta_pos", render_mode=None, sim_backend="physx_cpu",
                   reconfiguration_freq=1)
     for env_id in sys.argv[1:]:

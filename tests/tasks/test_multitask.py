@@ -410,7 +410,7 @@ def test_rebuild_draws_new_scenes_in_a_batch_that_builds_once():
     """reset(options={"rebuild": True}) builds the sub-scenes anew. Here a world env on CPU built
     once like a GPU batch (reconfiguration_freq=0): seeded resets alone keep its layout and object,
     a rebuild draws them from the seed, as a fresh env does."""
-    import tasks.envs  # noqa: F401  (registers the world env ids)
+    import tasks.world_envs  # noqa: F401  (registers the world env ids)
 
     kw = env_make_kwargs("FetchPick-v0", 1, "physx_cpu", "state", 64, "train", "all", None, None,
                          "start", {})
@@ -448,7 +448,7 @@ def test_rebuild_draws_new_scenes_in_a_batch_that_builds_once():
 
 
 def test_world_env_in_pool():
-    """The real world env (tasks/envs.py), when it is registered: contract state, plan info."""
+    """The real world env (tasks/world_envs.py), when it is registered: contract state, plan info."""
     import tasks.multitask as mt
 
     mt.import_registrations()

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import torch
 
-from tasks.oracle import run_episode
+from tasks.scripted import run_episode
 
 # eval episodes (episode cache v2) the oracle solves, checked when these tests were written: it
 # solved the first 4 of each kind but one (closed cabinet 7, whose pick stage runs out)

@@ -13,7 +13,7 @@ import torch
 from tasks import world as W
 from tasks.world import grasp as world_grasp
 from tasks.layout import wrap_angle
-from tasks.oracle import run_episode
+from tasks.scripted import run_episode
 from tasks.observations import (EGO, STATE_DIM, depth_m_to_mm, depth_mm_to_m, obs_shapes, restart_state,
                                 to_contract_obs)
 from tests.marks import needs_physx_cuda

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 
-import tasks.envs  # noqa: F401  (registers the env ids)
+import tasks.world_envs  # noqa: F401  (registers the env ids)
 
 INFO_KEYS = ("success", "fail", "released", "fail_force", "wrong_pick", "picked", "opened", "placed", "holding",
              "plan_receptacle", "plan_picked", "plan_opened", "plan_holding", "plan_stage", "ee_at_rest",
@@ -69,7 +69,7 @@ def trajectory_hash(env_id: str, seed: int = 3) -> str:
 
 def oracle_hash(env_id: str, episode_index: int) -> str:
     """The scripted oracle's episode: it grasps, drives handles, places and pays every reward term."""
-    from tasks.oracle import run_episode
+    from tasks.scripted import run_episode
 
     env = gym.make(env_id, num_envs=1, obs_mode="state", split="eval", force_threshold=None)
     try:

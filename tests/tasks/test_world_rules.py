@@ -10,10 +10,10 @@ import pytest
 import sapien
 import torch
 
-import tasks.envs  # noqa: F401  (registers the env ids)
+import tasks.world_envs  # noqa: F401  (registers the env ids)
 from tasks.aux_tasks import aux_spec
 from tasks.observations import to_contract_obs
-from tasks.oracle import make_oracle, run_episode
+from tasks.scripted import make_oracle, run_episode
 from tasks.world import DRAWER_OPEN_THRESHOLD
 from tasks.world.env import DEFAULT_ARM_STEP
 
@@ -189,13 +189,13 @@ def test_a_wrong_grasp_ends_an_open_task_with_a_penalty():
         e.reset(seed=5)
         u = e.unwrapped
         spec = aux_spec("open_fridge")
-        assert not bool(spec.wrong_grasp(u)[0])
+        assert not bool(spec.wrong_grasp(u.record)[0])
         u.holding_drawer[:] = True  # the other receptacle's handle
         info = u.evaluate()
         assert bool(info["fail"][0]) and bool(info["wrong_pick"][0])
         for n in u.dist_delta:
             u.dist_delta[n].zero_()
-        assert float(spec.reward(u, info)[0]) == pytest.approx(-5.0)
+        assert float(spec.reward(u.record, info["success"])[0]) == pytest.approx(-5.0)
     finally:
         e.close()
     e = _make("FetchOpenFridge-v0", open_reward="paper")
@@ -213,13 +213,13 @@ def test_the_configs_world_keys_mirror_the_worlds_own():
     import inspect
 
     from auxdistill.config import schema
-    from tasks import specs
+    from tasks import catalog
     from tasks.world import env as world_env
     from tasks.world.robot import MAX_ARM_STEP
 
     assert schema.TARGET_FRAMES == world_env.TARGET_FRAMES
     assert schema.RELEASE_RULES == world_env.RELEASE_RULES
-    assert schema.OPEN_REWARDS == specs.OPEN_REWARDS
+    assert schema.OPEN_REWARDS == catalog.OPEN_REWARDS
     defaults = inspect.signature(world_env.FetchHomeEnv.__init__).parameters
     cfg = schema.WorldConfig()
     assert (cfg.arm_step, cfg.release_rule, cfg.open_reward) == tuple(

@@ -1,6 +1,6 @@
 """Scripted privileged oracles of the aux tasks (tasks/aux_tasks.py) and Category Pick.
 
-They reuse the Rearrange oracle's building blocks (tasks/oracle.py: navigation legs, handle
+They reuse the Rearrange oracle's building blocks (tasks/scripted/rearrange.py: navigation legs, handle
 opening, Cartesian-servo pick / place, return to rest) and differ only in the plan:
 
   pick, pick_from_fridge, category_pick, coordinate_pick: goto(object's receptacle) -> pick (ends at rest)
@@ -12,21 +12,20 @@ opening, Cartesian-servo pick / place, return to rest) and differ only in the pl
                                when the arm cannot reach rest after the pull, e.g. blocked by the
                                open door, the base backs off up to 0.45 m)
 
-Category Pick's oracle reads the privileged target (the object actor), as issue 4 allows.
-`tasks.oracle.make_oracle` / `run_episode` (and so `auxdistill-oracle`) find this class through the
-aux specs' `oracle` field.
+Category Pick's oracle reads the privileged target (the object actor). `tasks.scripted.make_oracle`
+/ `run_episode` (and so `auxdistill-oracle`) find this class through the aux specs' `oracle` field.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from tasks import oracle as O
+from tasks.scripted.rearrange import RearrangeOracle
 
 PICK_TASKS = ("pick", "pick_from_fridge", "category_pick", "coordinate_pick")
 OPEN_TASKS = {"open_fridge": "fridge", "open_cabinet": "cabinet"}
 
 
-class AuxOracle(O.RearrangeOracle):
+class AuxOracle(RearrangeOracle):
     """The Rearrange oracle with the plan of one aux task (sub-scene 0's spec)."""
 
     def reset(self):

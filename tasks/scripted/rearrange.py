@@ -13,9 +13,9 @@ import math
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from tasks import layout as L
-from tasks import world as W
+from tasks import layout
 from tasks.layout import wrap_angle
+from tasks.world import ARM_REST, BASE_YAW_SCALE
 
 STANDOFF = {"counter": 0.52, "table": 0.50, "side_table": 0.45, "fridge": 0.55, "cabinet": 0.55}
 HANDLE_STANDOFF = {"fridge": 0.62, "cabinet": 0.55}
@@ -32,7 +32,7 @@ class ArmIK:
         self.lo, self.hi = lim[self.arm, 0], lim[self.arm, 1]
         self.lo = np.where(np.isfinite(self.lo), self.lo, -10.0)
         self.hi = np.where(np.isfinite(self.hi), self.hi, 10.0)
-        self.rest = np.array(W.ARM_REST)
+        self.rest = np.array(ARM_REST)
 
     def fk(self, q):
         self.pm.compute_forward_kinematics(q)
@@ -106,16 +106,16 @@ class RearrangeOracle:
                 heading = wrap_angle(heading + math.pi)
             err = wrap_angle(heading - base[2])
             if abs(err) > 0.25 and dist > 0.15:
-                return 0.0, float(np.clip(2.5 * err / W.BASE_YAW_SCALE, -1, 1)), False
+                return 0.0, float(np.clip(2.5 * err / BASE_YAW_SCALE, -1, 1)), False
             v = min(vmax, 1.5 * dist) * (-1 if reverse else 1)
             if dist <= 0.15:
                 err = 0.0
-            return float(v), float(np.clip(2.0 * err / W.BASE_YAW_SCALE, -1, 1)), False
+            return float(v), float(np.clip(2.0 * err / BASE_YAW_SCALE, -1, 1)), False
         if goal_yaw is None:
             return 0.0, 0.0, True
         err = wrap_angle(goal_yaw - base[2])
         if abs(err) > 0.03:
-            return 0.0, float(np.clip(2.5 * err / W.BASE_YAW_SCALE, -1, 1)), False
+            return 0.0, float(np.clip(2.5 * err / BASE_YAW_SCALE, -1, 1)), False
         return 0.0, 0.0, True
 
     def _targets(self, kind, purpose):
@@ -138,7 +138,7 @@ class RearrangeOracle:
             so = STANDOFF[kind]
             if kind == "cabinet":
                 extra = float(e.drawer_qpos[0])
-        return L.pre_approach_pose(lay, kind, lat), L.approach_pose(lay, kind, lat, standoff=so, extra=extra)
+        return layout.pre_approach_pose(lay, kind, lat), layout.approach_pose(lay, kind, lat, standoff=so, extra=extra)
 
     # ------------------------------------------------------------------------------------------
     def act(self) -> np.ndarray:
@@ -160,7 +160,7 @@ class RearrangeOracle:
                 pre, app = self._targets(kind, purpose)
                 legs = []
                 if self.last_piece is not None:
-                    lp_pre = L.pre_approach_pose(self.lay, self.last_piece, self._last_lat)
+                    lp_pre = layout.pre_approach_pose(self.lay, self.last_piece, self._last_lat)
                     legs.append(("rev", lp_pre[:2], None))
                 legs += [("fwd", pre[:2], None), ("fwd", app[:2], app[2])]
                 sub["legs"], sub["lat"] = legs, None
@@ -275,7 +275,7 @@ class RearrangeOracle:
                 rel = h[:2] - base[:2]
                 dist = float(np.linalg.norm(rel))
                 fwd = -0.2 if dist < 0.65 else (-0.08 if dist < 0.8 else 0.0)  # make room for the arc
-                yaw = float(np.clip(1.5 * wrap_angle(math.atan2(rel[1], rel[0]) - base[2]) / W.BASE_YAW_SCALE, -0.5, 0.5))
+                yaw = float(np.clip(1.5 * wrap_angle(math.atan2(rel[1], rel[0]) - base[2]) / BASE_YAW_SCALE, -0.5, 0.5))
             if done or not held:
                 sub["phase"], sub["t"] = 2, 0
                 self.grip = -1.0
@@ -377,7 +377,7 @@ class RearrangeOracle:
 
 def make_oracle(env):
     """The oracle of sub-scene 0's task: the class its spec names in `oracle` ("module:Class",
-    e.g. the aux tasks' in tasks/aux_oracle.py), else RearrangeOracle."""
+    e.g. the aux tasks' in tasks/scripted/aux.py), else RearrangeOracle."""
     import importlib
 
     u = env.unwrapped if hasattr(env, "unwrapped") else env

@@ -1,0 +1,133 @@
+"""Per-step progress of FetchHomeEnv (a mixin): the episode's events and sticky flags, the
+distance deltas, the world-state record (tasks/world_record.py) filled from them, and the task
+specs' evaluation of it: plan stage, success, failure, info and reward."""
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+
+from tasks.task_specs import ee_at_rest
+from tasks.world.grasp import GRASP_DIST
+from tasks.world_record import WorldRecord
+
+
+def _dist(a, b):
+    return torch.linalg.norm(a - b, dim=1)
+
+
+# How the world measures each distance of tasks.world_record.DISTANCES.
+DISTANCE_FNS = {
+    "ee_obj": lambda env: _dist(env.ee_pos, env.obj_pos),
+    "obj_goal": lambda env: _dist(env.obj_pos, env.goal_pos),
+    "ee_rest": lambda env: _dist(env.ee_pos, env.ee_rest_world()),
+    "ee_handle": lambda env: _dist(env.ee_pos, env.receptacle_handle_pos()),
+    "joint_open": lambda env: env.receptacle_joint_to_open(),
+}
+
+
+class TaskProgress:
+    """Progress, record and task evaluation of FetchHomeEnv (see the module docstring)."""
+
+    def _update_progress(self):
+        self.first_pick = self.grasp_event & ~self.picked
+        self.picked |= self.holding_obj
+        self.opened |= self.receptacle_open()
+        d_goal = torch.linalg.norm(self.obj_pos - self.goal_pos, dim=1)
+        self.place_event = self.release_event & (d_goal < GRASP_DIST)
+        self.first_place = self.place_event & ~self.placed
+        self.placed |= self.place_event
+        if self.force_threshold is not None:
+            f = self.agent.robot.get_net_contact_forces(self._force_links)
+            self.max_force = torch.linalg.norm(f, dim=-1).max(dim=1).values
+        # each distance once per step: specs share names (ee_obj, ee_rest, ...), and a second
+        # update in the same step would see prev == cur and zero the delta
+        for n, dist in self._distance_fns.items():
+            cur = dist(self)
+            self.dist_delta[n] = self.dist_prev[n] - cur
+            self.dist_prev[n] = cur
+        is_open, on_handle = self.receptacle_open(), self._holding_handle()
+        self.first_open = is_open & ~self.open_seen
+        self.first_handle_grasp = on_handle & ~self.handle_grasped
+        self.open_seen = self.open_seen | is_open
+        self.handle_grasped = self.handle_grasped | on_handle
+        record = self._fill_record()
+        new_stage = self._plan_stage(record)
+        self.stage_steps = torch.where(new_stage == self.stage, self.stage_steps + 1,
+                                       torch.zeros_like(self.stage_steps))
+        self.stage = new_stage
+        record.stage, record.stage_steps = self.stage, self.stage_steps
+
+    def _holding_handle(self) -> torch.Tensor:
+        """The ee holds the handle of the object's receptacle (the drawer's for open surfaces)."""
+        return torch.where(self.receptacle == 1, self.holding_fridge, self.holding_drawer)
+
+    def _fill_record(self) -> WorldRecord:
+        """The world-state record of now, all but the plan stage (which the specs compute from it)."""
+        self.record = WorldRecord(
+            receptacle=self.receptacle, holding_obj=self.holding_obj, holding_fridge=self.holding_fridge,
+            holding_drawer=self.holding_drawer, picked=self.picked, opened=self.opened, placed=self.placed,
+            first_pick=self.first_pick, first_place=self.first_place, release_event=self.release_event,
+            first_open=self.first_open, first_handle_grasp=self.first_handle_grasp,
+            distractor_grip=self.distractor_grip, receptacle_open=self.receptacle_open(),
+            dist_obj_goal=_dist(self.obj_pos, self.goal_pos), dist_ee_rest=_dist(self.ee_pos, self.ee_rest_world()),
+            obj_speed=torch.linalg.norm(self.obj_vel, dim=1), delta=self.dist_delta, stage=self.stage,
+            stage_steps=self.stage_steps, open_reward=self.open_reward)
+        return self.record
+
+    @property
+    def _force_links(self):
+        if not hasattr(self, "_force_link_names"):
+            self._force_link_names = [l.name for l in self.agent.robot.links if "wheel" not in l.name]
+        return self._force_link_names
+
+    def release_blocked(self) -> torch.Tensor:
+        """[B] bool: a grip <= 0 does not release the held object (release_rule "habitat")."""
+        out = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
+        if self.release_rule == "free":
+            return out
+        dist_obj_goal = _dist(self.obj_pos, self.goal_pos)
+        for k, spec in enumerate(self.unique_specs):
+            out = torch.where(self.task_id == k, spec.release_blocked(dist_obj_goal), out)
+        return out
+
+    def _plan_stage(self, record: WorldRecord) -> torch.Tensor:
+        out = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)
+        for k, spec in enumerate(self.unique_specs):
+            out = torch.where(self.task_id == k, spec.stage(record), out)
+        return out
+
+    def evaluate(self) -> dict:
+        B, dev, record = self.num_envs, self.device, self.record
+        success = torch.zeros(B, dtype=torch.bool, device=dev)
+        fail = torch.zeros(B, dtype=torch.bool, device=dev)
+        wrong = torch.zeros(B, dtype=torch.bool, device=dev)
+        for k, spec in enumerate(self.unique_specs):
+            m = self.task_id == k
+            success = torch.where(m, spec.success(record), success)
+            fail = torch.where(m, spec.fail(record), fail)
+            wrong = torch.where(m, spec.wrong_grasp(record), wrong)
+        force = torch.zeros_like(fail) if self.force_threshold is None else self.max_force > self.force_threshold
+        fail = (fail | force) & ~success
+        # why a failing step fails (an episode's end reason): a drop, the force limit, a wrong grasp
+        return dict(success=success, fail=fail, released=fail & self.release_event, fail_force=fail & force,
+                    wrong_pick=fail & wrong, picked=self.picked.clone(), opened=self.opened.clone(),
+                    placed=self.placed.clone(), holding=self.holding_obj.clone(),
+                    plan_receptacle=self.receptacle.clone(), plan_picked=self.picked.clone(),
+                    plan_opened=self.opened.clone(), plan_holding=self.holding_obj.clone(),
+                    plan_stage=self.stage.clone(), ee_at_rest=ee_at_rest(record),
+                    receptacle_open=record.receptacle_open.clone(),
+                    stage_steps=self.stage_steps.clone(),
+                    task_id=self.task_id.clone(), force=self.max_force.clone())
+
+    def compute_dense_reward(self, obs: Any, action: torch.Tensor, info: dict):
+        r = torch.zeros(self.num_envs, device=self.device)
+        for k, spec in enumerate(self.unique_specs):
+            r = torch.where(self.task_id == k, spec.reward(self.record, info["success"]) + spec.slack, r)
+        return r
+
+    def compute_normalized_dense_reward(self, obs: Any, action: torch.Tensor, info: dict):
+        return self.compute_dense_reward(obs, action, info) / 10.0
+
+    def compute_sparse_reward(self, obs: Any, action: torch.Tensor, info: dict):
+        return info["success"].float()
