@@ -32,7 +32,7 @@ class Approach:
 
 
 def ee_object_distance(world) -> float:
-    from tasks.world.env import DISTANCE_FNS as DISTANCES
+    from tasks.world.progress import DISTANCE_FNS as DISTANCES
 
     return float(DISTANCES["ee_obj"](world)[0])
 

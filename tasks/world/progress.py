@@ -9,6 +9,7 @@ import torch
 
 from tasks.task_specs import ee_at_rest
 from tasks.world.grasp import GRASP_DIST
+from tasks.world.state import FRIDGE
 from tasks.world_record import WorldRecord
 
 
@@ -60,7 +61,7 @@ class TaskProgress:
 
     def _holding_handle(self) -> torch.Tensor:
         """The ee holds the handle of the object's receptacle (the drawer's for open surfaces)."""
-        return torch.where(self.receptacle == 1, self.holding_fridge, self.holding_drawer)
+        return torch.where(self.receptacle == FRIDGE, self.holding_fridge, self.holding_drawer)
 
     def _fill_record(self) -> WorldRecord:
         """The world-state record of now, all but the plan stage (which the specs compute from it)."""

@@ -6,6 +6,9 @@ from __future__ import annotations
 
 import torch
 
+from tasks.catalog import RECEPTACLE_IDS
+
+FRIDGE, CABINET = RECEPTACLE_IDS["fridge"], RECEPTACLE_IDS["cabinet"]
 FRIDGE_OPEN_THRESHOLD = 1.22
 DRAWER_OPEN_THRESHOLD = 0.45
 
@@ -68,7 +71,7 @@ class StateReads:
 
     def receptacle_handle_pos(self) -> torch.Tensor:
         """Handle of the object's receptacle (fridge or drawer; the drawer for open receptacles)."""
-        return torch.where((self.receptacle == 1)[:, None], self.fridge_handle_pos(), self.drawer_handle_pos())
+        return torch.where((self.receptacle == FRIDGE)[:, None], self.fridge_handle_pos(), self.drawer_handle_pos())
 
     def ee_rest_world(self) -> torch.Tensor:
         """World position of the ee at its rest configuration for the current base pose."""
@@ -103,11 +106,13 @@ class StateReads:
         it, and for open surfaces)."""
         f = (FRIDGE_OPEN_THRESHOLD - self.fridge_qpos).clamp(min=0.0)
         d = (DRAWER_OPEN_THRESHOLD - self.drawer_qpos).clamp(min=0.0)
-        return torch.where(self.receptacle == 1, f, torch.where(self.receptacle == 2, d, torch.zeros_like(f)))
+        rec = self.receptacle
+        return torch.where(rec == FRIDGE, f, torch.where(rec == CABINET, d, torch.zeros_like(f)))
 
     def receptacle_open(self) -> torch.Tensor:
         """The object's receptacle open now (True for open surfaces)."""
         fo = self.fridge_qpos >= FRIDGE_OPEN_THRESHOLD
         do = self.drawer_qpos >= DRAWER_OPEN_THRESHOLD
-        return torch.where(self.receptacle == 1, fo, torch.where(self.receptacle == 2, do, torch.ones_like(fo)))
+        rec = self.receptacle
+        return torch.where(rec == FRIDGE, fo, torch.where(rec == CABINET, do, torch.ones_like(fo)))
 
