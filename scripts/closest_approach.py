@@ -33,7 +33,7 @@ class Approach:
 
 
 def ee_object_distance(world) -> float:
-    from tasks.specs import DISTANCES
+    from tasks.world.progress import DISTANCE_FNS as DISTANCES
 
     return float(DISTANCES["ee_obj"](world)[0])
 
@@ -78,7 +78,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     """Bad options exit with status 2 through SystemExit; a missing checkpoint returns 2."""
     import gymnasium as gym
 
-    import tasks.envs  # noqa: F401  (registers the env ids)
+    import tasks.world_envs  # noqa: F401  (registers the env ids)
     from auxdistill.checkpoint import CheckpointError, load_checkpoint, resolve_checkpoint
     from auxdistill.cli import UsageError, parse_options, print_help, usage_error, wants_help
     from auxdistill.evaluate import policy_from_checkpoint, train_config_of

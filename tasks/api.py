@@ -63,19 +63,20 @@ from typing import Protocol
 
 import torch
 
+from tasks.catalog import ACTION_DIM, RECEPTACLE_IDS, STATE_DIM
 from tasks.observations import EGO, depth_m_to_mm, depth_mm_to_m, restart_state  # noqa: F401  (the learner's view)
 
-RECEPTACLE_IDS = {"open": 0, "fridge": 1, "cabinet": 2}
 # The named parts of obs["state"] (its layout above), for readers that pick one out.
 STATE_PARTS = {"object": slice(0, 3), "goal": slice(3, 6), "holding": slice(6, 7), "rest": slice(7, 10),
                "arm_joints": slice(10, 17), "ego": slice(17, 20)}
+
+__all__ = ["ACTION_DIM", "RECEPTACLE_IDS", "STATE_DIM", "STATE_VERSION", "STATE_VERSIONS", "RESET_OPTIONS",
+           "BatchedTaskEnv", "episode_index_option", "rebuild_option", "STATE_PARTS", "EGO", "depth_m_to_mm",
+           "depth_mm_to_m", "restart_state"]
 # What obs["state"] means, by version; checkpoints record the version their policy saw.
 STATE_VERSIONS = {1: "holding = the object only", 2: "holding = the object or a handle",
                   3: "the world's rules in world.* and ee-frame target vectors by default"}
 STATE_VERSION = max(STATE_VERSIONS)
-ACTION_DIM = 10  # 7 arm joint deltas, base forward velocity, base yaw rate, grip
-
-
 RESET_OPTIONS = ("episode_index", "rebuild")
 
 

@@ -141,7 +141,7 @@ def test_no_import_cycles():
 @pytest.mark.parametrize("source,expected", [
     ("from tasks import api\n", {"tasks.api"}),
     ("from tasks.observations import STATE_DIM\n", {"tasks.observations"}),
-    ("import tasks.envs  # noqa\n", {"tasks.envs"}),
+    ("import tasks.world_envs  # noqa\n", {"tasks.world_envs"}),
     ("from ..tables import specs\n", {"auxdistill.tables.specs"}),
     ("def f():\n    from tasks import layout\n", {"tasks.layout"}),
 ])

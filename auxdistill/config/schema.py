@@ -8,18 +8,14 @@ from typing import List, Optional
 
 from omegaconf import MISSING
 
-RECEPTACLES = ("open", "fridge", "cabinet")
-# tasks.episodes.EASY_KINDS / HARD_KINDS
-EASY_EPISODE_KINDS = ("plain", "open_cabinet", "open_fridge")
-HARD_EPISODE_KINDS = ("closed_fridge", "closed_cabinet")
+from tasks.catalog import CONTRACT_OBS_MODES as OBS_MODES  # noqa: F401  (the world's facts, stated there)
+from tasks.catalog import DIFFICULTIES, OPEN_REWARDS, RELEASE_RULES, SPLITS, TARGET_FRAMES  # noqa: F401
+from tasks.catalog import EASY_KINDS as EASY_EPISODE_KINDS
+from tasks.catalog import HARD_KINDS as HARD_EPISODE_KINDS
+from tasks.catalog import RECEPTACLE_IDS
+
+RECEPTACLES = tuple(RECEPTACLE_IDS)
 EPISODE_KINDS = EASY_EPISODE_KINDS + HARD_EPISODE_KINDS
-SPLITS = ("train", "eval")
-DIFFICULTIES = ("easy", "hard", "all")
-OBS_MODES = ("state", "depth", "rgb", "rgbd")
-TARGET_FRAMES = ("ee", "start", "base")
-# tasks.world.env.RELEASE_RULES / tasks.specs.OPEN_REWARDS
-RELEASE_RULES = ("habitat", "free")
-OPEN_REWARDS = ("reference", "paper")
 DEPTH_STORAGE = ("int16_mm", "float32")
 KL_REDUCTIONS = ("sum", "mean")
 SIM_BACKENDS = ("physx_cpu", "physx_cuda")

@@ -130,7 +130,7 @@ def episode_list_sizes(env_id: str, split: str, difficulties: Sequence[str], rec
                        kinds: Sequence[str]) -> dict:
     """difficulty -> episodes in the world's fixed list of env_id (ValueError where the filters
     leave none)."""
-    from tasks.envs import episode_list_sizes as sizes
+    from tasks.registry import episode_list_sizes as sizes
 
     return sizes(env_id, split, tuple(difficulties), list(receptacles), list(kinds))
 

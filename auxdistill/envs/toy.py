@@ -17,9 +17,8 @@ from typing import Sequence
 
 import torch
 
-from tasks.api import ACTION_DIM, RECEPTACLE_IDS, depth_m_to_mm, depth_mm_to_m, episode_index_option
+from tasks.api import ACTION_DIM, RECEPTACLE_IDS, STATE_DIM, depth_m_to_mm, depth_mm_to_m, episode_index_option
 
-STATE_DIM = 20
 NUM_CATEGORIES = 4
 REACH = 0.2  # m: distance at which a stage's target counts as reached
 STEP = 0.1  # m: end-effector motion per unit action

@@ -19,7 +19,7 @@ BIN = Path(sys.executable).parent
 def _require_world_envs():
     import gymnasium as gym
 
-    import tasks.envs  # noqa: F401  (registers the envs; an ImportError here is a failure)
+    import tasks.world_envs  # noqa: F401  (registers the envs; an ImportError here is a failure)
 
     missing = [e for e in ("FetchRearrange-v0", "FetchPick-v0", "FetchPlace-v0", "FetchOpenFridge-v0",
                            "FetchPickFromFridge-v0") if e not in gym.registry]
