@@ -74,8 +74,7 @@ class BatchedBase(gym.Env):
         self.num_tasks_max = int(num_tasks_max)
         self.device = torch.device(device)
         self.task_index = torch.arange(len(self.env_ids)).repeat_interleave(self.envs_per_task).to(self.device)
-        self._task_onehot_ids = torch.as_tensor(list(onehot_index), dtype=torch.long)
-        self.onehot_index = self._task_onehot_ids[self.task_index.cpu()].to(self.device)
+        self.onehot_index = torch.as_tensor(list(onehot_index), dtype=torch.long)[self.task_index.cpu()].to(self.device)
         self.slot_env_ids = [self.env_ids[i] for i in self.task_index.tolist()]
         self._base_seed = int(seed)
         self._episode = np.zeros(self.num_envs, dtype=np.int64)  # episodes started per slot
@@ -96,13 +95,6 @@ class BatchedBase(gym.Env):
             spaces[k] = gym.spaces.Box(lo, hi, (self.num_envs, *sh), dt)
         spaces["task_onehot"] = gym.spaces.Box(0.0, 1.0, (self.num_envs, self.num_tasks_max), np.float32)
         self.observation_space = gym.spaces.Dict(spaces)
-
-    def set_onehot_index(self, onehot_index_per_task) -> None:
-        """Change the one-hot id shown for each task (e.g. the RL Curriculum's second stage)."""
-        ids = torch.as_tensor(list(onehot_index_per_task), dtype=torch.long)
-        check_onehot(ids.tolist(), len(self.env_ids), self.num_tasks_max)
-        self._task_onehot_ids = ids
-        self.onehot_index = ids[self.task_index.cpu()].to(self.device)
 
     def _onehot(self) -> torch.Tensor:
         return torch.nn.functional.one_hot(self.onehot_index, self.num_tasks_max).float()

@@ -63,17 +63,19 @@ def test_layout_and_ids(pool):
 
 
 @pytest.mark.slow
-def test_custom_onehot_ids(pool):
-    pool.set_onehot_index([7, 1, 2])  # e.g. the RL Curriculum's main task under a fresh id
+def test_custom_onehot_ids():
+    # e.g. the RL Curriculum's main task under a fresh id
+    env = make_multitask_env(TASKS, M, onehot_index=[7, 1, 2], num_workers=2, seed=7, num_tasks_max=8)
     try:
-        obs, *_, info = pool.step(_actions(6))
+        env.reset(seed=7)
+        obs, *_, info = env.step(_actions(6))
         assert obs["task_onehot"].argmax(1).tolist() == [7, 7, 1, 1, 2, 2]
         assert info["onehot_index"].tolist() == [7, 7, 1, 1, 2, 2]
-        assert pool.task_index.tolist() == [0, 0, 1, 1, 2, 2]
-        with pytest.raises(ValueError, match="onehot_index"):
-            pool.set_onehot_index([8, 1, 2])
+        assert env.task_index.tolist() == [0, 0, 1, 1, 2, 2]
     finally:
-        pool.set_onehot_index([0, 1, 2])
+        env.close()
+    with pytest.raises(ValueError, match="onehot_index"):
+        make_multitask_env(TASKS, M, onehot_index=[8, 1, 2], num_workers=2, seed=7, num_tasks_max=8)
 
 
 @pytest.mark.slow
