@@ -32,7 +32,7 @@ from auxdistill.config.store import compose_config  # noqa: E402
 from auxdistill.tables.cli import TablesConfig, run  # noqa: E402
 from auxdistill.tables.collect import scan  # noqa: E402
 from auxdistill.tables.plan import sweep_plan  # noqa: E402
-from auxdistill.tables.specs import TABLES  # noqa: E402
+from auxdistill.tables.layouts import TABLES  # noqa: E402
 
 TASKS = ("rearrange", "pick", "place", "open_fridge", "open_cabinet", "pick_from_fridge")
 

@@ -142,7 +142,7 @@ def test_no_import_cycles():
     ("from tasks import api\n", {"tasks.api"}),
     ("from tasks.observations import STATE_DIM\n", {"tasks.observations"}),
     ("import tasks.world_envs  # noqa\n", {"tasks.world_envs"}),
-    ("from ..tables import specs\n", {"auxdistill.tables.specs"}),
+    ("from ..tables import layouts\n", {"auxdistill.tables.layouts"}),
     ("def f():\n    from tasks import layout\n", {"tasks.layout"}),
 ])
 def test_the_reader_finds_every_import_form(source, expected):

@@ -31,7 +31,7 @@ from auxdistill.tables.figures import aux_success_figure, main_success_figure
 from auxdistill.tables.outputs import OutputError, Outputs
 from auxdistill.tables.plan import sweep_plan
 from auxdistill.tables.render import build_rows, latex, markdown
-from auxdistill.tables.specs import TABLES
+from auxdistill.tables.layouts import TABLES
 
 TABLE_PROTOCOLS = (STOCHASTIC, DETERMINISTIC, "both")
 

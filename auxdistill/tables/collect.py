@@ -26,7 +26,7 @@ import yaml
 
 from auxdistill.rundir import (COMPLETED, DETERMINISTIC, EPISODE_RATES, FAILED, PROTOCOLS, RUNNING,
                                STOCHASTIC, StatusError, eval_protocols, read_status)
-from auxdistill.tables.specs import canonical_variant
+from auxdistill.tables.layouts import canonical_variant
 
 RUN_MARKERS = (".hydra/config.yaml", "status.json")
 SKIP_DIRS = {"tables", "figures"}  # outputs of this script, directly under the results root

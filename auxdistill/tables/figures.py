@@ -11,7 +11,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from auxdistill.tables.collect import Run
-from auxdistill.tables.specs import TableSpec, label, ordered_rows
+from auxdistill.tables.layouts import TableSpec, label, ordered_rows
 
 Series = Tuple[np.ndarray, np.ndarray]  # steps, values
 

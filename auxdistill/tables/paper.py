@@ -3,7 +3,7 @@
 results and never enter our cells, means or bold marks.
 
 Each row: one (mean, std) pair per table column (std None where the paper gives none, the whole
-pair None where the paper has "-"). Columns as in specs.py: Train All/Easy/Hard, Eval All/Easy/Hard
+pair None where the paper has "-"). Columns as in layouts.py: Train All/Easy/Hard, Eval All/Easy/Hard
 (Tables 1, 2, 4) or Train, Eval (Table 3).
 """
 from __future__ import annotations

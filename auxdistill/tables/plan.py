@@ -18,7 +18,7 @@ from typing import Optional, Tuple
 import yaml
 
 from auxdistill.config.store import SWEEPS_DIR
-from auxdistill.tables.specs import canonical_variant
+from auxdistill.tables.layouts import canonical_variant
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ from auxdistill.rundir import DETERMINISTIC, STOCHASTIC
 from auxdistill.tables.collect import Attempt, Run
 from auxdistill.tables.plan import SweepPlan
 from auxdistill.tables.paper import PAPER
-from auxdistill.tables.specs import TableSpec, label, ordered_rows
+from auxdistill.tables.layouts import TableSpec, label, ordered_rows
 
 HEADERS = {"all": "All", "easy": "Easy", "hard": "Hard"}
 SPLITS = {"train": "Train (Seen)", "eval": "Eval (Unseen)"}

@@ -15,7 +15,7 @@ from omegaconf import OmegaConf
 from auxdistill.config import ConfigError, validate
 from auxdistill.evaluate import check_episode_lists
 from auxdistill.config.store import CONF_DIR, SWEEPS_DIR, compose_config
-from auxdistill.tables.specs import TABLES
+from auxdistill.tables.layouts import TABLES
 
 SWEEPS = sorted(p.stem for p in SWEEPS_DIR.glob("*.yaml"))
 SCALES = sorted(p.stem for p in (CONF_DIR / "scale").glob("*.yaml"))

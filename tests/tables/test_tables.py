@@ -15,7 +15,7 @@ from auxdistill.tables.cli import TablesConfig, main, run
 from auxdistill.tables.collect import scan
 from auxdistill.tables.figures import aggregate
 from auxdistill.tables.render import Cell, build_rows
-from auxdistill.tables.specs import TABLES
+from auxdistill.tables.layouts import TABLES
 
 from .rundirs import curve, eval_results, make_run
 

@@ -170,7 +170,7 @@ def test_the_sweep_plans_match_the_sweep_files():
     import yaml
 
     from auxdistill.config.store import SWEEPS_DIR
-    from auxdistill.tables.specs import canonical_variant
+    from auxdistill.tables.layouts import canonical_variant
 
     for sweep, variants in expected.items():
         plan = sweep_plan(sweep)
