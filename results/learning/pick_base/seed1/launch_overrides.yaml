@@ -1,0 +1,3 @@
+- experiment=cpu_pick
+- obs.target_frame=base
+- seed=1
