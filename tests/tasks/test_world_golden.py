@@ -12,6 +12,7 @@ import pytest
 import torch
 
 import tasks.world_envs  # noqa: F401  (registers the env ids)
+from tests.marks import skip_unless_golden_platform
 
 INFO_KEYS = ("success", "fail", "released", "fail_force", "wrong_pick", "picked", "opened", "placed", "holding",
              "plan_receptacle", "plan_picked", "plan_opened", "plan_holding", "plan_stage", "ee_at_rest",
@@ -92,11 +93,13 @@ def oracle_hash(env_id: str, episode_index: int) -> str:
 
 @pytest.mark.parametrize("env_id,episode_index", sorted(ORACLE_GOLDEN))
 def test_an_oracle_episode_keeps_its_hash(env_id, episode_index):
+    skip_unless_golden_platform()
     assert oracle_hash(env_id, episode_index) == ORACLE_GOLDEN[env_id, episode_index]
 
 
 @pytest.mark.parametrize("env_id", sorted(GOLDEN))
 def test_a_seeded_trajectory_keeps_its_hash(env_id):
+    skip_unless_golden_platform()
     assert trajectory_hash(env_id) == GOLDEN[env_id]
 
 

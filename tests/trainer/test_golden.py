@@ -17,6 +17,7 @@ import pytest
 import torch
 
 from auxdistill.checkpoint import load_checkpoint
+from tests.marks import skip_unless_golden_platform
 from tests.trainer.conftest import make_runner, tiny_cfg
 
 GOLDEN = Path(__file__).with_name("golden_hashes.json")
@@ -103,6 +104,8 @@ def _pool_cfg():
 @pytest.mark.parametrize("case", sorted(CASES) + [pytest.param(c, marks=pytest.mark.slow)
                                                   for c in (*SLOW_CASES, "worker_pool")])
 def test_a_tiny_training_is_bit_identical_to_its_golden_hashes(tmp_path, case):
+    if os.environ.get("AUXDISTILL_WRITE_GOLDEN") != "1":
+        skip_unless_golden_platform()
     cfg = _pool_cfg() if case == "worker_pool" else tiny_cfg({**CASES, **SLOW_CASES}[case])
     runner = make_runner(cfg, tmp_path / case)
     runner.run()
