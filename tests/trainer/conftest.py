@@ -33,6 +33,30 @@ def tiny_cfg(extra: List[str] = ()) -> TrainConfig:
     return typed_cfg(TINY + list(extra))
 
 
+def pool_cfg(method_overrides=None) -> TrainConfig:
+    """Two tasks of the world's deterministic test envs (tasks/testing.py) on the CPU worker pool:
+    2 updates of 4 envs x 6 steps."""
+    from auxdistill.config.schema import AuxTaskSpec
+    from tasks import testing
+
+    cfg = TrainConfig()
+    cfg.task.name, cfg.task.env_id = "main", testing.TEST_ENV_ID
+    cfg.aux.name = "test"
+    cfg.aux.tasks = [AuxTaskSpec(name="aux_b", env_id=testing.TEST_ENV_B_ID)]
+    cfg.sim.num_workers = 1
+    cfg.scale.envs_per_task = 2
+    cfg.scale.total_steps = 48
+    cfg.scale.eval_episodes = 2
+    cfg.scale.checkpoint_every = 1
+    cfg.ppo.rollout_steps = 6
+    cfg.policy.hidden_size = 8
+    cfg.policy.critic_hidden = 8
+    cfg.record_rerun = False
+    for k, v in (method_overrides or {}).items():
+        setattr(cfg.method, k, v)
+    return cfg
+
+
 def make_runner(cfg: TrainConfig, run_dir: Path, **kw):
     from auxdistill.train import build_runner
 

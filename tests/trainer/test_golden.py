@@ -18,7 +18,7 @@ import torch
 
 from auxdistill.checkpoint import load_checkpoint
 from tests.marks import skip_unless_golden_platform
-from tests.trainer.conftest import make_runner, tiny_cfg
+from tests.trainer.conftest import make_runner, pool_cfg, tiny_cfg
 
 GOLDEN = Path(__file__).with_name("golden_hashes.json")
 # The process-wide numpy and python RNGs are not seeded by a run, so their saved states depend on
@@ -80,33 +80,12 @@ def _hashes(run_dir: Path, runner) -> dict:
     }
 
 
-def _pool_cfg():
-    """Two tasks of the world's deterministic test envs (tasks/testing.py) on the CPU worker pool."""
-    from auxdistill.config.schema import AuxTaskSpec, TrainConfig
-    from tasks import testing
-
-    cfg = TrainConfig()
-    cfg.task.name, cfg.task.env_id = "main", testing.TEST_ENV_ID
-    cfg.aux.name = "test"
-    cfg.aux.tasks = [AuxTaskSpec(name="aux_b", env_id=testing.TEST_ENV_B_ID)]
-    cfg.sim.num_workers = 1
-    cfg.scale.envs_per_task = 2
-    cfg.scale.total_steps = 48
-    cfg.scale.eval_episodes = 2
-    cfg.scale.checkpoint_every = 1
-    cfg.ppo.rollout_steps = 6
-    cfg.policy.hidden_size = 8
-    cfg.policy.critic_hidden = 8
-    cfg.record_rerun = False
-    return cfg
-
-
 @pytest.mark.parametrize("case", sorted(CASES) + [pytest.param(c, marks=pytest.mark.slow)
                                                   for c in (*SLOW_CASES, "worker_pool")])
 def test_a_tiny_training_is_bit_identical_to_its_golden_hashes(tmp_path, case):
     if os.environ.get("AUXDISTILL_WRITE_GOLDEN") != "1":
         skip_unless_golden_platform()
-    cfg = _pool_cfg() if case == "worker_pool" else tiny_cfg({**CASES, **SLOW_CASES}[case])
+    cfg = pool_cfg() if case == "worker_pool" else tiny_cfg({**CASES, **SLOW_CASES}[case])
     runner = make_runner(cfg, tmp_path / case)
     runner.run()
     got = _hashes(tmp_path / case, runner)

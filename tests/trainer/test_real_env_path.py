@@ -5,33 +5,12 @@ import json
 
 import pytest
 
-from auxdistill.config.schema import AuxTaskSpec, TrainConfig
-from tasks import testing
-from tests.trainer.conftest import make_runner, params, same_params
-
-
-def _cfg(method_overrides=None) -> TrainConfig:
-    cfg = TrainConfig()
-    cfg.task.name, cfg.task.env_id = "main", testing.TEST_ENV_ID
-    cfg.aux.name = "test"
-    cfg.aux.tasks = [AuxTaskSpec(name="aux_b", env_id=testing.TEST_ENV_B_ID)]
-    cfg.sim.num_workers = 1
-    cfg.scale.envs_per_task = 2
-    cfg.scale.total_steps = 48  # 2 updates of 4 envs x 6 steps
-    cfg.scale.eval_episodes = 2
-    cfg.scale.checkpoint_every = 1
-    cfg.ppo.rollout_steps = 6
-    cfg.policy.hidden_size = 8
-    cfg.policy.critic_hidden = 8
-    cfg.record_rerun = False
-    for k, v in (method_overrides or {}).items():
-        setattr(cfg.method, k, v)
-    return cfg
+from tests.trainer.conftest import make_runner, params, pool_cfg, same_params
 
 
 @pytest.mark.slow
 def test_runner_trains_on_the_cpu_worker_pool(tmp_path):
-    cfg = _cfg()
+    cfg = pool_cfg()
     r = make_runner(cfg, tmp_path / "a")
     results = r.run()
     assert r.update == 2 and r.env_steps == 48
@@ -47,7 +26,7 @@ def test_runner_trains_on_the_cpu_worker_pool(tmp_path):
 
 @pytest.mark.slow
 def test_curriculum_second_stage_uses_a_fresh_onehot_on_the_pool(tmp_path):
-    cfg = _cfg({"name": "rl_curriculum", "distill_coef": 0.0, "curriculum_aux_fraction": 0.4})
+    cfg = pool_cfg({"name": "rl_curriculum", "distill_coef": 0.0, "curriculum_aux_fraction": 0.4})
     cfg.scale.total_steps = 96
     r = make_runner(cfg, tmp_path / "c")
     r.run()
