@@ -85,10 +85,14 @@ def _run(main, argv, capsys):
     return (0 if status is None else status), out, err
 
 
+def _main_and_schema(name):
+    command = _commands()[name]
+    return command() if callable(command) else command
+
+
 @pytest.mark.parametrize("name", list(_commands()))
 def test_help_lists_every_option_and_exits_0(name, capsys):
-    command = _commands()[name]
-    main, schema = command() if callable(command) else command
+    main, schema = _main_and_schema(name)
     status, out, _ = _run(main, ["--help"], capsys)
     assert status == 0
     for f in fields(schema):
@@ -97,8 +101,7 @@ def test_help_lists_every_option_and_exits_0(name, capsys):
 
 @pytest.mark.parametrize("name", list(_commands()))
 def test_an_unknown_option_is_one_line_and_exit_2(name, capsys):
-    command = _commands()[name]
-    main, _ = command() if callable(command) else command
+    main, _ = _main_and_schema(name)
     status, out, err = _run(main, ["bogus=1"], capsys)
     assert status == 2
     assert err.count("\n") == 1 and "unknown argument 'bogus'" in err, err
