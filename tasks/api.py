@@ -75,7 +75,7 @@ __all__ = ["ACTION_DIM", "RECEPTACLE_IDS", "STATE_DIM", "STATE_VERSION", "STATE_
            "depth_mm_to_m", "restart_state"]
 # What obs["state"] means, by version; checkpoints record the version their policy saw.
 STATE_VERSIONS = {1: "holding = the object only", 2: "holding = the object or a handle",
-                  3: "the world's rules in world.* and ee-frame target vectors by default"}
+                  3: "the world's rules in world.*; the target vectors' frame is obs.target_frame (recorded in the config)"}
 STATE_VERSION = max(STATE_VERSIONS)
 RESET_OPTIONS = ("episode_index", "rebuild")
 

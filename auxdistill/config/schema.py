@@ -141,10 +141,11 @@ class SimConfig:
 class ObsConfig:
     mode: str = "state"
     camera_size: int = 64
-    # Frame of the ee->object-start and ee->goal vectors in the state: "ee" (the end-effector now,
-    # as Habitat's sensors in the setup the paper's numbers came from), "start" (the robot's base at
-    # the episode start) or "base" (the robot's base now). The toy env has none.
-    target_frame: str = "ee"
+    # Frame of the ee->object-start and ee->goal vectors in the state: "base" (the robot's base now;
+    # it learns Pick faster than "ee" here, docs/fidelity.md row 2), "ee" (the end-effector now, as
+    # Habitat's sensors in the setup the paper's numbers came from) or "start" (the robot's base at
+    # the episode start). The toy env has none.
+    target_frame: str = "base"
 
 
 @dataclass

@@ -38,7 +38,7 @@ def make_multitask_env(env_ids: list[str], envs_per_task: int, onehot_index: lis
                        num_tasks_max: int = 8, obs_mode: str = "state", camera_size: int = 64,
                        split: str = "train", difficulty: str = "all", receptacles=None, kinds=None,
                        sim_backend: str = "physx_cpu", num_workers: int = 2, seed: int = 0,
-                       force_threshold: float | None = None, target_frame: str = "ee",
+                       force_threshold: float | None = None, target_frame: str = "base",
                        world_kwargs: dict | None = None, env_kwargs: dict | None = None,
                        device: str | None = None):
     """Build the batched multi-task env for tasks ``env_ids = [main, aux_1, ..., aux_N]``.

@@ -7,7 +7,6 @@ import sys
 import gymnasium as gym
 import numpy as np
 import pytest
-import sapien
 import torch
 
 from tasks import world as W
@@ -81,11 +80,12 @@ def test_obs_info_contract(env):
         assert info[k].shape == (1,), k
     assert info["ee_at_rest"].all()  # every episode starts with the arm at rest
     u = env.unwrapped
-    # state layout: ee->object-start, ee->goal in the ee frame; holding; ee->rest; arm; egomotion
+    # state layout: ee->object-start, ee->goal in the robot's base frame (the default); holding;
+    # ee->rest; arm; egomotion
     s = c["state"][0]
-    ee = u.agent.tcp.pose
-    inv = sapien.Pose(ee.p[0].numpy(), ee.q[0].numpy()).inv()
-    assert np.allclose(s[0:3].numpy(), (inv * sapien.Pose(u.obj_start[0].numpy())).p, atol=1e-4)
+    yaw = float(u.robot_qpos[0, 2])
+    assert torch.allclose(s[0:3], _rotate_into(yaw, u.obj_start[0] - u.ee_pos[0]), atol=1e-4)
+    assert torch.allclose(s[3:6], _rotate_into(yaw, u.goal_pos[0] - u.ee_pos[0]), atol=1e-4)
     assert s[6] == 0.0
     assert torch.allclose(s[10:17], torch.tensor(W.ARM_REST), atol=0.02)
     assert torch.allclose(s[17:20], torch.zeros(3), atol=1e-3)

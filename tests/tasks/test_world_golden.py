@@ -44,7 +44,7 @@ def _update(h, x) -> None:
 
 
 def trajectory_hash(env_id: str, seed: int = 3) -> str:
-    env = gym.make(env_id, num_envs=1, obs_mode="state", split="eval", force_threshold=30000.0)
+    env = gym.make(env_id, num_envs=1, obs_mode="state", split="eval", force_threshold=30000.0, target_frame="ee")
     try:
         h = hashlib.sha256()
         obs, info = env.reset(seed=seed)
@@ -72,7 +72,7 @@ def oracle_hash(env_id: str, episode_index: int) -> str:
     """The scripted oracle's episode: it grasps, drives handles, places and pays every reward term."""
     from tasks.scripted import run_episode
 
-    env = gym.make(env_id, num_envs=1, obs_mode="state", split="eval", force_threshold=None)
+    env = gym.make(env_id, num_envs=1, obs_mode="state", split="eval", force_threshold=None, target_frame="ee")
     try:
         h = hashlib.sha256()
 

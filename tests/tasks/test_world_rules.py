@@ -1,5 +1,5 @@
 """The world's rules of the setup the paper's numbers came from (docs/fidelity.md): the release
-rule, the clamped arm step, the ee-frame target vectors and the Open tasks' reward. Each test is a
+rule, the clamped arm step, the ee-frame target vectors (an option) and the Open tasks' reward. Each test is a
 probe that fails on the world before these rules (free release, unclamped 0.1 rad targets, start
 frame, no joint shaping)."""
 from __future__ import annotations
@@ -155,8 +155,8 @@ def test_arm_step_scales_the_arm_action(arm_step):
 
 
 @pytest.mark.slow
-def test_default_target_vectors_are_in_the_current_ee_frame():
-    e = _make("FetchPick-v0")
+def test_ee_target_vectors_are_in_the_current_ee_frame():
+    e = _make("FetchPick-v0", target_frame="ee")
     try:
         e.reset(seed=3)
         rng = np.random.default_rng(1)
