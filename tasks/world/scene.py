@@ -1,7 +1,8 @@
-"""Builders of one sub-scene's bodies from its layout (tasks/layout.py), all from primitives: the
-static room and furniture, the fridge and cabinet articulations, objects and the goal marker; and
-the layouts' per-sub-scene geometry as tensors. Each builder takes the ManiSkill scene and the
-sub-scene index (set_scene_idxs), so the env merges the per-sub-scene results into batched views."""
+"""Builders of one sub-scene's bodies from its layout (tasks/layout.py), all from primitives (the
+box shapes of tasks/world/shapes.py): the static room and furniture, the fridge and cabinet
+articulations, objects and the goal marker; and the layouts' per-sub-scene geometry as tensors.
+Each builder takes the ManiSkill scene and the sub-scene index (set_scene_idxs), so the env merges
+the per-sub-scene results into batched views."""
 from __future__ import annotations
 
 import math
@@ -11,128 +12,68 @@ import numpy as np
 import sapien
 import torch
 
-from tasks.layout import (DRAWER_BOTTOM_Z, DRAWER_DEPTH, DRAWER_HANDLE_Z, DRAWER_OPEN_MAX, DRAWER_WALL_H,
-                          FRIDGE_DOOR_T, FRIDGE_HANDLE_Z, FRIDGE_OPEN_MAX, FRIDGE_SHELF_Z, FRIDGE_WALL, Layout,
-                          WALL_HEIGHT, WALL_THICK)
-
-
-def quat_yaw(yaw: float) -> list:
-    return [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
+from tasks.layout import DRAWER_HANDLE_Z, DRAWER_OPEN_MAX, FRIDGE_DOOR_T, FRIDGE_HANDLE_Z, FRIDGE_OPEN_MAX, Layout
+from tasks.world.shapes import (MOVING_PART_DENSITY, BoxPart, articulation_root, door_joint, door_parts, drawer_parts,
+                                static_parts)
 
 
 def material(rgba) -> sapien.render.RenderMaterial:
     return sapien.render.RenderMaterial(base_color=list(rgba))
 
 
+def _pose(part: BoxPart) -> sapien.Pose:
+    return sapien.Pose(list(part.center), list(part.quat))
+
+
 def build_static(scene, i: int, lay: Layout):
-    """Walls, furniture, the cabinet and fridge carcasses of sub-scene i: one static actor."""
+    """Walls, furniture, the cabinet and fridge carcasses of sub-scene i (shapes.static_parts):
+    one static actor."""
     b = scene.create_actor_builder()
     b.set_scene_idxs([i])
     b.initial_pose = sapien.Pose()  # shapes carry their own poses (room frame at the origin)
-    W, D, T, H = lay.width, lay.depth, WALL_THICK, WALL_HEIGHT
-    wall_col = material((0.8, 0.78, 0.72, 1))
-    for cx, cy, hx, hy in ((0, D / 2 + T / 2, W / 2 + T, T / 2), (0, -D / 2 - T / 2, W / 2 + T, T / 2),
-                           (W / 2 + T / 2, 0, T / 2, D / 2), (-W / 2 - T / 2, 0, T / 2, D / 2)):
-        pose = sapien.Pose([cx, cy, H / 2])
-        b.add_box_collision(pose, [hx, hy, H / 2])
-        b.add_box_visual(pose, [hx, hy, H / 2], material=wall_col)
-
-    def box(piece, center, half, rgba, visual=True):
-        q = quat_yaw(piece.yaw)
-        c = piece.to_world(np.array(center, dtype=np.float64))
-        pose = sapien.Pose([float(c[0]), float(c[1]), float(center[2])], q)
-        b.add_box_collision(pose, half)
-        if visual:
-            b.add_box_visual(pose, half, material=material(rgba))
-
-    for kind, rgba in (("counter", (0.55, 0.45, 0.35, 1)), ("table", (0.45, 0.3, 0.2, 1)),
-                       ("side_table", (0.35, 0.45, 0.55, 1)), ("bin", (0.3, 0.3, 0.3, 1)),
-                       ("plant", (0.2, 0.5, 0.25, 1))):
-        p = lay.pieces[kind]
-        d, w, h = p.size
-        box(p, [0, 0, h / 2], [d / 2, w / 2, h / 2], rgba)
-    # cabinet carcass: plinth under the drawer, top plate, two sides, back
-    p = lay.pieces["cabinet"]
-    d, w, h = p.size
-    col = (0.75, 0.75, 0.78, 1)
-    z0 = DRAWER_BOTTOM_Z - 0.08
-    box(p, [0, 0, z0 / 2], [d / 2, w / 2, z0 / 2], col)
-    box(p, [0, 0, h - 0.02], [d / 2, w / 2, 0.02], col)
-    box(p, [0, w / 2 - 0.02, (z0 + h) / 2], [d / 2, 0.02, (h - z0) / 2], col)
-    box(p, [0, -w / 2 + 0.02, (z0 + h) / 2], [d / 2, 0.02, (h - z0) / 2], col)
-    box(p, [-d / 2 + 0.02, 0, (z0 + h) / 2], [0.02, w / 2, (h - z0) / 2], col)
-    # fridge carcass: back, sides, top, bottom, one shelf
-    p = lay.pieces["fridge"]
-    d, w, h = p.size
-    t = FRIDGE_WALL
-    col = (0.92, 0.92, 0.95, 1)
-    box(p, [-d / 2 + t / 2, 0, h / 2], [t / 2, w / 2, h / 2], col)
-    box(p, [0, w / 2 - t / 2, h / 2], [d / 2, t / 2, h / 2], col)
-    box(p, [0, -w / 2 + t / 2, h / 2], [d / 2, t / 2, h / 2], col)
-    box(p, [0, 0, h - t / 2], [d / 2, w / 2, t / 2], col)
-    box(p, [0, 0, 0.1], [d / 2, w / 2, 0.1], col)
-    box(p, [0, 0, FRIDGE_SHELF_Z - 0.015], [d / 2 - t, w / 2 - t, 0.015], (0.8, 0.85, 0.9, 1))
+    for part in static_parts(lay):
+        b.add_box_collision(_pose(part), list(part.half))
+        b.add_box_visual(_pose(part), list(part.half), material=material(part.rgba))
     return b.build_static(name=f"static_{i}")
 
 
-def _articulation_root(scene, i: int, p):
-    """Builder of a fixed articulation for layout piece p in sub-scene i, with its body link."""
+def _articulation_root(scene, i: int, lay: Layout, kind: str):
+    """Builder of a fixed articulation for layout piece `kind` in sub-scene i, with its body link."""
     ab = scene.create_articulation_builder()
     ab.set_scene_idxs([i])
-    ab.initial_pose = sapien.Pose([p.x, p.y, 0.0], quat_yaw(p.yaw))
+    p, q = articulation_root(lay, kind)
+    ab.initial_pose = sapien.Pose(list(p), list(q))
     root = ab.create_link_builder()
     root.set_name("body")
     root.set_mass_and_inertia(10.0, sapien.Pose(), [1.0, 1.0, 1.0])
     return ab, root
 
 
+def _add_parts(link, parts) -> None:
+    for part in parts:
+        link.add_box_collision(_pose(part), list(part.half), density=MOVING_PART_DENSITY)
+        link.add_box_visual(_pose(part), list(part.half), material=material(part.rgba))
+
+
 def build_fridge(scene, i: int, lay: Layout):
-    """The fridge of sub-scene i: a fixed body with a hinged door and its handle."""
-    p = lay.pieces["fridge"]
-    d, w, h = p.size
-    s = p.hinge_side
-    ab, root = _articulation_root(scene, i, p)
+    """The fridge of sub-scene i: a fixed body with a hinged door and its handle (shapes.door_parts)."""
+    ab, root = _articulation_root(scene, i, lay, "fridge")
     door = ab.create_link_builder(root)
     door.set_name("door")
-    T = FRIDGE_DOOR_T
-    col = material((0.85, 0.88, 0.92, 1))
-    panel = sapien.Pose([T / 2, -s * w / 2, h / 2 + 0.01])
-    door.add_box_collision(panel, [T / 2, w / 2 - 0.005, h / 2 - 0.02], density=200)
-    door.add_box_visual(panel, [T / 2, w / 2 - 0.005, h / 2 - 0.02], material=col)
-    handle = sapien.Pose([T + 0.025, -s * (w - 0.07), FRIDGE_HANDLE_Z])
-    door.add_box_collision(handle, [0.025, 0.015, 0.12], density=200)
-    door.add_box_visual(handle, [0.025, 0.015, 0.12], material=material((0.2, 0.2, 0.2, 1)))
-    # joint axis (joint frame x) = s * z: positive angles swing the door outwards
-    q = [0.7071068, 0, -0.7071068, 0] if s > 0 else [0.7071068, 0, 0.7071068, 0]
+    _add_parts(door, door_parts(lay))
+    p, q = door_joint(lay)
     door.set_joint_name("door_hinge")
-    door.set_joint_properties("revolute", limits=[[0.0, FRIDGE_OPEN_MAX]],
-                              pose_in_parent=sapien.Pose([d / 2 + 0.003, s * w / 2, 0.0], q),
-                              pose_in_child=sapien.Pose([0, 0, 0], q), friction=0.0, damping=0.0)
+    door.set_joint_properties("revolute", limits=[[0.0, FRIDGE_OPEN_MAX]], pose_in_parent=sapien.Pose(list(p), list(q)),
+                              pose_in_child=sapien.Pose([0, 0, 0], list(q)), friction=0.0, damping=0.0)
     return ab.build(name=f"fridge_{i}", fix_root_link=True)
 
 
 def build_cabinet(scene, i: int, lay: Layout):
-    """The cabinet of sub-scene i: a fixed body with a sliding drawer and its handle."""
-    p = lay.pieces["cabinet"]
-    d, w, h = p.size
-    ab, root = _articulation_root(scene, i, p)
+    """The cabinet of sub-scene i: a fixed body with a sliding drawer and its handle (shapes.drawer_parts)."""
+    ab, root = _articulation_root(scene, i, lay, "cabinet")
     dr = ab.create_link_builder(root)
     dr.set_name("drawer")
-    col = material((0.65, 0.5, 0.35, 1))
-    DD, zb, wh = DRAWER_DEPTH, DRAWER_BOTTOM_Z, DRAWER_WALL_H
-    cx = d / 2 - DD / 2 - 0.02
-    iw = w / 2 - 0.045
-    parts = [([cx, 0, zb - 0.01], [DD / 2, iw, 0.01]),  # bottom
-             ([cx - DD / 2 + 0.01, 0, zb + wh / 2], [0.01, iw, wh / 2]),  # back
-             ([cx, iw - 0.01, zb + wh / 2], [DD / 2, 0.01, wh / 2]),
-             ([cx, -iw + 0.01, zb + wh / 2], [DD / 2, 0.01, wh / 2]),
-             ([d / 2 - 0.01, 0, zb + 0.05], [0.01, w / 2 - 0.046, 0.09])]  # front panel
-    for c, half in parts:
-        dr.add_box_collision(sapien.Pose(c), half, density=200)
-        dr.add_box_visual(sapien.Pose(c), half, material=col)
-    handle = sapien.Pose([d / 2 + 0.025, 0, DRAWER_HANDLE_Z])
-    dr.add_box_collision(handle, [0.025, 0.1, 0.015], density=200)
-    dr.add_box_visual(handle, [0.025, 0.1, 0.015], material=material((0.2, 0.2, 0.2, 1)))
+    _add_parts(dr, drawer_parts(lay))
     dr.set_joint_name("drawer_slide")
     dr.set_joint_properties("prismatic", limits=[[0.0, DRAWER_OPEN_MAX]], pose_in_parent=sapien.Pose(),
                             pose_in_child=sapien.Pose(), friction=0.0, damping=0.0)

@@ -1,0 +1,139 @@
+"""Batched depth images by ray casting the scene's primitives (tasks/kinematic/primitives.py), as
+the world's head camera sees them (SAPIEN's pinhole camera through ManiSkill's depth texture).
+
+The camera model is SAPIEN's: pose in the SAPIEN convention (x forward, y left, z up), square
+pixels, `fov` the vertical field of view (fy = fx = (height / 2) / tan(fov / 2)), principal point
+at the image centre (cx = width / 2, cy = height / 2), pixel (u, v) sampled at its centre
+(u + 0.5, v + 0.5), v down the image. Depth is the distance along the optical (forward) axis, not
+the ray length, as ManiSkill's "depth" is (minus the OpenGL camera-frame z). Points nearer than
+`near` or farther than `far` along that axis are clipped, and a pixel that hits nothing reads 0,
+as SAPIEN's position texture gives the background. ManiSkill turns the depth into int16
+millimetres by truncation (`(z * 1000).to(torch.int16)`), so `render_depth` returns metres in
+whole millimetres truncated the same way (`quantize=False` gives the exact hit depth).
+
+Everything is batched over the B cameras and the H * W pixels; the only Python loop runs over
+chunks of primitives, to bound memory.
+"""
+from __future__ import annotations
+
+import math
+
+import torch
+
+from tasks.kinematic.primitives import Primitives, quat_to_matrix
+
+# elements of the [B, chunk, pixels] working tensors per chunk of primitives
+_CHUNK_ELEMENTS = 1 << 22
+_EPS = 1e-12
+
+
+def camera_rays(width: int, height: int, fov: float, device="cpu") -> torch.Tensor:
+    """Ray directions [H, W, 3] in the camera frame (x forward, y left, z up), scaled so their
+    forward component is 1: a hit at ray parameter t lies at depth t."""
+    if width < 1 or height < 1:
+        raise ValueError(f"image size must be positive, got {width} x {height}")
+    if not 0.0 < fov < math.pi:
+        raise ValueError(f"fov must lie in (0, pi) rad, got {fov}")
+    f = (height / 2) / math.tan(fov / 2)
+    u = (torch.arange(width, dtype=torch.float32, device=device) + 0.5 - width / 2) / f
+    v = (torch.arange(height, dtype=torch.float32, device=device) + 0.5 - height / 2) / f
+    vv, uu = torch.meshgrid(v, u, indexing="ij")
+    return torch.stack([torch.ones_like(uu), -uu, -vv], -1)
+
+
+def _to_local(o: torch.Tensor, d: torch.Tensor, center: torch.Tensor, rot: torch.Tensor) -> tuple:
+    """Ray origins [B, 3] and directions [B, P, 3] in each primitive's frame: [B, N, 1, 3], [B, N, P, 3]."""
+    rt = rot.transpose(-1, -2)  # local from world
+    ol = (rt @ (o[:, None] - center)[..., None])[..., 0][:, :, None]
+    dl = torch.einsum("bnij,bpj->bnpi", rt, d)
+    return ol, dl
+
+
+def _safe(d: torch.Tensor) -> torch.Tensor:
+    return torch.where(d.abs() < _EPS, torch.full_like(d, _EPS), d)
+
+
+def _hit_boxes(o, d, center, rot, half, valid, near: float) -> torch.Tensor:
+    """Nearest entry parameter [B, P] over the boxes (slab test), inf where none is entered beyond near."""
+    ol, dl = _to_local(o, d, center, rot)
+    inv = 1.0 / _safe(dl)
+    h = half[:, :, None]
+    t1, t2 = (-h - ol) * inv, (h - ol) * inv
+    tmin = torch.minimum(t1, t2).amax(-1)
+    tmax = torch.maximum(t1, t2).amin(-1)
+    hit = (tmin <= tmax) & (tmin >= near) & valid[:, :, None]
+    return torch.where(hit, tmin, torch.full_like(tmin, math.inf)).amin(1)
+
+
+def _hit_cylinders(o, d, center, rot, radius, half_len, valid, near: float) -> torch.Tensor:
+    """Nearest entry parameter [B, P] over the capped cylinders (axis = local z), inf where none."""
+    ol, dl = _to_local(o, d, center, rot)
+    r, hl = radius[:, :, None], half_len[:, :, None]
+    ox, oy, oz = ol[..., 0], ol[..., 1], ol[..., 2]
+    dx, dy, dz = dl.unbind(-1)
+    a = dx * dx + dy * dy
+    b = ox * dx + oy * dy
+    c = ox * ox + oy * oy - r * r
+    disc = b * b - a * c
+    t_side = (-b - torch.sqrt(disc.clamp(min=0.0))) / a.clamp(min=_EPS)
+    z_side = oz + t_side * dz
+    side = (disc >= 0) & (a > _EPS) & (z_side.abs() <= hl) & (t_side >= near)
+    inf = torch.full_like(t_side, math.inf)
+    best = torch.where(side, t_side, inf)
+    dzs = _safe(dz)
+    for cap in (hl, -hl):
+        t = (cap - oz) / dzs
+        x, y = ox + t * dx, oy + t * dy
+        ok = (x * x + y * y <= r * r) & (t >= near) & (dz.abs() >= _EPS)
+        best = torch.minimum(best, torch.where(ok, t, inf))
+    best = torch.where(valid[:, :, None], best, inf)
+    return best.amin(1)
+
+
+def _nearest(o, d, tensors: tuple, fn, near: float) -> torch.Tensor:
+    B, P = d.shape[0], d.shape[1]
+    n = tensors[0].shape[1]
+    best = torch.full((B, P), math.inf, device=d.device)
+    step = max(1, _CHUNK_ELEMENTS // max(1, B * P))
+    for s in range(0, n, step):
+        best = torch.minimum(best, fn(o, d, *(t[:, s:s + step] for t in tensors), near))
+    return best
+
+
+def cast_depth(prims: Primitives, cam_pos: torch.Tensor, cam_quat: torch.Tensor, width: int, height: int, fov: float,
+               near: float, far: float) -> torch.Tensor:
+    """Exact depth [B, H, W] (metres along the camera's forward axis) of the nearest primitive hit
+    per pixel; 0 where nothing lies within [near, far]."""
+    B = prims.batch_size
+    cam_pos = torch.as_tensor(cam_pos, device=prims.box_center.device).float()
+    cam_quat = torch.as_tensor(cam_quat, device=prims.box_center.device).float()
+    if tuple(cam_pos.shape) != (B, 3) or tuple(cam_quat.shape) != (B, 4):
+        raise ValueError(f"cam_pos / cam_quat must be [{B}, 3] / [{B}, 4] for {B} sub-scenes, got "
+                         f"{tuple(cam_pos.shape)} / {tuple(cam_quat.shape)}")
+    if not 0.0 < near < far:
+        raise ValueError(f"need 0 < near < far, got near={near}, far={far}")
+    rays = camera_rays(width, height, fov, cam_pos.device).reshape(-1, 3)
+    d = quat_to_matrix(cam_quat)[:, None] @ rays[None, :, :, None]  # [B, P, 3, 1]
+    d = d[..., 0]
+    t = _nearest(cam_pos, d, (prims.box_center, prims.box_rot, prims.box_half, prims.box_valid), _hit_boxes, near)
+    if prims.cyl_center.shape[1]:
+        t = torch.minimum(t, _nearest(cam_pos, d, (prims.cyl_center, prims.cyl_rot, prims.cyl_radius,
+                                                   prims.cyl_half_len, prims.cyl_valid), _hit_cylinders, near))
+    t = torch.where(t <= far, t, torch.zeros_like(t))
+    return t.reshape(B, height, width)
+
+
+def render_depth(prims: Primitives, cam_pos: torch.Tensor, cam_quat: torch.Tensor, width: int, height: int,
+                 fov: float, near: float, far: float, quantize: bool = True) -> torch.Tensor:
+    """Depth [B, H, W] in metres as the world's head camera gives it: cast_depth truncated to whole
+    millimetres as ManiSkill's int16 depth texture is (quantize=True), 0 where nothing is hit.
+    cam_pos [B, 3] and cam_quat [B, 4] (w, x, y, z) are the camera's world pose (SAPIEN
+    convention: x forward, y left, z up)."""
+    depth = cast_depth(prims, cam_pos, cam_quat, width, height, fov, near, far)
+    return depth_to_camera_mm(depth).float() / 1000.0 if quantize else depth
+
+
+def depth_to_camera_mm(depth: torch.Tensor) -> torch.Tensor:
+    """Depth in metres -> the int16 millimetres of ManiSkill's depth observation (truncated toward
+    zero, as its `(position * 1000).to(torch.int16)`)."""
+    return (depth * 1000.0).to(torch.int16)
