@@ -20,7 +20,10 @@ import math
 
 import torch
 
+from typing import Mapping, Optional
+
 from tasks.kinematic.primitives import Primitives, quat_to_matrix
+from tasks.kinematic.robot_proxies import robot_primitives
 
 # elements of the [B, chunk, pixels] working tensors per chunk of primitives
 _CHUNK_ELEMENTS = 1 << 22
@@ -124,11 +127,15 @@ def cast_depth(prims: Primitives, cam_pos: torch.Tensor, cam_quat: torch.Tensor,
 
 
 def render_depth(prims: Primitives, cam_pos: torch.Tensor, cam_quat: torch.Tensor, width: int, height: int,
-                 fov: float, near: float, far: float, quantize: bool = True) -> torch.Tensor:
+                 fov: float, near: float, far: float, robot_link_poses: Optional[Mapping[str, torch.Tensor]] = None,
+                 quantize: bool = True) -> torch.Tensor:
     """Depth [B, H, W] in metres as the world's head camera gives it: cast_depth truncated to whole
     millimetres as ManiSkill's int16 depth texture is (quantize=True), 0 where nothing is hit.
     cam_pos [B, 3] and cam_quat [B, 4] (w, x, y, z) are the camera's world pose (SAPIEN
-    convention: x forward, y left, z up)."""
+    convention: x forward, y left, z up). robot_link_poses (Fetch link name -> world pose [B, 7])
+    adds the box proxies of those links (tasks/kinematic/robot_proxies.py)."""
+    if robot_link_poses is not None:
+        prims = prims.cat(robot_primitives(robot_link_poses))
     depth = cast_depth(prims, cam_pos, cam_quat, width, height, fov, near, far)
     return depth_to_camera_mm(depth).float() / 1000.0 if quantize else depth
 
