@@ -26,7 +26,7 @@ from tasks.kinematic.primitives import Primitives, quat_to_matrix
 from tasks.kinematic.robot_proxies import robot_primitives
 
 # elements of the [B, chunk, pixels] working tensors per chunk of primitives
-_CHUNK_ELEMENTS = 1 << 22
+_CHUNK_ELEMENTS = 1 << 21
 _EPS = 1e-12
 
 
@@ -44,36 +44,45 @@ def camera_rays(width: int, height: int, fov: float, device="cpu") -> torch.Tens
     return torch.stack([torch.ones_like(uu), -uu, -vv], -1)
 
 
-def _to_local(o: torch.Tensor, d: torch.Tensor, center: torch.Tensor, rot: torch.Tensor) -> tuple:
-    """Ray origins [B, 3] and directions [B, P, 3] in each primitive's frame: [B, N, 1, 3], [B, N, P, 3]."""
+def _visible(cam_pos, cam_rot, center, radius, valid, near: float, far: float, tan_x: float, tan_y: float):
+    """[B, N] mask of the primitives whose bounding spheres (centre [B, N, 3], radius [B, N]) reach
+    into the camera's view frustum (a conservative cull: what it drops cannot be hit)."""
+    c = (cam_rot.transpose(-1, -2)[:, None] @ (center - cam_pos[:, None])[..., None])[..., 0]  # camera frame
+    x, y, z = c.unbind(-1)
+    return valid & (x + radius >= near) & (x - radius <= far) & \
+        (y.abs() - tan_x * x <= radius * math.sqrt(1 + tan_x ** 2)) & \
+        (z.abs() - tan_y * x <= radius * math.sqrt(1 + tan_y ** 2))
+
+
+def _local_rays(cam_pos, cam_rot, rays, bi, center, rot) -> tuple:
+    """For K (sub-scene, primitive) pairs: ray origins [K, 3, 1] and directions [K, 3, P] in the
+    primitive's frame (rays [3, P] in the camera frame)."""
     rt = rot.transpose(-1, -2)  # local from world
-    ol = (rt @ (o[:, None] - center)[..., None])[..., 0][:, :, None]
-    dl = torch.einsum("bnij,bpj->bnpi", rt, d)
-    return ol, dl
+    ol = rt @ (cam_pos[bi] - center)[..., None]
+    return ol, (rt @ cam_rot[bi]) @ rays
 
 
 def _safe(d: torch.Tensor) -> torch.Tensor:
     return torch.where(d.abs() < _EPS, torch.full_like(d, _EPS), d)
 
 
-def _hit_boxes(o, d, center, rot, half, valid, near: float) -> torch.Tensor:
-    """Nearest entry parameter [B, P] over the boxes (slab test), inf where none is entered beyond near."""
-    ol, dl = _to_local(o, d, center, rot)
+def _hit_boxes(ol, dl, half, near: float) -> torch.Tensor:
+    """Entry parameter [K, P] of the slab test (K boxes, half sizes [K, 3]), inf where the ray misses
+    or enters before near."""
     inv = 1.0 / _safe(dl)
-    h = half[:, :, None]
-    t1, t2 = (-h - ol) * inv, (h - ol) * inv
-    tmin = torch.minimum(t1, t2).amax(-1)
-    tmax = torch.maximum(t1, t2).amin(-1)
-    hit = (tmin <= tmax) & (tmin >= near) & valid[:, :, None]
-    return torch.where(hit, tmin, torch.full_like(tmin, math.inf)).amin(1)
+    a = -ol * inv
+    b = (half[..., None] * inv).abs()
+    tmin = (a - b).amax(1)
+    tmax = (a + b).amin(1)
+    return torch.where((tmin <= tmax) & (tmin >= near), tmin, torch.full_like(tmin, math.inf))
 
 
-def _hit_cylinders(o, d, center, rot, radius, half_len, valid, near: float) -> torch.Tensor:
-    """Nearest entry parameter [B, P] over the capped cylinders (axis = local z), inf where none."""
-    ol, dl = _to_local(o, d, center, rot)
-    r, hl = radius[:, :, None], half_len[:, :, None]
-    ox, oy, oz = ol[..., 0], ol[..., 1], ol[..., 2]
-    dx, dy, dz = dl.unbind(-1)
+def _hit_cylinders(ol, dl, radius, half_len, near: float) -> torch.Tensor:
+    """Entry parameter [K, P] of capped cylinders (axis = local z, radius [K], half length [K]),
+    inf where the ray misses or enters before near."""
+    r, hl = radius[:, None], half_len[:, None]
+    ox, oy, oz = ol[:, 0], ol[:, 1], ol[:, 2]
+    dx, dy, dz = dl.unbind(1)
     a = dx * dx + dy * dy
     b = ox * dx + oy * dy
     c = ox * ox + oy * oy - r * r
@@ -89,18 +98,19 @@ def _hit_cylinders(o, d, center, rot, radius, half_len, valid, near: float) -> t
         x, y = ox + t * dx, oy + t * dy
         ok = (x * x + y * y <= r * r) & (t >= near) & (dz.abs() >= _EPS)
         best = torch.minimum(best, torch.where(ok, t, inf))
-    best = torch.where(valid[:, :, None], best, inf)
-    return best.amin(1)
-
-
-def _nearest(o, d, tensors: tuple, fn, near: float) -> torch.Tensor:
-    B, P = d.shape[0], d.shape[1]
-    n = tensors[0].shape[1]
-    best = torch.full((B, P), math.inf, device=d.device)
-    step = max(1, _CHUNK_ELEMENTS // max(1, B * P))
-    for s in range(0, n, step):
-        best = torch.minimum(best, fn(o, d, *(t[:, s:s + step] for t in tensors), near))
     return best
+
+
+def _nearest(best, cam_pos, cam_rot, rays, mask, center, rot, hit, near: float, *shape) -> None:
+    """Lower best [B, P] to the nearest hit of the primitives where mask [B, N] holds, in chunks of
+    (sub-scene, primitive) pairs."""
+    bi, ni = mask.nonzero(as_tuple=True)
+    step = max(1, _CHUNK_ELEMENTS // (3 * rays.shape[1]))
+    for s in range(0, len(bi), step):
+        b, n = bi[s:s + step], ni[s:s + step]
+        ol, dl = _local_rays(cam_pos, cam_rot, rays, b, center[b, n], rot[b, n])
+        t = hit(ol, dl, *(x[b, n] for x in shape), near)
+        best.scatter_reduce_(0, b[:, None].expand_as(t), t, "amin")
 
 
 def cast_depth(prims: Primitives, cam_pos: torch.Tensor, cam_quat: torch.Tensor, width: int, height: int, fov: float,
@@ -115,13 +125,19 @@ def cast_depth(prims: Primitives, cam_pos: torch.Tensor, cam_quat: torch.Tensor,
                          f"{tuple(cam_pos.shape)} / {tuple(cam_quat.shape)}")
     if not 0.0 < near < far:
         raise ValueError(f"need 0 < near < far, got near={near}, far={far}")
-    rays = camera_rays(width, height, fov, cam_pos.device).reshape(-1, 3)
-    d = quat_to_matrix(cam_quat)[:, None] @ rays[None, :, :, None]  # [B, P, 3, 1]
-    d = d[..., 0]
-    t = _nearest(cam_pos, d, (prims.box_center, prims.box_rot, prims.box_half, prims.box_valid), _hit_boxes, near)
+    rays = camera_rays(width, height, fov, cam_pos.device).reshape(-1, 3).T.contiguous()  # [3, P]
+    cam_rot = quat_to_matrix(cam_quat)
+    tan_y = math.tan(fov / 2)  # the frustum's half-angle tangents (pixel edges, square pixels)
+    tan_x = tan_y * width / height
+    t = torch.full((B, rays.shape[1]), math.inf, device=cam_pos.device)
+    box_r = prims.box_half.norm(dim=-1)
+    mask = _visible(cam_pos, cam_rot, prims.box_center, box_r, prims.box_valid, near, far, tan_x, tan_y)
+    _nearest(t, cam_pos, cam_rot, rays, mask, prims.box_center, prims.box_rot, _hit_boxes, near, prims.box_half)
     if prims.cyl_center.shape[1]:
-        t = torch.minimum(t, _nearest(cam_pos, d, (prims.cyl_center, prims.cyl_rot, prims.cyl_radius,
-                                                   prims.cyl_half_len, prims.cyl_valid), _hit_cylinders, near))
+        cyl_r = torch.hypot(prims.cyl_radius, prims.cyl_half_len)
+        mask = _visible(cam_pos, cam_rot, prims.cyl_center, cyl_r, prims.cyl_valid, near, far, tan_x, tan_y)
+        _nearest(t, cam_pos, cam_rot, rays, mask, prims.cyl_center, prims.cyl_rot, _hit_cylinders, near,
+                 prims.cyl_radius, prims.cyl_half_len)
     t = torch.where(t <= far, t, torch.zeros_like(t))
     return t.reshape(B, height, width)
 
