@@ -78,6 +78,14 @@ def boxes_only(center, rot, half, valid) -> Primitives:
                       torch.zeros(B, 0, dtype=torch.bool, device=dev))
 
 
+def cylinders_only(center, rot, radius, half_len, valid) -> Primitives:
+    """Primitives holding these cylinders and no box."""
+    B, dev = center.shape[0], center.device
+    return Primitives(torch.zeros(B, 0, 3, device=dev), torch.zeros(B, 0, 3, 3, device=dev),
+                      torch.zeros(B, 0, 3, device=dev), torch.zeros(B, 0, dtype=torch.bool, device=dev),
+                      center, rot, radius, half_len, valid)
+
+
 def _padded(rows: list, width: int, fill: list) -> list:
     return [r + [fill] * (width - len(r)) for r in rows]
 
