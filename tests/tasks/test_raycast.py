@@ -12,7 +12,7 @@ from tasks.kinematic.primitives import (GROUND_HALF, Primitives, SceneGeometry, 
                                         quat_to_matrix)
 from tasks.kinematic.raycast import camera_rays, cast_depth, depth_to_camera_mm, render_depth
 from tasks.kinematic.robot_proxies import fetch_link_boxes, robot_primitives
-from tasks.layout import make_layout
+from tasks.layout import approach_pose, make_layout
 from tasks.objects import CATEGORIES
 from tasks.world import shapes
 
@@ -259,10 +259,16 @@ def _episode_of_shape(u, shape: str, skip: int = 0):
 def test_depth_matches_sapien(depth_env, needs_render, case):
     """>= 95% of the head camera's pixels within 2 cm of SAPIEN's depth, robot included (its link
     poses from the SAPIEN robot), at episode starts, with the fridge door / drawer opened through
-    their joints and with the object (tilted) right in front of the camera."""
+    their joints and with the object (tilted) right in front of the camera (each case's change covering >= 40 pixels)."""
     u = depth_env.unwrapped
     shape = "cylinder" if "cylinder" in case else "box"
     depth_env.reset(options={"episodes": [_episode_of_shape(u, shape, skip=3 if "other" in case else 0)]})
+    if "open" in case:  # stand back in front of the receptacle, facing it, so the open part is in view
+        kind = "cabinet" if case == "drawer_open" else "fridge"
+        qpos = u.agent.robot.get_qpos().clone()
+        qpos[0, 0:3] = torch.tensor(approach_pose(u.layouts[0], kind, lateral=0.3, extra=0.9), dtype=torch.float32)
+        u.agent.robot.set_qpos(qpos)
+    before = twin_depth(u)
     if case in ("door_open", "both_open_other_layout"):
         u.fridge.set_qpos(torch.tensor([[1.1]]))
     if case in ("drawer_open", "both_open_other_layout"):
@@ -271,7 +277,10 @@ def test_depth_matches_sapien(depth_env, needs_render, case):
         cam = u._sensors["fetch_head"].camera.global_pose.raw_pose[0]
         fwd = quat_to_matrix(cam[3:])[:, 0]
         q = torch.tensor([0.9, 0.3, 0.2, 0.25])
-        u.obj.set_pose(u.obj.pose.create_from_pq((cam[:3] + 0.6 * fwd)[None], (q / q.norm())[None]))
+        u.obj.set_pose(u.obj.pose.create_from_pq((cam[:3] + 0.25 * fwd)[None], (q / q.norm())[None]))
+    changed = int(((twin_depth(u) - before).abs() > TOLERANCE).sum())
+    if not case.startswith("start"):  # what the case changes is in view
+        assert changed >= 40
     if "open" in case:  # the twin's door / drawer links sit where SAPIEN's do
         g = SceneGeometry.of(u.layouts)
         for (p, R), link in ((g.door_pose(u.fridge.get_qpos()[:, 0]), u.door_link),
@@ -279,7 +288,7 @@ def test_depth_matches_sapien(depth_env, needs_render, case):
             assert torch.allclose(p, link.pose.p, atol=1e-5)
             assert torch.allclose(R, quat_to_matrix(link.pose.q), atol=1e-5)
     frac = agreement(u)
-    print(f"agreement {case}: {frac:.4f}")
+    print(f"agreement {case}: {frac:.4f} ({changed} pixels changed by the case)")
     assert frac >= AGREEMENT
 
 
