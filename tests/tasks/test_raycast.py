@@ -315,3 +315,27 @@ def test_depth_matches_sapien_along_an_oracle_episode(needs_render, env_id, seed
     print(f"agreement {env_id} seed {seed}: min {min(fracs):.4f} over {len(fracs)} frames: "
           f"{[round(f, 4) for f in fracs]}")
     assert min(fracs) >= AGREEMENT
+
+
+def test_the_built_bodies_hold_exactly_the_shape_lists(env):
+    """The SAPIEN bodies scene.py builds carry the boxes of tasks/world/shapes.py, in order, with
+    the same poses and sizes (what the caster reads is what the simulator holds)."""
+    import sapien
+
+    env.reset(seed=4)
+    u = env.unwrapped
+    lay = u.layouts[0]
+
+    def shapes_of(entity) -> list:
+        comp = entity.find_component_by_type(sapien.physx.PhysxRigidBaseComponent)
+        return [(s.local_pose.p, s.local_pose.q, s.half_size) for s in comp.collision_shapes]
+
+    for entity, parts in ((u.static._objs[0], shapes.static_parts(lay)),
+                          (u.door_link._objs[0].entity, shapes.door_parts(lay)),
+                          (u.drawer_link._objs[0].entity, shapes.drawer_parts(lay))):
+        built = shapes_of(entity)
+        assert len(built) == len(parts)
+        for (p, q, half), part in zip(built, parts):
+            assert torch.allclose(torch.tensor(p), torch.tensor(part.center, dtype=torch.float32), atol=1e-6)
+            assert torch.allclose(torch.tensor(q), torch.tensor(part.quat, dtype=torch.float32), atol=1e-6)
+            assert torch.allclose(torch.tensor(half), torch.tensor(part.half, dtype=torch.float32), atol=1e-6)
