@@ -11,21 +11,25 @@ as SAPIEN's position texture gives the background. ManiSkill turns the depth int
 millimetres by truncation (`(z * 1000).to(torch.int16)`), so `render_depth` returns metres in
 whole millimetres truncated the same way (`quantize=False` gives the exact hit depth).
 
-Everything is batched over the B cameras and the H * W pixels; the only Python loop runs over
-chunks of primitives, to bound memory.
+Each primitive is cast only on the image tiles (TILE x TILE pixels) its bounding sphere can reach
+(an oriented-box test against
+the tile's frustum planes, conservative, so the image is the same as without it). Everything is batched over the
+(camera, primitive, tile) triples and their pixels; the only Python loop runs over chunks of
+triples, to bound memory.
 """
 from __future__ import annotations
 
 import math
+from typing import Mapping, Optional
 
 import torch
-
-from typing import Mapping, Optional
 
 from tasks.kinematic.primitives import Primitives, quat_to_matrix
 from tasks.kinematic.robot_proxies import robot_primitives
 
-# elements of the [B, chunk, pixels] working tensors per chunk of primitives
+# the image is cast in square tiles of TILE x TILE pixels, each against the primitives in its view
+TILE = 8
+# elements of the [chunk, 3, pixels of a tile] working tensors
 _CHUNK_ELEMENTS = 1 << 21
 _EPS = 1e-12
 
@@ -44,22 +48,46 @@ def camera_rays(width: int, height: int, fov: float, device="cpu") -> torch.Tens
     return torch.stack([torch.ones_like(uu), -uu, -vv], -1)
 
 
-def _visible(cam_pos, cam_rot, center, radius, valid, near: float, far: float, tan_x: float, tan_y: float):
-    """[B, N] mask of the primitives whose bounding spheres (centre [B, N, 3], radius [B, N]) reach
-    into the camera's view frustum (a conservative cull: what it drops cannot be hit)."""
-    c = (cam_rot.transpose(-1, -2)[:, None] @ (center - cam_pos[:, None])[..., None])[..., 0]  # camera frame
-    x, y, z = c.unbind(-1)
-    return valid & (x + radius >= near) & (x - radius <= far) & \
-        (y.abs() - tan_x * x <= radius * math.sqrt(1 + tan_x ** 2)) & \
-        (z.abs() - tan_y * x <= radius * math.sqrt(1 + tan_y ** 2))
+def _tiles(width: int, height: int, fov: float, device) -> tuple:
+    """The image's rays in TILE x TILE tiles: directions [T, 3, TILE * TILE] (camera frame, the
+    image padded to whole tiles beyond its right and bottom edges) and each tile's bounds
+    [T, 4] = (a0, a1, b0, b1) of a = -y / x (rightwards) and b = -z / x (downwards) over its rays."""
+    hp, wp = -(-height // TILE) * TILE, -(-width // TILE) * TILE
+    f = (height / 2) / math.tan(fov / 2)
+    u = (torch.arange(wp, dtype=torch.float32, device=device) + 0.5 - width / 2) / f
+    v = (torch.arange(hp, dtype=torch.float32, device=device) + 0.5 - height / 2) / f
+    vv, uu = torch.meshgrid(v, u, indexing="ij")
+    grid = torch.stack([torch.ones_like(uu), -uu, -vv], -1)  # [hp, wp, 3]
+    tiles = grid.reshape(hp // TILE, TILE, wp // TILE, TILE, 3).permute(0, 2, 4, 1, 3).reshape(-1, 3, TILE * TILE)
+    a, b = -tiles[:, 1], -tiles[:, 2]
+    return tiles.contiguous(), torch.stack([a.amin(1), a.amax(1), b.amin(1), b.amax(1)], 1)
 
 
-def _local_rays(cam_pos, cam_rot, rays, bi, center, rot) -> tuple:
-    """For K (sub-scene, primitive) pairs: ray origins [K, 3, 1] and directions [K, 3, P] in the
-    primitive's frame (rays [3, P] in the camera frame)."""
+def _visible(cam_pos, cam_rot, center, rot, half, valid, bounds, near: float, far: float) -> torch.Tensor:
+    """[B, N, T] mask of the oriented boxes (centre [B, N, 3], rotation [B, N, 3, 3], half sizes
+    [B, N, 3]) not wholly outside one of each tile's frustum planes (the four planes through the
+    camera that bound the tile's rays, near and far): a conservative cull, what it drops cannot be
+    hit by the tile's rays."""
+    rt = cam_rot.transpose(-1, -2)[:, None]
+    c = (rt @ (center - cam_pos[:, None])[..., None])[..., 0]  # centres in the camera frame
+    axes = (rt @ rot) * half[..., None, :]  # the boxes' half axes (columns) in the camera frame
+    x, y, z = (c[..., i, None] for i in range(3))
+    ax, ay, az = (axes[..., i, :, None] for i in range(3))  # [B, N, 3, 1]
+    a0, a1, b0, b1 = bounds.unbind(1)
+    reach_x = ax.abs().sum(-2)
+
+    def outside(nx, ny_or_nz, comp, dist):  # the box's farthest point along the plane normal < 0
+        return nx * x + dist + ((nx * ax + ny_or_nz * comp).abs().sum(-2)) < 0
+
+    return valid[..., None] & (x + reach_x >= near) & (x - reach_x <= far) & \
+        ~outside(-a0, -1.0, ay, -y) & ~outside(a1, 1.0, ay, y) & ~outside(-b0, -1.0, az, -z) & ~outside(b1, 1.0, az, z)
+
+
+def _local_frames(cam_pos, cam_rot, center, rot) -> tuple:
+    """Per (sub-scene, primitive): the camera's position [B, N, 3] and rotation [B, N, 3, 3] in the
+    primitive's frame, which turn camera-frame rays into the primitive's frame."""
     rt = rot.transpose(-1, -2)  # local from world
-    ol = rt @ (cam_pos[bi] - center)[..., None]
-    return ol, (rt @ cam_rot[bi]) @ rays
+    return (rt @ (cam_pos[:, None] - center)[..., None])[..., 0], rt @ cam_rot[:, None]
 
 
 def _safe(d: torch.Tensor) -> torch.Tensor:
@@ -101,16 +129,19 @@ def _hit_cylinders(ol, dl, radius, half_len, near: float) -> torch.Tensor:
     return best
 
 
-def _nearest(best, cam_pos, cam_rot, rays, mask, center, rot, hit, near: float, *shape) -> None:
-    """Lower best [B, P] to the nearest hit of the primitives where mask [B, N] holds, in chunks of
-    (sub-scene, primitive) pairs."""
-    bi, ni = mask.nonzero(as_tuple=True)
-    step = max(1, _CHUNK_ELEMENTS // (3 * rays.shape[1]))
+def _nearest(best, cam_pos, cam_rot, tiles, mask, center, rot, hit, near: float, *shape) -> None:
+    """Lower best [B * T, TILE * TILE] to the nearest hit of the primitives on the tiles where mask
+    [B, N, T] holds, in chunks of (sub-scene, primitive, tile) triples."""
+    T = tiles.shape[0]
+    pos, turn = _local_frames(cam_pos, cam_rot, center, rot)
+    bi, ni, ti = mask.nonzero(as_tuple=True)
+    step = max(1, _CHUNK_ELEMENTS // (3 * tiles.shape[2]))
     for s in range(0, len(bi), step):
-        b, n = bi[s:s + step], ni[s:s + step]
-        ol, dl = _local_rays(cam_pos, cam_rot, rays, b, center[b, n], rot[b, n])
-        t = hit(ol, dl, *(x[b, n] for x in shape), near)
-        best.scatter_reduce_(0, b[:, None].expand_as(t), t, "amin")
+        b, n, k = bi[s:s + step], ni[s:s + step], ti[s:s + step]
+        m, r = turn[b, n], tiles[k]  # [K, 3, 3], [K, 3, P]
+        dl = m[:, :, 0, None] * r[:, None, 0] + m[:, :, 1, None] * r[:, None, 1] + m[:, :, 2, None] * r[:, None, 2]
+        t = hit(pos[b, n][..., None], dl, *(x[b, n] for x in shape), near)
+        best.scatter_reduce_(0, (b * T + k)[:, None].expand_as(t), t, "amin")
 
 
 def cast_depth(prims: Primitives, cam_pos: torch.Tensor, cam_quat: torch.Tensor, width: int, height: int, fov: float,
@@ -125,21 +156,22 @@ def cast_depth(prims: Primitives, cam_pos: torch.Tensor, cam_quat: torch.Tensor,
                          f"{tuple(cam_pos.shape)} / {tuple(cam_quat.shape)}")
     if not 0.0 < near < far:
         raise ValueError(f"need 0 < near < far, got near={near}, far={far}")
-    rays = camera_rays(width, height, fov, cam_pos.device).reshape(-1, 3).T.contiguous()  # [3, P]
+    camera_rays(width, height, fov)  # checks the image size and fov
+    tiles, bounds = _tiles(width, height, fov, cam_pos.device)
     cam_rot = quat_to_matrix(cam_quat)
-    tan_y = math.tan(fov / 2)  # the frustum's half-angle tangents (pixel edges, square pixels)
-    tan_x = tan_y * width / height
-    t = torch.full((B, rays.shape[1]), math.inf, device=cam_pos.device)
-    box_r = prims.box_half.norm(dim=-1)
-    mask = _visible(cam_pos, cam_rot, prims.box_center, box_r, prims.box_valid, near, far, tan_x, tan_y)
-    _nearest(t, cam_pos, cam_rot, rays, mask, prims.box_center, prims.box_rot, _hit_boxes, near, prims.box_half)
+    T = tiles.shape[0]
+    t = torch.full((B * T, tiles.shape[2]), math.inf, device=cam_pos.device)
+    mask = _visible(cam_pos, cam_rot, prims.box_center, prims.box_rot, prims.box_half, prims.box_valid, bounds, near,
+                    far)
+    _nearest(t, cam_pos, cam_rot, tiles, mask, prims.box_center, prims.box_rot, _hit_boxes, near, prims.box_half)
     if prims.cyl_center.shape[1]:
-        cyl_r = torch.hypot(prims.cyl_radius, prims.cyl_half_len)
-        mask = _visible(cam_pos, cam_rot, prims.cyl_center, cyl_r, prims.cyl_valid, near, far, tan_x, tan_y)
-        _nearest(t, cam_pos, cam_rot, rays, mask, prims.cyl_center, prims.cyl_rot, _hit_cylinders, near,
+        bound = torch.stack([prims.cyl_radius, prims.cyl_radius, prims.cyl_half_len], -1)  # the cylinders' boxes
+        mask = _visible(cam_pos, cam_rot, prims.cyl_center, prims.cyl_rot, bound, prims.cyl_valid, bounds, near, far)
+        _nearest(t, cam_pos, cam_rot, tiles, mask, prims.cyl_center, prims.cyl_rot, _hit_cylinders, near,
                  prims.cyl_radius, prims.cyl_half_len)
-    t = torch.where(t <= far, t, torch.zeros_like(t))
-    return t.reshape(B, height, width)
+    hp, wp = -(-height // TILE) * TILE, -(-width // TILE) * TILE
+    t = t.reshape(B, hp // TILE, wp // TILE, TILE, TILE).permute(0, 1, 3, 2, 4).reshape(B, hp, wp)[:, :height, :width]
+    return torch.where(t <= far, t, torch.zeros_like(t))
 
 
 def render_depth(prims: Primitives, cam_pos: torch.Tensor, cam_quat: torch.Tensor, width: int, height: int,

@@ -339,3 +339,29 @@ def test_the_built_bodies_hold_exactly_the_shape_lists(env):
             assert torch.allclose(torch.tensor(p), torch.tensor(part.center, dtype=torch.float32), atol=1e-6)
             assert torch.allclose(torch.tensor(q), torch.tensor(part.quat, dtype=torch.float32), atol=1e-6)
             assert torch.allclose(torch.tensor(half), torch.tensor(part.half, dtype=torch.float32), atol=1e-6)
+
+
+def test_the_tile_cull_changes_no_pixel():
+    """Random boxes around random cameras, at an image size that is no whole number of tiles:
+    the culled, tiled cast equals a plain slab test of every box on every pixel."""
+    g = torch.Generator().manual_seed(0)
+    B, N, W, H = 6, 80, 13, 11
+    center = torch.randn(B, N, 3, generator=g) * 2.0
+    q = torch.randn(B, N, 4, generator=g)
+    rot = quat_to_matrix(q)
+    half = torch.rand(B, N, 3, generator=g) * 0.6 + 0.02
+    valid = torch.rand(B, N, generator=g) > 0.2
+    cam_q = torch.randn(B, 4, generator=g)
+    cam_q = cam_q / cam_q.norm(dim=1, keepdim=True)
+    cam_p = torch.randn(B, 3, generator=g) * 0.3
+    got = cast_depth(boxes_only(center, rot, half, valid), cam_p, cam_q, W, H, 1.2, 0.05, 6.0)
+    d = torch.einsum("bij,pj->bpi", quat_to_matrix(cam_q), camera_rays(W, H, 1.2).reshape(-1, 3))  # [B, P, 3]
+    o = torch.einsum("bnji,bnj->bni", rot, cam_p[:, None] - center)[:, :, None]  # [B, N, 1, 3]
+    dl = torch.einsum("bnji,bpj->bnpi", rot, d)
+    t1, t2 = (-half[:, :, None] - o) / dl, (half[:, :, None] - o) / dl
+    tmin, tmax = torch.minimum(t1, t2).amax(-1), torch.maximum(t1, t2).amin(-1)
+    hit = (tmin <= tmax) & (tmin >= 0.05) & valid[:, :, None]
+    ref = torch.where(hit, tmin, torch.full_like(tmin, math.inf)).amin(1)
+    ref = torch.where(ref <= 6.0, ref, torch.zeros_like(ref)).reshape(B, H, W)
+    assert (ref > 0).float().mean() > 0.2
+    assert torch.allclose(got, ref, atol=1e-4)
