@@ -27,10 +27,10 @@ def quat_to_matrix(q: torch.Tensor) -> torch.Tensor:
     """Unit quaternions [..., 4] (w, x, y, z) -> rotation matrices [..., 3, 3]."""
     q = q / q.norm(dim=-1, keepdim=True)
     w, x, y, z = q.unbind(-1)
-    return torch.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-                        2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-                        2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1).reshape(q.shape[:-1]
-                                                                                                       + (3, 3))
+    m = torch.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+                     2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+                     2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)
+    return m.reshape(q.shape[:-1] + (3, 3))
 
 
 def yaw_matrix(yaw: torch.Tensor) -> torch.Tensor:
@@ -120,19 +120,24 @@ class SceneGeometry:
                                  torch.tensor(_padded(h, n, [0.0] * 3), **f),
                                  torch.tensor(valid, dtype=torch.bool, device=self.device))
         # moving parts: boxes in their link frames, and each link's frame at joint value 0
-        self.door_local = [torch.tensor(r, **f) for r in zip(*(_part_rows(shapes.door_parts(l)) for l in layouts))]
-        self.drawer_local = [torch.tensor(r, **f) for r in zip(*(_part_rows(shapes.drawer_parts(l)) for l in layouts))]
-        self.door_local[1] = quat_to_matrix(self.door_local[1])
-        self.drawer_local[1] = quat_to_matrix(self.drawer_local[1])
+        self.door_local = self._link_boxes([shapes.door_parts(lay) for lay in layouts])
+        self.drawer_local = self._link_boxes([shapes.drawer_parts(lay) for lay in layouts])
         fr = [shapes.articulation_root(l, "fridge") for l in layouts]
         cb = [shapes.articulation_root(l, "cabinet") for l in layouts]
-        self.fridge_root = (torch.tensor([p for p, _ in fr], **f), quat_to_matrix(torch.tensor([r for _, r in fr], **f)))
-        self.cabinet_root = (torch.tensor([p for p, _ in cb], **f), quat_to_matrix(torch.tensor([r for _, r in cb], **f)))
+        self.fridge_root = (torch.tensor([p for p, _ in fr], **f),
+                            quat_to_matrix(torch.tensor([r for _, r in fr], **f)))
+        self.cabinet_root = (torch.tensor([p for p, _ in cb], **f),
+                             quat_to_matrix(torch.tensor([r for _, r in cb], **f)))
         self.hinge_point = torch.tensor([shapes.door_joint(l)[0] for l in layouts], **f)  # in the fridge root frame
         self.hinge_sign = torch.tensor([float(l.pieces["fridge"].hinge_side) for l in layouts], **f)
         self.cat_is_box = torch.tensor([c.shape == "box" for c in CATEGORIES], dtype=torch.bool, device=self.device)
         self.cat_half = torch.tensor([c.dims if c.shape == "box" else (c.dims[0], c.dims[0], c.dims[1])
                                       for c in CATEGORIES], **f)
+
+    def _link_boxes(self, parts: list) -> tuple:
+        """(centres [B, n, 3], rotations [B, n, 3, 3], half sizes [B, n, 3]) of one link's boxes."""
+        c, q, h = (torch.tensor(r, dtype=torch.float32, device=self.device) for r in zip(*map(_part_rows, parts)))
+        return c, quat_to_matrix(q), h
 
     @classmethod
     def of(cls, layouts: Sequence[Layout], device="cpu") -> "SceneGeometry":
@@ -162,7 +167,7 @@ class SceneGeometry:
         return p0 + r0[..., :, 0] * drawer_pos.float()[:, None], r0
 
     @staticmethod
-    def _place(local: list, pos: torch.Tensor, rot: torch.Tensor) -> tuple:
+    def _place(local: tuple, pos: torch.Tensor, rot: torch.Tensor) -> tuple:
         c, r, h = local
         return pos[:, None] + (rot[:, None] @ c[..., None])[..., 0], rot[:, None] @ r, h
 
@@ -179,8 +184,9 @@ class SceneGeometry:
             obj_pose = obj_pose[:, None]
         K = obj_pose.shape[1] if obj_pose.ndim == 3 else -1
         obj_pose = self._check("obj_pose", obj_pose, (B, K, 7))
-        obj_category = torch.as_tensor(obj_category, device=self.device).long().reshape(B, -1)
-        obj_category = self._check("obj_category", obj_category, (B, K))
+        obj_category = torch.as_tensor(obj_category, device=self.device).long()
+        obj_category = self._check("obj_category", obj_category[:, None] if obj_category.ndim == 1 else obj_category,
+                                   (B, K))
         if ((obj_category < 0) | (obj_category >= len(CATEGORIES))).any():
             raise ValueError(f"obj_category must lie in [0, {len(CATEGORIES)}), got {obj_category.tolist()}")
         dc, dr, dh = self._place(self.door_local, *self.door_pose(door_angle))

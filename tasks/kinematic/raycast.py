@@ -11,11 +11,10 @@ as SAPIEN's position texture gives the background. ManiSkill turns the depth int
 millimetres by truncation (`(z * 1000).to(torch.int16)`), so `render_depth` returns metres in
 whole millimetres truncated the same way (`quantize=False` gives the exact hit depth).
 
-Each primitive is cast only on the image tiles (TILE x TILE pixels) its bounding sphere can reach
-(an oriented-box test against
-the tile's frustum planes, conservative, so the image is the same as without it). Everything is batched over the
-(camera, primitive, tile) triples and their pixels; the only Python loop runs over chunks of
-triples, to bound memory.
+Each primitive is cast only on the image tiles (TILE x TILE pixels) it can reach: its oriented
+box (a cylinder's bounding box) tested against each tile's frustum planes, a conservative cull,
+so the image is the same as without it. Everything is batched over the (camera, primitive, tile)
+triples and their pixels; the only Python loop runs over chunks of triples, to bound memory.
 """
 from __future__ import annotations
 
@@ -26,12 +25,23 @@ import torch
 
 from tasks.kinematic.primitives import Primitives, quat_to_matrix
 from tasks.kinematic.robot_proxies import robot_primitives
+from tasks.observations import depth_mm_to_m
 
 # the image is cast in square tiles of TILE x TILE pixels, each against the primitives in its view
 TILE = 8
 # elements of the [chunk, 3, pixels of a tile] working tensors
 _CHUNK_ELEMENTS = 1 << 21
 _EPS = 1e-12
+
+
+def _ray_grid(cols: int, rows: int, width: int, height: int, fov: float, device) -> torch.Tensor:
+    """Rays [rows, cols, 3] of the first rows x cols pixels of a width x height image (more than
+    the image's own where rows > height or cols > width: the grid runs on past its edges)."""
+    f = (height / 2) / math.tan(fov / 2)
+    u = (torch.arange(cols, dtype=torch.float32, device=device) + 0.5 - width / 2) / f
+    v = (torch.arange(rows, dtype=torch.float32, device=device) + 0.5 - height / 2) / f
+    vv, uu = torch.meshgrid(v, u, indexing="ij")
+    return torch.stack([torch.ones_like(uu), -uu, -vv], -1)
 
 
 def camera_rays(width: int, height: int, fov: float, device="cpu") -> torch.Tensor:
@@ -41,11 +51,7 @@ def camera_rays(width: int, height: int, fov: float, device="cpu") -> torch.Tens
         raise ValueError(f"image size must be positive, got {width} x {height}")
     if not 0.0 < fov < math.pi:
         raise ValueError(f"fov must lie in (0, pi) rad, got {fov}")
-    f = (height / 2) / math.tan(fov / 2)
-    u = (torch.arange(width, dtype=torch.float32, device=device) + 0.5 - width / 2) / f
-    v = (torch.arange(height, dtype=torch.float32, device=device) + 0.5 - height / 2) / f
-    vv, uu = torch.meshgrid(v, u, indexing="ij")
-    return torch.stack([torch.ones_like(uu), -uu, -vv], -1)
+    return _ray_grid(width, height, width, height, fov, device)
 
 
 def _tiles(width: int, height: int, fov: float, device) -> tuple:
@@ -53,11 +59,7 @@ def _tiles(width: int, height: int, fov: float, device) -> tuple:
     image padded to whole tiles beyond its right and bottom edges) and each tile's bounds
     [T, 4] = (a0, a1, b0, b1) of a = -y / x (rightwards) and b = -z / x (downwards) over its rays."""
     hp, wp = -(-height // TILE) * TILE, -(-width // TILE) * TILE
-    f = (height / 2) / math.tan(fov / 2)
-    u = (torch.arange(wp, dtype=torch.float32, device=device) + 0.5 - width / 2) / f
-    v = (torch.arange(hp, dtype=torch.float32, device=device) + 0.5 - height / 2) / f
-    vv, uu = torch.meshgrid(v, u, indexing="ij")
-    grid = torch.stack([torch.ones_like(uu), -uu, -vv], -1)  # [hp, wp, 3]
+    grid = _ray_grid(wp, hp, width, height, fov, device)
     tiles = grid.reshape(hp // TILE, TILE, wp // TILE, TILE, 3).permute(0, 2, 4, 1, 3).reshape(-1, 3, TILE * TILE)
     a, b = -tiles[:, 1], -tiles[:, 2]
     return tiles.contiguous(), torch.stack([a.amin(1), a.amax(1), b.amin(1), b.amax(1)], 1)
@@ -185,10 +187,10 @@ def render_depth(prims: Primitives, cam_pos: torch.Tensor, cam_quat: torch.Tenso
     if robot_link_poses is not None:
         prims = prims.cat(robot_primitives(robot_link_poses))
     depth = cast_depth(prims, cam_pos, cam_quat, width, height, fov, near, far)
-    return depth_to_camera_mm(depth).float() / 1000.0 if quantize else depth
+    return depth_mm_to_m(depth_to_camera_mm(depth)) if quantize else depth
 
 
 def depth_to_camera_mm(depth: torch.Tensor) -> torch.Tensor:
     """Depth in metres -> the int16 millimetres of ManiSkill's depth observation (truncated toward
-    zero, as its `(position * 1000).to(torch.int16)`)."""
+    zero, as its `(position * 1000).to(torch.int16)`; exact up to 32.767 m, beyond the world's far)."""
     return (depth * 1000.0).to(torch.int16)

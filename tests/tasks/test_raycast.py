@@ -124,7 +124,8 @@ def test_a_rotated_camera_sees_the_rotated_scene_alike():
         if turn:
             c = (R @ c[0].T).T[None]
             qs = qmul(q.expand(2, 4), qs[0])[None]
-        return boxes_only(c, quat_to_matrix(qs), torch.tensor([[s[1] for s in scene]]), torch.ones(1, 2, dtype=torch.bool))
+        return boxes_only(c, quat_to_matrix(qs), torch.tensor([[s[1] for s in scene]]),
+                          torch.ones(1, 2, dtype=torch.bool))
 
     a = cast(prims(False), size=9)
     b = cast(prims(True), q=tuple(q.tolist()), size=9)
@@ -259,7 +260,8 @@ def _episode_of_shape(u, shape: str, skip: int = 0):
 def test_depth_matches_sapien(depth_env, needs_render, case):
     """>= 95% of the head camera's pixels within 2 cm of SAPIEN's depth, robot included (its link
     poses from the SAPIEN robot), at episode starts, with the fridge door / drawer opened through
-    their joints and with the object (tilted) right in front of the camera (each case's change covering >= 40 pixels)."""
+    their joints and with the object (tilted) right in front of the camera (each case's change
+    covering >= 40 pixels)."""
     u = depth_env.unwrapped
     shape = "cylinder" if "cylinder" in case else "box"
     depth_env.reset(options={"episodes": [_episode_of_shape(u, shape, skip=3 if "other" in case else 0)]})
@@ -293,7 +295,8 @@ def test_depth_matches_sapien(depth_env, needs_render, case):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("env_id,seed", [("FetchPick-v0", 3), ("FetchOpenFridge-v0", 1), ("FetchOpenCabinet-v0", 2)])
+@pytest.mark.parametrize("env_id,seed", [("FetchPick-v0", 3), ("FetchOpenFridge-v0", 1),
+                                         ("FetchOpenCabinet-v0", 2)])
 def test_depth_matches_sapien_along_an_oracle_episode(needs_render, env_id, seed):
     """Every 25th step of an oracle episode (the arm reaching, grasping and in view) and its last."""
     from tasks.scripted import make_oracle
