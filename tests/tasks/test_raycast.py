@@ -11,7 +11,7 @@ import torch
 from tasks.kinematic.primitives import (GROUND_HALF, Primitives, SceneGeometry, boxes_only, cylinders_only,
                                         quat_to_matrix)
 from tasks.kinematic.raycast import camera_rays, cast_depth, depth_to_camera_mm, render_depth
-from tasks.kinematic.robot_proxies import fetch_link_boxes, robot_primitives
+from tasks.kinematic.robot_proxies import _slabs, fetch_link_proxies, robot_primitives
 from tasks.layout import approach_pose, make_layout
 from tasks.objects import CATEGORIES
 from tasks.world import shapes
@@ -208,14 +208,30 @@ def test_scene_geometry_holds_every_shape_of_the_built_bodies():
 
 
 def test_robot_proxies_cover_the_fetch_links_but_the_head():
-    boxes = fetch_link_boxes()
-    assert {"gripper_link", "wrist_roll_link", "forearm_roll_link", "base_link"} <= set(boxes)
-    assert not {"head_pan_link", "head_tilt_link"} & set(boxes)
-    c, h = boxes["gripper_link"]
-    assert c.shape == h.shape and c.shape[1] == 3 and (h > 0).all()
+    proxies = fetch_link_proxies()
+    assert {"gripper_link", "wrist_roll_link", "forearm_roll_link", "base_link"} <= set(proxies)
+    assert not {"head_pan_link", "head_tilt_link"} & set(proxies)
+    g = proxies["gripper_link"]
+    assert g.box_center.shape == g.box_half.shape and len(g.box_center) + len(g.cyl_center) == 4
+    assert (g.box_half > 0).all()
     pose = torch.tensor([[1.0, 2.0, 0.5, 1.0, 0.0, 0.0, 0.0]])
     p = robot_primitives({"gripper_link": pose})
-    assert torch.allclose(p.box_center[0], torch.tensor(c, dtype=torch.float32) + pose[0, :3], atol=1e-6)
+    assert torch.allclose(p.box_center[0], torch.tensor(g.box_center, dtype=torch.float32) + pose[0, :3], atol=1e-6)
+
+
+def test_a_slab_is_bounded_by_a_box_or_a_cylinder_whichever_is_tighter():
+    g = torch.Generator().manual_seed(0)
+    angle = torch.rand(4000, generator=g) * 2 * math.pi
+    rod = torch.stack([torch.rand(4000, generator=g) * 0.4, 0.05 * torch.cos(angle), 0.05 * torch.sin(angle)], 1)
+    p = _slabs(rod.double().numpy(), 2)  # a round rod along x: two cylinders of radius 0.05 along x
+    assert len(p.box_center) == 0 and len(p.cyl_center) == 2
+    assert p.cyl_radius == pytest.approx([0.05, 0.05], abs=1e-6)
+    assert p.cyl_half_len == pytest.approx([0.1, 0.1], abs=1e-3)
+    assert p.cyl_rot[0] @ [0.0, 0.0, 1.0] == pytest.approx([1.0, 0.0, 0.0])  # the cylinders' axis is x
+    slab = torch.rand(4000, 3, generator=g) * torch.tensor([0.1, 0.4, 0.2])  # a box, longest along y
+    p = _slabs(slab.double().numpy(), 3)
+    assert len(p.cyl_center) == 0 and len(p.box_center) == 3
+    assert p.box_half[:, 1] == pytest.approx([0.4 / 6] * 3, abs=1e-3)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -232,7 +248,7 @@ def twin_depth(u) -> torch.Tensor:
     prims = g.primitives(u.fridge.get_qpos()[:, 0], u.cabinet.get_qpos()[:, 0], u.obj.pose.raw_pose,
                          torch.tensor(u.categories))
     cam = u._sensors["fetch_head"].camera.global_pose.raw_pose
-    links = {n: u.agent.robot.links_map[n].pose.raw_pose for n in fetch_link_boxes()}
+    links = {n: u.agent.robot.links_map[n].pose.raw_pose for n in fetch_link_proxies()}
     return render_depth(prims, cam[:, :3], cam[:, 3:], robot_link_poses=links, **HEAD)
 
 
