@@ -14,6 +14,7 @@ from tasks.kinematic.raycast import camera_rays, cast_depth, depth_to_camera_mm,
 from tasks.kinematic.robot_proxies import _slabs, fetch_link_proxies, robot_primitives
 from tasks.layout import approach_pose, make_layout
 from tasks.objects import CATEGORIES
+from tasks.observations import depth_mm_to_m
 from tasks.world import shapes
 
 # a 5 x 5 camera with a 90 degree field of view: f = 2.5 px, so the pixel centres' rays have
@@ -207,6 +208,20 @@ def test_scene_geometry_holds_every_shape_of_the_built_bodies():
                           atol=1e-5)
 
 
+def test_several_objects_per_sub_scene():
+    """[B, K] objects (the Category Pick distractors): each a box or a cylinder slot by category."""
+    g = SceneGeometry.of([make_layout(0), make_layout(1)])
+    pose = torch.tensor([[[1.0, 0.0, 0.5, 1, 0, 0, 0], [2.0, 0.0, 0.5, 1, 0, 0, 0], [3.0, 0.0, 0.5, 1, 0, 0, 0]]] * 2)
+    cats = torch.tensor([[0, 10, 11], [12, 1, 2]])
+    p = g.primitives(torch.zeros(2), torch.zeros(2), pose, cats)
+    assert p.cyl_center.shape == (2, 3, 3)
+    assert p.cyl_valid.tolist() == [[False, True, True], [True, False, False]]
+    assert p.box_valid[:, -3:].tolist() == [[True, False, False], [False, True, True]]
+    assert torch.equal(p.cyl_center[0, 1], pose[0, 1, :3])
+    with pytest.raises(ValueError, match=r"obj_category has shape \(2, 2\), expected \(2, 3\)"):
+        g.primitives(torch.zeros(2), torch.zeros(2), pose, cats[:, :2])
+
+
 def test_robot_proxies_cover_the_fetch_links_but_the_head():
     proxies = fetch_link_proxies()
     assert {"gripper_link", "wrist_roll_link", "forearm_roll_link", "base_link"} <= set(proxies)
@@ -252,10 +267,12 @@ def twin_depth(u) -> torch.Tensor:
     return render_depth(prims, cam[:, :3], cam[:, 3:], robot_link_poses=links, **HEAD)
 
 
-def agreement(u, raw=None) -> float:
+def agreement(u, raw=None, exact: bool = False) -> float:
+    """Share of pixels within TOLERANCE of SAPIEN's depth (exact: equal to the millimetre)."""
     raw = u._get_obs_sensor_data() if raw is None else raw
-    sapien_depth = raw["fetch_head"]["depth"][..., 0].float() / 1000.0
-    return ((twin_depth(u) - sapien_depth).abs() <= TOLERANCE).float().mean().item()
+    sapien_depth = depth_mm_to_m(raw["fetch_head"]["depth"][..., 0])
+    err = (twin_depth(u) - sapien_depth).abs()
+    return (err == 0 if exact else err <= TOLERANCE).float().mean().item()
 
 
 @pytest.fixture(scope="module")
@@ -305,9 +322,13 @@ def test_depth_matches_sapien(depth_env, needs_render, case):
                              (g.drawer_pose(u.cabinet.get_qpos()[:, 0]), u.drawer_link)):
             assert torch.allclose(p, link.pose.p, atol=1e-5)
             assert torch.allclose(R, quat_to_matrix(link.pose.q), atol=1e-5)
-    frac = agreement(u)
-    print(f"agreement {case}: {frac:.4f} ({changed} pixels changed by the case)")
+    raw = u._get_obs_sensor_data()
+    frac, exact = agreement(u, raw), agreement(u, raw, exact=True)
+    print(f"agreement {case}: {frac:.4f} within 2 cm, {exact:.4f} to the millimetre ({changed} pixels changed "
+          "by the case)")
     assert frac >= AGREEMENT
+    if case.startswith("start"):  # no robot in view: the same millimetres (truncated as the camera does)
+        assert exact >= 0.99
 
 
 @pytest.mark.slow
