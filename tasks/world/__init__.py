@@ -5,7 +5,8 @@ episodes, kwargs, observations and info.
 Modules: env (construction, scene loading, resets), actions (the action), grasp (the suction grasp
 and the handle drives), progress (the step's events, the world-state record and the specs'
 evaluation of it), state_obs (the observation), episode_lists (the fixed episode lists), scene
-(the bodies), state (batched state reads), robot (the fetch_suction agent and its controllers).
+(the bodies), shapes (the bodies' box shapes, for scene and the kinematic twin), state (batched
+state reads), robot (the fetch_suction agent and its controllers).
 """
 from tasks.catalog import CAMERA_MODES, STATE_DIM, TARGET_FRAMES, WORLD_OBS_MODES as OBS_MODES
 from tasks.world.env import CONTROL_FREQ, SIM_FREQ, FetchHomeEnv
