@@ -52,6 +52,8 @@ class Joint:
     origin_p: np.ndarray  # [3] in the parent link's frame
     origin_r: np.ndarray  # [3, 3]
     axis: np.ndarray  # [3] in the joint (child) frame
+    lower: float = -math.inf  # joint limits (continuous joints: none)
+    upper: float = math.inf
 
 
 def parse_urdf(path) -> dict:
@@ -65,8 +67,13 @@ def parse_urdf(path) -> dict:
         ax = j.find("axis")
         axis = [float(v) for v in (ax.get("xyz").split() if ax is not None else "1 0 0".split())]
         child = j.find("child").get("link")
+        lim = j.find("limit")
+        lo, hi = -math.inf, math.inf
+        if j.get("type") in ("revolute", "prismatic") and lim is not None:
+            lo, hi = float(lim.get("lower", "-inf")), float(lim.get("upper", "inf"))
         joints[child] = Joint(j.get("name"), j.get("type"), j.find("parent").get("link"), child,
-                              np.array(xyz), _rpy_matrix(*rpy), np.array(axis) / max(np.linalg.norm(axis), 1e-12))
+                              np.array(xyz), _rpy_matrix(*rpy), np.array(axis) / max(np.linalg.norm(axis), 1e-12),
+                              lo, hi)
     return joints
 
 
@@ -94,6 +101,11 @@ class FetchKinematics:
         self.joints = parse_urdf(urdf or fetch_urdf_path())
         self.qindex = {n: i for i, n in enumerate(ACTIVE_JOINTS)}
         self._chains = {}
+
+    def qlimits(self) -> torch.Tensor:
+        """[15, 2] lower / upper limits of ACTIVE_JOINTS (inf for continuous joints), as SAPIEN's get_qlimits."""
+        by_name = {j.name: j for j in self.joints.values()}
+        return torch.tensor([[by_name[n].lower, by_name[n].upper] for n in ACTIVE_JOINTS], dtype=torch.float32)
 
     def chain(self, link: str) -> list:
         """The joints from the root to `link`, root first."""

@@ -23,7 +23,7 @@ from mani_skill.utils.structs.base import BaseStruct
 from mani_skill.utils.structs.types import GPUMemoryConfig, SimConfig
 
 from tasks import episodes, layout
-from tasks.catalog import ACTION_DIM, RECEPTACLE_IDS, WORLD_OBS_MODES as OBS_MODES
+from tasks.catalog import ACTION_DIM, WORLD_OBS_MODES as OBS_MODES
 from tasks.catalog import RELEASE_RULES, TARGET_FRAMES  # noqa: F401  (read here as the world's rules)
 from tasks.objects import CATEGORIES
 from tasks.registry import TASK_SPECS
@@ -334,56 +334,14 @@ class FetchHomeEnv(SuctionActions, TaskProgress, StateObservation, EpisodeLists,
             self.obj_start[env_idx] = obj_p
             self.goal_pos[env_idx] = goal
             self.base_start[env_idx] = spawn
-            self.receptacle[env_idx] = torch.tensor([RECEPTACLE_IDS.get(e["obj_receptacle"], 0) for e in eps])
-            for name in ("holding_obj", "holding_fridge", "holding_drawer", "picked", "placed", "grasp_event",
-                         "place_event", "release_event", "first_pick", "first_place"):
-                getattr(self, name)[env_idx] = False
-            self.stage_steps[env_idx] = 0
-            self.max_force[env_idx] = 0.0
-            self.opened[env_idx] = torch.tensor([e["kind"] not in ("closed_fridge", "closed_cabinet") for e in eps])
-            # task-specific start state (e.g. object held)
-            for k, spec in enumerate(self.unique_specs):
-                sel = [j for j, i in enumerate(idx) if self._task_of_env[i] == k]
-                if sel:
-                    self._task_start_state(spec, env_idx[sel], [eps[j] for j in sel])
+            self._reset_episode_flags(env_idx, idx, eps)
         if self.gpu_sim_enabled:  # apply the new state and refresh link poses (no physics step)
             self.scene._gpu_apply_all()
             self.scene.px.gpu_update_articulation_kinematics()
             self.scene._gpu_fetch_all()
         self.agent.controller.reset()
         self._invalidate()
-        self.prev_ee[env_idx] = self.ee_pos[env_idx]
-        for n, dist in self._distance_fns.items():  # each distance once, as in _update_progress
-            cur = dist(self)
-            if n not in self.dist_prev:
-                self.dist_prev[n], self.dist_delta[n] = cur.clone(), torch.zeros_like(cur)
-            self.dist_prev[n][env_idx] = cur[env_idx]
-            self.dist_delta[n][env_idx] = 0.0
-        self.open_seen[env_idx] = self.receptacle_open()[env_idx]
-        self.handle_grasped[env_idx] = self._holding_handle()[env_idx]
-        self.first_open[env_idx] = False
-        self.first_handle_grasp[env_idx] = False
-        record = self._fill_record()
-        self.stage[env_idx] = self._plan_stage(record)[env_idx]
-        record.stage, record.stage_steps = self.stage, self.stage_steps
-
-    def _task_start_state(self, spec, env_idx, eps) -> None:
-        """What a task's episodes start with beyond the episode's poses (its spec says which)."""
-        if spec.starts_holding:
-            self._start_holding(env_idx, [e["spawn"] for e in eps])
-        if spec.start_receptacle is not None:
-            self.receptacle[env_idx] = RECEPTACLE_IDS[spec.start_receptacle]
-            self.opened[env_idx] = False
-
-    def _object_start(self, i, ep):
-        lay = self.layouts[i]
-        return episodes.object_world(lay, ep["obj_receptacle"], ep["obj_local"], self.categories[i],
-                                     ep["drawer_qpos"])[:2] + \
-            [lay.surface_z(ep["obj_receptacle"]) + CATEGORIES[self.categories[i]].half_height + 0.002]
-
-    def _goal_world(self, i, ep):
-        lay = self.layouts[i]
-        return episodes.object_world(lay, ep["goal_receptacle"], ep["goal_local"], self.categories[i])
+        self._start_episode_progress(env_idx)
 
     def velocity_reset_targets(self):
         """(dynamic actors, articulations) whose velocities a reset zeroes: the merged views, plus

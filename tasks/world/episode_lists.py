@@ -8,6 +8,9 @@ from typing import Optional
 
 import numpy as np
 
+from tasks import episodes
+from tasks.objects import CATEGORIES
+
 
 class EpisodeLists:
     """Episode lists of FetchHomeEnv (see the module docstring)."""
@@ -59,6 +62,17 @@ class EpisodeLists:
                                  f"{len(eps)} {self.split} episodes of difficulty {self.difficulty}")
             out.append(eps[i])
         return out
+
+    def _object_start(self, i, ep):
+        """The object's start position in sub-env i (2 mm above its receptacle's surface)."""
+        lay = self.layouts[i]
+        return episodes.object_world(lay, ep["obj_receptacle"], ep["obj_local"], self.categories[i],
+                                     ep["drawer_qpos"])[:2] + \
+            [lay.surface_z(ep["obj_receptacle"]) + CATEGORIES[self.categories[i]].half_height + 0.002]
+
+    def _goal_world(self, i, ep):
+        lay = self.layouts[i]
+        return episodes.object_world(lay, ep["goal_receptacle"], ep["goal_local"], self.categories[i])
 
     def _listed_episode_seed(self, env: int, ep: dict) -> int:
         return zlib.crc32(f"{self.split}/{self._spec_of(env).name}/{ep['id']}".encode()) % 2**31

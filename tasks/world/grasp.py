@@ -72,12 +72,7 @@ class SuctionGrasp:
         obj_p = obj_pose.p
         mask = torch.zeros(self.num_envs, dtype=torch.bool, device=dev)
         mask[env_idx] = True
-
-        def setter(m):
-            self.obj.set_pose(obj_pose)
-            self.obj.set_linear_velocity(torch.zeros(b, 3, device=dev))
-            self.obj.set_angular_velocity(torch.zeros(b, 3, device=dev))
-        self._set_masked(mask, setter)
+        self._set_object_pose(mask, obj_pose)
         hp, hq = self.hold_offset.p.clone(), self.hold_offset.q.clone()
         hp[env_idx], hq[env_idx] = off.p, off.q
         self.hold_offset = Pose.create_from_pq(hp, hq)
@@ -85,6 +80,16 @@ class SuctionGrasp:
         self.picked[env_idx] = True
         self.obj_start[env_idx] = obj_p
         self._invalidate()
+
+    def _set_object_pose(self, mask: torch.Tensor, pose: Pose) -> None:
+        """Put the object of the sub-envs in `mask` at `pose` (one row per sub-env of mask), at rest."""
+        b, dev = pose.p.shape[0], self.device
+
+        def setter(m):
+            self.obj.set_pose(pose)
+            self.obj.set_linear_velocity(torch.zeros(b, 3, device=dev))
+            self.obj.set_angular_velocity(torch.zeros(b, 3, device=dev))
+        self._set_masked(mask, setter)
 
     def holding_anything(self) -> torch.Tensor:
         """The ee holds the object or a handle (the state's holding sensor, state[:, 6])."""
@@ -170,7 +175,7 @@ class SuctionGrasp:
         new_d = free & ~new_obj & ~new_f & (d_d < GRASP_DIST)
         self.grasp_event = new_obj
         if self._may_apply(new_obj):
-            off = self.agent.tcp.pose.inv() * self.obj.pose
+            off = self.ee_pose().inv() * self.obj_pose()
             self.hold_offset = Pose.create_from_pq(torch.where(new_obj[:, None], off.p, self.hold_offset.p),
                                                    torch.where(new_obj[:, None], off.q, self.hold_offset.q))
         self.holding_obj = self.holding_obj | new_obj
@@ -202,7 +207,7 @@ class SuctionGrasp:
 
     def _follow_held_object(self) -> None:
         """The held object follows the ee kinematically (its grasp-time offset), velocities zeroed."""
-        tgt = self.agent.tcp.pose * self.hold_offset
+        tgt = self.ee_pose() * self.hold_offset
 
         def setter(m):
             if self.gpu_sim_enabled:

@@ -7,6 +7,7 @@ from typing import Any
 
 import torch
 
+from tasks.catalog import RECEPTACLE_IDS
 from tasks.task_specs import ee_at_rest
 from tasks.world.grasp import GRASP_DIST
 from tasks.world.state import FRIDGE
@@ -39,8 +40,7 @@ class TaskProgress:
         self.first_place = self.place_event & ~self.placed
         self.placed |= self.place_event
         if self.force_threshold is not None:
-            f = self.agent.robot.get_net_contact_forces(self._force_links)
-            self.max_force = torch.linalg.norm(f, dim=-1).max(dim=1).values
+            self.max_force = self._contact_force_max()
         # each distance once per step: specs share names (ee_obj, ee_rest, ...), and a second
         # update in the same step would see prev == cur and zero the delta
         for n, dist in self._distance_fns.items():
@@ -59,6 +59,48 @@ class TaskProgress:
         self.stage = new_stage
         record.stage, record.stage_steps = self.stage, self.stage_steps
 
+    def _reset_episode_flags(self, env_idx: torch.Tensor, idx: list, eps: list) -> None:
+        """The episode's grasp, events and progress flags of the sub-envs env_idx (idx: the same
+        as a list, eps: their episodes) at its start, then each task's own start state."""
+        self.receptacle[env_idx] = torch.tensor([RECEPTACLE_IDS.get(e["obj_receptacle"], 0) for e in eps])
+        for name in ("holding_obj", "holding_fridge", "holding_drawer", "picked", "placed", "grasp_event",
+                     "place_event", "release_event", "first_pick", "first_place"):
+            getattr(self, name)[env_idx] = False
+        self.stage_steps[env_idx] = 0
+        self.max_force[env_idx] = 0.0
+        self.opened[env_idx] = torch.tensor([e["kind"] not in ("closed_fridge", "closed_cabinet") for e in eps])
+        # task-specific start state (e.g. object held)
+        for k, spec in enumerate(self.unique_specs):
+            sel = [j for j, i in enumerate(idx) if self._task_of_env[i] == k]
+            if sel:
+                self._task_start_state(spec, env_idx[sel], [eps[j] for j in sel])
+
+    def _task_start_state(self, spec, env_idx, eps) -> None:
+        """What a task's episodes start with beyond the episode's poses (its spec says which)."""
+        if spec.starts_holding:
+            self._start_holding(env_idx, [e["spawn"] for e in eps])
+        if spec.start_receptacle is not None:
+            self.receptacle[env_idx] = RECEPTACLE_IDS[spec.start_receptacle]
+            self.opened[env_idx] = False
+
+    def _start_episode_progress(self, env_idx: torch.Tensor) -> None:
+        """With the sub-envs env_idx at their start state: the last ee position, the distances, the
+        seen-open / handle flags, the record and the plan stage of their first step."""
+        self.prev_ee[env_idx] = self.ee_pos[env_idx]
+        for n, dist in self._distance_fns.items():  # each distance once, as in _update_progress
+            cur = dist(self)
+            if n not in self.dist_prev:
+                self.dist_prev[n], self.dist_delta[n] = cur.clone(), torch.zeros_like(cur)
+            self.dist_prev[n][env_idx] = cur[env_idx]
+            self.dist_delta[n][env_idx] = 0.0
+        self.open_seen[env_idx] = self.receptacle_open()[env_idx]
+        self.handle_grasped[env_idx] = self._holding_handle()[env_idx]
+        self.first_open[env_idx] = False
+        self.first_handle_grasp[env_idx] = False
+        record = self._fill_record()
+        self.stage[env_idx] = self._plan_stage(record)[env_idx]
+        record.stage, record.stage_steps = self.stage, self.stage_steps
+
     def _holding_handle(self) -> torch.Tensor:
         """The ee holds the handle of the object's receptacle (the drawer's for open surfaces)."""
         return torch.where(self.receptacle == FRIDGE, self.holding_fridge, self.holding_drawer)
@@ -75,6 +117,11 @@ class TaskProgress:
             obj_speed=torch.linalg.norm(self.obj_vel, dim=1), delta=self.dist_delta, stage=self.stage,
             stage_steps=self.stage_steps, open_reward=self.open_reward)
         return self.record
+
+    def _contact_force_max(self) -> torch.Tensor:
+        """[B] the largest net contact force on a robot link other than the wheels (N)."""
+        f = self.agent.robot.get_net_contact_forces(self._force_links)
+        return torch.linalg.norm(f, dim=-1).max(dim=1).values
 
     @property
     def _force_links(self):

@@ -24,26 +24,21 @@ def material(rgba) -> sapien.render.RenderMaterial:
     return sapien.render.RenderMaterial(base_color=list(rgba))
 
 
-def build_static(scene, i: int, lay: Layout):
-    """Walls, furniture, the cabinet and fridge carcasses of sub-scene i: one static actor."""
-    b = scene.create_actor_builder()
-    b.set_scene_idxs([i])
-    b.initial_pose = sapien.Pose()  # shapes carry their own poses (room frame at the origin)
-    W, D, T, H = lay.width, lay.depth, WALL_THICK, WALL_HEIGHT
-    wall_col = material((0.8, 0.78, 0.72, 1))
-    for cx, cy, hx, hy in ((0, D / 2 + T / 2, W / 2 + T, T / 2), (0, -D / 2 - T / 2, W / 2 + T, T / 2),
-                           (W / 2 + T / 2, 0, T / 2, D / 2), (-W / 2 - T / 2, 0, T / 2, D / 2)):
-        pose = sapien.Pose([cx, cy, H / 2])
-        b.add_box_collision(pose, [hx, hy, H / 2])
-        b.add_box_visual(pose, [hx, hy, H / 2], material=wall_col)
+WALL_RGBA = (0.8, 0.78, 0.72, 1)
 
-    def box(piece, center, half, rgba, visual=True):
-        q = quat_yaw(piece.yaw)
+
+def static_boxes(lay: Layout) -> list:
+    """The boxes of a layout's static actor (walls, furniture, the cabinet and fridge carcasses),
+    each (centre [x, y, z] in the world, yaw or None for the axis-aligned walls, half sizes, rgba).
+    build_static builds them; the kinematic twin (tasks/kinematic/) collides the arm with them."""
+    W, D, T, H = lay.width, lay.depth, WALL_THICK, WALL_HEIGHT
+    out = [([cx, cy, H / 2], None, [hx, hy, H / 2], WALL_RGBA)
+           for cx, cy, hx, hy in ((0, D / 2 + T / 2, W / 2 + T, T / 2), (0, -D / 2 - T / 2, W / 2 + T, T / 2),
+                                  (W / 2 + T / 2, 0, T / 2, D / 2), (-W / 2 - T / 2, 0, T / 2, D / 2))]
+
+    def box(piece, center, half, rgba):
         c = piece.to_world(np.array(center, dtype=np.float64))
-        pose = sapien.Pose([float(c[0]), float(c[1]), float(center[2])], q)
-        b.add_box_collision(pose, half)
-        if visual:
-            b.add_box_visual(pose, half, material=material(rgba))
+        out.append(([float(c[0]), float(c[1]), float(center[2])], piece.yaw, half, rgba))
 
     for kind, rgba in (("counter", (0.55, 0.45, 0.35, 1)), ("table", (0.45, 0.3, 0.2, 1)),
                        ("side_table", (0.35, 0.45, 0.55, 1)), ("bin", (0.3, 0.3, 0.3, 1)),
@@ -72,6 +67,19 @@ def build_static(scene, i: int, lay: Layout):
     box(p, [0, 0, h - t / 2], [d / 2, w / 2, t / 2], col)
     box(p, [0, 0, 0.1], [d / 2, w / 2, 0.1], col)
     box(p, [0, 0, FRIDGE_SHELF_Z - 0.015], [d / 2 - t, w / 2 - t, 0.015], (0.8, 0.85, 0.9, 1))
+    return out
+
+
+def build_static(scene, i: int, lay: Layout):
+    """Walls, furniture, the cabinet and fridge carcasses of sub-scene i (static_boxes): one static actor."""
+    b = scene.create_actor_builder()
+    b.set_scene_idxs([i])
+    b.initial_pose = sapien.Pose()  # shapes carry their own poses (room frame at the origin)
+    wall_col = material(WALL_RGBA)
+    for center, yaw, half, rgba in static_boxes(lay):
+        pose = sapien.Pose(center) if yaw is None else sapien.Pose(center, quat_yaw(yaw))
+        b.add_box_collision(pose, half)
+        b.add_box_visual(pose, half, material=wall_col if yaw is None else material(rgba))
     return b.build_static(name=f"static_{i}")
 
 

@@ -29,9 +29,17 @@ class StateReads:
         for k in keys:
             self._snap.pop(k, None)
 
+    def ee_pose(self):
+        """The ee (tcp, gripper_link) pose [B] (a ManiSkill Pose); the one read of it from the simulator."""
+        return self.agent.tcp.pose
+
+    def obj_pose(self):
+        """The target object's pose [B] (a ManiSkill Pose); the one read of it from the simulator."""
+        return self.obj.pose
+
     @property
     def ee_pos(self) -> torch.Tensor:
-        return self._cached("ee", lambda: self.agent.tcp.pose.p)
+        return self._cached("ee", lambda: self.ee_pose().p)
 
     @property
     def robot_qpos(self) -> torch.Tensor:
@@ -43,7 +51,7 @@ class StateReads:
 
     @property
     def obj_pos(self) -> torch.Tensor:
-        return self._cached("obj", lambda: self.obj.pose.p)
+        return self._cached("obj", lambda: self.obj_pose().p)
 
     @property
     def obj_vel(self) -> torch.Tensor:

@@ -29,7 +29,7 @@ class StateObservation:
         v = torch.stack([self.obj_start - ee, self.goal_pos - ee], 1)  # [B, 2, 3]
         vx, vy = v[..., 0], v[..., 1]
         if self.target_frame == "ee":
-            q_inv = self.agent.tcp.pose.inv().q[:, None].expand(-1, 2, -1)
+            q_inv = self.ee_pose().inv().q[:, None].expand(-1, 2, -1)
             v_target = quaternion_apply(q_inv, v).reshape(-1, 6)
         else:
             ct, st = (c0, sn0) if self.target_frame == "start" else (c, s)

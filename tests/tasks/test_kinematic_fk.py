@@ -72,3 +72,11 @@ def test_pinocchio_like_matches_sapiens_model(physx):
         arm = [ACTIVE_JOINTS.index(n) for n in ACTIVE_JOINTS[5:13] if n != "head_tilt_joint"]
         np.testing.assert_allclose(ours.compute_single_link_local_jacobian(q, ee)[:3, arm],
                                    pm.compute_single_link_local_jacobian(q, ee)[:3, arm], atol=1e-5)
+
+
+def test_joint_limits_equal_sapiens(physx):
+    ours = FetchKinematics().qlimits()
+    theirs = physx.agent.robot.get_qlimits()[0]
+    assert torch.equal(torch.isinf(ours), torch.isinf(theirs))
+    fin = torch.isfinite(theirs)
+    torch.testing.assert_close(ours[fin], theirs[fin], atol=1e-5, rtol=0)

@@ -1,0 +1,131 @@
+"""The scene geometry of the kinematic twin, per layout, as tensors: the static boxes the arm
+collides with (tasks.world.scene.static_boxes, the same boxes physx builds), the footprints the base
+collides with (the layout's pieces and the room's walls) and the surfaces a released object lands
+on (receptacle tops, the fridge's shelf and floor, the drawer's bottom, the obstacles' tops).
+`SceneTensors.rows(layouts)` stacks the rows of B layouts (each layout's rows are made once)."""
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass, fields
+
+import torch
+
+from tasks import layout as L
+from tasks.world.scene import static_boxes
+
+PIECES = ("counter", "table", "side_table", "bin", "plant", "cabinet", "fridge")
+# surfaces a dropped object can land on: the piece tops (bin and plant included), the fridge's inside
+# floor and shelf, the drawer's bottom (rows of `surface`, in this order; see surfaces_of)
+SURFACES = ("counter", "table", "side_table", "bin", "plant", "cabinet_top", "fridge_floor", "fridge_shelf",
+            "drawer")
+DRAWER_ROW = SURFACES.index("drawer")
+
+
+@dataclass(frozen=True)
+class SceneTensors:
+    box_c: torch.Tensor  # [B, K, 3] static box centres
+    box_cs: torch.Tensor  # [B, K, 2] cos, sin of the box yaw
+    box_h: torch.Tensor  # [B, K, 3] half sizes
+    foot: torch.Tensor  # [B, P, 6] piece footprints: x, y, cos, sin, half depth, half width
+    room: torch.Tensor  # [B, 2] room half width, half depth (the walls' inner faces)
+    surface: torch.Tensor  # [B, S, 7] x, y, cos, sin, half x, half y, top z (the drawer's at closed)
+    drawer_axis: torch.Tensor  # [B, 2] the drawer's slide direction (xy)
+
+    @classmethod
+    def rows(cls, layouts, device) -> "SceneTensors":
+        per = [_layout_rows(lay.seed) for lay in layouts]
+        return cls(**{f.name: torch.stack([p[f.name] for p in per]).to(device) for f in fields(cls)})
+
+    def put(self, i: int, lay) -> None:
+        """Replace row i with layout `lay`'s (in place)."""
+        r = _layout_rows(lay.seed)
+        for f in fields(self):
+            getattr(self, f.name)[i] = r[f.name].to(getattr(self, f.name).device)
+
+
+@functools.lru_cache(maxsize=None)
+def _layout_rows(seed: int) -> dict:
+    lay = L.make_layout(seed)
+    boxes = static_boxes(lay)
+    c = torch.tensor([b[0] for b in boxes], dtype=torch.float32)
+    yaw = torch.tensor([0.0 if b[1] is None else b[1] for b in boxes], dtype=torch.float32)
+    h = torch.tensor([b[2] for b in boxes], dtype=torch.float32)
+    foot = []
+    for k in PIECES:
+        p = lay.pieces[k]
+        foot.append([p.x, p.y, math.cos(p.yaw), math.sin(p.yaw), p.size[0] / 2, p.size[1] / 2])
+    return dict(box_c=c, box_cs=torch.stack([torch.cos(yaw), torch.sin(yaw)], 1), box_h=h,
+                foot=torch.tensor(foot, dtype=torch.float32),
+                room=torch.tensor([lay.width / 2, lay.depth / 2], dtype=torch.float32),
+                surface=torch.tensor(surfaces_of(lay), dtype=torch.float32),
+                drawer_axis=torch.tensor([math.cos(lay.pieces["cabinet"].yaw), math.sin(lay.pieces["cabinet"].yaw)]))
+
+
+def surfaces_of(lay) -> list:
+    """The rows of SURFACES for a layout: [x, y, cos, sin, half x, half y, top z]."""
+    out = []
+
+    def rect(p, lx, hx, hy, z):
+        c, s = math.cos(p.yaw), math.sin(p.yaw)
+        xy = p.to_world([lx, 0.0])
+        out.append([float(xy[0]), float(xy[1]), c, s, hx, hy, z])
+
+    for k in ("counter", "table", "side_table", "bin", "plant", "cabinet"):
+        p = lay.pieces[k]
+        rect(p, 0.0, p.size[0] / 2, p.size[1] / 2, float(p.size[2]))
+    f = lay.pieces["fridge"]
+    d, w, _ = f.size
+    t = L.FRIDGE_WALL
+    rect(f, t / 2, d / 2 - t / 2, w / 2 - t, 0.2)  # the fridge's inside floor (top of its bottom box)
+    rect(f, 0.0, d / 2 - t, w / 2 - t, L.FRIDGE_SHELF_Z)
+    cab = lay.pieces["cabinet"]
+    dd, cw, _ = cab.size
+    rect(cab, dd / 2 - L.DRAWER_DEPTH / 2 - 0.02, L.DRAWER_DEPTH / 2, cw / 2 - 0.045, L.DRAWER_BOTTOM_Z)
+    return out
+
+
+def _local(px, py, x, y, c, s):
+    dx, dy = px - x, py - y
+    return c * dx + s * dy, -s * dx + c * dy
+
+
+def base_hits(xy: torch.Tensor, radius: float, g: SceneTensors) -> torch.Tensor:
+    """[B] the base circle at xy [B, 2] overlaps a piece's footprint or a wall."""
+    f = g.foot
+    lx, ly = _local(xy[:, None, 0], xy[:, None, 1], f[..., 0], f[..., 1], f[..., 2], f[..., 3])
+    qx = (lx.abs() - f[..., 4]).clamp(min=0.0)
+    qy = (ly.abs() - f[..., 5]).clamp(min=0.0)
+    in_piece = ((qx * qx + qy * qy) < radius * radius).any(1)
+    out_room = (xy.abs() > g.room - radius).any(1)
+    return in_piece | out_room
+
+
+def spheres_hit(centres: torch.Tensor, radii: torch.Tensor, g: SceneTensors) -> torch.Tensor:
+    """[B] any sphere (centres [B, N, 3], radii [N]) overlaps a static box."""
+    c = centres[:, :, None]  # [B, N, 1, 3]
+    bc, cs, h = g.box_c[:, None], g.box_cs[:, None], g.box_h[:, None]  # [B, 1, K, ...]
+    lx, ly = _local(c[..., 0], c[..., 1], bc[..., 0], bc[..., 1], cs[..., 0], cs[..., 1])
+    lz = c[..., 2] - bc[..., 2]
+    q = torch.stack([lx.abs() - h[..., 0], ly.abs() - h[..., 1], lz.abs() - h[..., 2]], -1).clamp(min=0.0)
+    d2 = (q * q).sum(-1)  # [B, N, K]
+    return (d2 < (radii * radii)[None, :, None]).any(2).any(1)
+
+
+def surface_below(pos: torch.Tensor, bottom: torch.Tensor, drawer_q: torch.Tensor, g: SceneTensors) -> torch.Tensor:
+    """[B] the height of the highest surface under the object centre pos [B, 3] that is not above
+    its bottom (bottom [B], + 2 cm), the floor (0) where none; the drawer's bottom moves with drawer_q [B]."""
+    s = g.surface.clone()
+    s[:, DRAWER_ROW, 0:2] = s[:, DRAWER_ROW, 0:2] + g.drawer_axis * drawer_q[:, None]
+    lx, ly = _local(pos[:, None, 0], pos[:, None, 1], s[..., 0], s[..., 1], s[..., 2], s[..., 3])
+    under = (lx.abs() <= s[..., 4]) & (ly.abs() <= s[..., 5]) & (s[..., 6] <= bottom[:, None] + 0.02)
+    z = torch.where(under, s[..., 6], torch.zeros_like(s[..., 6]))
+    return z.max(1).values
+
+
+def in_drawer(pos: torch.Tensor, drawer_q: torch.Tensor, g: SceneTensors) -> torch.Tensor:
+    """[B] pos [B, 3] lies over the drawer's bottom (the drawer at drawer_q [B])."""
+    s = g.surface[:, DRAWER_ROW]
+    xy = s[:, 0:2] + g.drawer_axis * drawer_q[:, None]
+    lx, ly = _local(pos[:, 0], pos[:, 1], xy[:, 0], xy[:, 1], s[:, 2], s[:, 3])
+    return (lx.abs() <= s[:, 4]) & (ly.abs() <= s[:, 5]) & (pos[:, 2] < L.DRAWER_BOTTOM_Z + L.DRAWER_WALL_H + 0.15)
