@@ -77,15 +77,6 @@ def parse_urdf(path) -> dict:
     return joints
 
 
-def _axis_angle(axis: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:
-    """Rotation matrices [B, 3, 3] about a unit axis [3] by angles [B] (Rodrigues)."""
-    x, y, z = axis.tolist()
-    K = torch.tensor([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]], dtype=angle.dtype, device=angle.device)
-    s, c = torch.sin(angle)[:, None, None], torch.cos(angle)[:, None, None]
-    eye = torch.eye(3, dtype=angle.dtype, device=angle.device)
-    return eye + s * K + (1 - c) * (K @ K)
-
-
 def matrix_to_quat(R: torch.Tensor) -> torch.Tensor:
     """Rotation matrices [..., 3, 3] -> unit quaternions [..., 4] (w, x, y, z), w >= 0."""
     from mani_skill.utils.geometry.rotation_conversions import matrix_to_quaternion
@@ -101,6 +92,7 @@ class FetchKinematics:
         self.joints = parse_urdf(urdf or fetch_urdf_path())
         self.qindex = {n: i for i, n in enumerate(ACTIVE_JOINTS)}
         self._chains = {}
+        self._tensors = {}
 
     def qlimits(self) -> torch.Tensor:
         """[15, 2] lower / upper limits of ACTIVE_JOINTS (inf for continuous joints), as SAPIEN's get_qlimits."""
@@ -119,24 +111,39 @@ class FetchKinematics:
             self._chains[link] = out[::-1]
         return self._chains[link]
 
+    def _consts(self, dt, dev) -> dict:
+        """Per joint: origin p, origin R, axis, and the axis' cross-product matrix K and K @ K, as tensors."""
+        key = (dt, str(dev))
+        if key not in self._tensors:
+            out = {}
+            for j in self.joints.values():
+                x, y, z = j.axis.tolist()
+                K = torch.tensor([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]], dtype=dt, device=dev)
+                out[j.child] = (torch.as_tensor(j.origin_p, dtype=dt, device=dev),
+                                torch.as_tensor(j.origin_r, dtype=dt, device=dev),
+                                torch.as_tensor(j.axis, dtype=dt, device=dev), K, K @ K)
+            self._tensors[key] = out
+        return self._tensors[key]
+
     def link_poses(self, qpos: torch.Tensor, links) -> dict:
         """{link: (p [B, 3], R [B, 3, 3])} in the world for the joint positions qpos [B, 15]."""
         B, dt, dev = qpos.shape[0], qpos.dtype, qpos.device
-        cache = {"root": (torch.zeros(B, 3, dtype=dt, device=dev), torch.eye(3, dtype=dt, device=dev).expand(B, 3, 3))}
+        consts = self._consts(dt, dev)
+        eye = torch.eye(3, dtype=dt, device=dev)
+        cache = {"root": (torch.zeros(B, 3, dtype=dt, device=dev), eye.expand(B, 3, 3))}
         out = {}
         for link in links:
             for j in self.chain(link):
                 if j.child in cache:
                     continue
                 p, R = cache[j.parent]
-                op = torch.as_tensor(j.origin_p, dtype=dt, device=dev)
-                orr = torch.as_tensor(j.origin_r, dtype=dt, device=dev)
+                op, orr, ax, K, K2 = consts[j.child]
                 p = p + R @ op
                 R = R @ orr
                 if j.kind in ("revolute", "continuous"):
-                    R = R @ _axis_angle(torch.as_tensor(j.axis, dtype=dt), qpos[:, self.qindex[j.name]])
+                    a = qpos[:, self.qindex[j.name], None, None]
+                    R = R @ (eye + torch.sin(a) * K + (1 - torch.cos(a)) * K2)  # Rodrigues
                 elif j.kind == "prismatic":
-                    ax = torch.as_tensor(j.axis, dtype=dt, device=dev)
                     p = p + (R @ ax) * qpos[:, self.qindex[j.name], None]
                 cache[j.child] = (p, R)
             out[link] = cache[link]
@@ -161,32 +168,49 @@ class _NpPose:
 class PinocchioLike:
     """The calls of SAPIEN's PinocchioModel the scripted oracle makes, for one robot (numpy,
     float64): compute_forward_kinematics(q), get_link_pose(i) (.p, .q as w, x, y, z) and
-    compute_single_link_local_jacobian(q, i) ([6, 15], linear rows in the link's own frame)."""
+    compute_single_link_local_jacobian(q, i) ([6, 15], rows: linear then angular velocity, in the
+    link's own frame, as pinocchio's LOCAL Jacobian)."""
 
     def __init__(self, kin: FetchKinematics, link_names: list):
         self.kin, self.link_names = kin, list(link_names)
-        self._q = None
+        self._q = np.zeros(len(ACTIVE_JOINTS))
+        self._rots = {}
+
+    def _walk(self, q, link):
+        """(p, R, [(column, kind, joint point, joint axis)]) of `link` at q (world, numpy)."""
+        p, R, cols = np.zeros(3), np.eye(3), []
+        for j in self.kin.chain(link):
+            p = p + R @ j.origin_p
+            R = R @ j.origin_r
+            if j.kind == "fixed":
+                continue
+            k = self.kin.qindex[j.name]
+            axis = R @ j.axis
+            cols.append((k, j.kind, p.copy(), axis))
+            if j.kind == "prismatic":
+                p = p + axis * q[k]
+            else:
+                x, y, z = j.axis
+                K = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+                R = R @ (np.eye(3) + math.sin(q[k]) * K + (1 - math.cos(q[k])) * (K @ K))
+        return p, R, cols
 
     def compute_forward_kinematics(self, q) -> None:
-        self._q = torch.as_tensor(np.asarray(q, dtype=np.float64))[None]
+        self._q = np.asarray(q, dtype=np.float64)
 
     def get_link_pose(self, i: int) -> _NpPose:
-        p, R = self.kin.link_poses(self._q, [self.link_names[i]])[self.link_names[i]]
-        return _NpPose(p[0].numpy(), matrix_to_quat(R)[0].numpy())
+        p, R, _ = self._walk(self._q, self.link_names[i])
+        quat = matrix_to_quat(torch.as_tensor(R)).numpy()
+        return _NpPose(p, quat)
 
     def compute_single_link_local_jacobian(self, q, i: int) -> np.ndarray:
-        qt = torch.as_tensor(np.asarray(q, dtype=np.float64))[None]
-        link = self.link_names[i]
-        p, R = self.kin.link_poses(qt, [link])[link]
-        J = torch.zeros(6, len(ACTIVE_JOINTS), dtype=torch.float64)
-        for name, kind, jp, axis in self.kin.joint_frames(qt, link):
-            k = self.kin.qindex[name]
+        q = np.asarray(q, dtype=np.float64)
+        p, R, cols = self._walk(q, self.link_names[i])
+        J = np.zeros((6, len(ACTIVE_JOINTS)))
+        for k, kind, jp, axis in cols:
             if kind == "prismatic":
-                J[:3, k] = axis[0]
+                J[:3, k] = axis
             else:
-                J[:3, k] = torch.linalg.cross(axis[0], p[0] - jp[0])
-                J[3:, k] = axis[0]
-        Rt = R[0].T
-        J[:3] = Rt @ J[:3]
-        J[3:] = Rt @ J[3:]
-        return J.numpy()
+                J[:3, k] = np.cross(axis, p - jp)
+                J[3:, k] = axis
+        return np.concatenate([R.T @ J[:3], R.T @ J[3:]])

@@ -7,9 +7,12 @@ from typing import Any
 
 import torch
 
+from mani_skill.utils.structs import Pose
+
 from tasks.catalog import RECEPTACLE_IDS
 from tasks.task_specs import ee_at_rest
 from tasks.world.grasp import GRASP_DIST
+from tasks.world.robot import EE_REST_BASE
 from tasks.world.state import FRIDGE
 from tasks.world_record import WorldRecord
 
@@ -58,6 +61,39 @@ class TaskProgress:
                                        torch.zeros_like(self.stage_steps))
         self.stage = new_stage
         record.stage, record.stage_steps = self.stage, self.stage_steps
+
+    def _alloc_episode_state(self) -> None:
+        """The per-sub-env state of the grasp, progress, record and episodes (zeros), for a built scene."""
+        B, dev = self.num_envs, self.device
+        names = [j.name for j in self.agent.robot.active_joints]
+        self.arm_idx = torch.tensor([names.index(n) for n in self.agent.arm_joint_names], device=dev)
+        self.task_id = torch.tensor(self._task_of_env, device=dev, dtype=torch.long)
+        self.onehot_index = torch.tensor(self._onehot_index_list, device=dev, dtype=torch.long)
+        self._onehot = torch.nn.functional.one_hot(self.onehot_index, self.num_tasks_max).float()
+        z = lambda dt=torch.float32: torch.zeros(B, dtype=dt, device=dev)  # noqa: E731
+        self.holding_obj, self.holding_fridge, self.holding_drawer = z(torch.bool), z(torch.bool), z(torch.bool)
+        self.picked, self.opened, self.placed = z(torch.bool), z(torch.bool), z(torch.bool)
+        self.grasp_event, self.place_event, self.release_event = z(torch.bool), z(torch.bool), z(torch.bool)
+        self.first_pick, self.first_place = z(torch.bool), z(torch.bool)
+        self.stage, self.stage_steps, self.max_force = z(torch.long), z(torch.long), z()
+        # the receptacle seen open / its handle held since the episode start, and this step's first time
+        self.open_seen, self.handle_grasped = z(torch.bool), z(torch.bool)
+        self.first_open, self.first_handle_grasp = z(torch.bool), z(torch.bool)
+        self.distractor_grip = z(torch.bool)  # stays False without distractors
+        self.receptacle = z(torch.long)
+        self.hold_offset = Pose.create_from_pq(torch.zeros(B, 3, device=dev),
+                                               torch.tensor([[1.0, 0, 0, 0]] * B, device=dev))
+        self.prev_ee = torch.zeros(B, 3, device=dev)
+        self.obj_start, self.goal_pos = torch.zeros(B, 3, device=dev), torch.zeros(B, 3, device=dev)
+        self.base_start = torch.zeros(B, 3, device=dev)
+        self.fridge_target, self.drawer_target = z(), z()
+        self._zeros3 = torch.zeros(1, 3)
+        self.ee_rest_base = torch.tensor(EE_REST_BASE, dtype=torch.float32, device=dev)
+        self._snap = {}  # the state-read cache (StateReads), empty once the rebuilt scene is set up
+        self.dist_prev = {}
+        self.dist_delta = {}
+        self.record = None  # the world-state record the task specs read, filled every step
+        self.current_episodes = [None] * B
 
     def _reset_episode_flags(self, env_idx: torch.Tensor, idx: list, eps: list) -> None:
         """The episode's grasp, events and progress flags of the sub-envs env_idx (idx: the same

@@ -1,0 +1,443 @@
+"""KinematicHomeEnv: the home world (tasks/world/, docs/world.md) as a batched kinematic twin in
+torch, for state observations: no physics engine and no scene to build, B sub-envs stepped by
+tensor operations (CPU or CUDA), each of them free to start any episode of its task at any reset.
+
+The same world: the layouts, episode lists and splits, object categories, receptacles, the 10-D
+action and the 20-D state (every target_frame) come from the same code as FetchHomeEnv, and so do
+the grasp (tasks/world/grasp.py), the progress, the world-state record, the task specs' rewards,
+success, failure and plan stages (tasks/world/progress.py, tasks/task_specs.py) and the episode
+start (flags, the tasks' start states): this class gives those mixins the state they read (the
+StateReads accessors, ee_pose / obj_pose, _set_object_pose, _contact_force_max) from its tensors.
+
+Its physics, per control step (20 Hz):
+  * arm: the joint targets accumulate action x arm_step, clamped to the joint limits (as
+    ClampedDeltaJointPosController), and the joints follow them as a first-order lag fitted to physx
+    (tasks/kinematic/motion.py). A step that would put one of ARM_SPHERES into a static box
+    (tasks.world.scene.static_boxes) is blocked: the arm joints keep their previous values (and,
+    if the base's motion carried the arm in, the base keeps its pose too).
+  * force limit: physx fails an episode where a non-wheel link's contact force exceeds
+    force_threshold; here a blocked arm step reports ARM_BLOCK_FORCE (1e6 N) as the step's force,
+    so with a threshold set (30 kN on train) it fails the episode, and with none (eval) it does not.
+  * base: forward speed and yaw from the action through the measured base response (motion.py); a
+    circle of BASE_RADIUS against the layout's piece footprints and the walls: a step that would
+    overlap one keeps the base where it was (speed zeroed; the turn still happens).
+  * fridge door and drawer: each joint takes its drive target (moved by a held handle in the grasp
+    step) at the next step, as physx's stiff drive reaches it; an object standing in the drawer
+    rides along.
+  * object: held, it follows the ee at its grasp-time offset (the grasp mixin); let go, it lands
+    at the next step on the highest surface below it (piece tops, the fridge's floor or shelf, the
+    drawer's bottom, else the floor), upright at its yaw; it never moves otherwise (nothing pushes
+    it). Its velocity reads 0.
+Not modelled: collisions of the arm with the fridge door, the drawer and the object, of the base
+with the open door / drawer, and anything being pushed.
+
+reset(seed=int | [B ints], options={"env_idx", "episode_index", "episodes", "reconfigure"}): every
+reset sub-env draws a fresh episode (layout and object included) from its seed, as the physx CPU env
+does with a seeded reset, with the same episode and object yaw for the same seed (reconfigure=False
+keeps the sub-env's layout and object); listed episodes (episode_index) take their own seeds. obs:
+{"state" [B, 20], "task_onehot" [B, num_tasks_max]} (the contract form of tasks/api.py).
+"""
+from __future__ import annotations
+
+import functools
+import math
+from typing import Any, Optional, Sequence
+
+import gymnasium as gym
+import numpy as np
+import torch
+from gymnasium.vector.utils import batch_space
+from mani_skill.utils.structs import Pose
+
+from tasks import episodes, layout
+from tasks.catalog import ACTION_DIM, STATE_DIM
+from tasks.kinematic import geometry
+from tasks.kinematic.facade import KinematicAgent, KinematicObject
+from tasks.kinematic.fk import ACTIVE_JOINTS, EE_LINK, FetchKinematics, matrix_to_quat
+from tasks.kinematic.motion import ARM_TRACK, arm_step as arm_follow, base_step
+from tasks.objects import CATEGORIES
+from tasks.registry import TASK_SPECS
+from tasks.world.episode_lists import EpisodeLists
+from tasks.world.grasp import SuctionGrasp
+from tasks.world.options import check_rules, force_limit, onehot_per_env, tasks_per_env
+from tasks.world.progress import DISTANCE_FNS, TaskProgress
+from tasks.world.robot import ARM_REST, HEAD_TILT, SUCTION_CTRL, TORSO
+from tasks.world.scene import LayoutGeometry
+from tasks.world.state import StateReads
+from tasks.world.state_obs import StateObservation
+
+DEFAULT_ARM_STEP = 0.05  # as tasks.world.env.DEFAULT_ARM_STEP (a test checks they agree)
+BASE_RADIUS = 0.3  # m: Fetch's base footprint (the base_link's collision mesh reaches ~0.28 m)
+ARM_BLOCK_FORCE = 1.0e6  # N, the force a blocked arm step reports (see the module docstring)
+# collision spheres of the arm: (link, offset along the link's x, radius), on the upper arm, elbow,
+# forearm and wrist flex; the gripper assembly (wrist_roll_link onwards, tasks.world.robot.GRIPPER_LINKS)
+# has none: it reaches down to objects on a surface and into the fridge and drawer (with a sphere
+# on the wrist roll link the Pick oracle's grasp from a counter front was blocked by the counter top)
+ARM_SPHERES = (("upperarm_roll_link", 0.0, 0.06), ("elbow_flex_link", 0.0, 0.06), ("forearm_roll_link", 0.1, 0.05),
+               ("wrist_flex_link", 0.0, 0.045))
+REWARD_MODES = ("normalized_dense", "dense", "sparse", "none")
+IGNORED_KWARGS = ("sim_backend", "render_backend", "render_mode", "sensor_configs")
+TORSO_J, HEAD_PAN_J, HEAD_TILT_J = (ACTIVE_JOINTS.index(n) for n in ("torso_lift_joint", "head_pan_joint",
+                                                                     "head_tilt_joint"))
+FINGERS_J = [ACTIVE_JOINTS.index(n) for n in ("r_gripper_finger_joint", "l_gripper_finger_joint")]
+
+
+@functools.lru_cache(maxsize=None)
+def _layout(seed: int) -> layout.Layout:
+    return layout.make_layout(seed)
+
+
+@functools.lru_cache(maxsize=None)
+def _geometry_row(seed: int) -> LayoutGeometry:
+    return LayoutGeometry.of([_layout(seed)], "cpu")
+
+
+def _yaw_quat(yaw: torch.Tensor) -> torch.Tensor:
+    z = torch.zeros_like(yaw)
+    return torch.stack([torch.cos(yaw / 2), z, z, torch.sin(yaw / 2)], -1)
+
+
+class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGrasp, StateReads, gym.Env):
+    """The kinematic twin of FetchHomeEnv (see the module docstring)."""
+
+    metadata = {"render_modes": []}
+    default_task = "rearrange"
+    gpu_sim_enabled = False
+    control_mode = SUCTION_CTRL
+
+    def __init__(self, num_envs: int = 1, task_names: Optional[Sequence[str]] = None, split: str = "train",
+                 difficulty: str = "all", receptacles: Optional[Sequence[str]] = None,
+                 kinds: Optional[Sequence[str]] = None, force_threshold: Any = "auto", target_frame: str = "ee",
+                 arm_step: float = DEFAULT_ARM_STEP, release_rule: str = "habitat", open_reward: str = "reference",
+                 num_tasks_max: int = 1, onehot_index: Any = 0, data_dir: Optional[str] = None,
+                 obs_mode: str = "state", reward_mode: str = "normalized_dense", control_mode: Optional[str] = None,
+                 camera_size: int = 64, device: Any = "cpu", max_episode_steps: Optional[int] = None,
+                 arm_track: float = ARM_TRACK, base_radius: float = BASE_RADIUS, **kwargs):
+        unknown = sorted(set(kwargs) - set(IGNORED_KWARGS))
+        if unknown:
+            raise TypeError(f"KinematicHomeEnv: unknown keyword argument(s) {unknown}")
+        if obs_mode not in ("state", "state_dict"):
+            raise ValueError(f"the kinematic twin gives state observations only, not obs_mode={obs_mode!r} "
+                             "(its depth camera, tasks/kinematic/raycast.py, is not built yet): use obs_mode='state' "
+                             "or a physx backend")
+        if control_mode not in (None, SUCTION_CTRL):
+            raise ValueError(f"the kinematic twin runs control_mode {SUCTION_CTRL!r} only, not {control_mode!r}")
+        if reward_mode not in REWARD_MODES:
+            raise ValueError(f"unknown reward_mode {reward_mode!r}: expected one of {REWARD_MODES}")
+        if int(num_envs) < 1:
+            raise ValueError(f"num_envs={num_envs} must be >= 1")
+        episodes.check_split(split)
+        episodes.check_difficulty(difficulty)
+        check_rules(camera_size, target_frame, arm_step, release_rule, open_reward)
+        self.num_envs, self.device = int(num_envs), torch.device(device)
+        self.target_frame, self.arm_step = target_frame, float(arm_step)
+        self.release_rule, self.open_reward, self.reward_mode = release_rule, open_reward, reward_mode
+        self.arm_track, self.base_radius = float(arm_track), float(base_radius)
+        self.max_episode_steps = max_episode_steps
+        names = tasks_per_env(task_names, self.default_task, self.num_envs, TASK_SPECS)
+        self.unique_specs = [TASK_SPECS[n] for n in dict.fromkeys(names)]
+        for spec in self.unique_specs:
+            if spec.needs_distractors:
+                raise ValueError(f"task {spec.name!r} needs distractor objects, which the kinematic twin does not "
+                                 "have: use FetchCategoryPick-v0 / FetchCoordinatePick-v0 on physx")
+        self._task_of_env = np.array([[s.name for s in self.unique_specs].index(n) for n in names])
+        self._distance_fns = {d: DISTANCE_FNS[d] for s in self.unique_specs for d in s.distances}
+        self._onehot_index_list = onehot_per_env(onehot_index, self.num_envs, num_tasks_max)
+        self.num_tasks_max = int(num_tasks_max)
+        self.split, self.difficulty = split, difficulty
+        self.force_threshold = force_limit(force_threshold, split)
+        all_eps = episodes.load_episodes(split, data_dir)
+        self.episodes = {spec.name: spec.filter_episodes(all_eps, difficulty, receptacles, kinds)
+                         for spec in self.unique_specs}
+        self._index_episodes()
+        self.single_action_space = gym.spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
+        self.action_space = batch_space(self.single_action_space, n=self.num_envs)
+        self.observation_space = gym.spaces.Dict({
+            "state": gym.spaces.Box(-np.inf, np.inf, (self.num_envs, STATE_DIM), np.float32),
+            "task_onehot": gym.spaces.Box(0.0, 1.0, (self.num_envs, self.num_tasks_max), np.float32)})
+        self.kin = FetchKinematics()
+        self.agent = KinematicAgent(self, self.kin)
+        self.obj = KinematicObject(self)
+        self._alloc()
+
+    # ------------------------------------------------------------------------------------------
+    # state
+    def _alloc(self) -> None:
+        B, dev = self.num_envs, self.device
+        self._alloc_episode_state()
+        first = self.episodes[self.unique_specs[0].name][0]
+        self.layouts = [_layout(first["layout"])] * B
+        self.categories = [int(first["category"])] * B
+        self.scene_t = geometry.SceneTensors.rows(self.layouts, dev)
+        g = _geometry_row(first["layout"])
+        self.geom = LayoutGeometry(**{k: v.expand(B, *v.shape[1:]).clone().to(dev) for k, v in vars(g).items()})
+        lim = self.kin.qlimits().to(dev)[self.arm_idx.cpu()]
+        self._arm_lo, self._arm_hi = lim[:, 0], lim[:, 1]
+        self._qpos = torch.zeros(B, len(ACTIVE_JOINTS), device=dev)
+        self.arm_target = torch.zeros(B, 7, device=dev)
+        self._base_vel = torch.zeros(B, 2, device=dev)
+        self._fq, self._dq = torch.zeros(B, device=dev), torch.zeros(B, device=dev)
+        self._obj_p = torch.zeros(B, 3, device=dev)
+        self._obj_q = torch.tensor([[1.0, 0, 0, 0]], device=dev).repeat(B, 1)
+        self._obj_v = torch.zeros(B, 3, device=dev)
+        self._obj_rest = torch.ones(B, dtype=torch.bool, device=dev)
+        self._obj_in_drawer = torch.zeros(B, dtype=torch.bool, device=dev)
+        self._half_h = torch.zeros(B, device=dev)
+        self._force_now = torch.zeros(B, device=dev)
+        self._elapsed = torch.zeros(B, dtype=torch.long, device=dev)
+        self._sphere_links = tuple(dict.fromkeys(s[0] for s in ARM_SPHERES))
+        self._sphere_r = torch.tensor([s[2] for s in ARM_SPHERES], device=dev)
+        self._main_rng = np.random.RandomState(2022)
+        self._ee_p, self._ee_q = torch.zeros(B, 3, device=dev), torch.tensor([[1.0, 0, 0, 0]], device=dev).repeat(B, 1)
+        self._was_reset = False
+
+    def ee_pose(self):
+        return Pose.create_from_pq(self._ee_p, self._ee_q)
+
+    def obj_pose(self):
+        return Pose.create_from_pq(self._obj_p, self._obj_q)
+
+    @property
+    def ee_pos(self) -> torch.Tensor:
+        return self._ee_p
+
+    @property
+    def robot_qpos(self) -> torch.Tensor:
+        return self._qpos
+
+    @property
+    def obj_pos(self) -> torch.Tensor:
+        return self._obj_p
+
+    @property
+    def obj_vel(self) -> torch.Tensor:
+        return self._obj_v
+
+    @property
+    def fridge_qpos(self) -> torch.Tensor:
+        return self._fq
+
+    @property
+    def drawer_qpos(self) -> torch.Tensor:
+        return self._dq
+
+    @property
+    def elapsed_steps(self) -> torch.Tensor:
+        return self._elapsed
+
+    # the grasp mixin's writes to the simulator
+    def _set_object_pose(self, mask: torch.Tensor, pose: Pose) -> None:
+        self._obj_p[mask], self._obj_q[mask] = pose.p, pose.q
+        self._obj_rest[mask] = True
+        self._obj_in_drawer[mask] = False
+
+    def _apply_joint_targets(self, env_idx=None) -> None:
+        """Nothing to push: the joints take fridge_target / drawer_target at the next step."""
+
+    def _follow_held_object(self) -> None:
+        tgt = self.ee_pose() * self.hold_offset
+        m = self.holding_obj[:, None]
+        self._obj_p = torch.where(m, tgt.p, self._obj_p)
+        self._obj_q = torch.where(m, tgt.q, self._obj_q)
+        self._obj_rest = self._obj_rest & ~self.holding_obj  # let go, it falls
+        self._obj_in_drawer = self._obj_in_drawer & ~self.holding_obj
+
+    def _contact_force_max(self) -> torch.Tensor:
+        return self._force_now
+
+    # ------------------------------------------------------------------------------------------
+    # kinematics
+    def _fk(self, qpos: torch.Tensor) -> dict:
+        return self.kin.link_poses(qpos, (EE_LINK,) + self._sphere_links)
+
+    def _sphere_centres(self, poses: dict) -> torch.Tensor:
+        out = []
+        for link, off, _ in ARM_SPHERES:
+            p, R = poses[link]
+            out.append(p + R[:, :, 0] * off)
+        return torch.stack(out, 1)
+
+    def _set_ee(self, poses: dict) -> None:
+        p, R = poses[EE_LINK]
+        self._ee_p, self._ee_q = p, matrix_to_quat(R)
+
+    def _physics(self, a: torch.Tensor) -> None:
+        """One control step of the robot, the joints and the object (see the module docstring)."""
+        q, arm = self._qpos, self.arm_idx
+        self.arm_target = torch.maximum(torch.minimum(self.arm_target + a[:, :7] * self.arm_step, self._arm_hi),
+                                        self._arm_lo)
+        arm_new = arm_follow(q[:, arm], self.arm_target, self.arm_track)
+        disp, vel, yaw = base_step(self._base_vel, a[:, 7], q[:, 2], a[:, 8])
+        xy = q[:, 0:2] + disp
+        base_blocked = geometry.base_hits(xy, self.base_radius, self.scene_t)
+        xy = torch.where(base_blocked[:, None], q[:, 0:2], xy)
+        vel = torch.where(base_blocked[:, None], torch.zeros_like(vel), vel)
+        qn = q.clone()
+        qn[:, 0:2], qn[:, 2], qn[:, arm] = xy, yaw, arm_new
+        poses = self._fk(qn)
+        hit = geometry.spheres_hit(self._sphere_centres(poses), self._sphere_r, self.scene_t)
+        if bool(hit.any()):
+            qn[:, arm] = torch.where(hit[:, None], q[:, arm], arm_new)
+            poses = self._fk(qn)
+            still = hit & geometry.spheres_hit(self._sphere_centres(poses), self._sphere_r, self.scene_t)
+            if bool(still.any()):  # the base carried the arm into a box: the base stays too
+                qn[:, 0:3] = torch.where(still[:, None], q[:, 0:3], qn[:, 0:3])
+                vel = torch.where(still[:, None], torch.zeros_like(vel), vel)
+                poses = self._fk(qn)
+        self._force_now = torch.where(hit, ARM_BLOCK_FORCE, 0.0)
+        self._qpos, self._base_vel = qn, vel
+        self._set_ee(poses)
+        # the joints reach their drive targets; the drawer carries what stands in it
+        d_old = self._dq
+        self._fq, self._dq = self.fridge_target.clone(), self.drawer_target.clone()
+        ride = self._obj_in_drawer & ~self.holding_obj
+        shift = torch.cat([self.scene_t.drawer_axis * (self._dq - d_old)[:, None], torch.zeros_like(d_old)[:, None]], 1)
+        self._obj_p = torch.where(ride[:, None], self._obj_p + shift, self._obj_p)
+        self._drop_released()
+        self._invalidate()
+
+    def _drop_released(self) -> None:
+        """Objects let go (not held, not at rest) land on the surface below them, upright."""
+        fall = ~self.holding_obj & ~self._obj_rest
+        if not bool(fall.any()):
+            return
+        p, qo = self._obj_p, self._obj_q
+        w, x, y, z = qo.unbind(-1)
+        yaw = torch.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        top = geometry.surface_below(p, p[:, 2] - self._half_h, self._dq, self.scene_t)
+        landed = torch.cat([p[:, 0:2], (top + self._half_h)[:, None]], 1)
+        self._obj_p = torch.where(fall[:, None], landed, p)
+        self._obj_q = torch.where(fall[:, None], _yaw_quat(yaw), qo)
+        self._obj_in_drawer = torch.where(fall, geometry.in_drawer(self._obj_p, self._dq, self.scene_t),
+                                          self._obj_in_drawer)
+        self._obj_rest = self._obj_rest | fall
+
+    # ------------------------------------------------------------------------------------------
+    # gym API
+    def step(self, action):
+        if not self._was_reset:
+            raise RuntimeError("KinematicHomeEnv.step before reset(): call reset() first")
+        a = torch.as_tensor(np.asarray(action) if not isinstance(action, torch.Tensor) else action,
+                            dtype=torch.float32, device=self.device)
+        if a.ndim == 1:
+            a = a[None].expand(self.num_envs, -1)
+        if tuple(a.shape) != (self.num_envs, ACTION_DIM):
+            raise ValueError(f"action must be [{self.num_envs}, {ACTION_DIM}] (7 arm, base forward, base yaw, grip), "
+                             f"got shape {tuple(a.shape)}")
+        a = a.clamp(-1.0, 1.0)
+        self._physics(a)
+        self._update_grasp(a[:, 9])
+        self._update_progress()
+        self._elapsed += 1
+        info = self.get_info()
+        obs = self.get_obs(info)
+        reward = self.get_reward(obs, a, info)
+        terminated = info["success"] | info["fail"]
+        truncated = torch.zeros_like(terminated) if self.max_episode_steps is None \
+            else self._elapsed >= int(self.max_episode_steps)
+        return obs, reward, terminated, truncated, info
+
+    def get_info(self) -> dict:
+        info = dict(elapsed_steps=self._elapsed.clone())
+        info.update(self.evaluate())
+        return info
+
+    def get_obs(self, info: Optional[dict] = None) -> dict:
+        return self.contract_obs(self._get_obs_extra(info or {}))
+
+    def get_reward(self, obs, action, info) -> torch.Tensor:
+        if self.reward_mode == "normalized_dense":
+            return self.compute_normalized_dense_reward(obs, action, info)
+        if self.reward_mode == "dense":
+            return self.compute_dense_reward(obs, action, info)
+        if self.reward_mode == "sparse":
+            return self.compute_sparse_reward(obs, action, info)
+        return torch.zeros(self.num_envs, device=self.device)
+
+    def _seeds(self, seed, idx: list) -> list:
+        """One episode seed per reset sub-env, as ManiSkill derives them (an int seeds sub-env 0,
+        the others from a RandomState of it; a list gives one per sub-env; None draws them)."""
+        B = self.num_envs
+        if seed is None:
+            return [int(self._main_rng.randint(2**31)) for _ in idx]
+        if isinstance(seed, (int, np.integer)):
+            seed = [int(seed)] + (np.random.RandomState(int(seed)).randint(2**31, size=B - 1).tolist() if B > 1 else [])
+        seed = [int(s) for s in seed]
+        if len(seed) == B:
+            return [seed[i] for i in idx]
+        if len(seed) == len(idx):
+            return seed
+        raise ValueError(f"reset(seed=...) takes an int or {B} seeds (one per sub-env), got {len(seed)}")
+
+    def reset(self, seed=None, options: Optional[dict] = None):
+        options = dict(options) if options else {}
+        B = self.num_envs
+        env_idx = options.get("env_idx")
+        idx = list(range(B)) if env_idx is None else [int(i) for i in torch.as_tensor(env_idx).reshape(-1).tolist()]
+        if isinstance(seed, (int, np.integer)):
+            self._main_rng = np.random.RandomState(int(seed))
+        seeds = self._seeds(seed, idx)
+        if "episode_index" in options and "episodes" in options:
+            raise ValueError("options take 'episodes' or 'episode_index', not both")
+        if "episode_index" in options:
+            listed = self._indexed_episodes(options["episode_index"])
+            eps = [listed[i] for i in idx]
+            seeds = [self._listed_episode_seed(i, e) for i, e in zip(idx, eps)]
+        elif "episodes" in options:
+            forced = options["episodes"]
+            if len(forced) != B:
+                raise ValueError(f"options['episodes'] needs {B} episodes, got {len(forced)}")
+            eps = [forced[i] for i in idx]
+        else:
+            keep = options.get("reconfigure") is False and self._was_reset
+            eps = [self._choose_episode(i, np.random.RandomState(s), *((self.layouts[i].seed, self.categories[i])
+                                                                        if keep else ()))
+                   for i, s in zip(idx, seeds)]
+        yaws = [np.random.RandomState(s).uniform(0.0, 2 * math.pi) for s in seeds]
+        self._initialize_episode(idx, eps, yaws)
+        self._was_reset = True
+        info = self.get_info()
+        info["reconfigure"] = True
+        return self.get_obs(info), info
+
+    def _initialize_episode(self, idx: list, eps: list, yaws: list) -> None:
+        """The start state of the sub-envs idx, as FetchHomeEnv._initialize_episode sets it."""
+        dev = self.device
+        for i, ep in zip(idx, eps):
+            lay = _layout(ep["layout"])
+            self.layouts[i], self.categories[i], self.current_episodes[i] = lay, int(ep["category"]), ep
+            self.scene_t.put(i, lay)
+            for k, v in vars(_geometry_row(lay.seed)).items():
+                getattr(self.geom, k)[i] = v[0].to(dev)
+        env_idx = torch.tensor(idx, dtype=torch.long, device=dev)
+        with torch.device(dev):
+            spawn = torch.tensor([e["spawn"] for e in eps], dtype=torch.float32)
+            qpos = torch.zeros(len(idx), len(ACTIVE_JOINTS))
+            qpos[:, 0:3] = spawn
+            qpos[:, self.arm_idx] = torch.tensor(ARM_REST, dtype=torch.float32)
+            qpos[:, TORSO_J], qpos[:, HEAD_PAN_J], qpos[:, HEAD_TILT_J] = TORSO, 0.0, HEAD_TILT
+            qpos[:, FINGERS_J] = 0.05
+            self._qpos[env_idx] = qpos
+            self.arm_target[env_idx] = torch.tensor(ARM_REST, dtype=torch.float32)
+            self._base_vel[env_idx] = 0.0
+            fq = torch.tensor([e["fridge_qpos"] for e in eps], dtype=torch.float32)
+            dq = torch.tensor([e["drawer_qpos"] for e in eps], dtype=torch.float32)
+            self._fq[env_idx], self._dq[env_idx] = fq, dq
+            self.fridge_target[env_idx], self.drawer_target[env_idx] = fq, dq
+            obj_p = torch.tensor([self._object_start(i, e) for i, e in zip(idx, eps)], dtype=torch.float32)
+            self._obj_p[env_idx] = obj_p
+            self._obj_q[env_idx] = _yaw_quat(torch.tensor(yaws, dtype=torch.float32))
+            self._obj_rest[env_idx] = False  # it settles onto its surface in the first step
+            self._obj_in_drawer[env_idx] = torch.tensor([e["obj_receptacle"] == "cabinet" for e in eps])
+            self._half_h[env_idx] = torch.tensor([CATEGORIES[self.categories[i]].half_height for i in idx])
+            goal = torch.tensor([self._goal_world(i, e) for i, e in zip(idx, eps)], dtype=torch.float32)
+            self.obj_start[env_idx], self.goal_pos[env_idx], self.base_start[env_idx] = obj_p, goal, spawn
+            self._force_now[env_idx] = 0.0
+            self._elapsed[env_idx] = 0
+            self._set_ee(self._fk(self._qpos))
+            self._reset_episode_flags(env_idx, idx, eps)
+        self._invalidate()
+        self._start_episode_progress(env_idx)
+
+    def close(self) -> None:
+        pass
