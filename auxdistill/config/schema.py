@@ -13,12 +13,12 @@ from tasks.catalog import DIFFICULTIES, OPEN_REWARDS, RELEASE_RULES, SPLITS, TAR
 from tasks.catalog import EASY_KINDS as EASY_EPISODE_KINDS
 from tasks.catalog import HARD_KINDS as HARD_EPISODE_KINDS
 from tasks.catalog import RECEPTACLE_IDS
+from tasks.catalog import SIM_BACKENDS, STATE_ONLY_BACKENDS  # noqa: F401
 
 RECEPTACLES = tuple(RECEPTACLE_IDS)
 EPISODE_KINDS = EASY_EPISODE_KINDS + HARD_EPISODE_KINDS
 DEPTH_STORAGE = ("int16_mm", "float32")
 KL_REDUCTIONS = ("sum", "mean")
-SIM_BACKENDS = ("physx_cpu", "physx_cuda")
 METHODS = ("auxdistill", "no_distill", "monolithic", "rl_curriculum")
 
 

@@ -2,6 +2,7 @@
 for [main, aux_1, ..., aux_N], B = M * (N + 1) slots stepped together, slot b running task
 b // M. Two backends: physx_cpu -> CpuPoolTaskEnv (a pool of worker processes, one env per slot,
 shared-memory buffers), physx_cuda -> VectorTaskEnv (one env with B sub-scenes on the GPU).
+A third, ``kinematic``, is a VectorTaskEnv over the world's batched kinematic twin (tasks/kinematic/).
 Finished slots reset inside step(); `info["final_obs"]` holds their last observation.
 docs/world.md ("The batched multi-task env") describes seeds, auto-reset and what a world env
 must provide.
@@ -16,7 +17,7 @@ from __future__ import annotations
 import gymnasium as gym
 import torch
 
-from tasks.catalog import CONTRACT_OBS_MODES, MIX_ENV_ID, MULTITASK_ENV_ID, TASK_IDS
+from tasks.catalog import CONTRACT_OBS_MODES, MIX_ENV_ID, MULTITASK_ENV_ID, SIM_BACKENDS, TASK_IDS
 from tasks.multitask.adapters import generic_contract_obs, resolve_obs_adapter
 from tasks.multitask.base import PLAN_KEYS, BatchedBase, check_onehot, episode_seed
 from tasks.multitask.cpu_pool import CpuPoolTaskEnv, WorkerError
@@ -31,7 +32,6 @@ __all__ = ["MULTITASK_ENV_ID", "WORLD_MIX_ENV_ID", "OBS_MODES", "SIM_BACKENDS", 
 
 WORLD_MIX_ENV_ID = MIX_ENV_ID
 OBS_MODES = CONTRACT_OBS_MODES
-SIM_BACKENDS = ("physx_cpu", "physx_cuda")
 
 
 def make_multitask_env(env_ids: list[str], envs_per_task: int, onehot_index: list[int] | None = None,
@@ -47,7 +47,8 @@ def make_multitask_env(env_ids: list[str], envs_per_task: int, onehot_index: lis
     world's rules (``arm_step``, ``release_rule``, ``open_reward``), passed to world envs only. ``env_kwargs``: extra
     constructor kwargs for every env; a value that is a dict under a task's env id applies to that
     task only. ``device``: torch device of the returned tensors (default: "cpu" on physx_cpu, the
-    env's device on physx_cuda). Returns a :class:`CpuPoolTaskEnv` or :class:`VectorTaskEnv`.
+    env's device on physx_cuda; the twin's on kinematic). Returns a :class:`CpuPoolTaskEnv` or
+    :class:`VectorTaskEnv` (physx_cuda, kinematic).
     """
     if isinstance(env_ids, str):
         env_ids = [env_ids]
@@ -78,6 +79,10 @@ def make_multitask_env(env_ids: list[str], envs_per_task: int, onehot_index: lis
     kwargs = {e: env_make_kwargs(e, 1, sim_backend, obs_mode, camera_size, split, difficulty, receptacles,
                                  force_threshold, target_frame, env_kwargs, kinds, world_kwargs)
               for e in dict.fromkeys(env_ids)}
+    if sim_backend == "kinematic":
+        from tasks.kinematic.vector import make_kinematic_env
+        return make_kinematic_env(env_ids, int(envs_per_task), onehot_index, num_tasks_max, kwargs, seed=seed,
+                                  device=device or "cpu")
     if sim_backend == "physx_cpu":
         return CpuPoolTaskEnv(env_ids, int(envs_per_task), onehot_index, num_tasks_max, kwargs,
                               num_workers=num_workers, seed=seed, device=device or "cpu")
