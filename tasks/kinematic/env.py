@@ -327,6 +327,7 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
         a = a.clamp(-1.0, 1.0)
         self._physics(a)
         self._update_grasp(a[:, 9])
+        self._obj_rest = self._obj_rest & ~self.release_event  # let go: it lands at the next step
         self._update_progress()
         self._elapsed += 1
         info = self.get_info()

@@ -1,0 +1,292 @@
+"""The kinematic twin (tasks/kinematic/): the same world as FetchHomeEnv (start states against
+physx_cpu, the task specs' info), its physics rules (base response, walls, arm limits, blocked arm
+steps as force events, drops, the drawer), determinism, its errors, the multi-task contract through
+make_multitask_env(sim_backend="kinematic"), the scripted oracle on it and a training smoke run."""
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+import tasks.world_envs  # noqa: F401  (registers the env ids)
+from tasks.catalog import TARGET_FRAMES, TASK_HORIZONS
+from tasks.kinematic import geometry
+from tasks.kinematic.env import ARM_BLOCK_FORCE, BASE_RADIUS, DEFAULT_ARM_STEP, KinematicHomeEnv
+from tasks.multitask import make_multitask_env
+from tasks.objects import CATEGORIES
+from tasks.observations import to_contract_obs
+from tasks.scripted import run_episode
+from tasks.world.env import DEFAULT_ARM_STEP as PHYSX_ARM_STEP
+
+from tests.tasks.conftest import ROOT
+
+WORLD_TASKS = {"FetchRearrange-v0": "rearrange", "FetchPick-v0": "pick", "FetchPlace-v0": "place",
+               "FetchOpenFridge-v0": "open_fridge", "FetchOpenCabinet-v0": "open_cabinet",
+               "FetchPickFromFridge-v0": "pick_from_fridge"}
+INT_INFO = ("success", "fail", "picked", "opened", "placed", "holding", "plan_receptacle", "plan_picked",
+            "plan_opened", "plan_holding", "plan_stage", "ee_at_rest", "receptacle_open", "stage_steps")
+
+
+def twin(task="rearrange", num_envs=1, **kw) -> KinematicHomeEnv:
+    kw.setdefault("split", "eval")
+    kw.setdefault("force_threshold", None)
+    return KinematicHomeEnv(num_envs=num_envs, task_names=[task], **kw)
+
+
+def test_twin_defaults_are_the_worlds():
+    assert DEFAULT_ARM_STEP == PHYSX_ARM_STEP
+
+
+# ----------------------------------------------------------------------------------------------
+# the same world: episode start against physx_cpu
+@pytest.mark.parametrize("env_id", sorted(WORLD_TASKS))
+def test_start_state_and_info_equal_physx(env_id):
+    frames = TARGET_FRAMES if env_id == "FetchRearrange-v0" else ("ee",)
+    for frame in frames:
+        px = gym.make(env_id, num_envs=1, obs_mode="state", split="eval", force_threshold=None, target_frame=frame)
+        tw = twin(WORLD_TASKS[env_id], target_frame=frame)
+        try:
+            for k in (0, 1, 7):
+                obs_p, info_p = px.reset(options={"episode_index": [k]})
+                obs_t, info_t = tw.reset(options={"episode_index": [k]})
+                sp, st = to_contract_obs(obs_p)["state"], obs_t["state"]
+                # the target vectors and ee->rest use the ee: FK against SAPIEN's link pose (~1e-4 m)
+                torch.testing.assert_close(st, sp, atol=2e-3, rtol=0)
+                torch.testing.assert_close(st[:, 10:17], sp[:, 10:17], atol=1e-6, rtol=0)  # arm joints exactly
+                for key in INT_INFO:
+                    assert torch.equal(info_t[key].cpu(), info_p[key].cpu()), (env_id, k, key)
+                assert tw.current_episodes[0]["id"] == px.unwrapped.current_episodes[0]["id"]
+                torch.testing.assert_close(tw.obj_pos, px.unwrapped.obj_pos, atol=2e-3, rtol=0)
+                torch.testing.assert_close(tw.goal_pos, px.unwrapped.goal_pos)
+        finally:
+            px.close()
+
+
+def test_seeded_reset_draws_physx_episode():
+    px = gym.make("FetchPick-v0", num_envs=1, obs_mode="state", split="eval", force_threshold=None)
+    tw = twin("pick")
+    try:
+        for seed in (0, 5, 123):
+            px.reset(seed=seed)
+            tw.reset(seed=seed)
+            assert tw.current_episodes[0]["id"] == px.unwrapped.current_episodes[0]["id"]
+            torch.testing.assert_close(tw.obj_pose().q, px.unwrapped.obj.pose.q, atol=1e-5, rtol=0)  # the yaw draw
+    finally:
+        px.close()
+
+
+# ----------------------------------------------------------------------------------------------
+# physics rules
+def _heading_steps(env, action, n):
+    out = []
+    for _ in range(n):
+        q0 = env.base_pose[0].clone()
+        env.step(action)
+        d = env.base_pose[0, :2] - q0[:2]
+        out.append(float(d[0] * math.cos(q0[2]) + d[1] * math.sin(q0[2])))
+    return out
+
+
+def test_base_follows_the_measured_physx_response():
+    env = twin("pick")
+    env.reset(seed=5)
+    a = torch.zeros(10)
+    a[7] = 0.5
+    steps = _heading_steps(env, a, 30)
+    # physx_cpu, FetchRearrange-v0 seed 5, forward 0.5 from rest: 0.00457, 0.01145, ..., 0.02485 m/step
+    assert abs(steps[0] - 0.00457) < 3e-4 and abs(steps[1] - 0.01145) < 3e-4
+    assert abs(steps[-1] - 0.02485) < 1e-4
+    a[7], a[8] = 0.0, 1.0
+    yaw0 = float(env.base_pose[0, 2])
+    env.step(a)
+    assert abs(float(env.base_pose[0, 2]) - yaw0 - 0.075) < 1e-5  # 1.5 rad/s x 0.05 s, at once as on physx
+
+
+def test_base_stops_at_the_walls():
+    env = twin("pick")
+    env.reset(seed=5)
+    a = torch.zeros(10)
+    a[7] = 1.0
+    half = env.scene_t.room[0]
+    for _ in range(400):
+        env.step(a)
+        xy = env.base_pose[0, :2]
+        assert bool((xy.abs() <= half - BASE_RADIUS + 1e-5).all())
+        assert not bool(geometry.base_hits(xy[None], BASE_RADIUS, env.scene_t)[0])
+    assert float(env._base_vel.norm()) < 1e-6  # it ended against a piece or a wall
+
+
+def test_arm_targets_accumulate_and_clamp_at_the_limits():
+    env = twin("pick")
+    env.reset(seed=1)
+    a = torch.zeros(10)
+    a[1] = 1.0  # shoulder lift up
+    env.step(a)
+    assert abs(float(env.arm_target[0, 1]) - (1.40 + DEFAULT_ARM_STEP)) < 1e-6
+    for _ in range(40):
+        env.step(a)
+    assert float(env.arm_target[0, 1]) == pytest.approx(1.518, abs=1e-6)  # the URDF's upper limit
+    assert float(env.robot_qpos[0, env.arm_idx[1]]) <= 1.518 + 1e-6
+
+
+def test_a_blocked_arm_step_is_a_force_event():
+    env = twin("pick", force_threshold=30000.0)
+    env.reset(seed=1)
+    # a box around the forearm's sphere: the next arm step cannot move the arm
+    poses = env._fk(env.robot_qpos)
+    c = env._sphere_centres(poses)[0, 2]
+    env.scene_t.box_c[0, 4] = c
+    env.scene_t.box_h[0, 4] = torch.tensor([0.2, 0.2, 0.2])
+    q0 = env.robot_qpos[0, env.arm_idx].clone()
+    a = torch.zeros(10)
+    a[0] = 1.0
+    _, _, term, _, info = env.step(a)
+    assert torch.equal(env.robot_qpos[0, env.arm_idx], q0)
+    assert float(info["force"][0]) == ARM_BLOCK_FORCE
+    assert bool(info["fail"][0]) and bool(info["fail_force"][0]) and bool(term[0])
+
+
+def test_a_released_object_lands_on_the_floor_below_it():
+    env = twin("place", release_rule="free")
+    env.reset(options={"episode_index": [0]})
+    assert bool(env.holding_obj[0])
+    a = torch.zeros(10)
+    a[9] = -1.0
+    _, _, _, _, info = env.step(a)
+    assert not bool(env.holding_obj[0]) and bool(info["released"][0] | ~info["fail"][0])
+    env.step(a)
+    half = CATEGORIES[env.categories[0]].half_height
+    assert float(env.obj_pos[0, 2]) == pytest.approx(half, abs=1e-5)  # the spawn is on the open floor
+    w, x, y, z = env._obj_q[0].tolist()
+    assert x == 0.0 and y == 0.0  # upright
+
+
+def test_the_drawer_carries_its_object():
+    env = twin("open_cabinet")
+    env.reset(options={"episode_index": [0]})
+    assert env.current_episodes[0]["obj_receptacle"] == "cabinet"
+    env.step(torch.zeros(10))  # settles onto the drawer bottom
+    p0 = env.obj_pos[0].clone()
+    env.drawer_target[0] = 0.3
+    env.step(torch.zeros(10))
+    assert float(env.drawer_qpos[0]) == pytest.approx(0.3)
+    axis = env.geom.cabinet_axis[0]
+    torch.testing.assert_close(env.obj_pos[0], p0 + 0.3 * axis, atol=1e-5, rtol=0)
+
+
+def test_surface_below_takes_the_highest_surface_under_the_object():
+    env = twin("pick")
+    env.reset(options={"episode_index": [0]})
+    lay = env.layouts[0]
+    p = lay.pieces["table"]
+    top = float(p.size[2])
+    pos = torch.tensor([[p.x, p.y, top + 0.3]])
+    assert float(geometry.surface_below(pos, pos[:, 2] - 0.05, torch.zeros(1), env.scene_t)[0]) == pytest.approx(top)
+    pos = torch.tensor([[p.x, p.y, top - 0.2]])  # under the table top: the floor
+    assert float(geometry.surface_below(pos, pos[:, 2] - 0.05, torch.zeros(1), env.scene_t)[0]) == 0.0
+
+
+# ----------------------------------------------------------------------------------------------
+# determinism and errors
+def _rollout(env, seed, steps=60):
+    obs, _ = env.reset(seed=seed)
+    rng = np.random.default_rng(0)
+    out = [obs["state"].clone()]
+    for _ in range(steps):
+        obs, r, term, trunc, info = env.step(torch.as_tensor(rng.uniform(-1, 1, (env.num_envs, 10)), dtype=torch.float32))
+        out += [obs["state"].clone(), r.clone()[:, None], info["plan_stage"].float()[:, None]]
+    return torch.cat(out, 1)
+
+
+def test_same_seed_same_trajectory():
+    a = _rollout(KinematicHomeEnv(num_envs=3, task_names=["pick", "place", "rearrange"], split="eval"), 11)
+    b = _rollout(KinematicHomeEnv(num_envs=3, task_names=["pick", "place", "rearrange"], split="eval"), 11)
+    c = _rollout(KinematicHomeEnv(num_envs=3, task_names=["pick", "place", "rearrange"], split="eval"), 12)
+    assert torch.equal(a, b)
+    assert not torch.equal(a[:, :20], c[:, :20])
+
+
+def test_bad_inputs_give_one_clear_error():
+    with pytest.raises(ValueError, match="state observations only"):
+        twin(obs_mode="depth")
+    with pytest.raises(ValueError, match="state observations only"):
+        make_multitask_env(["FetchPick-v0"], 1, sim_backend="kinematic", obs_mode="depth")
+    with pytest.raises(ValueError, match="sim_backend='bullet' is not one of .*kinematic"):
+        make_multitask_env(["FetchPick-v0"], 1, sim_backend="bullet")
+    with pytest.raises(ValueError, match="distractor"):
+        make_multitask_env(["FetchCategoryPick-v0"], 1, sim_backend="kinematic")
+    with pytest.raises(TypeError, match="unknown keyword"):
+        twin(camera_fov=1.0)
+    env = twin()
+    with pytest.raises(RuntimeError, match="before reset"):
+        env.step(torch.zeros(10))
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"action must be \[1, 10\]"):
+        env.step(torch.zeros(1, 9))
+
+
+def test_config_refuses_a_camera_on_the_twin():
+    from auxdistill.config import ConfigError, validate
+    from auxdistill.config.store import compose_config
+
+    validate(compose_config(["experiment=cpu_pick", "sim=kinematic"]))
+    with pytest.raises(ConfigError, match="sim.backend=kinematic has state observations only"):
+        validate(compose_config(["experiment=cpu_pick", "sim=kinematic", "obs.mode=depth"]))
+
+
+# ----------------------------------------------------------------------------------------------
+# the multi-task contract
+def test_multitask_env_on_the_twin_steps_and_auto_resets():
+    env = make_multitask_env(["FetchPick-v0", "FetchPlace-v0"], 4, sim_backend="kinematic", seed=3)
+    obs, info = env.reset()
+    assert obs["state"].shape == (8, 20) and obs["task_onehot"].shape == (8, 8)
+    assert env.slot_env_ids == ["FetchPick-v0"] * 4 + ["FetchPlace-v0"] * 4
+    assert info["plan_holding"].tolist() == [False] * 4 + [True] * 4  # Place starts held
+    rng = np.random.default_rng(0)
+    ended = torch.zeros(8, dtype=torch.bool)
+    for t in range(TASK_HORIZONS["pick"]):
+        a = torch.as_tensor(rng.uniform(-1, 1, (8, 10)), dtype=torch.float32)
+        obs, r, term, trunc, info = env.step(a)
+        for key in ("episode_done", "episode_return", "episode_length", "episode_success", "episode_failed",
+                    "final_obs", "task_index", "onehot_index"):
+            assert key in info
+        done = info["episode_done"]
+        if bool(done.any()):
+            assert bool((info["episode_length"][done] > 0).all())
+            assert torch.equal(info["episode_length"][~done], torch.zeros_like(info["episode_length"][~done]))
+            # the returned row is the new episode's first obs: egomotion zero
+            assert torch.equal(obs["state"][done, 17:20], torch.zeros_like(obs["state"][done, 17:20]))
+        ended |= done
+    assert bool(ended.all())  # every slot ended by its horizon (700) at the latest, and went on
+
+
+# ----------------------------------------------------------------------------------------------
+# the scripted oracle on the twin: >= 95 % of each task's first 20 eval episodes
+ORACLE_CASES = [("rearrange", "easy"), ("rearrange", "hard"), ("pick", "all"), ("place", "all"),
+                ("open_fridge", "all"), ("open_cabinet", "all"), ("pick_from_fridge", "all")]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("task,difficulty", ORACLE_CASES)
+def test_oracle_solves_the_twin(task, difficulty):
+    env = twin(task, difficulty=difficulty)
+    eps = env.episode_list(0)[:20]
+    wins = sum(run_episode(env, ep, seed=0, max_steps=TASK_HORIZONS[task])["success"] for ep in eps)
+    assert wins >= 19, f"{task} ({difficulty}): {wins}/20"
+
+
+# ----------------------------------------------------------------------------------------------
+@pytest.mark.slow
+def test_training_smoke_on_the_twin(tmp_path):
+    cmd = [sys.executable, "-m", "auxdistill.train", "experiment=cpu_pick", "sim=kinematic", "scale=smoke",
+           "scale.total_steps=256", "scale.eval_episodes=1", "scale.eval_every=0", "progress_bar=false",
+           "record_rerun=false", f"hydra.run.dir={tmp_path}"]
+    r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=900,
+                       env={**__import__("os").environ, "PYTHONPATH": str(ROOT)})
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert (tmp_path / "metrics.jsonl").exists() or any(tmp_path.rglob("*.jsonl"))
