@@ -54,7 +54,7 @@ from tasks.catalog import ACTION_DIM, STATE_DIM
 from tasks.kinematic import geometry
 from tasks.kinematic.facade import KinematicAgent, KinematicObject
 from tasks.kinematic.fk import ACTIVE_JOINTS, EE_LINK, FetchKinematics, matrix_to_quat
-from tasks.kinematic.motion import ARM_TRACK, arm_step as arm_follow, base_step
+from tasks.kinematic.motion import ARM_TRACK, CONTROL_DT, arm_step as arm_follow, base_step
 from tasks.objects import CATEGORIES
 from tasks.registry import TASK_SPECS
 from tasks.world.episode_lists import EpisodeLists
@@ -75,6 +75,14 @@ ARM_BLOCK_FORCE = 1.0e6  # N, the force a blocked arm step reports (see the modu
 # on the wrist roll link the Pick oracle's grasp from a counter front was blocked by the counter top)
 ARM_SPHERES = (("upperarm_roll_link", 0.0, 0.06), ("elbow_flex_link", 0.0, 0.06), ("forearm_roll_link", 0.1, 0.05),
                ("wrist_flex_link", 0.0, 0.045))
+# the gripper's contact spheres (link, offset along its x, radius): where the gripper would enter a
+# static box the robot's base gives way, pushed back along the contact's horizontal normal by up to
+# GRIPPER_PUSH_MAX per step, as on physx, where the arm's joint drives out-push the base's velocity
+# drive (measured: the Pick oracle's grasp at a counter front, FetchPick-v0 eval episode 0, pushes
+# the base back ~8-11 mm per step for ~30 steps, with 100-230 N on gripper_link / wrist_roll_link)
+GRIPPER_SPHERES = (("wrist_roll_link", 0.0, 0.04), ("gripper_link", -0.05, 0.04))
+GRIPPER_PUSH_MAX = 0.01
+GRIPPER_SLACK = 0.01  # m of overlap the gripper may keep (physx's contact offset and compliance)
 REWARD_MODES = ("normalized_dense", "dense", "sparse", "none")
 IGNORED_KWARGS = ("sim_backend", "render_backend", "render_mode", "sensor_configs")
 TORSO_J, HEAD_PAN_J, HEAD_TILT_J = (ACTIVE_JOINTS.index(n) for n in ("torso_lift_joint", "head_pan_joint",
@@ -185,8 +193,9 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
         self._half_h = torch.zeros(B, device=dev)
         self._force_now = torch.zeros(B, device=dev)
         self._elapsed = torch.zeros(B, dtype=torch.long, device=dev)
-        self._sphere_links = tuple(dict.fromkeys(s[0] for s in ARM_SPHERES))
+        self._sphere_links = tuple(dict.fromkeys(s[0] for s in ARM_SPHERES + GRIPPER_SPHERES))
         self._sphere_r = torch.tensor([s[2] for s in ARM_SPHERES], device=dev)
+        self._grip_r = torch.tensor([s[2] for s in GRIPPER_SPHERES], device=dev)
         self._main_rng = np.random.RandomState(2022)
         self._ee_p, self._ee_q = torch.zeros(B, 3, device=dev), torch.tensor([[1.0, 0, 0, 0]], device=dev).repeat(B, 1)
         self._was_reset = False
@@ -250,9 +259,9 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
     def _fk(self, qpos: torch.Tensor) -> dict:
         return self.kin.link_poses(qpos, (EE_LINK,) + self._sphere_links)
 
-    def _sphere_centres(self, poses: dict) -> torch.Tensor:
+    def _sphere_centres(self, poses: dict, spheres=ARM_SPHERES) -> torch.Tensor:
         out = []
-        for link, off, _ in ARM_SPHERES:
+        for link, off, _ in spheres:
             p, R = poses[link]
             out.append(p + R[:, :, 0] * off)
         return torch.stack(out, 1)
@@ -275,9 +284,22 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
         qn = q.clone()
         qn[:, 0:2], qn[:, 2], qn[:, arm] = xy, yaw, arm_new
         poses = self._fk(qn)
+        push = geometry.sphere_push(self._sphere_centres(poses, GRIPPER_SPHERES), self._grip_r, self.scene_t)
+        n = push.norm(dim=1, keepdim=True)
+        if bool((n > 0).any()):  # the gripper pushes the base back (see GRIPPER_SPHERES)
+            push = push * (GRIPPER_PUSH_MAX / n.clamp(min=GRIPPER_PUSH_MAX))
+            pushed = qn[:, 0:2] + push
+            ok = (n[:, 0] > 0) & ~geometry.base_hits(pushed, self.base_radius, self.scene_t)
+            qn[:, 0:2] = torch.where(ok[:, None], pushed, qn[:, 0:2])
+            vel = torch.where(ok[:, None], push / CONTROL_DT, vel)
+            poses = self._fk(qn)
         hit = geometry.spheres_hit(self._sphere_centres(poses), self._sphere_r, self.scene_t)
-        if bool(hit.any()):
-            qn[:, arm] = torch.where(hit[:, None], q[:, arm], arm_new)
+        # the gripper deeper than GRIPPER_SLACK in a box after the push: its arm step is held back
+        grip_stuck = geometry.spheres_hit(self._sphere_centres(poses, GRIPPER_SPHERES), self._grip_r - GRIPPER_SLACK,
+                                          self.scene_t)
+        blocked = hit | grip_stuck
+        if bool(blocked.any()):
+            qn[:, arm] = torch.where(blocked[:, None], q[:, arm], arm_new)
             poses = self._fk(qn)
             still = hit & geometry.spheres_hit(self._sphere_centres(poses), self._sphere_r, self.scene_t)
             if bool(still.any()):  # the base carried the arm into a box: the base stays too

@@ -129,3 +129,25 @@ def in_drawer(pos: torch.Tensor, drawer_q: torch.Tensor, g: SceneTensors) -> tor
     xy = s[:, 0:2] + g.drawer_axis * drawer_q[:, None]
     lx, ly = _local(pos[:, 0], pos[:, 1], xy[:, 0], xy[:, 1], s[:, 2], s[:, 3])
     return (lx.abs() <= s[:, 4]) & (ly.abs() <= s[:, 5]) & (pos[:, 2] < L.DRAWER_BOTTOM_Z + L.DRAWER_WALL_H + 0.15)
+
+
+def sphere_push(centres: torch.Tensor, radii: torch.Tensor, g: SceneTensors) -> torch.Tensor:
+    """[B, 2] the horizontal displacement that takes the spheres (centres [B, N, 3], radii [N]) out
+    of the static boxes they overlap: per sphere the deepest box's contact normal (in the xy plane)
+    times the overlap depth, summed over the spheres (0 where none overlaps)."""
+    c = centres[:, :, None]
+    bc, cs, h = g.box_c[:, None], g.box_cs[:, None], g.box_h[:, None]
+    lx, ly = _local(c[..., 0], c[..., 1], bc[..., 0], bc[..., 1], cs[..., 0], cs[..., 1])
+    lz = c[..., 2] - bc[..., 2]
+    loc = torch.stack([lx, ly, lz], -1)
+    closest = torch.maximum(torch.minimum(loc, h), -h)
+    diff = loc - closest  # [B, N, K, 3] box frame, zero inside the box
+    dist = diff.norm(dim=-1)
+    depth = (radii[None, :, None] - dist).clamp(min=0.0)
+    nxy = diff[..., 0:2] / dist.clamp(min=1e-9)[..., None]  # the normal's horizontal part (box frame)
+    # to the world: rotate by the box yaw
+    wx = cs[..., 0] * nxy[..., 0] - cs[..., 1] * nxy[..., 1]
+    wy = cs[..., 1] * nxy[..., 0] + cs[..., 0] * nxy[..., 1]
+    push = torch.stack([wx, wy], -1) * depth[..., None]  # [B, N, K, 2]
+    k = depth.argmax(2, keepdim=True)  # the deepest box per sphere
+    return torch.gather(push, 2, k[..., None].expand(-1, -1, 1, 2)).squeeze(2).sum(1)
