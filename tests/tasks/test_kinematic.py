@@ -277,6 +277,7 @@ def test_oracle_solves_the_twin(task, difficulty):
     env = twin(task, difficulty=difficulty)
     eps = env.episode_list(0)[:20]
     wins = sum(run_episode(env, ep, seed=0, max_steps=TASK_HORIZONS[task])["success"] for ep in eps)
+    print(f"oracle on the twin: {task} ({difficulty}) {wins}/{len(eps)}")
     assert wins >= 19, f"{task} ({difficulty}): {wins}/20"
 
 
@@ -290,3 +291,64 @@ def test_training_smoke_on_the_twin(tmp_path):
                        env={**__import__("os").environ, "PYTHONPATH": str(ROOT)})
     assert r.returncode == 0, r.stderr[-3000:]
     assert (tmp_path / "metrics.jsonl").exists() or any(tmp_path.rglob("*.jsonl"))
+
+
+# ----------------------------------------------------------------------------------------------
+# the same actions on both backends: the physx oracle's actions, replayed open loop on the twin
+# (env id, episode_index, difficulty). Measured (2026-12-21): these pass the same transitions in
+# the same order, the twin's ee within 0.19 m of physx's (mean 0.02-0.04 m; the Open tasks 0.016 m).
+# Rearrange easy 1 and hard 1 do not: at the grasp physx's gripper presses on the table and pushes
+# the base back ~0.2 m, more than the twin's gripper push gives, so the replayed pick misses.
+REPLAY_CASES = [("FetchPick-v0", 0, "all"), ("FetchPick-v0", 1, "all"), ("FetchPlace-v0", 0, "all"),
+                ("FetchPlace-v0", 1, "all"), ("FetchOpenCabinet-v0", 0, "all"), ("FetchOpenFridge-v0", 0, "all"),
+                ("FetchPickFromFridge-v0", 0, "all"), ("FetchRearrange-v0", 0, "easy"), ("FetchRearrange-v0", 0, "hard")]
+EE_MAX, EE_MEAN = 0.25, 0.06  # m, the twin's ee from physx's over the replayed trajectory
+FLAGS = ("opened", "picked", "placed", "success")
+
+
+def _transitions(flags: np.ndarray, start: np.ndarray) -> list:
+    """The flags that turn on during the episode, in order (name, first step)."""
+    out = []
+    for j, name in enumerate(FLAGS):
+        on = np.nonzero(flags[:, j])[0]
+        if not start[j] and len(on):
+            out.append((int(on[0]), name))
+    return [n for _, n in sorted(out)]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("env_id,k,difficulty", REPLAY_CASES)
+def test_physx_oracle_actions_pass_the_same_transitions_on_the_twin(env_id, k, difficulty):
+    from tasks.scripted import make_oracle
+
+    px = gym.make(env_id, num_envs=1, obs_mode="state", split="eval", force_threshold=None, difficulty=difficulty)
+    try:
+        _, info = px.reset(options={"episode_index": [k]})
+        start = np.array([bool(info[n][0]) for n in FLAGS])
+        oracle, u = make_oracle(px), px.unwrapped
+        acts, ee_p, fl_p = [], [], []
+        for _ in range(TASK_HORIZONS[WORLD_TASKS[env_id]]):
+            a = oracle.act()
+            _, _, term, trunc, info = px.step(a)
+            acts.append(a)
+            ee_p.append(u.ee_pos[0].clone())
+            fl_p.append([bool(info[n][0]) for n in FLAGS])
+            if bool(info["success"][0]) or bool(term[0]) or bool(trunc[0]):
+                break
+    finally:
+        px.close()
+    tw = twin(WORLD_TASKS[env_id], difficulty=difficulty)
+    _, info = tw.reset(options={"episode_index": [k]})
+    assert [bool(info[n][0]) for n in FLAGS] == start.tolist()
+    ee_t, fl_t = [], []
+    for a in acts:
+        _, _, _, _, info = tw.step(a)
+        ee_t.append(tw.ee_pos[0].clone())
+        fl_t.append([bool(info[n][0]) for n in FLAGS])
+    seq_p, seq_t = _transitions(np.array(fl_p), start), _transitions(np.array(fl_t), start)
+    assert seq_p[-1] == "success"
+    assert seq_t == seq_p
+    err = torch.linalg.norm(torch.stack(ee_t) - torch.stack(ee_p), dim=1)
+    print(f"{env_id} #{k} ({difficulty}): {seq_p}, ee from physx max {float(err.max()):.3f} m, "
+          f"mean {float(err.mean()):.3f} m")
+    assert float(err.max()) < EE_MAX and float(err.mean()) < EE_MEAN
