@@ -1,6 +1,6 @@
 """Env steps per second of the kinematic twin (tasks/kinematic/) against physx_cpu.
 
-    PYTHONPATH=$PWD python scripts/twin_speed.py [--steps 200] [--device cpu]
+    python scripts/twin_speed.py [steps=200] [device=cpu] [batches=[64,256]]
 
 Times `step` of make_multitask_env(["FetchRearrange-v0"], B, sim_backend="kinematic") at B = 64 and
 256 (auto-reset and episode statistics included) with uniform random actions, and a single
@@ -8,12 +8,20 @@ FetchRearrange-v0 physx_cpu env (gym.make, num_envs=1) for the same number of st
 per setup: env steps / s (B x steps / wall time)."""
 from __future__ import annotations
 
-import argparse
+import sys
 import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import List, Optional, Sequence
 
-import gymnasium as gym
-import numpy as np
-import torch
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+import gymnasium as gym  # noqa: E402
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+from auxdistill.cli import UsageError, parse_options, print_help, usage_error, wants_help  # noqa: E402
 
 
 def time_twin(B: int, steps: int, device: str) -> float:
@@ -52,16 +60,30 @@ def time_physx(steps: int) -> float:
     return steps / dt
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--steps", type=int, default=200)
-    ap.add_argument("--device", default="cpu")
-    args = ap.parse_args()
+@dataclass
+class SpeedOptions:
+    steps: int = 200  # timed steps per setup
+    device: str = "cpu"  # the twin's torch device
+    batches: List[int] = field(default_factory=lambda: [64, 256])  # the twin's batch sizes
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if wants_help(argv):
+        print_help(__doc__, SpeedOptions)
+        return 0
+    try:
+        args = parse_options(SpeedOptions, argv)
+        if args.steps < 1 or not args.batches or min(args.batches) < 1:
+            raise UsageError(f"steps={args.steps} and every batch of {args.batches} must be >= 1")
+    except UsageError as exc:
+        return usage_error("scripts/twin_speed.py", exc)
     print(f"torch threads {torch.get_num_threads()}")
-    for B in (64, 256):
+    for B in args.batches:
         print(f"kinematic twin B={B} ({args.device}): {time_twin(B, args.steps, args.device):,.0f} env steps/s")
     print(f"physx_cpu FetchRearrange-v0 num_envs=1: {time_physx(args.steps):,.0f} env steps/s")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -73,6 +73,7 @@ def _commands():
         "auxdistill.tables.curves": (curves.main, curves.CurvesOptions),
         "closest_approach": lambda: ((m := _script("closest_approach")).main, m.ApproachOptions),
         "bench_tables": lambda: ((m := _script("bench_tables")).main, m.BenchOptions),
+        "twin_speed": lambda: ((m := _script("twin_speed")).main, m.SpeedOptions),
     }
 
 
