@@ -82,7 +82,6 @@ ARM_SPHERES = (("upperarm_roll_link", 0.0, 0.06), ("elbow_flex_link", 0.0, 0.06)
 # the base back ~8-11 mm per step for ~30 steps, with 100-230 N on gripper_link / wrist_roll_link)
 GRIPPER_SPHERES = (("wrist_roll_link", 0.0, 0.04), ("gripper_link", -0.05, 0.04))
 GRIPPER_PUSH_MAX = 0.01
-GRIPPER_SLACK = 0.01  # m of overlap the gripper may keep (physx's contact offset and compliance)
 REWARD_MODES = ("normalized_dense", "dense", "sparse", "none")
 IGNORED_KWARGS = ("sim_backend", "render_backend", "render_mode", "sensor_configs")
 TORSO_J, HEAD_PAN_J, HEAD_TILT_J = (ACTIVE_JOINTS.index(n) for n in ("torso_lift_joint", "head_pan_joint",
@@ -294,12 +293,8 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
             vel = torch.where(ok[:, None], push / CONTROL_DT, vel)
             poses = self._fk(qn)
         hit = geometry.spheres_hit(self._sphere_centres(poses), self._sphere_r, self.scene_t)
-        # the gripper deeper than GRIPPER_SLACK in a box after the push: its arm step is held back
-        grip_stuck = geometry.spheres_hit(self._sphere_centres(poses, GRIPPER_SPHERES), self._grip_r - GRIPPER_SLACK,
-                                          self.scene_t)
-        blocked = hit | grip_stuck
-        if bool(blocked.any()):
-            qn[:, arm] = torch.where(blocked[:, None], q[:, arm], arm_new)
+        if bool(hit.any()):
+            qn[:, arm] = torch.where(hit[:, None], q[:, arm], arm_new)
             poses = self._fk(qn)
             still = hit & geometry.spheres_hit(self._sphere_centres(poses), self._sphere_r, self.scene_t)
             if bool(still.any()):  # the base carried the arm into a box: the base stays too
