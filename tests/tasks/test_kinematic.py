@@ -151,6 +151,23 @@ def test_a_blocked_arm_step_is_a_force_event():
     assert bool(info["fail"][0]) and bool(info["fail_force"][0]) and bool(term[0])
 
 
+def test_the_gripper_pushes_the_base_back_from_a_box():
+    from tasks.kinematic.env import GRIPPER_PUSH_MAX, GRIPPER_SPHERES
+
+    env = twin("pick")
+    env.reset(seed=1)
+    c = env._sphere_centres(env._fk(env.robot_qpos), GRIPPER_SPHERES)[0, 1]  # the gripper_link sphere
+    r = GRIPPER_SPHERES[1][2]
+    # a 0.1 m cube whose -x face is 0.02 m inside the sphere: the contact normal is -x, overlap 0.02 m
+    env.scene_t.box_c[0, 4] = c + torch.tensor([0.05 + r - 0.02, 0.0, 0.0])
+    env.scene_t.box_h[0, 4] = torch.tensor([0.05, 0.05, 0.05])
+    env.scene_t.box_cs[0, 4] = torch.tensor([1.0, 0.0])
+    xy0 = env.base_pose[0, :2].clone()
+    _, _, _, _, info = env.step(torch.zeros(10))
+    torch.testing.assert_close(env.base_pose[0, :2] - xy0, torch.tensor([-GRIPPER_PUSH_MAX, 0.0]), atol=1e-5, rtol=0)
+    assert float(info["force"][0]) == 0.0  # a push, not a force event
+
+
 def test_a_released_object_lands_on_the_floor_below_it():
     env = twin("place", release_rule="free")
     env.reset(options={"episode_index": [0]})
