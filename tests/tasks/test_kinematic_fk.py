@@ -2,6 +2,8 @@
 physx_cpu, at random arm, torso and base configurations."""
 from __future__ import annotations
 
+import math
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -49,9 +51,10 @@ def test_link_poses_equal_sapien(physx):
             p, R = ours[name]
             worst_p = max(worst_p, float(torch.linalg.norm(p[0].float() - pose.p[0])))
             qs, qo = pose.q[0].double(), matrix_to_quat(R)[0]
-            worst_q = max(worst_q, float(2 * torch.acos(abs(torch.dot(qs, qo)).clamp(max=1.0))))  # rotation angle
-    assert worst_p < 1e-4, worst_p
-    assert worst_q < 1e-3, worst_q  # rad (SAPIEN's poses are float32)
+            d = min(float(torch.linalg.norm(qs - qo)), float(torch.linalg.norm(qs + qo)))
+            worst_q = max(worst_q, 4 * math.asin(d / 2))  # the rotation angle between the two (stable near 0)
+    assert worst_p < 1e-5, worst_p  # m (measured 1.1e-6 over 50 configs x 29 links)
+    assert worst_q < 1e-5, worst_q  # rad (measured 8.9e-7)
 
 
 def test_pinocchio_like_matches_sapiens_model(physx):
