@@ -14,7 +14,8 @@ Its physics, per control step (20 Hz):
     ClampedDeltaJointPosController), and the joints follow them as a first-order lag fitted to physx
     (tasks/kinematic/motion.py). A step that would put one of ARM_SPHERES into a static box
     (tasks.world.scene.static_boxes) is blocked: the arm joints keep their previous values (and,
-    if the base's motion carried the arm in, the base keeps its pose too).
+    if the base's motion carried the arm in, the base keeps its pose too). Where the gripper
+    (GRIPPER_SPHERES) would enter a box, the base is pushed back instead (GRIPPER_PUSH_MAX per step).
   * force limit: physx fails an episode where a non-wheel link's contact force exceeds
     force_threshold; here a blocked arm step reports ARM_BLOCK_FORCE (1e6 N) as the step's force,
     so with a threshold set (30 kN on train) it fails the episode, and with none (eval) it does not.
