@@ -312,13 +312,18 @@ def test_training_smoke_on_the_twin(tmp_path):
 
 # ----------------------------------------------------------------------------------------------
 # the same actions on both backends: the physx oracle's actions, replayed open loop on the twin
-# (env id, episode_index, difficulty). Measured (2026-12-21): these pass the same transitions in
-# the same order, the twin's ee within 0.19 m of physx's (mean 0.02-0.04 m; the Open tasks 0.016 m).
-# Rearrange easy 1 and hard 1 do not: at the grasp physx's gripper presses on the table and pushes
-# the base back ~0.2 m, more than the twin's gripper push gives, so the replayed pick misses.
-REPLAY_CASES = [("FetchPick-v0", 0, "all"), ("FetchPick-v0", 1, "all"), ("FetchPlace-v0", 0, "all"),
-                ("FetchPlace-v0", 1, "all"), ("FetchOpenCabinet-v0", 0, "all"), ("FetchOpenFridge-v0", 0, "all"),
-                ("FetchPickFromFridge-v0", 0, "all"), ("FetchRearrange-v0", 0, "easy"), ("FetchRearrange-v0", 0, "hard")]
+# (env id, episode_index, difficulty). Measured (2026-12-21) on 25 eval episodes (each aux task's
+# first 2-4, Rearrange easy and hard 0-4): all 14 aux-task episodes and 6 of the 11 Rearrange ones
+# pass the same transitions in the same order (Rearrange hard 3 counted: physx's oracle itself only
+# opens there), the twin's ee within 0.19 m of physx's (mean 0.004-0.04 m); these cases are listed
+# below. Rearrange easy 1, 2, 4 and hard 1, 4 do not: at the grasp from a table physx's gripper
+# presses on the table's front edge, slides down it and pushes the base back up to ~0.2 m, more
+# than the twin's gripper push gives, so the replayed pick or the later place misses.
+REPLAY_CASES = [("FetchPick-v0", 0, "all"), ("FetchPick-v0", 1, "all"), ("FetchPick-v0", 3, "all"),
+                ("FetchPlace-v0", 0, "all"), ("FetchPlace-v0", 2, "all"), ("FetchOpenCabinet-v0", 0, "all"),
+                ("FetchOpenFridge-v0", 0, "all"), ("FetchPickFromFridge-v0", 0, "all"),
+                ("FetchRearrange-v0", 0, "easy"), ("FetchRearrange-v0", 3, "easy"),
+                ("FetchRearrange-v0", 0, "hard"), ("FetchRearrange-v0", 2, "hard")]
 EE_MAX, EE_MEAN = 0.25, 0.06  # m, the twin's ee from physx's over the replayed trajectory
 FLAGS = ("opened", "picked", "placed", "success")
 
