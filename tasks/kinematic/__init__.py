@@ -1,0 +1,9 @@
+"""The world's kinematic twin: FetchHomeEnv's world (tasks/world/) as a batched torch env without a
+physics engine, for state observations (docs/world.md, "The kinematic twin").
+
+Modules: env (KinematicHomeEnv: state, step, reset; the world's mixins reused), fk (Fetch's forward
+kinematics from ManiSkill's URDF, and a pinocchio-like model for the oracle), motion (the base and
+arm responses fitted to physx_cpu), geometry (the layouts' boxes, footprints and surfaces as tensors,
+and the collision queries), facade (the SAPIEN-shaped handles the scripted oracle reads), vector
+(make_multitask_env's sim_backend="kinematic": VectorTaskEnv over the twin).
+"""

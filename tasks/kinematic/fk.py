@@ -149,16 +149,6 @@ class FetchKinematics:
             out[link] = cache[link]
         return out
 
-    def joint_frames(self, qpos: torch.Tensor, link: str) -> list:
-        """(name, kind, world point [B, 3], world axis [B, 3]) of each moving joint on link's chain."""
-        out = []
-        for j in self.chain(link):
-            if j.kind == "fixed":
-                continue
-            p, R = self.link_poses(qpos, [j.child])[j.child]
-            out.append((j.name, j.kind, p, R @ torch.as_tensor(j.axis, dtype=qpos.dtype, device=qpos.device)))
-        return out
-
 
 class _NpPose:
     def __init__(self, p, q):

@@ -1,5 +1,5 @@
-"""The twin's motion models, fitted to physx_cpu (measured with the world's suction_ctrl at 20 Hz
-control, 60 Hz physics; scripts in the docstrings' numbers were read off FetchRearrange-v0):
+"""The twin's motion models, fitted to physx_cpu (measured on FetchRearrange-v0 with the world's
+suction_ctrl, 20 Hz control, 60 Hz physics):
 
 Base (PDBaseForwardVelController, damping 1000, force limit 500): the forward speed follows the
 command c (x 1 m/s) as a first-order lag with time constant BASE_TAU = 0.122 s, its acceleration
