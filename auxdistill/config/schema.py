@@ -9,16 +9,17 @@ from typing import List, Optional
 from omegaconf import MISSING
 
 from tasks.catalog import CONTRACT_OBS_MODES as OBS_MODES  # noqa: F401  (the world's facts, stated there)
-from tasks.catalog import DIFFICULTIES, OPEN_REWARDS, RELEASE_RULES, SPLITS, TARGET_FRAMES  # noqa: F401
+from tasks.catalog import DEFAULT_TARGET_FRAME, DIFFICULTIES, OPEN_REWARDS, RELEASE_RULES, SPLITS  # noqa: F401
+from tasks.catalog import TARGET_FRAMES  # noqa: F401
 from tasks.catalog import EASY_KINDS as EASY_EPISODE_KINDS
 from tasks.catalog import HARD_KINDS as HARD_EPISODE_KINDS
 from tasks.catalog import RECEPTACLE_IDS
+from tasks.catalog import SIM_BACKENDS, STATE_ONLY_BACKENDS  # noqa: F401
 
 RECEPTACLES = tuple(RECEPTACLE_IDS)
 EPISODE_KINDS = EASY_EPISODE_KINDS + HARD_EPISODE_KINDS
 DEPTH_STORAGE = ("int16_mm", "float32")
 KL_REDUCTIONS = ("sum", "mean")
-SIM_BACKENDS = ("physx_cpu", "physx_cuda")
 METHODS = ("auxdistill", "no_distill", "monolithic", "rl_curriculum")
 
 
@@ -145,7 +146,7 @@ class ObsConfig:
     # it learns Pick faster than "ee" here, docs/fidelity.md row 2), "ee" (the end-effector now, as
     # Habitat's sensors in the setup the paper's numbers came from) or "start" (the robot's base at
     # the episode start). The toy env has none.
-    target_frame: str = "base"
+    target_frame: str = DEFAULT_TARGET_FRAME
 
 
 @dataclass

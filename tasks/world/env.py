@@ -23,7 +23,8 @@ from mani_skill.utils.structs.base import BaseStruct
 from mani_skill.utils.structs.types import GPUMemoryConfig, SimConfig
 
 from tasks import episodes, layout
-from tasks.catalog import ACTION_DIM, RECEPTACLE_IDS, WORLD_OBS_MODES as OBS_MODES
+from tasks.catalog import ACTION_DIM, WORLD_OBS_MODES as OBS_MODES
+from tasks.catalog import DEFAULT_TARGET_FRAME
 from tasks.catalog import RELEASE_RULES, TARGET_FRAMES  # noqa: F401  (read here as the world's rules)
 from tasks.objects import CATEGORIES
 from tasks.registry import TASK_SPECS
@@ -65,7 +66,8 @@ class FetchHomeEnv(SuctionActions, TaskProgress, StateObservation, EpisodeLists,
     def __init__(self, *args, robot_uids="fetch_suction", task_names: Optional[Sequence[str]] = None,
                  split: str = "train", difficulty: str = "all", receptacles: Optional[Sequence[str]] = None,
                  kinds: Optional[Sequence[str]] = None, camera_size: int = 64, force_threshold: Any = "auto",
-                 target_frame: str = "base", arm_step: float = DEFAULT_ARM_STEP, release_rule: str = "habitat",
+                 target_frame: str = DEFAULT_TARGET_FRAME, arm_step: float = DEFAULT_ARM_STEP,
+                 release_rule: str = "habitat",
                  open_reward: str = "reference",
                  num_tasks_max: int = 1, onehot_index: Any = 0, data_dir: Optional[str] = None, num_envs: int = 1,
                  reconfiguration_freq: Optional[int] = None, control_mode: Optional[str] = None,
@@ -200,36 +202,7 @@ class FetchHomeEnv(SuctionActions, TaskProgress, StateObservation, EpisodeLists,
 
     # ------------------------------------------------------------------------------------------
     def _after_reconfigure(self, options):
-        B, dev = self.num_envs, self.device
-        names = [j.name for j in self.agent.robot.active_joints]
-        self.arm_idx = torch.tensor([names.index(n) for n in self.agent.arm_joint_names], device=dev)
-        self.task_id = torch.tensor(self._task_of_env, device=dev, dtype=torch.long)
-        self.onehot_index = torch.tensor(self._onehot_index_list, device=dev, dtype=torch.long)
-        self._onehot = torch.nn.functional.one_hot(self.onehot_index, self.num_tasks_max).float()
-        z = lambda dt=torch.float32: torch.zeros(B, dtype=dt, device=dev)  # noqa: E731
-        self.holding_obj, self.holding_fridge, self.holding_drawer = z(torch.bool), z(torch.bool), z(torch.bool)
-        self.picked, self.opened, self.placed = z(torch.bool), z(torch.bool), z(torch.bool)
-        self.grasp_event, self.place_event, self.release_event = z(torch.bool), z(torch.bool), z(torch.bool)
-        self.first_pick, self.first_place = z(torch.bool), z(torch.bool)
-        self.stage, self.stage_steps, self.max_force = z(torch.long), z(torch.long), z()
-        # the receptacle seen open / its handle held since the episode start, and this step's first time
-        self.open_seen, self.handle_grasped = z(torch.bool), z(torch.bool)
-        self.first_open, self.first_handle_grasp = z(torch.bool), z(torch.bool)
-        self.distractor_grip = z(torch.bool)  # stays False without distractors
-        self.receptacle = z(torch.long)
-        self.hold_offset = Pose.create_from_pq(torch.zeros(B, 3, device=dev),
-                                               torch.tensor([[1.0, 0, 0, 0]] * B, device=dev))
-        self.prev_ee = torch.zeros(B, 3, device=dev)
-        self.obj_start, self.goal_pos = torch.zeros(B, 3, device=dev), torch.zeros(B, 3, device=dev)
-        self.base_start = torch.zeros(B, 3, device=dev)
-        self.fridge_target, self.drawer_target = z(), z()
-        self._zeros3 = torch.zeros(1, 3)
-        self.ee_rest_base = torch.tensor(EE_REST_BASE, dtype=torch.float32, device=dev)
-        self._snap = {}  # the state-read cache (StateReads), empty once the rebuilt scene is set up
-        self.dist_prev = {}
-        self.dist_delta = {}
-        self.record = None  # the world-state record the task specs read, filled every step
-        self.current_episodes = [None] * B
+        self._alloc_episode_state()
 
     def reset(self, seed=None, options=None):
         if seed is not None:
@@ -334,56 +307,14 @@ class FetchHomeEnv(SuctionActions, TaskProgress, StateObservation, EpisodeLists,
             self.obj_start[env_idx] = obj_p
             self.goal_pos[env_idx] = goal
             self.base_start[env_idx] = spawn
-            self.receptacle[env_idx] = torch.tensor([RECEPTACLE_IDS.get(e["obj_receptacle"], 0) for e in eps])
-            for name in ("holding_obj", "holding_fridge", "holding_drawer", "picked", "placed", "grasp_event",
-                         "place_event", "release_event", "first_pick", "first_place"):
-                getattr(self, name)[env_idx] = False
-            self.stage_steps[env_idx] = 0
-            self.max_force[env_idx] = 0.0
-            self.opened[env_idx] = torch.tensor([e["kind"] not in ("closed_fridge", "closed_cabinet") for e in eps])
-            # task-specific start state (e.g. object held)
-            for k, spec in enumerate(self.unique_specs):
-                sel = [j for j, i in enumerate(idx) if self._task_of_env[i] == k]
-                if sel:
-                    self._task_start_state(spec, env_idx[sel], [eps[j] for j in sel])
+            self._reset_episode_flags(env_idx, idx, eps)
         if self.gpu_sim_enabled:  # apply the new state and refresh link poses (no physics step)
             self.scene._gpu_apply_all()
             self.scene.px.gpu_update_articulation_kinematics()
             self.scene._gpu_fetch_all()
         self.agent.controller.reset()
         self._invalidate()
-        self.prev_ee[env_idx] = self.ee_pos[env_idx]
-        for n, dist in self._distance_fns.items():  # each distance once, as in _update_progress
-            cur = dist(self)
-            if n not in self.dist_prev:
-                self.dist_prev[n], self.dist_delta[n] = cur.clone(), torch.zeros_like(cur)
-            self.dist_prev[n][env_idx] = cur[env_idx]
-            self.dist_delta[n][env_idx] = 0.0
-        self.open_seen[env_idx] = self.receptacle_open()[env_idx]
-        self.handle_grasped[env_idx] = self._holding_handle()[env_idx]
-        self.first_open[env_idx] = False
-        self.first_handle_grasp[env_idx] = False
-        record = self._fill_record()
-        self.stage[env_idx] = self._plan_stage(record)[env_idx]
-        record.stage, record.stage_steps = self.stage, self.stage_steps
-
-    def _task_start_state(self, spec, env_idx, eps) -> None:
-        """What a task's episodes start with beyond the episode's poses (its spec says which)."""
-        if spec.starts_holding:
-            self._start_holding(env_idx, [e["spawn"] for e in eps])
-        if spec.start_receptacle is not None:
-            self.receptacle[env_idx] = RECEPTACLE_IDS[spec.start_receptacle]
-            self.opened[env_idx] = False
-
-    def _object_start(self, i, ep):
-        lay = self.layouts[i]
-        return episodes.object_world(lay, ep["obj_receptacle"], ep["obj_local"], self.categories[i],
-                                     ep["drawer_qpos"])[:2] + \
-            [lay.surface_z(ep["obj_receptacle"]) + CATEGORIES[self.categories[i]].half_height + 0.002]
-
-    def _goal_world(self, i, ep):
-        lay = self.layouts[i]
-        return episodes.object_world(lay, ep["goal_receptacle"], ep["goal_local"], self.categories[i])
+        self._start_episode_progress(env_idx)
 
     def velocity_reset_targets(self):
         """(dynamic actors, articulations) whose velocities a reset zeroes: the merged views, plus
