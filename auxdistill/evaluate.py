@@ -10,12 +10,15 @@ placed) per split and difficulty, under two protocols, both written to eval.json
 
 CLI: auxdistill-eval checkpoint=<file or run dir> split=train|eval difficulty=easy|hard|all
      [episodes=N] [envs=N] [protocol=both|stochastic|deterministic] [out=<path>]
+     [sim_backend=physx_cpu|physx_cuda|kinematic [num_workers=N]]
 
 Episodes come from fixed, ordered lists per split and difficulty (run_episodes), so every policy,
 seed and eval-env count sees the same ones; without episodes= / envs= the run's own
 scale.eval_episodes / scale.eval_envs are used, which reproduces its final evaluation. Results
 go into the evaluated run directory's eval.json, or where out= says; a checkpoint outside a run
-directory needs out=.
+directory needs out=. sim_backend= evaluates in another world backend than the run trained in
+(the transfer protocol: trained on the kinematic twin, evaluated on physx_cpu); its results go to
+eval_<backend>.json in the run directory, beside the run's own eval.json.
 """
 from __future__ import annotations
 
@@ -27,7 +30,8 @@ from typing import Any, Callable, Dict, List, Optional, Protocol, Sequence, Tupl
 import torch
 from omegaconf import OmegaConf
 
-from auxdistill.config.schema import DIFFICULTIES, LEGACY_WORLD, SPLITS, EvalConfig, TaskConfig, TrainConfig
+from auxdistill.config.schema import (DIFFICULTIES, LEGACY_WORLD, SIM_BACKENDS, SPLITS, EvalConfig, TaskConfig,
+                                      TrainConfig)
 from auxdistill.model import ActorCritic
 from auxdistill.rundir import (DETERMINISTIC, EPISODE_RATES, PROTOCOLS, STOCHASTIC, eval_protocols,  # noqa: F401
                                pool_cells, write_eval_json)
@@ -259,14 +263,15 @@ def policy_from_checkpoint(ckpt: dict, cfg: TrainConfig, obs_shapes: dict, devic
     return model.eval()
 
 
-def default_eval_path(ckpt_path: Path) -> Optional[Path]:
-    """<run dir>/eval.json for a checkpoint at <run dir>/checkpoints/<name>.pt or a policy export at
-    <run dir>/<name>.pt, where <run dir> is a run directory (it holds .hydra/config.yaml or
-    status.json); None for a loose checkpoint."""
+def default_eval_path(ckpt_path: Path, sim_backend: Optional[str] = None) -> Optional[Path]:
+    """<run dir>/eval.json (eval_<sim_backend>.json for the transfer protocol) for a checkpoint at
+    <run dir>/checkpoints/<name>.pt or a policy export at <run dir>/<name>.pt, where <run dir> is
+    a run directory (it holds .hydra/config.yaml or status.json); None for a loose checkpoint."""
+    name = "eval.json" if sim_backend is None else f"eval_{sim_backend}.json"
     folder = ckpt_path.resolve().parent
     for run_dir in ((folder.parent,) if folder.name == "checkpoints" else (folder,)):
         if any((run_dir / m).is_file() for m in (".hydra/config.yaml", "status.json")):
-            return run_dir / "eval.json"
+            return run_dir / name
     return None
 
 
@@ -296,12 +301,14 @@ def main(argv: Optional[List[str]] = None) -> None:
             raise ConfigError(f"difficulty={ev.difficulty!r} is not one of {', '.join(DIFFICULTIES)}")
         if ev.protocol not in EVAL_PROTOCOLS:
             raise ConfigError(f"protocol={ev.protocol!r} is not one of {', '.join(EVAL_PROTOCOLS)}")
-        for name in ("episodes", "envs"):
+        if ev.sim_backend is not None and ev.sim_backend not in SIM_BACKENDS:
+            raise ConfigError(f"sim_backend={ev.sim_backend!r} is not one of {', '.join(SIM_BACKENDS)}")
+        for name in ("episodes", "envs", "num_workers"):
             if getattr(ev, name) is not None and getattr(ev, name) < 1:
                 raise ConfigError(f"{name}={getattr(ev, name)} must be >= 1")
         ckpt_path = resolve_checkpoint(ev.checkpoint)
         ckpt = load_checkpoint(ckpt_path, required=POLICY_KEYS)
-        out = Path(ev.out) if ev.out else default_eval_path(ckpt_path)
+        out = Path(ev.out) if ev.out else default_eval_path(ckpt_path, ev.sim_backend)
         if out is None:  # evaluation writes only into the run directory it evaluated
             raise ConfigError(f"checkpoint {ckpt_path} is not in a run directory's checkpoints/ folder: "
                               f"give out=<path of the eval.json to write>")
@@ -317,6 +324,10 @@ def main(argv: Optional[List[str]] = None) -> None:
     cfg = train_config_of(ckpt)
     if ev.toy_env is not None:
         cfg.sim.toy_env = ev.toy_env
+    if ev.sim_backend is not None:
+        cfg.sim.backend = ev.sim_backend
+    if ev.num_workers is not None:
+        cfg.sim.num_workers = ev.num_workers
     episodes = cfg.scale.eval_episodes if ev.episodes is None else ev.episodes
     envs = cfg.scale.eval_envs if ev.envs is None else ev.envs
     try:

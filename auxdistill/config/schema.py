@@ -220,3 +220,8 @@ class EvalConfig:
     # both | stochastic (actions sampled, the noise seeded from the episode: the paper's protocol,
     # the tables' default) | deterministic (the action mean); all go into one eval.json
     protocol: str = "both"
+    # The transfer protocol: evaluate in another world backend than the run trained in (e.g. a
+    # policy trained on the kinematic twin, sim=kinematic, on physx_cpu: Galactic's protocol).
+    # None: the run's own. Results then go to <run dir>/eval_<backend>.json unless out= says.
+    sim_backend: Optional[str] = None
+    num_workers: Optional[int] = None  # physx_cpu worker processes; None: the run's sim.num_workers

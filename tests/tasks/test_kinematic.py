@@ -4,6 +4,7 @@ steps as force events, drops, the drawer), determinism, its errors, the multi-ta
 make_multitask_env(sim_backend="kinematic"), the scripted oracle on it and a training smoke run."""
 from __future__ import annotations
 
+import json
 import math
 import subprocess
 import sys
@@ -300,14 +301,29 @@ def test_oracle_solves_the_twin(task, difficulty):
 
 # ----------------------------------------------------------------------------------------------
 @pytest.mark.slow
-def test_training_smoke_on_the_twin(tmp_path):
+def test_a_policy_trained_on_the_twin_is_evaluated_on_physx(tmp_path):
+    """Training on the twin, then the transfer protocol: auxdistill-eval sim_backend=physx_cpu
+    evaluates the same policy in the physx world, into eval_physx_cpu.json beside the run's own."""
+    env = {**__import__("os").environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
     cmd = [sys.executable, "-m", "auxdistill.train", "experiment=cpu_pick", "sim=kinematic", "scale=smoke",
            "scale.total_steps=256", "scale.eval_episodes=1", "scale.eval_every=0", "progress_bar=false",
            "record_rerun=false", f"hydra.run.dir={tmp_path}"]
-    r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=900,
-                       env={**__import__("os").environ, "PYTHONPATH": str(ROOT)})
+    r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=900, env=env)
     assert r.returncode == 0, r.stderr[-3000:]
-    assert (tmp_path / "metrics.jsonl").exists() or any(tmp_path.rglob("*.jsonl"))
+    assert (tmp_path / "metrics.jsonl").is_file()
+    own = (tmp_path / "eval.json").read_text()
+    assert json.loads(own)["results"]["eval"]["all"]["episodes"] == 1
+    e = subprocess.run([sys.executable, "-m", "auxdistill.evaluate", f"checkpoint={tmp_path}", "split=eval",
+                        "episodes=2", "sim_backend=physx_cpu", "num_workers=1"], cwd=ROOT, capture_output=True,
+                       text=True, timeout=600, env=env)
+    assert e.returncode == 0, e.stderr[-3000:]
+    moved = json.loads((tmp_path / "eval_physx_cpu.json").read_text())
+    assert moved["results"]["eval"]["all"]["episodes"] == 2
+    assert moved["results_deterministic"]["eval"]["all"]["episodes"] == 2
+    assert (tmp_path / "eval.json").read_text() == own  # the twin's own evaluation is kept
+    bad = subprocess.run([sys.executable, "-m", "auxdistill.evaluate", f"checkpoint={tmp_path}",
+                          "sim_backend=bullet"], cwd=ROOT, capture_output=True, text=True, timeout=120, env=env)
+    assert bad.returncode == 2 and "sim_backend='bullet' is not one of physx_cpu, physx_cuda, kinematic" in bad.stderr
 
 
 # ----------------------------------------------------------------------------------------------
