@@ -48,9 +48,9 @@ CAMERA_MODES = ("depth", "rgb", "rgb+depth", "rgbd", "sensor_data")  # the world
 WORLD_OBS_MODES = ("state", "state_dict", "none") + CAMERA_MODES  # what FetchHomeEnv takes
 CONTRACT_OBS_MODES = ("state", "depth", "rgb", "rgbd")  # what the learner may ask the batched env for
 # The batched env's backends (tasks/multitask/): a physx_cpu worker pool, one physx_cuda batch, or the
-# kinematic twin (tasks/kinematic/, state observations only)
+# kinematic twin (tasks/kinematic/: state and ray-cast depth, no colour renderer)
 SIM_BACKENDS = ("physx_cpu", "physx_cuda", "kinematic")
-STATE_ONLY_BACKENDS = ("kinematic",)
+NO_COLOUR_BACKENDS = ("kinematic",)
 
 # The world's rules (FetchHomeEnv kwargs)
 # Frame of the ee->object-start and ee->goal vectors: the end-effector now (Habitat's object-start

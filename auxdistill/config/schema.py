@@ -14,7 +14,7 @@ from tasks.catalog import TARGET_FRAMES  # noqa: F401
 from tasks.catalog import EASY_KINDS as EASY_EPISODE_KINDS
 from tasks.catalog import HARD_KINDS as HARD_EPISODE_KINDS
 from tasks.catalog import RECEPTACLE_IDS
-from tasks.catalog import SIM_BACKENDS, STATE_ONLY_BACKENDS  # noqa: F401
+from tasks.catalog import NO_COLOUR_BACKENDS, SIM_BACKENDS  # noqa: F401
 
 RECEPTACLES = tuple(RECEPTACLE_IDS)
 EPISODE_KINDS = EASY_EPISODE_KINDS + HARD_EPISODE_KINDS

@@ -171,9 +171,9 @@ def validate(cfg: DictConfig, known_env_ids: tuple[str, ...] | None = None) -> D
     if cfg.obs.camera_size < 16:
         raise ConfigError(f"obs.camera_size={cfg.obs.camera_size} must be >= 16")
     _check_choice("sim.backend", cfg.sim.backend, schema.SIM_BACKENDS)
-    if cfg.sim.backend in schema.STATE_ONLY_BACKENDS and cfg.obs.mode != "state" and not cfg.sim.toy_env:
-        raise ConfigError(f"sim.backend={cfg.sim.backend} has state observations only (its depth camera is not "
-                          f"built yet), not obs.mode={cfg.obs.mode!r}: use obs.mode=state or sim=cpu / sim=gpu")
+    if cfg.sim.backend in schema.NO_COLOUR_BACKENDS and cfg.obs.mode in ("rgb", "rgbd") and not cfg.sim.toy_env:
+        raise ConfigError(f"sim.backend={cfg.sim.backend} has no colour renderer (its ray caster gives depth only), "
+                          f"so not obs.mode={cfg.obs.mode!r}: use obs=depth or obs=state, or sim=cpu / sim=gpu for rgb")
     if cfg.sim.num_workers < 1:
         raise ConfigError(f"sim.num_workers={cfg.sim.num_workers} must be >= 1")
     if not re.fullmatch(r"cpu|cuda(:\d+)?", str(cfg.sim.device)):

@@ -56,13 +56,17 @@ from tasks.kinematic import geometry
 from tasks.kinematic.facade import KinematicAgent, KinematicObject
 from tasks.kinematic.fk import ACTIVE_JOINTS, EE_LINK, FetchKinematics, matrix_to_quat
 from tasks.kinematic.motion import ARM_TRACK, CONTROL_DT, arm_step as arm_follow, base_step
+from tasks.kinematic.primitives import Primitives, SceneGeometry
+from tasks.kinematic.raycast import depth_to_camera_mm, render_depth
+from tasks.kinematic.robot_proxies import fetch_link_proxies
+from tasks.observations import CAMERA
 from tasks.objects import CATEGORIES
 from tasks.registry import TASK_SPECS
 from tasks.world.episode_lists import EpisodeLists
 from tasks.world.grasp import SuctionGrasp
 from tasks.world.options import check_rules, force_limit, onehot_per_env, tasks_per_env
 from tasks.world.progress import DISTANCE_FNS, TaskProgress
-from tasks.world.robot import ARM_REST, HEAD_TILT, SUCTION_CTRL, TORSO
+from tasks.world.robot import ARM_REST, HEAD_CAMERA, HEAD_CAMERA_LINK as CAMERA_LINK, HEAD_TILT, SUCTION_CTRL, TORSO
 from tasks.world.scene import LayoutGeometry
 from tasks.world.state import StateReads
 from tasks.world.state_obs import StateObservation
@@ -84,6 +88,8 @@ ARM_SPHERES = (("upperarm_roll_link", 0.0, 0.06), ("elbow_flex_link", 0.0, 0.06)
 GRIPPER_SPHERES = (("wrist_roll_link", 0.0, 0.04), ("gripper_link", -0.05, 0.04))
 GRIPPER_PUSH_MAX = 0.01
 REWARD_MODES = ("normalized_dense", "dense", "sparse", "none")
+OBS_MODES = ("state", "state_dict", "depth")  # the twin's; the colour ones need a renderer it lacks
+COLOUR_MODES = ("rgb", "rgb+depth", "rgbd", "sensor_data")
 IGNORED_KWARGS = ("sim_backend", "render_backend", "render_mode", "sensor_configs")
 TORSO_J, HEAD_PAN_J, HEAD_TILT_J = (ACTIVE_JOINTS.index(n) for n in ("torso_lift_joint", "head_pan_joint",
                                                                      "head_tilt_joint"))
@@ -98,6 +104,29 @@ def _layout(seed: int) -> layout.Layout:
 @functools.lru_cache(maxsize=None)
 def _geometry_row(seed: int) -> LayoutGeometry:
     return LayoutGeometry.of([_layout(seed)], "cpu")
+
+
+@functools.lru_cache(maxsize=None)
+def _scene_row(seed: int) -> SceneGeometry:
+    """The ray caster's primitives of one layout (CPU; SceneGeometry.put copies them to a batch)."""
+    return SceneGeometry.of([_layout(seed)], "cpu")
+
+
+def _to_device(geom: SceneGeometry, dev: torch.device) -> SceneGeometry:
+    """geom with its tensors on dev."""
+    def move(v):
+        if isinstance(v, torch.Tensor):
+            return v.to(dev)
+        if isinstance(v, Primitives):
+            return Primitives(*(t.to(dev) for t in v.fields()))
+        if isinstance(v, tuple):
+            return tuple(move(t) for t in v)
+        return v
+
+    for k, v in vars(geom).items():
+        setattr(geom, k, move(v))
+    geom.device = dev
+    return geom
 
 
 def _yaw_quat(yaw: torch.Tensor) -> torch.Tensor:
@@ -125,10 +154,12 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
         unknown = sorted(set(kwargs) - set(IGNORED_KWARGS))
         if unknown:
             raise TypeError(f"KinematicHomeEnv: unknown keyword argument(s) {unknown}")
-        if obs_mode not in ("state", "state_dict"):
-            raise ValueError(f"the kinematic twin gives state observations only, not obs_mode={obs_mode!r} "
-                             "(its depth camera, tasks/kinematic/raycast.py, is not built yet): use obs_mode='state' "
-                             "or a physx backend")
+        if obs_mode in COLOUR_MODES:
+            raise ValueError(f"the kinematic twin has no colour renderer (its ray caster, tasks/kinematic/raycast.py, "
+                             f"gives depth only), so not obs_mode={obs_mode!r}: use obs_mode='depth' or 'state', or a "
+                             "physx backend for rgb")
+        if obs_mode not in OBS_MODES:
+            raise ValueError(f"the kinematic twin takes obs_mode {OBS_MODES}, not {obs_mode!r}")
         if control_mode not in (None, SUCTION_CTRL):
             raise ValueError(f"the kinematic twin runs control_mode {SUCTION_CTRL!r} only, not {control_mode!r}")
         if reward_mode not in REWARD_MODES:
@@ -139,6 +170,7 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
         episodes.check_difficulty(difficulty)
         check_rules(camera_size, target_frame, arm_step, release_rule, open_reward)
         self.num_envs, self.device = int(num_envs), torch.device(device)
+        self.obs_mode, self.camera_size = obs_mode, int(camera_size)
         self.target_frame, self.arm_step = target_frame, float(arm_step)
         self.release_rule, self.open_reward, self.reward_mode = release_rule, open_reward, reward_mode
         self.arm_track, self.base_radius = float(arm_track), float(base_radius)
@@ -163,7 +195,9 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
         self.action_space = batch_space(self.single_action_space, n=self.num_envs)
         self.observation_space = gym.spaces.Dict({
             "state": gym.spaces.Box(-np.inf, np.inf, (self.num_envs, STATE_DIM), np.float32),
-            "task_onehot": gym.spaces.Box(0.0, 1.0, (self.num_envs, self.num_tasks_max), np.float32)})
+            "task_onehot": gym.spaces.Box(0.0, 1.0, (self.num_envs, self.num_tasks_max), np.float32),
+            **({"depth": gym.spaces.Box(0.0, HEAD_CAMERA["far"], (self.num_envs, 1, self.camera_size, self.camera_size),
+                                        np.float32)} if obs_mode == "depth" else {})})
         self.kin = FetchKinematics()
         self.agent = KinematicAgent(self, self.kin)
         self.obj = KinematicObject(self)
@@ -200,6 +234,11 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
         self._main_rng = np.random.RandomState(2022)
         self._ee_p, self._ee_q = torch.zeros(B, 3, device=dev), torch.tensor([[1.0, 0, 0, 0]], device=dev).repeat(B, 1)
         self._was_reset = False
+        if self.obs_mode == "depth":  # the scenes' primitives (per layout, cached) and the last depth image
+            self.scene_geom = _to_device(_scene_row(first["layout"]).repeat(B), dev)
+            self._cat_t = torch.full((B,), int(first["category"]), dtype=torch.long, device=dev)
+            self._depth_mm = torch.zeros(B, self.camera_size, self.camera_size, dtype=torch.int16, device=dev)
+            self._camera_links = (CAMERA_LINK,) + tuple(fetch_link_proxies())
 
     def ee_pose(self):
         return Pose.create_from_pq(self._ee_p, self._ee_q)
@@ -362,8 +401,33 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
         info.update(self.evaluate())
         return info
 
-    def get_obs(self, info: Optional[dict] = None) -> dict:
-        return self.contract_obs(self._get_obs_extra(info or {}))
+    def get_obs(self, info: Optional[dict] = None, rows: Optional[torch.Tensor] = None) -> dict:
+        """The contract observation; with obs_mode "depth" the head camera's depth is rendered anew
+        for the sub-envs `rows` (long indices; None: all), the others keep their last image."""
+        extra = self._get_obs_extra(info or {})
+        if self.obs_mode != "depth":
+            return self.contract_obs(extra)
+        self._render_depth(rows)
+        return self.contract_obs({"extra": extra, "sensor_data": {CAMERA: {"depth": self._depth_mm[..., None]}}})
+
+    def _render_depth(self, rows: Optional[torch.Tensor] = None) -> None:
+        """Ray-cast the head camera of the sub-envs rows (None: all) into self._depth_mm (int16 mm, as
+        ManiSkill's depth texture): the scene at its current door angle, drawer position and object
+        pose, the robot's link proxies and the camera at their forward-kinematics poses."""
+        poses = self.kin.link_poses(self._qpos if rows is None else self._qpos[rows], self._camera_links)
+        raw = {k: torch.cat([p, matrix_to_quat(R)], 1) for k, (p, R) in poses.items()}
+        obj = torch.cat([self._obj_p, self._obj_q], 1)
+        prims = self.scene_geom.primitives(self._fq, self._dq, obj, self._cat_t)
+        if rows is not None:
+            prims = prims.rows(rows)
+        cam = raw.pop(CAMERA_LINK)
+        size = self.camera_size
+        depth = render_depth(prims, cam[:, :3], cam[:, 3:], size, size, HEAD_CAMERA["fov"], HEAD_CAMERA["near"],
+                             HEAD_CAMERA["far"], robot_link_poses=raw, quantize=False)
+        if rows is None:
+            self._depth_mm = depth_to_camera_mm(depth)
+        else:
+            self._depth_mm[rows] = depth_to_camera_mm(depth)
 
     def get_reward(self, obs, action, info) -> torch.Tensor:
         if self.reward_mode == "normalized_dense":
@@ -418,7 +482,8 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
         self._was_reset = True
         info = self.get_info()
         info["reconfigure"] = True
-        return self.get_obs(info), info
+        rows = None if env_idx is None else torch.tensor(idx, dtype=torch.long, device=self.device)
+        return self.get_obs(info, rows), info
 
     def _initialize_episode(self, idx: list, eps: list, yaws: list) -> None:
         """The start state of the sub-envs idx, as FetchHomeEnv._initialize_episode sets it."""
@@ -427,6 +492,10 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
             lay = _layout(ep["layout"])
             self.layouts[i], self.categories[i], self.current_episodes[i] = lay, int(ep["category"]), ep
             self.scene_t.put(i, lay)
+            if self.obs_mode == "depth":
+                if self.scene_geom.layouts[i].seed != lay.seed:  # only a changed layout's primitives
+                    self.scene_geom.put(i, _scene_row(lay.seed))
+                self._cat_t[i] = int(ep["category"])
             for k, v in vars(_geometry_row(lay.seed)).items():
                 getattr(self.geom, k)[i] = v[0].to(dev)
         env_idx = torch.tensor(idx, dtype=torch.long, device=dev)

@@ -9,6 +9,7 @@ boxes and cylinders padded to a common count per sub-scene, with a validity mask
 """
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -68,6 +69,10 @@ class Primitives:
     def fields(self) -> tuple:
         return (self.box_center, self.box_rot, self.box_half, self.box_valid, self.cyl_center, self.cyl_rot,
                 self.cyl_radius, self.cyl_half_len, self.cyl_valid)
+
+    def rows(self, idx: torch.Tensor) -> "Primitives":
+        """The primitives of the sub-scenes idx [k] (long indices) only."""
+        return Primitives(*(f[idx] for f in self.fields()))
 
 
 def boxes_only(center, rot, half, valid) -> Primitives:
@@ -142,6 +147,45 @@ class SceneGeometry:
     @classmethod
     def of(cls, layouts: Sequence[Layout], device="cpu") -> "SceneGeometry":
         return cls(layouts, device)
+
+    # the per-sub-scene tensors besides the static boxes (tuples hold several)
+    _ROW_FIELDS = ("door_local", "drawer_local", "fridge_root", "cabinet_root", "hinge_point", "hinge_sign")
+
+    def repeat(self, batch: int) -> "SceneGeometry":
+        """`batch` copies of sub-scene 0 on this geometry's device, to be changed row by row with put()."""
+        def rep(t: torch.Tensor) -> torch.Tensor:
+            return t[:1].expand(batch, *t.shape[1:]).clone()
+
+        out = copy.copy(self)
+        out.layouts = [self.layouts[0]] * int(batch)
+        out.static = Primitives(*(rep(t) for t in self.static.fields()))
+        for name in self._ROW_FIELDS:
+            v = getattr(self, name)
+            setattr(out, name, tuple(rep(t) for t in v) if isinstance(v, tuple) else rep(v))
+        return out
+
+    def put(self, i: int, row: "SceneGeometry") -> None:
+        """Sub-scene i takes the layout of `row`'s sub-scene 0 (a one-layout geometry, any device):
+        its static boxes (the padding widened where it holds more) and its door, drawer and
+        articulation frames. The other sub-scenes are unchanged."""
+        n_row, n = row.static.box_center.shape[1], self.static.box_center.shape[1]
+        if n_row > n:  # widen every sub-scene's padding with invalid boxes
+            B, k = self.batch_size, n_row - n
+            pad = boxes_only(torch.zeros(B, k, 3, device=self.device),
+                             torch.eye(3, device=self.device).expand(B, k, 3, 3),
+                             torch.zeros(B, k, 3, device=self.device),
+                             torch.zeros(B, k, dtype=torch.bool, device=self.device))
+            self.static = self.static.cat(pad)
+        s, r = self.static, row.static
+        for dst, src in ((s.box_center, r.box_center), (s.box_rot, r.box_rot), (s.box_half, r.box_half),
+                         (s.box_valid, r.box_valid)):
+            dst[i, :n_row] = src[0]
+        s.box_valid[i, n_row:] = False
+        for name in self._ROW_FIELDS:
+            dst, src = getattr(self, name), getattr(row, name)
+            for d, t in (zip(dst, src) if isinstance(dst, tuple) else ((dst, src),)):
+                d[i] = t[0]
+        self.layouts[i] = row.layouts[0]
 
     @property
     def batch_size(self) -> int:

@@ -38,6 +38,10 @@ REFUSED_FETCH_MODES = {
     "pd_joint_pos_vel": "it scales [-1, 1] to the joint limits, infinite for Fetch's roll joints, so targets are NaN",
 }
 CONTROL_MODES = (SUCTION_CTRL,) + FETCH_MODES
+# The head camera "fetch_head": on head_camera_link with an identity offset, camera_size square images;
+# fov vertical (rad), near / far clip planes (m). The kinematic twin's ray caster uses the same.
+HEAD_CAMERA_LINK = "head_camera_link"
+HEAD_CAMERA = dict(fov=1.6, near=0.01, far=10.0)
 GRIPPER_LINKS = ("gripper_link", "l_gripper_finger_link", "r_gripper_finger_link", "wrist_roll_link")
 
 
@@ -75,8 +79,8 @@ class SuctionFetch(Fetch):
     @property
     def _sensor_configs(self):
         return [CameraConfig(uid="fetch_head", pose=Pose.create_from_pq([0, 0, 0], [1, 0, 0, 0]),
-                             width=self.camera_size, height=self.camera_size, fov=1.6, near=0.01, far=10,
-                             entity_uid="head_camera_link")]
+                             width=self.camera_size, height=self.camera_size, entity_uid=HEAD_CAMERA_LINK,
+                             **HEAD_CAMERA)]
 
     @property
     def _controller_configs(self):

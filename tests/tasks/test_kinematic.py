@@ -229,10 +229,13 @@ def test_same_seed_same_trajectory():
 
 
 def test_bad_inputs_give_one_clear_error():
-    with pytest.raises(ValueError, match="state observations only"):
-        twin(obs_mode="depth")
-    with pytest.raises(ValueError, match="state observations only"):
-        make_multitask_env(["FetchPick-v0"], 1, sim_backend="kinematic", obs_mode="depth")
+    for mode in ("rgb", "rgbd", "rgb+depth"):
+        with pytest.raises(ValueError, match="the kinematic twin has no colour renderer"):
+            twin(obs_mode=mode)
+    with pytest.raises(ValueError, match="the kinematic twin has no colour renderer"):
+        make_multitask_env(["FetchPick-v0"], 1, sim_backend="kinematic", obs_mode="rgb")
+    with pytest.raises(ValueError, match="takes obs_mode"):
+        twin(obs_mode="pointcloud")
     with pytest.raises(ValueError, match="sim_backend='bullet' is not one of .*kinematic"):
         make_multitask_env(["FetchPick-v0"], 1, sim_backend="bullet")
     with pytest.raises(ValueError, match="distractor"):
@@ -247,13 +250,15 @@ def test_bad_inputs_give_one_clear_error():
         env.step(torch.zeros(1, 9))
 
 
-def test_config_refuses_a_camera_on_the_twin():
+def test_config_takes_depth_and_refuses_colour_on_the_twin():
     from auxdistill.config import ConfigError, validate
     from auxdistill.config.store import compose_config
 
     validate(compose_config(["experiment=cpu_pick", "sim=kinematic"]))
-    with pytest.raises(ConfigError, match="sim.backend=kinematic has state observations only"):
-        validate(compose_config(["experiment=cpu_pick", "sim=kinematic", "obs.mode=depth"]))
+    validate(compose_config(["experiment=cpu_pick", "sim=kinematic", "obs=depth"]))
+    for mode in ("rgb", "rgbd"):
+        with pytest.raises(ConfigError, match="sim.backend=kinematic has no colour renderer"):
+            validate(compose_config(["experiment=cpu_pick", "sim=kinematic", f"obs.mode={mode}"]))
 
 
 # ----------------------------------------------------------------------------------------------
