@@ -20,6 +20,19 @@ train_overrides: ['scale=smoke', 'ppo.rollout_steps=32']
 # The raw multi-task env and training (rollout + update) are timed in turn for train_rounds
 # rounds of one rollout each, after one untimed round.
 train_rounds: 6
+# The kinematic twin (tasks/kinematic/, sim=kinematic), with sim=cpu only: its FetchRearrange-v0
+# (make_multitask_env(..., sim_backend="kinematic"), auto-reset included) at twin_batch sub-envs and
+# at the training run's env count, state, twin_steps batched steps each, beside one physx_cpu
+# FetchRearrange-v0 instance (env_steps steps), all stepped in turn (6 rounds, the order reversed
+# every other round); ratio target >= 20 at twin_batch. With depth_steps > 0 (a renderer), the
+# twin's depth (camera_size, twin_depth_batch sub-envs, twin_depth_steps batched steps) beside
+# physx_cpu's FetchRearrange-v0 depth (depth_steps), in turn. And training end to end on the twin
+# (train_overrides + sim=kinematic), timed in turn with the physx_cpu training row above: ratio
+# target >= 5. twin_steps: 0 skips every twin row.
+twin_steps: 120
+twin_batch: 256
+twin_depth_steps: 12
+twin_depth_batch: 64
 # Then the multi-task env is rebuilt (reset with options={"rebuild": True}, what sim.rebuild_every
 # does) rebuild_repeats times, against the seconds of one training update; 0 skips it.
 rebuild_repeats: 2

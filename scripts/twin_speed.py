@@ -1,9 +1,10 @@
 """Env steps per second of the kinematic twin (tasks/kinematic/) against physx_cpu.
 
-    python scripts/twin_speed.py [steps=200] [device=cpu] [batches=[64,256]]
+    python scripts/twin_speed.py [steps=200] [device=cpu] [batches=[64,256]] [obs_modes=[state]] [camera_size=64]
 
 Times `step` of make_multitask_env(["FetchRearrange-v0"], B, sim_backend="kinematic") at B = 64 and
-256 (auto-reset and episode statistics included) with uniform random actions, and a single
+256 (auto-reset and episode statistics included) in each of obs_modes (state, depth: the head camera
+ray-cast at camera_size) with uniform random actions, and a single
 FetchRearrange-v0 physx_cpu env (gym.make, num_envs=1) for the same number of steps. Prints one line
 per setup: env steps / s (B x steps / wall time)."""
 from __future__ import annotations
@@ -24,10 +25,11 @@ import torch  # noqa: E402
 from auxdistill.cli import UsageError, parse_options, print_help, usage_error, wants_help  # noqa: E402
 
 
-def time_twin(B: int, steps: int, device: str) -> float:
+def time_twin(B: int, steps: int, device: str, obs_mode: str = "state", camera_size: int = 64) -> float:
     from tasks.multitask import make_multitask_env
 
-    env = make_multitask_env(["FetchRearrange-v0"], B, sim_backend="kinematic", device=device, seed=0)
+    env = make_multitask_env(["FetchRearrange-v0"], B, sim_backend="kinematic", device=device, seed=0,
+                             obs_mode=obs_mode, camera_size=camera_size)
     env.reset()
     gen = torch.Generator().manual_seed(0)
     acts = [(torch.rand(B, 10, generator=gen) * 2 - 1).to(device) for _ in range(steps)]
@@ -65,6 +67,8 @@ class SpeedOptions:
     steps: int = 200  # timed steps per setup
     device: str = "cpu"  # the twin's torch device
     batches: List[int] = field(default_factory=lambda: [64, 256])  # the twin's batch sizes
+    obs_modes: List[str] = field(default_factory=lambda: ["state"])  # the twin's observation modes (state, depth)
+    camera_size: int = 64  # depth image side with obs_modes depth
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
@@ -79,8 +83,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except UsageError as exc:
         return usage_error("scripts/twin_speed.py", exc)
     print(f"torch threads {torch.get_num_threads()}")
-    for B in args.batches:
-        print(f"kinematic twin B={B} ({args.device}): {time_twin(B, args.steps, args.device):,.0f} env steps/s")
+    for mode in args.obs_modes:
+        what = mode if mode != "depth" else f"depth {args.camera_size}x{args.camera_size}"
+        for B in args.batches:
+            rate = time_twin(B, args.steps, args.device, mode, args.camera_size)
+            print(f"kinematic twin B={B} {what} ({args.device}): {rate:,.0f} env steps/s")
     print(f"physx_cpu FetchRearrange-v0 num_envs=1: {time_physx(args.steps):,.0f} env steps/s")
     return 0
 

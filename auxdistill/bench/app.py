@@ -6,7 +6,9 @@ run (so ratios hold on any machine), written to results/bench/<name>.json and pr
 
 Targets (issue 7): FetchRearrange state >= 0.8x PickCube-v1; training >= 0.6x raw env steps/s;
 AuxDistill update <= 1.3x No-Distill; on one H100 >= 10k env steps/s with 128x128 depth and
->= 5k steps/s end to end. Speed is never asserted by tests."""
+>= 5k steps/s end to end. The kinematic twin (sim=cpu runs): its FetchRearrange-v0 state at
+twin_batch sub-envs >= 20x one physx_cpu instance, training on it >= 5x training on physx_cpu.
+Speed is never asserted by tests."""
 from __future__ import annotations
 
 import shutil
@@ -24,6 +26,7 @@ from auxdistill.config import ConfigError
 from auxdistill.config.schema import PPOConfig, SimConfig
 
 BENCH_DIR = Path("results/bench")
+TWIN_ENV = "FetchRearrange-v0"  # the task the kinematic twin's rows step (beside physx_cpu's)
 TRAIN_ROLLOUT_STEPS = PPOConfig().rollout_steps  # a training run's rollout length (the paper's 128)
 
 
@@ -61,7 +64,8 @@ def compose_bench_configs(cfg: DictConfig):
     import tasks.world_envs  # noqa: F401  (registers ours)
 
     for key, low in (("env_steps", 1), ("depth_steps", 0), ("train_rounds", 1), ("update_repeats", 1),
-                     ("gpu_batch", 1), ("camera_size", 16)):
+                     ("gpu_batch", 1), ("camera_size", 16), ("twin_steps", 0), ("twin_batch", 1),
+                     ("twin_depth_steps", 0), ("twin_depth_batch", 1)):
         if cfg[key] < low:
             raise ConfigError(f"{key}={cfg[key]} must be >= {low}")
     if not cfg.tasks:
@@ -78,7 +82,47 @@ def compose_bench_configs(cfg: DictConfig):
     cases = {case: {method: compose_train([*overrides, *case_overrides, f"method={method}", "sim.toy_env=true"])
                     for method in ("auxdistill", "no_distill")}
              for case, case_overrides in cfg.update_cases.items()}
-    return compose_train(overrides), cases
+    # the same training on the kinematic twin, beside physx_cpu's (twin_rows)
+    twin = compose_train([*cfg.train_overrides, "sim=kinematic"]) if twin_measured(cfg) else None
+    return compose_train(overrides), cases, twin
+
+
+def twin_measured(cfg: DictConfig) -> bool:
+    """The twin's rows run beside physx_cpu (sim=cpu), unless twin_steps is 0."""
+    return cfg.sim.backend == "physx_cpu" and cfg.twin_steps > 0
+
+
+def _twin_rows(cfg: DictConfig, add, train_envs: int) -> None:
+    """The kinematic twin's FetchRearrange-v0 (make_multitask_env(..., sim_backend="kinematic"),
+    auto-reset included) at twin_batch and at the training run's env count, state, beside one
+    physx_cpu FetchRearrange-v0 instance, all stepped in turn; then (depth_steps > 0: it needs a
+    renderer) the twin's depth at twin_depth_batch beside physx_cpu's depth, in turn."""
+    from tasks.multitask import make_multitask_env
+
+    env_id, cs = TWIN_ENV, cfg.camera_size
+
+    def twin(n: int, obs_mode: str):
+        return "batched", lambda: make_multitask_env([env_id], n, sim_backend="kinematic", obs_mode=obs_mode,
+                                                     camera_size=cs, seed=0)
+
+    batches = list(dict.fromkeys([cfg.twin_batch, train_envs]))
+    envs = {"physx": ("single", env_id, dict(obs_mode="state")), **{n: twin(n, "state") for n in batches}}
+    steps = {"physx": cfg.env_steps, **{n: cfg.twin_steps for n in batches}}
+    rates = measure.rates_in_turn(envs, steps)
+    ref = f"{env_id} physx_cpu"
+    add(f"{env_id} physx_cpu state (1 process)", rates["physx"], "steps/s")
+    for n in batches:
+        which = ", the training run's count" if n == train_envs else ""
+        add(f"kinematic twin {env_id} state ({n} sub-envs{which})", rates[n], "steps/s", ref, rates["physx"],
+            ">= 20" if n == cfg.twin_batch else None)
+    if cfg.depth_steps > 0 and cfg.twin_depth_steps > 0:
+        n = cfg.twin_depth_batch
+        rates = measure.rates_in_turn(
+            {"physx": ("single", env_id, dict(obs_mode="depth", camera_size=cs)), "twin": twin(n, "depth")},
+            {"physx": cfg.depth_steps, "twin": cfg.twin_depth_steps}, warmup=3)
+        add(f"{env_id} physx_cpu depth {cs}x{cs} (1 process)", rates["physx"], "steps/s")
+        add(f"kinematic twin {env_id} depth {cs}x{cs} ({n} sub-envs)", rates["twin"], "steps/s",
+            f"{ref} depth", rates["physx"])
 
 
 def _runner(cfg, run_dir: Path):
@@ -133,7 +177,7 @@ def run_bench(cfg: DictConfig, path: Optional[Path] = None) -> dict:
     until the end), so a run that is stopped or fails keeps what it measured."""
     from auxdistill.envs.factory import layouts_for, make_env
 
-    train_cfg, case_cfgs = compose_bench_configs(cfg)
+    train_cfg, case_cfgs, twin_cfg = compose_bench_configs(cfg)
     out: dict = {"name": cfg.name, "sim": OmegaConf.to_container(cfg.sim), "complete": False, "rows": []}
     rows = out["rows"]
 
@@ -180,19 +224,28 @@ def run_bench(cfg: DictConfig, path: Optional[Path] = None) -> dict:
     budget = dict(total_steps=steps_per_update * (cfg.train_rounds + 1), checkpoint_every=10**9,
                   eval_every=0)
     train_cfg = replace(train_cfg, scale=replace(train_cfg.scale, **budget), record_rerun=False)
+    if twin_cfg is not None:
+        _twin_rows(cfg, add, layout.num_envs)
     # The raw multi-task env and end-to-end training (rollout + update, its own env of the same
-    # layout), measured in turn.
+    # layout), and with the twin measured the same training on the twin, all in turn.
     env = make_env(layout, train_cfg.task, train_cfg.obs, train_cfg.sim, seed=0, world=train_cfg.world)
+    others = {}
+    if twin_cfg is not None:
+        twin_cfg = replace(twin_cfg, scale=replace(twin_cfg.scale, **budget), record_rerun=False)
+        others["twin"] = _runner(twin_cfg, BENCH_DIR / ".runs" / "train_twin")
     try:
-        raw, trained = measure.interleaved_training_rates(
+        raw, trained, other_rates = measure.interleaved_training_rates(
             env, _runner(train_cfg, BENCH_DIR / ".runs" / "train"), cfg.train_rounds,
-            before_close=sample_memory)
+            before_close=sample_memory, others=others)
         ref = refs.get(train_cfg.obs.mode)  # the reference in the same observation mode, if measured
         where = f"{train_cfg.sim.num_workers} workers" if backend == "physx_cpu" else "one physx_cuda batch"
         add(f"multi-task env, {len(ids)} tasks x {train_cfg.scale.envs_per_task} "
             f"({train_cfg.obs.mode}, {where})", raw, "steps/s", cfg.baseline_env if ref else "", ref)
         add("training end to end (rollout + update)", trained, "steps/s",
             "multi-task env raw", raw, ">= 0.6")
+        if "twin" in other_rates:
+            add(f"training end to end on the kinematic twin ({train_cfg.obs.mode})", other_rates["twin"], "steps/s",
+                "training on physx_cpu", trained, ">= 5")
         if cfg.rebuild_repeats > 0:  # last: a slow or failing rebuild keeps the rows above
             # Against a training update of the default rollout length at the measured training
             # rate: that ratio over sim.rebuild_every is the share of training time rebuilds cost.

@@ -24,34 +24,63 @@ def single_env_rates(envs: Dict[str, Tuple[str, dict]], steps: int, rounds: int 
     order reversed every other round (A B, B A, ...), so that load drift on a shared machine
     hits them alike. Each rate is steps over the summed time of its rounds (a reset, rare in a
     long-horizon task, is not dropped as an outlier)."""
+    return rates_in_turn({label: ("single", env_id, kwargs) for label, (env_id, kwargs) in envs.items()},
+                         {label: steps for label in envs}, rounds, warmup, sim_backend)
+
+
+def rates_in_turn(envs: Dict[str, tuple], steps: Dict[str, int], rounds: int = 6, warmup: int = 20,
+                  sim_backend: str = "physx_cpu") -> Dict[str, float]:
+    """Sub-env steps/s of each entry of `envs`, all built first and stepped in turn under random
+    actions (see single_env_rates): ("single", env_id, kwargs) is one ManiSkill env instance
+    (num_envs=1, on sim_backend, reset when its episode ends), ("batched", build) a BatchedTaskEnv
+    that build() returns (tasks/api.py; it auto-resets; a step of B slots counts B). Each entry
+    takes steps[label] steps (batched: steps of the whole batch) in `rounds` rounds after `warmup`
+    untimed steps; its rate is its sub-env steps over the summed time of its rounds."""
     import gymnasium as gym
     import mani_skill.envs  # noqa: F401  (registers the stock tasks)
 
     import tasks.world_envs  # noqa: F401  (registers ours)
 
-    built = {}
+    built, runs = {}, {}
     try:
-        for label, (env_id, kwargs) in envs.items():
-            env = gym.make(env_id, num_envs=1, sim_backend=sim_backend, **kwargs)
-            built[label] = env
-            env.reset(seed=0)
-        gens = {label: torch.Generator().manual_seed(0) for label in built}
-
-        def run(label: str, n: int) -> None:
-            env, space = built[label], built[label].action_space
-            for _ in range(n):
-                _, _, term, trunc, _ = env.step(torch.rand(space.shape, generator=gens[label]) * 2 - 1)
-                if _done(term, trunc):
-                    env.reset()
-
-        for label in built:
-            run(label, warmup)
-        chunk = max(1, steps // rounds)
-        seconds = seconds_in_turn({label: functools.partial(run, label, chunk) for label in built}, rounds)
-        return {label: chunk * rounds / sum(ts) for label, ts in seconds.items()}
+        for label, spec in envs.items():
+            gen = torch.Generator().manual_seed(0)
+            if spec[0] == "single":
+                env = gym.make(spec[1], num_envs=1, sim_backend=sim_backend, **spec[2])
+                built[label] = env
+                env.reset(seed=0)
+                runs[label] = (functools.partial(_step_single, env, gen), 1)
+            elif spec[0] == "batched":
+                env = spec[1]()
+                built[label] = env
+                env.reset(seed=0)
+                runs[label] = (functools.partial(_step_batched, env, gen), env.num_envs)
+            else:
+                raise ValueError(f"{label}: unknown env kind {spec[0]!r} (single or batched)")
+        for run, _ in runs.values():
+            run(warmup)
+        chunks = {label: max(1, steps[label] // rounds) for label in runs}
+        seconds = seconds_in_turn({label: functools.partial(run, chunks[label]) for label, (run, _) in runs.items()},
+                                  rounds)
+        return {label: chunks[label] * rounds * runs[label][1] / sum(ts) for label, ts in seconds.items()}
     finally:
         for env in built.values():
             env.close()
+
+
+def _step_single(env, gen, n: int) -> None:
+    space = env.action_space
+    for _ in range(n):
+        _, _, term, trunc, _ = env.step(torch.rand(space.shape, generator=gen) * 2 - 1)
+        if _done(term, trunc):
+            env.reset()
+
+
+def _step_batched(env, gen, n: int) -> None:
+    for _ in range(n):
+        env.step((torch.rand(env.num_envs, 10, generator=gen) * 2 - 1).to(env.device))
+    if env.device.type == "cuda":
+        torch.cuda.synchronize(env.device)
 
 
 def batched_env_steps_per_s(env, steps: int, warmup: int = 30) -> float:
@@ -75,32 +104,42 @@ def batched_env_steps_per_s(env, steps: int, warmup: int = 30) -> float:
 
 
 def interleaved_training_rates(env, runner, rounds: int, warmup: int = 1,
-                               before_close: Callable[[], None] = lambda: None) -> Tuple[float, float]:
-    """(raw env steps/s, training steps/s) on the same task layout: `env` under random actions
-    and the Runner's rollout + update (its own env), in turn, the order reversed every other
-    round. A round steps each by one rollout (num_envs x rollout_steps sub-env steps); the first
-    `warmup` rounds (allocation, worker start-up) are not timed. before_close runs while the
-    runner's envs are still open."""
+                               before_close: Callable[[], None] = lambda: None,
+                               others: Optional[Dict[str, object]] = None) -> Tuple[float, float, Dict[str, float]]:
+    """(raw env steps/s, training steps/s, {name: training steps/s of others[name]}) on the same
+    task layout: `env` under random actions and the Runner's rollout + update (its own env), and
+    each other Runner's (e.g. the same training on another backend), in turn, the order reversed
+    every other round. A round steps each by one rollout (num_envs x rollout_steps sub-env steps);
+    the first `warmup` rounds (allocation, worker start-up) are not timed. before_close runs while
+    the runners' envs are still open."""
     T = runner.ppo.rollout_steps
     env.reset(seed=0)
     gen = torch.Generator().manual_seed(0)
+    others = dict(others or {})
+    if "raw" in others or "train" in others:
+        raise ValueError("others may not be named 'raw' or 'train'")
 
     def raw_round() -> None:
         for _ in range(T):
             env.step((torch.rand(env.num_envs, 10, generator=gen) * 2 - 1).to(env.device))
 
-    def train_round() -> None:
-        runner.collect_rollout()
-        runner.update_policy()
+    def train_round(r) -> None:
+        r.collect_rollout()
+        r.update_policy()
 
     sync = (lambda: torch.cuda.synchronize(env.device)) if env.device.type == "cuda" else None
+    calls = {"raw": raw_round, "train": functools.partial(train_round, runner),
+             **{name: functools.partial(train_round, r) for name, r in others.items()}}
     try:
-        seconds = seconds_in_turn({"raw": raw_round, "train": train_round}, rounds, warmup, sync)
+        seconds = seconds_in_turn(calls, rounds, warmup, sync)
+        other_steps = {name: rounds * r.ppo.rollout_steps * r.env.num_envs for name, r in others.items()}
     finally:
         before_close()
-        runner.close_envs()
+        for r in [runner, *others.values()]:
+            r.close_envs()
     steps = rounds * T * env.num_envs
-    return steps / sum(seconds["raw"]), steps / sum(seconds["train"])
+    rest = {name: other_steps[name] / sum(seconds[name]) for name in others}
+    return steps / sum(seconds["raw"]), steps / sum(seconds["train"]), rest
 
 
 def interleaved_update_seconds(runners: Dict[str, object], repeats: int, warmup: int = 1) -> Dict[str, float]:

@@ -12,12 +12,16 @@ ROOT = Path(__file__).parents[2]
 
 @pytest.mark.slow
 def test_bench_runs_and_writes_every_measurement(tmp_path):
+    from tests.tasks.conftest import render_ok
+
     name = "pytest_smoke"
     out = ROOT / "results" / "bench" / f"{name}.json"
     out.unlink(missing_ok=True)
+    depth = render_ok()  # the depth rows need a renderer (lavapipe on CPU)
     proc = subprocess.run(
-        [sys.executable, "-m", "auxdistill.bench.app", f"name={name}", "env_steps=5",
-         "depth_steps=0", "tasks=[FetchRearrange-v0]", "train_rounds=2",
+        [sys.executable, "-m", "auxdistill.bench.app", f"name={name}", "env_steps=6",
+         f"depth_steps={6 if depth else 0}", "tasks=[FetchRearrange-v0]", "train_rounds=2",
+         "twin_steps=6", "twin_batch=4", "twin_depth_steps=6", "twin_depth_batch=2", "camera_size=16",
          "update_repeats=1", "rebuild_repeats=1", "~update_cases.cpu_state", "~update_cases.depth_64",
          "train_overrides=['scale=smoke','ppo.rollout_steps=8','scale.envs_per_task=1',"
          "'ppo.num_minibatches=1']"],
@@ -32,6 +36,18 @@ def test_bench_runs_and_writes_every_measurement(tmp_path):
     assert "training end to end (rollout + update)" in whats
     assert "rebuild of all 6 sub-scenes (reset, rebuild)" in whats
     assert "update phase, AuxDistill (5 aux tasks), smoke" in whats
+    # the kinematic twin beside physx_cpu: state at twin_batch and at the training run's 6 envs, training
+    twin = {r["what"]: r for r in result["rows"] if "kinematic twin" in r["what"]}
+    assert set(twin) >= {"kinematic twin FetchRearrange-v0 state (4 sub-envs)",
+                         "kinematic twin FetchRearrange-v0 state (6 sub-envs, the training run's count)",
+                         "training end to end on the kinematic twin (state)"}
+    assert twin["kinematic twin FetchRearrange-v0 state (4 sub-envs)"]["reference"] == "FetchRearrange-v0 physx_cpu"
+    assert twin["kinematic twin FetchRearrange-v0 state (4 sub-envs)"]["target"] == ">= 20"
+    assert twin["training end to end on the kinematic twin (state)"]["reference"] == "training on physx_cpu"
+    assert twin["training end to end on the kinematic twin (state)"]["target"] == ">= 5"
+    if depth:
+        assert twin["kinematic twin FetchRearrange-v0 depth 16x16 (2 sub-envs)"]["reference"] == \
+            "FetchRearrange-v0 physx_cpu depth"
     for r in result["rows"]:
         assert r["value"] > 0
         if r["reference"]:
