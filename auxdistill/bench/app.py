@@ -112,7 +112,7 @@ def _twin_rows(cfg: DictConfig, add, train_envs: int) -> None:
     ref = f"{env_id} physx_cpu"
     add(f"{env_id} physx_cpu state (1 process)", rates["physx"], "steps/s")
     for n in batches:
-        which = ", the training run's count" if n == train_envs else ""
+        which = ", as in training" if n == train_envs else ""
         add(f"kinematic twin {env_id} state ({n} sub-envs{which})", rates[n], "steps/s", ref, rates["physx"],
             ">= 20" if n == cfg.twin_batch else None)
     if cfg.depth_steps > 0 and cfg.twin_depth_steps > 0:
@@ -278,14 +278,16 @@ def run_bench(cfg: DictConfig, path: Optional[Path] = None) -> dict:
 
 
 def format_table(result: dict) -> str:
-    head = f"{'measurement':<58} {'value':>10} {'unit':<9} {'vs':<20} {'ratio':>6} {'target':>7}"
+    w = max([58] + [len(r["what"]) for r in result["rows"]])
+    wv = max([20] + [len(r["reference"]) for r in result["rows"]])
+    head = f"{'measurement':<{w}} {'value':>10} {'unit':<9} {'vs':<{wv}} {'ratio':>6} {'target':>7}"
     lines = [head, "-" * len(head)]
     for r in result["rows"]:
         ratio = "" if r["ratio"] is None else f"{r['ratio']:.2f}"
-        lines.append(f"{r['what']:<58} {r['value']:>10.4g} {r['unit']:<9} {r['reference']:<20} "
+        lines.append(f"{r['what']:<{w}} {r['value']:>10.4g} {r['unit']:<9} {r['reference']:<{wv}} "
                      f"{ratio:>6} {r['target'] or '':>7}")
     for k, v in result.get("memory", {}).items():
-        lines.append(f"{'peak memory ' + k:<58} {v:>10.0f} MB")
+        lines.append(f"{'peak memory ' + k:<{w}} {v:>10.0f} MB")
     return "\n".join(lines)
 
 

@@ -39,7 +39,7 @@ def test_bench_runs_and_writes_every_measurement(tmp_path):
     # the kinematic twin beside physx_cpu: state at twin_batch and at the training run's 6 envs, training
     twin = {r["what"]: r for r in result["rows"] if "kinematic twin" in r["what"]}
     assert set(twin) >= {"kinematic twin FetchRearrange-v0 state (4 sub-envs)",
-                         "kinematic twin FetchRearrange-v0 state (6 sub-envs, the training run's count)",
+                         "kinematic twin FetchRearrange-v0 state (6 sub-envs, as in training)",
                          "training end to end on the kinematic twin (state)"}
     assert twin["kinematic twin FetchRearrange-v0 state (4 sub-envs)"]["reference"] == "FetchRearrange-v0 physx_cpu"
     assert twin["kinematic twin FetchRearrange-v0 state (4 sub-envs)"]["target"] == ">= 20"
