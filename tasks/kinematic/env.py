@@ -1,6 +1,6 @@
 """KinematicHomeEnv: the home world (tasks/world/, docs/world.md) as a batched kinematic twin in
-torch, for state observations: no physics engine and no scene to build, B sub-envs stepped by
-tensor operations (CPU or CUDA), each of them free to start any episode of its task at any reset.
+torch, for state or depth observations: no physics engine and no scene to build, B sub-envs stepped
+by tensor operations (CPU or CUDA), each of them free to start any episode of its task at any reset.
 
 The same world: the layouts, episode lists and splits, object categories, receptacles, the 10-D
 action and the 20-D state (every target_frame) come from the same code as FetchHomeEnv, and so do
@@ -36,7 +36,11 @@ reset(seed=int | [B ints], options={"env_idx", "episode_index", "episodes", "rec
 reset sub-env draws a fresh episode (layout and object included) from its seed, as the physx CPU env
 does with a seeded reset, with the same episode and object yaw for the same seed (reconfigure=False
 keeps the sub-env's layout and object); listed episodes (episode_index) take their own seeds. obs:
-{"state" [B, 20], "task_onehot" [B, num_tasks_max]} (the contract form of tasks/api.py).
+{"state" [B, 20], "task_onehot" [B, num_tasks_max]} (the contract form of tasks/api.py), and with
+obs_mode="depth" "depth" [B, 1, camera_size, camera_size] float32 metres: the head camera ray-cast
+(tasks/kinematic/raycast.py) from the twin's FK poses of head_camera_link and the robot's links and
+the scene's door, drawer and object, in ManiSkill's int16 millimetres, through to_contract_obs as
+FetchHomeEnv's depth goes (docs/world.md). There is no colour renderer: rgb modes are refused.
 """
 from __future__ import annotations
 
