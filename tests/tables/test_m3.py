@@ -227,7 +227,7 @@ def _skill_configs(**changed):
 @pytest.mark.parametrize("changed,message", [
     ({}, None),
     ({"place": {"task.name": "pick"}}, r"skills/place/seed0/checkpoints/last.pt is a run of task 'pick', not of the 'place' skill"),
-    ({"open_fridge": {"obs.target_frame": "base"}}, r"open_fridge skill .* was trained with obs=.*'target_frame': 'base'"),
+    ({"open_fridge": {"obs.target_frame": "ee"}}, r"open_fridge skill .* was trained with obs=.*'target_frame': 'ee'"),
     ({"place": {"obs.camera_size": 128}}, r"place skill .* obs=.*'camera_size': 128"),
     ({"pick_from_fridge": {"task.max_tasks": 4}}, r"pick_from_fridge skill .* task.max_tasks=4, the pick skill with 8"),
 ])
