@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from auxdistill.tables.cli import TablesConfig, main, run
+from auxdistill.tables.layouts import TABLES
 from auxdistill.tables.collect import scan
 from auxdistill.tables.plan import sweep_plan
 
@@ -198,4 +199,7 @@ def test_a_fresh_clone_tabulates_without_warnings(capsys):
     """The committed learning-benchmark folder (a metrics.jsonl of a run, no run directory) was
     warned about as an incomplete run on every call."""
     repo_results = Path(__file__).resolve().parents[2] / "results"
-    assert scan(repo_results).warnings == []
+    result = scan(repo_results, known_sweeps=set(TABLES))  # as auxdistill-tables scans
+    assert result.warnings == []
+    # the learning benchmark's finished runs belong to no sweep: ignored, not warned about
+    assert result.ignored_sweeps.get("default", 0) >= 2
