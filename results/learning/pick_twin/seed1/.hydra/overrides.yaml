@@ -1,0 +1,3 @@
+- experiment=cpu_pick
+- sim=kinematic
+- seed=1
