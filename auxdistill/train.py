@@ -20,7 +20,7 @@ from auxdistill.rundir import EPISODE_RATES
 def build_runner(cfg: TrainConfig, run_dir: Path, config_dict: dict, with_eval: bool = True,
                  progress_bar: bool = False, resume: str = "auto", on_update=None, dist=None):
     """Runner for a validated, typed config, with env builders over auxdistill.envs.make_env
-    (with_eval=False: no evaluation episodes, e.g. for timing); config_dict: the composed config
+    (training envs in sim.train_backend where one is set, evaluation envs in sim.backend; with_eval=False: no evaluation episodes, e.g. for timing); config_dict: the composed config
     its checkpoints keep and a resume compares."""
     from auxdistill.distributed import SINGLE_PROCESS
     from auxdistill.envs.factory import make_env
@@ -28,7 +28,7 @@ def build_runner(cfg: TrainConfig, run_dir: Path, config_dict: dict, with_eval: 
     from auxdistill.runner import EnvBuilders, Runner, RunnerConfig, RunOptions
 
     def env_builder(layout, seed):
-        return make_env(layout, cfg.task, cfg.obs, cfg.sim, seed, training=True, world=cfg.world)
+        return make_env(layout, cfg.task, cfg.obs, cfg.sim.for_training(), seed, training=True, world=cfg.world)
 
     def eval_builder(layout, seed, split, difficulty):
         return make_env(layout, cfg.task, cfg.obs, cfg.sim, seed, world=cfg.world, split=split,

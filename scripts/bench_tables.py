@@ -31,7 +31,7 @@ from auxdistill.cli import UsageError, parse_options, print_help, usage_error, w
 from auxdistill.config.store import compose_config  # noqa: E402
 from auxdistill.tables.cli import TablesConfig, run  # noqa: E402
 from auxdistill.tables.collect import scan  # noqa: E402
-from auxdistill.tables.plan import sweep_plan  # noqa: E402
+from auxdistill.tables.plan import table_plan  # noqa: E402
 from auxdistill.tables.layouts import TABLES  # noqa: E402
 
 TASKS = ("rearrange", "pick", "place", "open_fridge", "open_cabinet", "pick_from_fridge")
@@ -60,7 +60,7 @@ def _metrics(rng, rows: int) -> str:
 def make_tree(root: Path, runs: int, rows: int) -> int:
     rng = random.Random(0)
     base = OmegaConf.to_container(compose_config([]))
-    jobs = [(spec.sweep, v, s) for spec in TABLES.values() for v in sweep_plan(spec.sweep).variants
+    jobs = [(spec.sweep, v, s) for spec in TABLES.values() for v in table_plan(spec).variants
             for s in (0, 1, 2)]
     made = 0
     while made < runs:

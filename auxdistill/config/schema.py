@@ -3,7 +3,7 @@ what differs from these defaults (Hydra merges them onto the schema, so a typo i
 wrongly typed value fails at composition with a message naming it)."""
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import List, Optional
 
 from omegaconf import MISSING
@@ -136,6 +136,14 @@ class SimConfig:
     # sub-scene can only draw episodes of its built layout and object (one or two for Open and
     # Pick from Fridge); physx_cpu workers draw a new scene every episode anyway. 0: never.
     rebuild_every: int = 0
+    # Where the policy trains when that is not `backend` (None: in `backend`). Galactic's protocol:
+    # train_backend=kinematic trains on the kinematic twin while every evaluation (during training,
+    # at the end, auxdistill-eval's default) runs in `backend`, the physics world.
+    train_backend: Optional[str] = None
+
+    def for_training(self) -> "SimConfig":
+        """The sim the training envs are built with."""
+        return self if self.train_backend is None else replace(self, backend=self.train_backend)
 
 
 @dataclass

@@ -170,10 +170,14 @@ def validate(cfg: DictConfig, known_env_ids: tuple[str, ...] | None = None) -> D
                           f"size), which obs.mode={cfg.obs.mode!r} cannot show: use obs=rgb")
     if cfg.obs.camera_size < 16:
         raise ConfigError(f"obs.camera_size={cfg.obs.camera_size} must be >= 16")
-    _check_choice("sim.backend", cfg.sim.backend, schema.SIM_BACKENDS)
-    if cfg.sim.backend in schema.NO_COLOUR_BACKENDS and cfg.obs.mode in ("rgb", "rgbd") and not cfg.sim.toy_env:
-        raise ConfigError(f"sim.backend={cfg.sim.backend} has no colour renderer (its ray caster gives depth only), "
-                          f"so not obs.mode={cfg.obs.mode!r}: use obs=depth or obs=state, or sim=cpu / sim=gpu for rgb")
+    for key in ("backend", "train_backend"):
+        backend = getattr(cfg.sim, key)
+        if key == "train_backend" and backend is None:
+            continue
+        _check_choice(f"sim.{key}", backend, schema.SIM_BACKENDS)
+        if backend in schema.NO_COLOUR_BACKENDS and cfg.obs.mode in ("rgb", "rgbd") and not cfg.sim.toy_env:
+            raise ConfigError(f"sim.{key}={backend} has no colour renderer (its ray caster gives depth only), "
+                              f"so not obs.mode={cfg.obs.mode!r}: use obs=depth or obs=state, or sim=cpu / sim=gpu for rgb")
     if cfg.sim.num_workers < 1:
         raise ConfigError(f"sim.num_workers={cfg.sim.num_workers} must be >= 1")
     if not re.fullmatch(r"cpu|cuda(:\d+)?", str(cfg.sim.device)):

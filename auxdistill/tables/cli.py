@@ -29,7 +29,7 @@ from auxdistill.rundir import DETERMINISTIC, STOCHASTIC
 from auxdistill.tables.collect import episode_count_warnings, scan
 from auxdistill.tables.figures import aux_success_figure, main_success_figure
 from auxdistill.tables.outputs import OutputError, Outputs
-from auxdistill.tables.plan import sweep_plan
+from auxdistill.tables.plan import table_plan
 from auxdistill.tables.render import build_rows, latex, markdown
 from auxdistill.tables.layouts import TABLES
 
@@ -87,7 +87,7 @@ def run(cfg: TablesConfig, out=None, err=None) -> List[Path]:
                            + (f"; removed stale {', '.join(map(str, stale))}" if stale else ""))
             continue
         warnings += episode_count_warnings(f"table {spec.number}", spec.columns, runs)
-        rows = build_rows(spec, runs, cfg.with_paper, attempts, sweep_plan(spec.sweep), cfg.protocol, warnings)
+        rows = build_rows(spec, runs, cfg.with_paper, attempts, table_plan(spec), cfg.protocol, warnings)
         outputs.text(stems[0], markdown(spec, rows, runs, cfg.with_paper, cfg.protocol))
         outputs.text(stems[1], latex(spec, rows, runs, cfg.with_paper, cfg.protocol))
         if cfg.figures:

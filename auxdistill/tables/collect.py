@@ -45,6 +45,7 @@ class Run:
     task: str  # main task name
     aux_tasks: List[str]
     protocols: Dict[str, Results]  # protocol -> eval.json results of that protocol
+    difficulty: str = "all"  # the episodes it trained and was evaluated on (task.difficulty)
     _metrics: Optional[List[dict]] = None
     metrics_note: Optional[str] = None  # a warning about a damaged metrics.jsonl, once read
 
@@ -211,11 +212,12 @@ def _load_config(run_dir: Path, reader: _Reader):
         sweep, variant, seed = (_resolve(cfg, cfg.get(k)) for k in ("sweep", "variant", "seed"))
         task = str((cfg.get("task") or {}).get("name", ""))
         aux = [str(t["name"]) for t in ((cfg.get("aux") or {}).get("tasks") or [])]
+        difficulty = str((cfg.get("task") or {}).get("difficulty", "all"))
     except Exception as exc:  # noqa: BLE001 - yaml, interpolation and type errors alike
         raise SkipRun(f"corrupt .hydra/config.yaml ({type(exc).__name__})") from None
     if not isinstance(sweep, str) or variant is None or isinstance(seed, bool) or not isinstance(seed, int):
         raise SkipRun(".hydra/config.yaml lacks sweep / variant / seed")
-    return sweep, canonical_variant(sweep, str(variant)), seed, task, aux
+    return sweep, canonical_variant(sweep, str(variant)), seed, task, aux, difficulty
 
 
 def _read_json(path: Path, reader: _Reader, name: str):
@@ -323,7 +325,7 @@ def scan(root: Path, known_sweeps=None, only_sweep: Optional[str] = None) -> Sca
     reader = _Reader()
     for run_dir in find_run_dirs(root):
         try:
-            sweep, variant, seed, task, aux = _load_config(run_dir, reader)
+            sweep, variant, seed, task, aux, difficulty = _load_config(run_dir, reader)
         except SkipRun as exc:
             if only_sweep is None:
                 warnings.append(f"skipping {run_dir}: {exc}")
@@ -345,7 +347,7 @@ def scan(root: Path, known_sweeps=None, only_sweep: Optional[str] = None) -> Sca
             warnings.append(f"skipping {run_dir}: {exc}")
             attempts.append(Attempt(run_dir, sweep, variant, seed, exc.state))
             continue
-        run = Run(run_dir, sweep, variant, seed, task, aux, protocols)
+        run = Run(run_dir, sweep, variant, seed, task, aux, protocols, difficulty)
         key = (sweep, variant, seed)
         if key in runs:
             older, newer = sorted([runs[key], run], key=_eval_mtime)

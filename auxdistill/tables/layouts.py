@@ -20,6 +20,8 @@ class TableSpec:
     rows: Dict[str, str] = field(default_factory=dict)
     row_sort: Optional[Callable[[str], object]] = None  # order for variants not in `rows`
     row_label: Optional[Callable[[str], str]] = None  # label for variants not in `rows`
+    # sweep files of their own whose jobs are this table's runs (their `sweep:` is this sweep)
+    companions: Tuple[str, ...] = ()
 
     def canonical(self, variant: str) -> str:
         return canonical_variant(self.sweep, variant)
@@ -57,7 +59,7 @@ TABLES: Dict[str, TableSpec] = {
             1, "table1_methods", "tab:rearrange",
             "Success rate (%) on Rearrange, Train (seen) and Eval (unseen) episodes, "
             "All / Easy / Hard",
-            SIX_COLUMNS, METHOD_ROWS,
+            SIX_COLUMNS, METHOD_ROWS, companions=("table1_galactic",),
         ),
         TableSpec(
             2, "table2_aux_sets", "tab:ablation",

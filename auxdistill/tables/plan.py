@@ -5,26 +5,56 @@ finished (the cell then says which seeds failed, are running or are missing).
 A sweep varies one key besides the seed (hydra.sweeper.params), and its `variant` expression
 names that key: `${method.name}` for `method: a,b`, `lambda${method.distill_coef}` for
 `method.distill_coef: 0.1,1.0`, or the sweep's own variant files (`+sweep/<name>@_global_: a,b`,
-each file named by its variant). tests/tables/test_plan.py checks this reading against Hydra's
-composition of every sweep."""
+each file named by its variant). A companion sweep (TableSpec.companions) varies the seed only
+and names its one variant outright (`variant: galactic`); its jobs carry the table's sweep name.
+tests/tables/test_trust.py checks this reading against Hydra's composition of every sweep."""
 from __future__ import annotations
 
 import re
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
-from typing import Optional, Tuple
+from typing import Dict, Optional, Tuple
 
 import yaml
 
 from auxdistill.config.store import SWEEPS_DIR
-from auxdistill.tables.layouts import canonical_variant
+from auxdistill.tables.layouts import TableSpec, canonical_variant
 
 
 @dataclass(frozen=True)
 class SweepPlan:
     variants: Tuple[str, ...]
     seeds: Tuple[int, ...]
+
+    def seeds_of(self, variant: str) -> Tuple[int, ...]:
+        return self.seeds if variant in self.variants else ()
+
+
+@dataclass(frozen=True)
+class TablePlan:
+    """The variants and seeds of a table's sweep file and of its companions, in that order."""
+
+    seeds_by_variant: Dict[str, Tuple[int, ...]]
+
+    @property
+    def variants(self) -> Tuple[str, ...]:
+        return tuple(self.seeds_by_variant)
+
+    def seeds_of(self, variant: str) -> Tuple[int, ...]:
+        return self.seeds_by_variant.get(variant, ())
+
+
+def table_plan(spec: TableSpec, sweeps_dir: Path = SWEEPS_DIR) -> Optional[TablePlan]:
+    """What the table's sweep file and its companion sweeps define; None where none is readable."""
+    plans = [p for p in (sweep_plan(name, sweeps_dir) for name in (spec.sweep, *spec.companions)) if p]
+    if not plans:
+        return None
+    seeds: Dict[str, Tuple[int, ...]] = {}
+    for plan in plans:
+        for variant in plan.variants:
+            seeds.setdefault(variant, plan.seeds)
+    return TablePlan(seeds)
 
 
 def _options(value) -> Tuple[str, ...]:
@@ -43,6 +73,8 @@ def sweep_plan(sweep: str, sweeps_dir: Path = SWEEPS_DIR) -> Optional[SweepPlan]
         return None
     seeds = tuple(int(s) for s in _options(params.pop("seed", "0")))
     ref = re.search(r"\$\{([\w.]+)\}", expr)
+    if ref is None and not params:  # a companion sweep: one variant, named outright
+        return SweepPlan((canonical_variant(sweep, expr),), seeds)
     if ref is None or len(params) != 1:
         return None
     key, values = next(iter(params.items()))

@@ -7,7 +7,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 from auxdistill.rundir import DETERMINISTIC, STOCHASTIC
 from auxdistill.tables.collect import Attempt, Run
-from auxdistill.tables.plan import SweepPlan
+from auxdistill.tables.plan import TablePlan
 from auxdistill.tables.paper import PAPER
 from auxdistill.tables.layouts import TableSpec, label, ordered_rows
 
@@ -48,17 +48,17 @@ class Row:
 SEED_STATES = ("failed", "running", "unusable", "missing")
 
 
-def _seed_notes(variant: str, runs: List[Run], attempts: Sequence[Attempt], plan: Optional[SweepPlan]) -> List[str]:
+def _seed_notes(variant: str, runs: List[Run], attempts: Sequence[Attempt], plan: Optional[TablePlan]) -> List[str]:
     have = {r.seed for r in runs}
     counts = {state: len({a.seed for a in attempts if a.variant == variant and a.state == state} - have)
               for state in SEED_STATES[:-1]}
     tried = have | {a.seed for a in attempts if a.variant == variant}
-    counts["missing"] = len(set(plan.seeds) - tried) if plan else 0
+    counts["missing"] = len(set(plan.seeds_of(variant)) - tried) if plan else 0
     return [f"{counts[s]} {s}" for s in SEED_STATES if counts[s]]
 
 
 def build_rows(spec: TableSpec, runs: List[Run], with_paper: bool = False, attempts: Sequence[Attempt] = (),
-               plan: Optional[SweepPlan] = None, protocol: str = STOCHASTIC,
+               plan: Optional[TablePlan] = None, protocol: str = STOCHASTIC,
                warnings: Optional[List[str]] = None) -> List[Row]:
     """Our rows (every variant of the sweep plan, of a run or of an attempt), cells under
     `protocol` ("both": the stochastic rows, each followed by its action-mean row); with_paper
@@ -81,6 +81,8 @@ def build_rows(spec: TableSpec, runs: List[Run], with_paper: bool = False, attem
             for r in by_variant[variant]:
                 v = r.success(split, difficulty, proto)
                 if v is None:
+                    if r.difficulty not in ("all", difficulty):
+                        continue  # a run of one difficulty (Galactic: easy) has no cells of the others
                     warnings.append(f"{r.path / 'eval.json'}: no {split}/{difficulty} cell; table "
                                     f"{spec.number} row {label(spec, variant)} counts one seed fewer there")
                     continue

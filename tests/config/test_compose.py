@@ -11,6 +11,7 @@ from omegaconf.errors import ReadonlyConfigError
 
 from auxdistill.config import ConfigError, validate
 from auxdistill.config.store import CONF_DIR, GROUP_SCHEMAS, SWEEPS_DIR, compose_config
+from auxdistill.tables.layouts import TABLES
 
 GROUP_FILES = sorted(
     (p.parent.name, p.stem)
@@ -52,7 +53,8 @@ def test_group_file_composes(group, name):
 def test_sweep_file_composes(name, scale):
     cfg = compose_train([f"+sweep={name}", f"scale={scale}"])
     validate(cfg)
-    assert cfg.sweep == name
+    # its own name, or, for a companion sweep, the name of the table it fills
+    assert cfg.sweep == name or name in TABLES[cfg.sweep].companions
 
 
 def test_defaults_are_the_paper_hyperparameters():
@@ -131,6 +133,8 @@ def test_validated_config_is_read_only():
         (["ppo.popart_beta=2"], "ppo.popart_beta=2.0 must be in (0, 1]"),
         (["sim.force_threshold=-5"], "sim.force_threshold=-5.0 must be > 0 N, or null"),
         (["sim.device=foo"], "sim.device='foo' is not cpu, cuda or cuda:<k>"),
+        (["sim.train_backend=bullet"], "sim.train_backend='bullet' is not one of physx_cpu, physx_cuda, kinematic"),
+        (["sim.train_backend=kinematic", "obs=rgb"], "sim.train_backend=kinematic has no colour renderer"),
         (["aux.tasks.0.env_id=FetchNope-v0"], "aux.tasks[0].env_id (aux task 'pick')='FetchNope-v0'"),
         (["scale.envs_per_task=0"], "scale.envs_per_task=0 must be >= 1"),
         (["experiment=cpu_pick", "scale.envs_per_task=3"],

@@ -23,13 +23,13 @@ def make_run(root: Path, sweep: str, variant: str, seed: int, results: Optional[
              status: Optional[str] = "completed", error: Optional[str] = None, task: str = "rearrange",
              aux: List[str] = ("pick", "place"), metrics: Optional[List[dict]] = None,
              variant_expr: Optional[str] = None, distill_coef: float = 0.1,
-             policy: Optional[str] = "stochastic") -> Path:
+             policy: Optional[str] = "stochastic", difficulty: Optional[str] = None) -> Path:
     """policy: the protocol eval.json's results are under (None: a file from before both
     protocols were kept, which names none and holds the action mean)."""
     run_dir = root / sweep / variant / f"seed{seed}"
     (run_dir / ".hydra").mkdir(parents=True)
     config = {
-        "task": {"name": task, "env_id": "FetchRearrange-v0"},
+        "task": {"name": task, "env_id": "FetchRearrange-v0", **({"difficulty": difficulty} if difficulty else {})},
         "aux": {"name": "x", "tasks": [{"name": a, "env_id": f"Fetch{a}-v0"} for a in aux]},
         "method": {"name": "auxdistill", "distill_coef": distill_coef},
         "seed": seed, "sweep": sweep, "variant": variant_expr or variant,

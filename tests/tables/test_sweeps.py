@@ -75,9 +75,12 @@ def test_every_job_composes_and_validates(name, scale):
     groups = {}
     for overrides in jobs:
         cfg = _compose(overrides)
-        assert cfg.sweep == name
+        # a sweep's jobs carry its name, or, for a companion sweep, the name of the table it fills
+        assert cfg.sweep == name or name in TABLES[cfg.sweep].companions
         for key in SCALE_OWNED:  # the sweep does not pin what scale sets
             mine, theirs = OmegaConf.to_container(cfg[key]), OmegaConf.to_container(plain[key])
+            if key == "sim" and name == "table1_galactic":  # except where it trains: the twin
+                assert mine.pop("train_backend") == "kinematic" and theirs.pop("train_backend") is None
             if key == "obs" and name == "table3_category_pick":  # except the colour camera its task needs
                 assert mine.pop("mode") == "rgb"
                 theirs.pop("mode")

@@ -12,7 +12,7 @@ import pytest
 from auxdistill.tables.cli import TablesConfig, main, run
 from auxdistill.tables.layouts import TABLES
 from auxdistill.tables.collect import scan
-from auxdistill.tables.plan import sweep_plan
+from auxdistill.tables.plan import sweep_plan, table_plan
 
 from .rundirs import eval_results, make_run
 
@@ -157,6 +157,31 @@ def test_an_old_eval_stochastic_json_gives_the_sampled_numbers(tmp_path, capsys)
     assert "| λ=0.1 | **70.0** (n=1) |" in md and "holds no stochastic" not in capsys.readouterr().err
 
 
+def test_the_galactic_sweep_fills_its_row_of_table_1(tmp_path, capsys):
+    """Its runs (sweep table1_galactic: trained on the twin, evaluated in physx) carry Table 1's
+    sweep name; trained on easy episodes only, they fill the Easy columns without a warning about
+    the others, and the seeds its sweep file plans but no run has are named."""
+    make_run(tmp_path, T1, "auxdistill", 0, eval_results({d: 0.4 for d in ("all", "easy", "hard")}))
+    make_run(tmp_path, T1, "galactic", 0, eval_results({"easy": 0.3}, {"easy": 0.2}), difficulty="easy")
+    assert main([f"results={tmp_path}", "figures=false", f"sweep={T1}"]) == 0
+    md = (tmp_path / "tables" / "table1.md").read_text()
+    (row,) = [line for line in md.splitlines() if line.startswith("| Galactic |")]
+    cells = [c.strip() for c in row.strip("|").split("|")][1:]
+    assert cells == ["– (n=0, 2 missing)", "30.0 (n=1, 2 missing)", "– (n=0, 2 missing)",
+                     "– (n=0, 2 missing)", "20.0 (n=1, 2 missing)", "– (n=0, 2 missing)"]
+    assert "galactic" not in capsys.readouterr().err
+
+
+def test_the_galactic_jobs_train_on_the_twin_and_evaluate_in_physx():
+    from auxdistill.config.store import compose_config
+
+    for scale, backend in (("cpu", "physx_cpu"), ("paper", "physx_cuda")):
+        cfg = compose_config(["+sweep=table1_galactic", f"scale={scale}", "seed=1"], return_hydra_config=True)
+        assert (cfg.sweep, cfg.variant, cfg.method.name, cfg.task.difficulty) == (T1, "galactic", "monolithic", "easy")
+        assert (cfg.sim.train_backend, cfg.sim.backend) == ("kinematic", backend)
+        assert (cfg.hydra.sweep.dir, cfg.hydra.sweep.subdir) == (f"results/{T1}", "galactic/seed1")
+
+
 def test_the_sweep_plans_match_the_sweep_files():
     """The rows a table must show are read from its sweep file; Hydra's composition of each
     job agrees with that reading."""
@@ -174,6 +199,7 @@ def test_the_sweep_plans_match_the_sweep_files():
     from auxdistill.tables.layouts import canonical_variant
 
     for sweep, variants in expected.items():
+        assert table_plan(TABLES[sweep]).variants == variants + (("galactic",) if sweep == T1 else ())
         plan = sweep_plan(sweep)
         assert plan.variants == variants
         assert plan.seeds == ((0, 1, 2) if sweep in (T1, "table3_category_pick") else (0,))

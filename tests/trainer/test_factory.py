@@ -69,3 +69,22 @@ def test_a_gpu_config_without_cuda_is_one_clear_error():
     layout = layouts_for([cfg.task.name], [cfg.task.env_id], 1, cfg.task.max_tasks, True, False)[0]
     with pytest.raises(EnvBuildError, match="need a CUDA GPU, and this torch build sees none"):
         make_env(layout, cfg.task, cfg.obs, cfg.sim, seed=0)
+
+
+def test_a_run_with_a_train_backend_trains_there_and_evaluates_in_sim_backend(monkeypatch, tmp_path):
+    """Galactic's protocol (sweeps/table1_galactic.yaml): training envs on the kinematic twin,
+    every evaluation in sim.backend, the physics world."""
+    import auxdistill.runner as runner_module
+    from auxdistill.train import build_runner
+
+    calls = _capture(monkeypatch)
+    builders = []
+    monkeypatch.setattr(runner_module, "Runner", lambda config, envs, *a, **k: builders.append(envs))
+    cfg = typed_cfg(["method=monolithic", "sim.train_backend=kinematic"])
+    (layout,) = layouts_for([cfg.task.name], [cfg.task.env_id], 2, cfg.task.max_tasks, False, False)
+    build_runner(cfg, tmp_path, {})
+    (envs,) = builders
+    envs.train(layout, 0)
+    envs.eval(layout, 1, "eval", "easy")
+    assert [kw["sim_backend"] for kw in calls] == ["kinematic", "physx_cpu"]
+    assert calls[0]["force_threshold"] == cfg.sim.force_threshold and calls[1]["force_threshold"] is None
