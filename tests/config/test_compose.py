@@ -115,6 +115,18 @@ def test_the_rearrange_benchmark_pairs_auxdistill_with_no_distill_on_easy_episod
     assert ours == theirs
 
 
+def test_the_twin_benchmark_is_the_rearrange_benchmark_on_the_twin_at_20m_steps():
+    base = OmegaConf.to_container(compose_train(["experiment=cpu_rearrange"]))
+    for method in ("auxdistill", "no_distill", "monolithic"):
+        twin = compose_train(["experiment=twin_rearrange", f"method={method}"])
+        validate(twin)
+        assert (twin.sim.backend, twin.scale.total_steps, twin.scale.envs_per_task) == ("kinematic", 20_000_000, 16)
+        twin = OmegaConf.to_container(twin)
+        assert twin["method"]["name"] == method
+        for key in ("task", "aux", "ppo", "policy", "obs", "world"):
+            assert twin[key] == base[key], key
+
+
 def test_validated_config_is_read_only():
     cfg = validate(compose_train([]))
     with pytest.raises(ReadonlyConfigError):

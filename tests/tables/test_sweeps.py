@@ -46,7 +46,7 @@ def sweep_jobs(name: str, scale: str):
 
 def test_the_four_tables_have_sweeps():
     assert set(TABLES) <= set(SWEEPS)
-    assert SCALES == ["cpu", "cpu_pick", "cpu_rearrange", "paper", "smoke"]
+    assert SCALES == ["cpu", "cpu_pick", "cpu_rearrange", "paper", "smoke", "twin_rearrange"]
     # the episode-list check of test_every_job_composes_and_validates runs at the largest evaluation
     assert max(SCALES, key=lambda sc: _compose([f"scale={sc}"]).scale.eval_episodes) == "paper"
 

@@ -1,0 +1,9 @@
+# @package _global_
+# The main-task comparison on the kinematic twin (issue "A kinematic twin"): experiment=cpu_rearrange
+# (Rearrange easy, the five aux tasks, ppo=small_budget) trained and evaluated on the twin at
+# scale=twin_rearrange (20M env steps). Compare method=auxdistill | no_distill | monolithic; the
+# final policies are then evaluated in physx with auxdistill-eval ... sim_backend=physx_cpu.
+defaults:
+  - cpu_rearrange
+  - override /sim: kinematic
+  - override /scale: twin_rearrange
