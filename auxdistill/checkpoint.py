@@ -81,19 +81,16 @@ class ExportOptions:
 
 
 def main(argv=None) -> int:
-    import sys
+    from auxdistill.cli import parse_command, usage_error
 
-    from auxdistill.cli import UsageError, parse_options, print_help, usage_error, wants_help
-
-    args = sys.argv[1:] if argv is None else list(argv)
-    if wants_help(args):
-        print_help(__doc__, ExportOptions, positional=("source", "out"))
-        return 0
+    prog = "python -m auxdistill.checkpoint"
+    opts = parse_command(ExportOptions, argv, __doc__, prog, positional=("source", "out"))
+    if isinstance(opts, int):
+        return opts
     try:
-        opts = parse_options(ExportOptions, args, positional=("source", "out"))
         out = export_policy(opts.source, opts.out)
-    except (UsageError, CheckpointError) as exc:
-        return usage_error("python -m auxdistill.checkpoint", exc)
+    except CheckpointError as exc:
+        return usage_error(prog, exc)
     print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB)")
     return 0
 

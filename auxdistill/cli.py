@@ -1,7 +1,8 @@
 """The command lines' one style (docs/architecture.md): options are key=value pairs. The Hydra apps
 (auxdistill-train, auxdistill-bench) take them as overrides; every other command declares its
-options as a dataclass and reads them with parse_options. Bad input is one line on stderr and exit
-status 2; -h/--help prints the usage and the options and exits 0."""
+options as a dataclass and reads them with parse_command (help, parse_options, the one-line
+error). Bad input is one line on stderr and exit status 2; -h/--help prints the usage and the
+options and exits 0."""
 from __future__ import annotations
 
 import dataclasses
@@ -10,7 +11,7 @@ import os
 import re
 import sys
 import typing
-from typing import Callable, List, Optional, Sequence, Type, TypeVar
+from typing import Callable, List, Optional, Sequence, Type, TypeVar, Union
 
 from auxdistill.config import ConfigError
 from auxdistill.config import store  # noqa: F401  (registers the schemas before Hydra composes)
@@ -130,6 +131,26 @@ def usage_error(prefix: str, problem: BaseException | str) -> int:
     """Prints one line `<prefix>: <problem>` on stderr; returns the exit status 2."""
     print(f"{prefix}: {problem}", file=sys.stderr)
     return 2
+
+
+def parse_command(schema: Type[T], argv: Optional[Sequence[str]], doc: Optional[str], prefix: str,
+                  positional: Sequence[str] = (), check: Optional[Callable[[T], object]] = None) -> Union[T, int]:
+    """The start of a plain command's main(): its options from argv (sys.argv[1:] when None) as an
+    instance of `schema`, read by parse_options and then given to `check`, the command's own checks
+    that raise UsageError for values the schema cannot refuse. An int instead is the exit status
+    for main() to return: 0 after -h/--help printed `doc` and the options, 2 after a UsageError
+    printed the one line `<prefix>: <problem>` on stderr."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if wants_help(argv):
+        print_help(doc, schema, positional)
+        return 0
+    try:
+        options = parse_options(schema, argv, positional)
+        if check is not None:
+            check(options)
+    except UsageError as exc:
+        return usage_error(prefix, exc)
+    return options
 
 
 def report_config_errors(fn: Callable) -> Callable:

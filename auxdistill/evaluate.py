@@ -281,20 +281,17 @@ EVAL_PROTOCOLS = {"both": PROTOCOLS, STOCHASTIC: (STOCHASTIC,), DETERMINISTIC: (
 def main(argv: Optional[List[str]] = None) -> None:
     from auxdistill.checkpoint import (POLICY_KEYS, CheckpointError, load_checkpoint, resolve_checkpoint,
                                       state_version_change)
-    from auxdistill.cli import UsageError, parse_options, print_help, wants_help
+    from auxdistill.cli import parse_command
     from auxdistill.config import ConfigError
     from auxdistill.config.validate import check_task_difficulty
     from auxdistill.envs.factory import TaskLayout, make_env
 
-    argv = sys.argv[1:] if argv is None else argv
-    if wants_help(argv):
-        print_help(__doc__, EvalConfig, positional=("checkpoint",))
+    ev = parse_command(EvalConfig, argv, __doc__, "config error", positional=("checkpoint",))
+    if isinstance(ev, int):  # 0 after --help; bad options exit through SystemExit, as below
+        if ev:
+            sys.exit(ev)
         return
     try:
-        try:
-            ev: EvalConfig = parse_options(EvalConfig, argv, positional=("checkpoint",))
-        except UsageError as exc:
-            raise ConfigError(str(exc)) from None
         if ev.split not in SPLITS:
             raise ConfigError(f"split={ev.split!r} is not one of {', '.join(SPLITS)}")
         if ev.difficulty not in DIFFICULTIES:

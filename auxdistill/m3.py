@@ -315,16 +315,11 @@ def run(cfg: M3Config) -> int:
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    from auxdistill.cli import UsageError, parse_options, print_help, usage_error, wants_help
+    from auxdistill.cli import parse_command, usage_error
 
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if wants_help(argv):
-        print_help(__doc__, M3Config)
-        return 0
-    try:
-        cfg = parse_options(M3Config, argv)
-    except UsageError as exc:
-        return usage_error("config error", exc)
+    cfg = parse_command(M3Config, argv, __doc__, "config error")
+    if isinstance(cfg, int):
+        return cfg
     try:
         failures = run(cfg)
     except ValueError as exc:  # check_config: nothing was written

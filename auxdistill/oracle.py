@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from auxdistill.cli import UsageError, parse_options, print_help, usage_error, wants_help
+from auxdistill.cli import UsageError, parse_command
 
 
 @dataclass
@@ -33,8 +33,8 @@ class OracleOptions:
     data_dir: str = ""  # empty: the world's default episode cache
 
 
-def parse_args(argv):
-    args = asdict(parse_options(OracleOptions, argv))
+def check_options(opts: OracleOptions) -> None:
+    args = asdict(opts)
     if args["policy"] not in ("oracle", "random"):
         raise UsageError(f"policy must be oracle or random, got {args['policy']!r}")
     if args["episodes"] < 1:
@@ -52,7 +52,6 @@ def parse_args(argv):
         check_task_difficulty("difficulty", args["env_id"], args["difficulty"])
     except ConfigError as exc:
         raise UsageError(str(exc)) from None
-    return args
 
 
 class _Recorder:
@@ -99,14 +98,10 @@ class _Recorder:
 
 
 def main(argv=None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if wants_help(argv):
-        print_help(__doc__, OracleOptions)
-        return 0
-    try:
-        args = parse_args(argv)
-    except UsageError as exc:
-        return usage_error("auxdistill-oracle", exc)
+    opts = parse_command(OracleOptions, argv, __doc__, "auxdistill-oracle", check=check_options)
+    if isinstance(opts, int):
+        return opts
+    args = asdict(opts)
     import gymnasium as gym
 
     import tasks.world_envs  # noqa: F401  (registers the envs)

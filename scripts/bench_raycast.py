@@ -21,7 +21,7 @@ from typing import Optional, Sequence
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from auxdistill.cli import UsageError, parse_options, print_help, usage_error, wants_help  # noqa: E402
+from auxdistill.cli import UsageError, parse_command  # noqa: E402
 
 
 @dataclass
@@ -57,15 +57,10 @@ def _timed(fn, reps: int) -> tuple:
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if wants_help(argv):
-        print_help(__doc__, BenchOptions)
-        return 0
-    try:
-        args = parse_options(BenchOptions, argv)
-        steps = _steps(args.steps)
-    except UsageError as exc:
-        return usage_error("scripts/bench_raycast.py", exc)
+    args = parse_command(BenchOptions, argv, __doc__, "scripts/bench_raycast.py", check=lambda a: _steps(a.steps))
+    if isinstance(args, int):
+        return args
+    steps = _steps(args.steps)  # checked above
     import gymnasium as gym
     import torch
 

@@ -27,7 +27,7 @@ sys.path.insert(0, str(REPO))
 
 from omegaconf import OmegaConf  # noqa: E402
 
-from auxdistill.cli import UsageError, parse_options, print_help, usage_error, wants_help  # noqa: E402
+from auxdistill.cli import parse_command  # noqa: E402
 from auxdistill.config.store import compose_config  # noqa: E402
 from auxdistill.tables.cli import TablesConfig, run  # noqa: E402
 from auxdistill.tables.collect import scan  # noqa: E402
@@ -89,14 +89,9 @@ class BenchOptions:
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if wants_help(argv):
-        print_help(__doc__, BenchOptions)
-        return 0
-    try:
-        args = parse_options(BenchOptions, argv)
-    except UsageError as exc:
-        return usage_error("scripts/bench_tables.py", exc)
+    args = parse_command(BenchOptions, argv, __doc__, "scripts/bench_tables.py")
+    if isinstance(args, int):
+        return args
     args.keep, args.tree = (Path(p) if p else None for p in (args.keep, args.tree))
 
     def timed(label, fn):

@@ -80,23 +80,20 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
     import tasks.world_envs  # noqa: F401  (registers the env ids)
     from auxdistill.checkpoint import CheckpointError, load_checkpoint, resolve_checkpoint
-    from auxdistill.cli import UsageError, parse_options, print_help, usage_error, wants_help
+    from auxdistill.cli import parse_command, usage_error
     from auxdistill.evaluate import policy_from_checkpoint, train_config_of
     from tasks.observations import obs_shapes
     from tasks.world import GRASP_DIST
 
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if wants_help(argv):
-        print_help(__doc__, ApproachOptions, positional=("checkpoint",))
+    args = parse_command(ApproachOptions, argv, __doc__, PROG, positional=("checkpoint",))
+    if isinstance(args, int):  # 0 after --help; bad options exit through SystemExit, as below
+        if args:
+            sys.exit(args)
         return 0
 
     def fail(problem):
         sys.exit(usage_error(PROG, problem))
 
-    try:
-        args = parse_options(ApproachOptions, argv, positional=("checkpoint",))
-    except UsageError as exc:
-        fail(exc)
     if args.split not in ("train", "eval"):
         fail(f"--split must be train or eval, got {args.split!r}")
     if args.episodes < 1:

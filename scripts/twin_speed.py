@@ -22,7 +22,7 @@ import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from auxdistill.cli import UsageError, parse_options, print_help, usage_error, wants_help  # noqa: E402
+from auxdistill.cli import UsageError, parse_command  # noqa: E402
 
 
 def time_twin(B: int, steps: int, device: str, obs_mode: str = "state", camera_size: int = 64) -> float:
@@ -71,17 +71,15 @@ class SpeedOptions:
     camera_size: int = 64  # depth image side with obs_modes depth
 
 
+def check_options(args: SpeedOptions) -> None:
+    if args.steps < 1 or not args.batches or min(args.batches) < 1:
+        raise UsageError(f"steps={args.steps} and every batch of {args.batches} must be >= 1")
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if wants_help(argv):
-        print_help(__doc__, SpeedOptions)
-        return 0
-    try:
-        args = parse_options(SpeedOptions, argv)
-        if args.steps < 1 or not args.batches or min(args.batches) < 1:
-            raise UsageError(f"steps={args.steps} and every batch of {args.batches} must be >= 1")
-    except UsageError as exc:
-        return usage_error("scripts/twin_speed.py", exc)
+    args = parse_command(SpeedOptions, argv, __doc__, "scripts/twin_speed.py", check=check_options)
+    if isinstance(args, int):
+        return args
     print(f"torch threads {torch.get_num_threads()}")
     for mode in args.obs_modes:
         what = mode if mode != "depth" else f"depth {args.camera_size}x{args.camera_size}"

@@ -13,7 +13,7 @@ import pytest
 from omegaconf import MISSING
 
 from auxdistill import checkpoint, evaluate, m3, oracle
-from auxdistill.cli import UsageError, parse_options
+from auxdistill.cli import UsageError, parse_command, parse_options
 from auxdistill.tables import cli as tables_cli
 from auxdistill.tables import curves
 
@@ -61,6 +61,42 @@ def test_bad_input_names_the_problem(argv, problem):
 def test_a_command_without_positionals_wants_key_value():
     with pytest.raises(UsageError, match="arguments are key=value, got 'a'"):
         parse_options(Options, ["a", "out=o", "runs=[b]"])
+
+
+def _no_x(options):
+    if options.name == "x!":
+        raise UsageError("name='x!' is refused")
+
+
+@pytest.mark.parametrize("help_arg", ["-h", "--help", "help"])
+def test_parse_command_prints_the_help_and_returns_0(help_arg, capsys):
+    status = parse_command(Options, ["a", help_arg, "bogus=1"], "Usage: cmd RUNS... out=OUT", "cmd",
+                           positional=("runs",), check=_no_x)
+    out, err = capsys.readouterr()
+    assert status == 0 and err == ""
+    assert out.startswith("Usage: cmd RUNS... out=OUT\n\noptions (key=value; --key value is the same):\n")
+    assert "\n  runs=<required> (or positional)\n" in out and "\n  sampled=false\n" in out
+
+
+@pytest.mark.parametrize("argv,line", [
+    (["a", "out=o", "colour=red"], "cmd: unknown argument 'colour'; known: "),
+    (["a"], "cmd: missing out=<value>"),
+    (["a", "out=o", "name=x!"], "cmd: name='x!' is refused"),  # the command's own check
+])
+def test_parse_command_turns_a_usage_error_into_one_line_and_2(argv, line, capsys):
+    status = parse_command(Options, argv, "doc", "cmd", positional=("runs",), check=_no_x)
+    out, err = capsys.readouterr()
+    assert status == 2 and out == ""
+    assert err.startswith(line) and err.count("\n") == 1, err
+
+
+def test_parse_command_returns_the_typed_options(capsys, monkeypatch):
+    got = parse_command(Options, ["a", "b", "--out", "o", "episodes=5", "--sampled"], "doc", "cmd",
+                        positional=("runs",), check=_no_x)
+    assert got == Options(runs=["a", "b"], out="o", episodes=5, sampled=True)
+    monkeypatch.setattr(sys, "argv", ["cmd", "runs=[c]", "out=p"])  # argv None: the process's arguments
+    assert parse_command(Options, None, "doc", "cmd") == Options(runs=["c"], out="p")
+    assert capsys.readouterr() == ("", "")
 
 
 def _commands():

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import List, Optional
 
-from auxdistill.cli import UsageError, parse_options, print_help, usage_error, wants_help
+from auxdistill.cli import UsageError, parse_command, usage_error
 from auxdistill.rundir import DETERMINISTIC, STOCHASTIC
 from auxdistill.tables.collect import episode_count_warnings, scan
 from auxdistill.tables.figures import aux_success_figure, main_success_figure
@@ -47,13 +47,11 @@ class TablesConfig:
     figures_dir: Optional[str] = None
 
 
-def parse_args(argv: List[str]) -> TablesConfig:
-    cfg = parse_options(TablesConfig, argv)
+def check_options(cfg: TablesConfig) -> None:
     if cfg.sweep is not None and cfg.sweep not in TABLES:
         raise UsageError(f"sweep={cfg.sweep!r} is not one of {', '.join(TABLES)}")
     if cfg.protocol not in TABLE_PROTOCOLS:
         raise UsageError(f"protocol={cfg.protocol!r} is not one of {', '.join(TABLE_PROTOCOLS)}")
-    return cfg
 
 
 def run(cfg: TablesConfig, out=None, err=None) -> List[Path]:
@@ -111,14 +109,9 @@ def run(cfg: TablesConfig, out=None, err=None) -> List[Path]:
 
 
 def main(argv: Optional[List[str]] = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    if wants_help(argv):
-        print_help(__doc__, TablesConfig)
-        return 0
-    try:
-        cfg = parse_args(argv)
-    except UsageError as exc:
-        return usage_error("auxdistill-tables", exc)
+    cfg = parse_command(TablesConfig, argv, __doc__, "auxdistill-tables", check=check_options)
+    if isinstance(cfg, int):
+        return cfg
     if not Path(cfg.results).is_dir():
         return usage_error("auxdistill-tables", f"no results directory {cfg.results}")
     try:

@@ -132,20 +132,17 @@ class CurvesOptions:
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Bad options exit with status 2 through SystemExit; a run without the metrics returns 2."""
-    from auxdistill.cli import UsageError, parse_options, print_help, usage_error, wants_help
+    from auxdistill.cli import parse_command, usage_error
 
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if wants_help(argv):
-        print_help(__doc__, CurvesOptions, positional=("runs",))
+    args = parse_command(CurvesOptions, argv, __doc__, PROG, positional=("runs",))
+    if isinstance(args, int):  # 0 after --help; bad options exit through SystemExit, as below
+        if args:
+            sys.exit(args)
         return 0
 
     def fail(problem):
         sys.exit(usage_error(PROG, problem))
 
-    try:
-        args = parse_options(CurvesOptions, argv, positional=("runs",))
-    except UsageError as exc:
-        fail(exc)
     args.runs, args.out = [Path(r) for r in args.runs], Path(args.out)
     metrics = [m for m in args.metrics.split(",") if m]
     try:
