@@ -17,8 +17,13 @@ Its physics, per control step (20 Hz):
     if the base's motion carried the arm in, the base keeps its pose too). Where the gripper
     (GRIPPER_SPHERES) would enter a box, the base is pushed back instead (GRIPPER_PUSH_MAX per step).
   * force limit: physx fails an episode where a non-wheel link's contact force exceeds
-    force_threshold; here a blocked arm step reports ARM_BLOCK_FORCE (1e6 N) as the step's force,
-    so with a threshold set (30 kN on train) it fails the episode, and with none (eval) it does not.
+    force_threshold. The arm's own joint drives cannot press that hard; the base's drive can, when
+    it drives the arm against a piece. So an arm step blocked by a box is no force event, but
+    ARM_PRESS_STEPS steps in a row on which the arm would be in a box even with its own motion
+    undone (the base drives it in, and is stopped) report ARM_BLOCK_FORCE (1e6 N) as the step's force: with
+    a threshold set (30 kN on train) that fails the episode, with none (eval) it does not. Measured
+    with three Pick policies on the same 16 train episodes (sampled actions): physx's force limit
+    ended 0, 1 and 6 of them; this rule 0, 1 and 2; failing on any blocked arm step, 10, 2 and 4.
   * base: forward speed and yaw from the action through the measured base response (motion.py); a
     circle of BASE_RADIUS against the layout's piece footprints and the walls: a step that would
     overlap one keeps the base where it was (speed zeroed; the turn still happens).
@@ -77,7 +82,8 @@ from tasks.world.state_obs import StateObservation
 
 DEFAULT_ARM_STEP = 0.05  # as tasks.world.env.DEFAULT_ARM_STEP (a test checks they agree)
 BASE_RADIUS = 0.3  # m: Fetch's base footprint (the base_link's collision mesh reaches ~0.28 m)
-ARM_BLOCK_FORCE = 1.0e6  # N, the force a blocked arm step reports (see the module docstring)
+ARM_BLOCK_FORCE = 1.0e6  # N, the force the arm pressed into a box reports (see the module docstring)
+ARM_PRESS_STEPS = 10  # steps in a row the base holds the arm in a box before that is a force event
 # collision spheres of the arm: (link, offset along the link's x, radius), on the upper arm, elbow,
 # forearm and wrist flex; the gripper assembly (wrist_roll_link onwards, tasks.world.robot.GRIPPER_LINKS)
 # has none: it reaches down to objects on a surface and into the fridge and drawer (with a sphere
@@ -231,6 +237,7 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
         self._obj_in_drawer = torch.zeros(B, dtype=torch.bool, device=dev)
         self._half_h = torch.zeros(B, device=dev)
         self._force_now = torch.zeros(B, device=dev)
+        self._pressed_steps = torch.zeros(B, dtype=torch.long, device=dev)
         self._elapsed = torch.zeros(B, dtype=torch.long, device=dev)
         self._sphere_links = tuple(dict.fromkeys(s[0] for s in ARM_SPHERES + GRIPPER_SPHERES))
         self._sphere_r = torch.tensor([s[2] for s in ARM_SPHERES], device=dev)
@@ -338,6 +345,7 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
             vel = torch.where(ok[:, None], push / CONTROL_DT, vel)
             poses = self._fk(qn)
         hit = geometry.spheres_hit(self._sphere_centres(poses), self._sphere_r, self.scene_t)
+        still = torch.zeros_like(hit)
         if bool(hit.any()):
             qn[:, arm] = torch.where(hit[:, None], q[:, arm], arm_new)
             poses = self._fk(qn)
@@ -346,7 +354,8 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
                 qn[:, 0:3] = torch.where(still[:, None], q[:, 0:3], qn[:, 0:3])
                 vel = torch.where(still[:, None], torch.zeros_like(vel), vel)
                 poses = self._fk(qn)
-        self._force_now = torch.where(hit, ARM_BLOCK_FORCE, 0.0)
+        self._pressed_steps = torch.where(still, self._pressed_steps + 1, 0)
+        self._force_now = torch.where(self._pressed_steps >= ARM_PRESS_STEPS, ARM_BLOCK_FORCE, 0.0)
         self._qpos, self._base_vel = qn, vel
         self._set_ee(poses)
         # the joints reach their drive targets; the drawer carries what stands in it
@@ -526,6 +535,7 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
             goal = torch.tensor([self._goal_world(i, e) for i, e in zip(idx, eps)], dtype=torch.float32)
             self.obj_start[env_idx], self.goal_pos[env_idx], self.base_start[env_idx] = obj_p, goal, spawn
             self._force_now[env_idx] = 0.0
+            self._pressed_steps[env_idx] = 0
             self._elapsed[env_idx] = 0
             self._set_ee(self._fk(self._qpos))
             self._reset_episode_flags(env_idx, idx, eps)

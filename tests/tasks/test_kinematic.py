@@ -17,7 +17,8 @@ import torch
 import tasks.world_envs  # noqa: F401  (registers the env ids)
 from tasks.catalog import TARGET_FRAMES, TASK_HORIZONS
 from tasks.kinematic import geometry
-from tasks.kinematic.env import ARM_BLOCK_FORCE, BASE_RADIUS, DEFAULT_ARM_STEP, KinematicHomeEnv
+from tasks.kinematic.env import (ARM_BLOCK_FORCE, ARM_PRESS_STEPS, ARM_SPHERES, BASE_RADIUS, DEFAULT_ARM_STEP,
+                                 KinematicHomeEnv)
 from tasks.multitask import make_multitask_env
 from tasks.objects import CATEGORIES
 from tasks.observations import to_contract_obs
@@ -135,21 +136,51 @@ def test_arm_targets_accumulate_and_clamp_at_the_limits():
     assert float(env.robot_qpos[0, env.arm_idx[1]]) <= 1.518 + 1e-6
 
 
-def test_a_blocked_arm_step_is_a_force_event():
+def test_an_arm_step_blocked_by_a_box_is_no_force_event():
+    """The arm's own drives cannot press 30 kN into a piece: the step is not taken, nothing fails."""
+    a = torch.zeros(10)
+    a[0] = 1.0  # shoulder pan
+    free = twin("pick")
+    free.reset(seed=1)
+    c0 = free._sphere_centres(free._fk(free.robot_qpos))[0, 2]  # the forearm's sphere
+    free.step(a)
+    c1 = free._sphere_centres(free._fk(free.robot_qpos))[0, 2]
+    # a 0.4 m cube on the side the sphere moves to, half the step's travel away from it
+    axis = int((c1 - c0).abs().argmax())
+    gap = 0.5 * float((c1 - c0)[axis].abs())
+    sign = 1.0 if float((c1 - c0)[axis]) > 0 else -1.0
     env = twin("pick", force_threshold=30000.0)
     env.reset(seed=1)
-    # a box around the forearm's sphere: the next arm step cannot move the arm
-    poses = env._fk(env.robot_qpos)
-    c = env._sphere_centres(poses)[0, 2]
+    centre = c0.clone()
+    centre[axis] += sign * (ARM_SPHERES[2][2] + 0.2 + gap)
+    env.scene_t.box_c[0, 4] = centre
+    env.scene_t.box_h[0, 4] = torch.tensor([0.2, 0.2, 0.2])
+    env.scene_t.box_cs[0, 4] = torch.tensor([1.0, 0.0])
+    r = torch.tensor([ARM_SPHERES[2][2]])
+    hits = [bool(geometry.spheres_hit(c[None, None], r, env.scene_t)[0]) for c in (c0, c1)]
+    assert hits == [False, True]  # the step would enter it
+    q0 = env.robot_qpos[0, env.arm_idx].clone()
+    _, _, term, _, info = env.step(a)
+    assert torch.equal(env.robot_qpos[0, env.arm_idx], q0)  # blocked
+    assert float(info["force"][0]) == 0.0 and not bool(info["fail_force"][0]) and not bool(term[0])
+
+
+def test_the_base_holding_the_arm_in_a_box_is_a_force_event_after_the_press_steps():
+    env = twin("pick", force_threshold=30000.0)
+    env.reset(seed=1)
+    # a box around the forearm's sphere: no step of the arm or the base gets it out
+    c = env._sphere_centres(env._fk(env.robot_qpos))[0, 2]
     env.scene_t.box_c[0, 4] = c
     env.scene_t.box_h[0, 4] = torch.tensor([0.2, 0.2, 0.2])
     q0 = env.robot_qpos[0, env.arm_idx].clone()
     a = torch.zeros(10)
-    a[0] = 1.0
-    _, _, term, _, info = env.step(a)
-    assert torch.equal(env.robot_qpos[0, env.arm_idx], q0)
-    assert float(info["force"][0]) == ARM_BLOCK_FORCE
-    assert bool(info["fail"][0]) and bool(info["fail_force"][0]) and bool(term[0])
+    a[0], a[7] = 1.0, 1.0
+    for step in range(1, ARM_PRESS_STEPS + 1):
+        _, _, term, _, info = env.step(a)
+        assert torch.equal(env.robot_qpos[0, env.arm_idx], q0)
+        pressed = step == ARM_PRESS_STEPS
+        assert float(info["force"][0]) == (ARM_BLOCK_FORCE if pressed else 0.0), step
+        assert bool(info["fail"][0]) == bool(info["fail_force"][0]) == bool(term[0]) == pressed, step
 
 
 def test_the_gripper_pushes_the_base_back_from_a_box():
