@@ -1,0 +1,2 @@
+- experiment=cpu_pick
+- seed=2
