@@ -2,11 +2,14 @@
 
     python -m auxdistill.tables.curves RUN_DIR [RUN_DIR ...] --out results/learning/cpu_pick
         [--metrics success,return] [--tasks rearrange,pick] [--milestones 100000,500000,1000000,2000000]
+        [--bins 1000000]
 
 Writes <out>.png (one panel per metric: train/<metric>/<task> for every task a run logged, or only
 those in --tasks, against env steps; one line style per run) and <out>.md (per run and task: the
 logged value at each milestone, i.e. the last row at or before it, and at the run's last row), and
-prints the table. Metric families the trainer logs: success, return, picked, failed, released, force,
+prints the table. With --bins N the table shows instead, per run and task, the mean of the logged
+values in each window of N env steps ([0, N), [N, 2N), ...; a window without rows is empty): each
+value is a share of the last 20 episodes, so a window's mean smooths that noise. Metric families the trainer logs: success, return, picked, failed, released, force,
 wrong_pick, horizon (the share of the last 20 episodes that ended so), finish (success / picked) and
 action_std (the policy's std per action dimension; --tasks does not apply). Unlike auxdistill-tables, runs need
 no status or eval.json: a stopped or still-running run shows the curve it has so far. A line of
@@ -80,17 +83,37 @@ def default_labels(run_dirs: Sequence[Path]) -> List[str]:
     return ["/".join(p[common:]) for p in parts]
 
 
-def markdown(runs: Sequence[RunCurves], metrics: Sequence[str], milestones: Sequence[int]) -> str:
-    head = ["run", "metric"] + [f"{m:,}" for m in milestones] + ["last (step)"]
+def window_means(c: Curve, width: int, windows: int) -> List[Optional[float]]:
+    """The mean of the values logged at steps in [k * width, (k + 1) * width), k < windows; None
+    for a window without values."""
+    steps, values = c
+    out: List[Optional[float]] = []
+    for k in range(windows):
+        inside = (steps >= k * width) & (steps < (k + 1) * width)
+        out.append(float(values[inside].mean()) if inside.any() else None)
+    return out
+
+
+def _steps_label(n: int) -> str:
+    return f"{n / 1e6:g}M" if n % 100_000 == 0 and n >= 1_000_000 else f"{n:,}"
+
+
+def markdown(runs: Sequence[RunCurves], metrics: Sequence[str], milestones: Sequence[int],
+             bins: Optional[int] = None) -> str:
+    windows = -(-max(r.last_step + 1 for r in runs) // bins) if bins else 0
+    columns = ([f"{_steps_label(k * bins)}-{_steps_label((k + 1) * bins)}" for k in range(windows)] if bins
+               else [f"{m:,}" for m in milestones])
+    head = ["run", "metric"] + columns + ["last (step)"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for run in runs:
         for key, c in run.curves.items():
             if key.split("/")[1] not in metrics:
                 continue
-            cells = []
-            for m in milestones:
-                v = value_at(c, m) if m <= run.last_step else None
-                cells.append("" if v is None else f"{v:.3g}")
+            if bins:
+                values = window_means(c, bins, windows)
+            else:
+                values = [value_at(c, m) if m <= run.last_step else None for m in milestones]
+            cells = ["" if v is None else f"{v:.3g}" for v in values]
             cells.append(f"{c[1][-1]:.3g} ({int(c[0][-1]):,})")
             lines.append("| " + " | ".join([run.label, key] + cells) + " |")
     return "\n".join(lines)
@@ -128,6 +151,7 @@ class CurvesOptions:
     metrics: str = "success,return"  # train/<metric>/<task> families to show
     tasks: Optional[str] = None  # comma-separated task names to show (default: all)
     milestones: str = "100000,500000,1000000,2000000"  # env steps for the table
+    bins: Optional[int] = None  # env steps per window: the table shows window means, not milestones
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
@@ -149,6 +173,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         milestones = [int(float(m)) for m in args.milestones.split(",") if m]
     except ValueError:
         fail(f"--milestones must be comma-separated numbers, got {args.milestones!r}")
+    if args.bins is not None and args.bins < 1:
+        fail(f"--bins must be a number of env steps >= 1, got {args.bins}")
     labels = args.labels.split(",") if args.labels else default_labels(args.runs)
     if len(labels) != len(args.runs):
         fail(f"--labels has {len(labels)} entries for {len(args.runs)} runs")
@@ -172,7 +198,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         which = f"train/{{{','.join(metrics)}}}/{{{args.tasks or '<task>'}}}"
         print(f"error: no {which} metrics in run(s) {empty}", file=sys.stderr)
         return 2
-    table = markdown(runs, metrics, milestones)
+    table = markdown(runs, metrics, milestones, args.bins)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     Path(f"{args.out}.md").write_text(table + "\n")
     figure(runs, metrics, Path(f"{args.out}.png"))

@@ -5,7 +5,7 @@ import json
 import pytest
 
 from auxdistill.tables.collect import load_metrics
-from auxdistill.tables.curves import main, value_at
+from auxdistill.tables.curves import main, value_at, window_means
 from auxdistill.tables.figures import metric_series as curve
 
 
@@ -37,6 +37,24 @@ def test_value_at_is_the_last_value_at_or_before_the_step(tmp_path):
     assert value_at(c, 10**9) == 0.5
     r = curve(rows, "train/return/pick")  # NaN rows are dropped
     assert list(r[0]) == [1000, 3000]
+
+
+def test_window_means_average_the_rows_in_each_window(tmp_path):
+    rows, _ = load_metrics(_write_run(tmp_path / "r", ROWS))
+    c = curve(rows, "train/success/pick")  # 0.0 at 1000, 0.25 at 3000, 0.5 at 5000
+    assert window_means(c, 4000, 2) == [0.125, 0.5]
+    assert window_means(c, 2000, 4) == [0.0, 0.25, 0.5, None]  # 6000-8000: no rows
+
+
+def test_cli_bins_show_window_means(tmp_path, capsys):
+    run = _write_run(tmp_path / "r", ROWS)
+    assert main([str(run), "--out", str(tmp_path / "o"), "--metrics", "success", "--bins", "4000"]) == 0
+    table = (tmp_path / "o.md").read_text()
+    assert table.splitlines()[0] == "| run | metric | 0-4,000 | 4,000-8,000 | last (step) |"
+    assert "| r | train/success/pick | 0.125 | 0.5 | 0.5 (5,000) |" in table
+    with pytest.raises(SystemExit) as exc:
+        main([str(run), "--out", str(tmp_path / "o"), "--bins", "0"])
+    assert exc.value.code == 2 and "--bins must be a number of env steps >= 1, got 0" in capsys.readouterr().err
 
 
 def test_cli_writes_table_and_figure(tmp_path, capsys):
