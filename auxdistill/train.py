@@ -19,8 +19,9 @@ from auxdistill.rundir import EPISODE_RATES
 
 def build_runner(cfg: TrainConfig, run_dir: Path, config_dict: dict, with_eval: bool = True,
                  progress_bar: bool = False, resume: str = "auto", on_update=None, dist=None):
-    """Runner for a validated, typed config, with env builders over auxdistill.envs.make_env
-    (training envs in sim.train_backend where one is set, evaluation envs in sim.backend; with_eval=False: no evaluation episodes, e.g. for timing); config_dict: the composed config
+    """Runner for a validated, typed config, with env builders over auxdistill.envs.make_env: the
+    training envs in sim.train_backend where one is set, the evaluation envs in sim.backend
+    (with_eval=False: no evaluation episodes, e.g. for timing); config_dict: the composed config
     its checkpoints keep and a resume compares."""
     from auxdistill.distributed import SINGLE_PROCESS
     from auxdistill.envs.factory import make_env

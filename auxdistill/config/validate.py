@@ -172,7 +172,7 @@ def validate(cfg: DictConfig, known_env_ids: tuple[str, ...] | None = None) -> D
         raise ConfigError(f"obs.camera_size={cfg.obs.camera_size} must be >= 16")
     for key in ("backend", "train_backend"):
         backend = getattr(cfg.sim, key)
-        if key == "train_backend" and backend is None:
+        if backend is None:  # train_backend unset: training runs in sim.backend
             continue
         _check_choice(f"sim.{key}", backend, schema.SIM_BACKENDS)
         if backend in schema.NO_COLOUR_BACKENDS and cfg.obs.mode in ("rgb", "rgbd") and not cfg.sim.toy_env:

@@ -27,9 +27,6 @@ class SweepPlan:
     variants: Tuple[str, ...]
     seeds: Tuple[int, ...]
 
-    def seeds_of(self, variant: str) -> Tuple[int, ...]:
-        return self.seeds if variant in self.variants else ()
-
 
 @dataclass(frozen=True)
 class TablePlan:

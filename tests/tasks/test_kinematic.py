@@ -1,7 +1,8 @@
 """The kinematic twin (tasks/kinematic/): the same world as FetchHomeEnv (start states against
 physx_cpu, the task specs' info), its physics rules (base response, walls, arm limits, blocked arm
-steps as force events, drops, the drawer), determinism, its errors, the multi-task contract through
-make_multitask_env(sim_backend="kinematic"), the scripted oracle on it and a training smoke run."""
+steps, the base pressing the arm into a box as a force event, drops, the drawer), determinism,
+its errors, the multi-task contract through make_multitask_env(sim_backend="kinematic"), the
+scripted oracle on it and a training smoke run."""
 from __future__ import annotations
 
 import json
