@@ -256,7 +256,15 @@ def train_config_of(ckpt: dict) -> TrainConfig:
 
 
 def policy_from_checkpoint(ckpt: dict, cfg: TrainConfig, obs_shapes: dict, device) -> ActorCritic:
-    """The checkpoint's policy, built for these observation shapes, in eval mode on `device`."""
+    """The checkpoint's policy, built for these observation shapes, in eval mode on `device`. The
+    previous action is an input only where the checkpoint was trained with it (obs.prev_action)."""
+    from auxdistill.envs.prev_action import PREV_ACTION_KEY
+
+    if cfg.obs.prev_action and PREV_ACTION_KEY not in obs_shapes:
+        raise ValueError(f"the checkpoint's policy reads the previous action (obs.prev_action); this env has no "
+                         f"{PREV_ACTION_KEY!r} observation: build it with obs.prev_action=true")
+    if not cfg.obs.prev_action:
+        obs_shapes = {k: v for k, v in obs_shapes.items() if k != PREV_ACTION_KEY}
     model = ActorCritic(obs_shapes, ckpt["action_dim"], cfg.task.max_tasks, cfg.policy,
                         cfg.ppo.popart_beta).to(device)
     model.load_state_dict(ckpt["model"])

@@ -1,5 +1,6 @@
 """The policy: GroupNorm ResNet visual encoder (skipped in state mode), 2-layer LSTM over
-[visual features, state sensors, task one-hot], Gaussian actor with a state-independent log-std,
+[visual features, state sensors, task one-hot, and, where the obs has it, a linear embedding of
+the previous action], Gaussian actor with a state-independent log-std,
 and a 2-layer critic on [LSTM output, task one-hot] with one PopArt-normalised value per task id."""
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from auxdistill.popart import PopArtHead
 
 VISUAL_KEYS = ("depth", "rgb")
 VECTOR_KEYS = ("state", "task_onehot", "target_onehot")
+PREV_ACTION_KEY = "prev_action"  # embedded, not fed raw (envs/prev_action.py)
 Hidden = Tuple[torch.Tensor, torch.Tensor]
 
 
@@ -107,6 +109,12 @@ class ActorCritic(nn.Module):
             in_dim += cfg.visual_feature_dim
         else:
             self.encoder = None
+        self._visual_width = cfg.visual_feature_dim if self.encoder is not None else 0
+        if PREV_ACTION_KEY in obs_shapes:
+            self.prev_action_embed = nn.Linear(int(math.prod(obs_shapes[PREV_ACTION_KEY])), cfg.prev_action_embed)
+            in_dim += cfg.prev_action_embed
+        else:
+            self.prev_action_embed = None
         self.lstm = nn.LSTM(in_dim, cfg.hidden_size, cfg.num_layers)
         self.actor_mean = nn.Linear(cfg.hidden_size, action_dim)
         self.log_std = nn.Parameter(torch.full((action_dim,), float(cfg.init_log_std)))
@@ -134,17 +142,27 @@ class ActorCritic(nn.Module):
                 x = x / 255.0 if k == "rgb" else x.clamp(0.0, 10.0) / 10.0
                 imgs.append(x.reshape(lead, *x.shape[-3:]))
             parts.insert(0, self.encoder(torch.cat(imgs, dim=1)))
+        if self.prev_action_embed is not None:
+            if PREV_ACTION_KEY not in obs:
+                raise KeyError(f"this policy was built with obs.prev_action; the obs has no {PREV_ACTION_KEY!r}")
+            parts.append(self.prev_action_embed(obs[PREV_ACTION_KEY].reshape(lead, -1).float()))
         return torch.cat(parts, dim=-1)
 
+    @property
+    def input_keys(self) -> list:
+        """The obs keys the policy reads."""
+        return self.vector_keys + self.visual_keys + ([PREV_ACTION_KEY] if self.prev_action_embed is not None else [])
+
     def embed_seq(self, obs: Dict[str, torch.Tensor]) -> torch.Tensor:
-        """obs [T, B, ...] -> LSTM inputs [T, B, D] (visual features first, then the vectors)."""
+        """obs [T, B, ...] -> LSTM inputs [T, B, D] (visual features first, then the vectors, then
+        the previous action's embedding)."""
         T, B = obs["task_onehot"].shape[:2]
-        return self._embed({k: obs[k] for k in self.vector_keys + self.visual_keys}, T * B).view(T, B, -1)
+        return self._embed({k: obs[k] for k in self.input_keys if k in obs}, T * B).view(T, B, -1)
 
     @property
     def task_onehot_slice(self) -> slice:
         """Where the task one-hot sits in the LSTM input (embed_seq's last dimension)."""
-        start = self.lstm.input_size - sum(self._vector_widths[k] for k in self.vector_keys)
+        start = self._visual_width
         for k in self.vector_keys:
             if k == "task_onehot":
                 return slice(start, start + self._vector_widths[k])

@@ -92,6 +92,7 @@ class PolicyConfig:
     num_layers: int = 2
     critic_hidden: int = 128
     init_log_std: float = -0.5
+    prev_action_embed: int = 32  # width of the previous action's embedding, where obs.prev_action
 
 
 @dataclass
@@ -155,6 +156,10 @@ class ObsConfig:
     # Habitat's sensors in the setup the paper's numbers came from) or "start" (the robot's base at
     # the episode start). The toy env has none.
     target_frame: str = DEFAULT_TARGET_FRAME
+    # Feed the previous action (clipped, zero at an episode's first step) to the policy's LSTM
+    # through a linear embedding of policy.prev_action_embed units, as the setup the paper's numbers
+    # came from does (docs/fidelity.md row 7a; auxdistill/envs/prev_action.py).
+    prev_action: bool = False
 
 
 @dataclass

@@ -187,7 +187,8 @@ def validate(cfg: DictConfig, known_env_ids: tuple[str, ...] | None = None) -> D
     _at_least("sim.rebuild_every", cfg.sim.rebuild_every, 0, " (0: never)")
     _check_choice("policy.visual_encoder", cfg.policy.visual_encoder,
                   ("resnet_small", "resnet18", "resnet50"))
-    for key in ("num_layers", "hidden_size", "critic_hidden", "visual_base_width", "visual_feature_dim"):
+    for key in ("num_layers", "hidden_size", "critic_hidden", "visual_base_width", "visual_feature_dim",
+                "prev_action_embed"):
         _at_least(f"policy.{key}", getattr(cfg.policy, key), 1)
     if cfg.ppo.clip <= 0:
         raise ConfigError(f"ppo.clip={cfg.ppo.clip} must be > 0")

@@ -15,6 +15,7 @@ The real env is asked for with these keyword arguments:
   seed             base seed (the runner derives one per stage and per evaluation)
   force_threshold  sim.force_threshold while training, None for evaluation
   device           sim.device, the torch device of the returned tensors
+With obs.prev_action the env is wrapped in envs/prev_action.PrevActionObs (obs key "prev_action").
 The learner reads slot task ids from the layout, not from env.task_index (whose numbering is
 relative to the env_ids passed)."""
 from __future__ import annotations
@@ -70,6 +71,17 @@ def make_env(layout: TaskLayout, task: TaskConfig, obs: ObsConfig, sim: SimConfi
              envs_per_task: int | None = None, world: WorldConfig | None = None):
     """The env for `layout` (optionally overriding split / difficulty / envs per task, for eval);
     `world`: the world's rules (None: its defaults)."""
+    env = _make_env(layout, task, obs, sim, seed, split, difficulty, training, envs_per_task, world)
+    if obs.prev_action:
+        from auxdistill.envs.prev_action import PrevActionObs
+
+        return PrevActionObs(env)
+    return env
+
+
+def _make_env(layout: TaskLayout, task: TaskConfig, obs: ObsConfig, sim: SimConfig, seed: int,
+              split: str | None, difficulty: str | None, training: bool, envs_per_task: int | None,
+              world: WorldConfig | None):
     split = split or task.split
     difficulty = difficulty or task.difficulty
     m = envs_per_task or layout.envs_per_task

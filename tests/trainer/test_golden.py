@@ -3,8 +3,12 @@ statistics, optimizer state, metrics rows without time/ keys, checkpoint keys an
 eval.json, status.json) against tests/trainer/golden_hashes.json, so a refactor that moves any
 number fails here, naming the part that moved.
 
-The hashes hold for this CPU, torch build and one thread; after a deliberate change of behaviour
-(or on another platform) rewrite them with AUXDISTILL_WRITE_GOLDEN=1 and say why in the commit."""
+The numbers' hashes hold for one CPU capability, torch build and one thread, so they are kept per
+platform ("<torch version>/<CPU capability>"); a platform with none recorded skips. The resolved
+config stored in the checkpoint holds no computed number: its hash is one for every platform, so
+a new config key is re-recorded anywhere without touching the other platforms' numbers. After a
+deliberate change of behaviour (or on a new platform) rewrite this platform's hashes with
+AUXDISTILL_WRITE_GOLDEN=1 and say why in the commit."""
 from __future__ import annotations
 
 import hashlib
@@ -17,7 +21,7 @@ import pytest
 import torch
 
 from auxdistill.checkpoint import load_checkpoint
-from tests.marks import skip_unless_golden_platform
+from tests.marks import this_platform
 from tests.trainer.conftest import make_runner, pool_cfg, tiny_cfg
 
 GOLDEN = Path(__file__).with_name("golden_hashes.json")
@@ -74,25 +78,32 @@ def _hashes(run_dir: Path, runner) -> dict:
         "popart": _digest({"mu": head.mu, "nu": head.nu, "count": head.count}),
         "metrics_rows": _digest(rows),
         "checkpoint_keys": _digest(sorted(ck)),
-        "checkpoint_values": _digest({k: v for k, v in ck.items() if k not in UNSEEDED}),
+        "checkpoint_values": _digest({k: v for k, v in ck.items() if k not in UNSEEDED | {"config"}}),
         "eval_json": _digest(ev),
         "status_json": _digest(json.loads((run_dir / "status.json").read_text())),
-    }
+    }, _digest(ck["config"])
 
 
 @pytest.mark.parametrize("case", sorted(CASES) + [pytest.param(c, marks=pytest.mark.slow)
                                                   for c in (*SLOW_CASES, "worker_pool")])
 def test_a_tiny_training_is_bit_identical_to_its_golden_hashes(tmp_path, case):
-    if os.environ.get("AUXDISTILL_WRITE_GOLDEN") != "1":
-        skip_unless_golden_platform()
+    platform = "/".join(this_platform())
+    stored = json.loads(GOLDEN.read_text()) if GOLDEN.exists() else {}
+    writing = os.environ.get("AUXDISTILL_WRITE_GOLDEN") == "1"
+    if not writing and case not in stored.get(platform, {}):
+        pytest.skip(f"no golden hashes of {case} for {platform} (recorded for "
+                    f"{sorted(k for k in stored if k != 'config')}): record them here to compare")
     cfg = pool_cfg() if case == "worker_pool" else tiny_cfg({**CASES, **SLOW_CASES}[case])
     runner = make_runner(cfg, tmp_path / case)
     runner.run()
-    got = _hashes(tmp_path / case, runner)
-    stored = json.loads(GOLDEN.read_text()) if GOLDEN.exists() else {}
-    if os.environ.get("AUXDISTILL_WRITE_GOLDEN") == "1":
-        stored[case] = got
+    got, config = _hashes(tmp_path / case, runner)
+    if writing:
+        stored.setdefault(platform, {})[case] = got
+        stored.setdefault("config", {})[case] = config
         GOLDEN.write_text(json.dumps(stored, indent=1, sort_keys=True) + "\n")
-    assert case in stored, f"no golden hashes for {case}: run with AUXDISTILL_WRITE_GOLDEN=1"
-    moved = {k: (stored[case].get(k), v) for k, v in got.items() if stored[case].get(k) != v}
+    assert stored["config"].get(case) == config, f"{case}: the checkpoint's stored config moved"
+    golden = stored[platform][case]
+    # Every part recorded for this platform is compared (one recorded before the config was
+    # hashed apart may lack checkpoint_values).
+    moved = {k: (golden[k], v) for k, v in got.items() if k in golden and golden[k] != v}
     assert not moved, f"{case}: these parts moved (golden, now): {moved}"

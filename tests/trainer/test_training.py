@@ -143,7 +143,8 @@ class _Crash(Exception):
 
 
 @pytest.mark.parametrize("extra", [["method=auxdistill"], ["method=rl_curriculum"],
-                                   ["method=auxdistill", "sim.rebuild_every=2"]])  # rebuilt at the resumed update
+                                   ["method=auxdistill", "sim.rebuild_every=2"],  # rebuilt at the resumed update
+                                   ["method=auxdistill", "obs.prev_action=true"]])  # the wrapper's state resumes
 def test_resume_after_crash_gives_identical_parameters(tmp_path, extra):
     extra = [*extra, "scale.total_steps=480"]
     ref = make_runner(tiny_cfg(extra), tmp_path / "ref")
