@@ -275,8 +275,15 @@ class MetricsLog:
             f.write(json.dumps(clean) + "\n")
 
 
-def write_git(run_dir: PathLike) -> None:
-    repo = Path(__file__).resolve().parents[1]
+# Run outputs, not code: a run started from a checkout holding other runs' files (a benchmark
+# worktree, say) would otherwise record their checkpoints and metrics as its code's diff.
+NOT_CODE = ":(exclude)results"
+
+
+def write_git(run_dir: PathLike, repo: Optional[Path] = None) -> None:
+    """<run dir>/git.json: the code version a run ran (HEAD, whether tracked files differ from it,
+    and that diff), leaving out results/. `repo`: the checkout (default: this package's)."""
+    repo = Path(__file__).resolve().parents[1] if repo is None else Path(repo)
 
     def git(*args):
         try:
@@ -286,8 +293,8 @@ def write_git(run_dir: PathLike) -> None:
             return None
 
     commit = (git("rev-parse", "HEAD") or "").strip() or None
-    diff = git("diff", "HEAD") or ""
-    dirty = bool((git("status", "--porcelain", "--untracked-files=no") or "").strip())
+    diff = git("diff", "HEAD", "--", ".", NOT_CODE) or ""
+    dirty = bool((git("status", "--porcelain", "--untracked-files=no", "--", ".", NOT_CODE) or "").strip())
     write_json_atomic(RunDir(run_dir).git, {"commit": commit, "dirty": dirty, "diff": diff},
                       indent=2, newline=False)
 
