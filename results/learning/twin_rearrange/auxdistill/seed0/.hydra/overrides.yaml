@@ -1,0 +1,3 @@
+- experiment=twin_rearrange
+- method=auxdistill
+- seed=0

@@ -1,4 +1,0 @@
-- experiment=twin_rearrange
-- method=auxdistill
-- seed=0
-- hydra.run.dir=results/learning/twin_rearrange/auxdistill/seed0

@@ -1,0 +1,3 @@
+- experiment=twin_rearrange
+- method=no_distill
+- seed=0

@@ -1,4 +1,0 @@
-- experiment=twin_rearrange
-- method=no_distill
-- seed=0
-- hydra.run.dir=results/learning/twin_rearrange/no_distill/seed0
