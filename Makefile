@@ -17,9 +17,12 @@ run: setup
 	$(BIN)/auxdistill-train $(ARGS)
 
 # The whole suite; ARGS="-m 'not slow'" leaves out the tests that launch processes, CPU worker pools
-# or real ManiSkill envs (a quick loop).
+# or real ManiSkill envs (a quick loop). TEST_WORKERS pytest-xdist processes share the files of
+# the suite (a file's tests stay in one process, with its module fixtures); TEST_WORKERS=0 runs
+# it in this process.
+TEST_WORKERS ?= 2
 test: setup
-	$(BIN)/python -m pytest $(ARGS)
+	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadfile $(ARGS)
 
 setup: $(INSTALLED) $(RENDER_CHECKED)
 
