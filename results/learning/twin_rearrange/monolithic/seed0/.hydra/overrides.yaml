@@ -1,0 +1,4 @@
+- progress_bar=false
+- experiment=twin_rearrange
+- method=monolithic
+- seed=0
