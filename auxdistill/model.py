@@ -11,11 +11,11 @@ import torch
 from torch import nn
 
 from auxdistill.config.schema import PolicyConfig
+from auxdistill.envs.prev_action import PREV_ACTION_KEY  # embedded, not fed raw
 from auxdistill.popart import PopArtHead
 
 VISUAL_KEYS = ("depth", "rgb")
 VECTOR_KEYS = ("state", "task_onehot", "target_onehot")
-PREV_ACTION_KEY = "prev_action"  # embedded, not fed raw (envs/prev_action.py)
 Hidden = Tuple[torch.Tensor, torch.Tensor]
 
 
