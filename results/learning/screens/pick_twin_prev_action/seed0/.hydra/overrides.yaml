@@ -1,0 +1,5 @@
+- progress_bar=false
+- experiment=cpu_pick
+- sim=kinematic
+- obs.prev_action=true
+- seed=0
