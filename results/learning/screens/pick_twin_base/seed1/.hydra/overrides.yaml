@@ -1,0 +1,4 @@
+- progress_bar=false
+- experiment=cpu_pick
+- sim=kinematic
+- seed=1

@@ -1,0 +1,5 @@
+- progress_bar=false
+- experiment=cpu_pick
+- sim=kinematic
+- policy.init_log_std=-1.2
+- seed=0
