@@ -66,3 +66,7 @@ RELEASE_RULES = ("habitat", "free")
 # per-step decrease of |joint - open threshold| until the receptacle has been opened and ends an
 # episode on a wrong grasp (penalty 5); "paper" is the appendix's formula alone.
 OPEN_REWARDS = ("reference", "paper")
+# The arm's rest pose (tasks.world.robot.REST_POSES): "tucked" over the base (ours), or "forward",
+# ahead at counter height (the resting position of the setup the paper's numbers came from).
+REST_POSE_NAMES = ("tucked", "forward")
+DEFAULT_REST_POSE = "tucked"

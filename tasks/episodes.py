@@ -33,7 +33,8 @@ from pathlib import Path
 import numpy as np
 
 from tasks.layout import (ALL_RECEPTACLES, DRAWER_DEPTH, FRIDGE_WALL, Layout, PLAIN_RECEPTACLES, Piece,
-                          approach_pose, in_nav_box, make_layout, pre_approach_pose, sample_surface_point)
+                          approach_pose, in_nav_box, make_layout, pre_approach_pose, sample_surface_point,
+                          wrap_angle)
 from tasks.catalog import DIFFICULTIES, EASY_KINDS, HARD_KINDS, KINDS, SPLITS
 from tasks.objects import CATEGORIES, NUM_CATEGORIES
 
@@ -80,6 +81,43 @@ def robot_pose_free(lay: Layout, xy, r: float = ROBOT_RADIUS) -> bool:
     if abs(xy[0]) > lay.width / 2 - r or abs(xy[1]) > lay.depth / 2 - r:
         return False
     return not any(_circle_hits_piece(xy, r, p) for p in lay.pieces.values())
+
+
+ARM_CLEARANCE = 0.08  # the arm links' half-thickness, as a margin around the reach segment
+SPAWN_TURN = math.radians(15.0)
+
+
+def arm_reach_free(lay: Layout, spawn, reach: float, fridge_qpos: float = 0.0) -> bool:
+    """The floor under an arm that reaches `reach` m straight ahead of a robot at spawn [x, y, yaw]
+    is clear: no piece's footprint, nor an open fridge door's swept disc, lies within ARM_CLEARANCE
+    of the segment from the robot's body (ROBOT_RADIUS) to its reach."""
+    c, s = math.cos(spawn[2]), math.sin(spawn[2])
+    ds = np.linspace(ROBOT_RADIUS, reach, max(2, int(math.ceil((reach - ROBOT_RADIUS) / 0.05)) + 1))
+    px, py = spawn[0] + c * ds, spawn[1] + s * ds
+    if any(np.any(p.footprint_distance_sq(px, py) < ARM_CLEARANCE ** 2) for p in lay.pieces.values()):
+        return False
+    if fridge_qpos > 0.0:
+        f = lay.pieces["fridge"]
+        hinge = f.to_world(np.array([f.size[0] / 2, f.hinge_side * f.size[1] / 2]))
+        door = f.size[1] + ARM_CLEARANCE
+        if np.any((px - hinge[0]) ** 2 + (py - hinge[1]) ** 2 < door * door):
+            return False
+    return True
+
+
+def spawn_for_reach(lay: Layout, spawn, reach: float, fridge_qpos: float = 0.0) -> list:
+    """The spawn [x, y, yaw] turned in SPAWN_TURN steps, alternately left and right, to the nearest
+    heading whose arm reach is clear (arm_reach_free); the spawn itself when it is clear or reach
+    is 0 (an arm over the base). A position where no heading is clear raises (none was found in
+    any split's episodes)."""
+    if reach <= 0.0 or arm_reach_free(lay, spawn, reach, fridge_qpos):
+        return list(spawn)
+    for k in range(1, int(math.pi / SPAWN_TURN) + 1):
+        for turn in (k * SPAWN_TURN, -k * SPAWN_TURN):
+            cand = [spawn[0], spawn[1], float(wrap_angle(spawn[2] + turn))]
+            if arm_reach_free(lay, cand, reach, fridge_qpos):
+                return cand
+    raise RuntimeError(f"layout {lay.seed}: no heading at spawn {spawn[:2]} leaves {reach} m ahead clear")
 
 
 def object_world(lay: Layout, receptacle: str, local, category: int, drawer_qpos: float = 0.0):

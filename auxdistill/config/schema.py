@@ -9,7 +9,8 @@ from typing import List, Optional
 from omegaconf import MISSING
 
 from tasks.catalog import CONTRACT_OBS_MODES as OBS_MODES  # noqa: F401  (the world's facts, stated there)
-from tasks.catalog import DEFAULT_TARGET_FRAME, DIFFICULTIES, OPEN_REWARDS, RELEASE_RULES, SPLITS  # noqa: F401
+from tasks.catalog import (DEFAULT_REST_POSE, DEFAULT_TARGET_FRAME, DIFFICULTIES, OPEN_REWARDS,  # noqa: F401
+                           RELEASE_RULES, REST_POSE_NAMES, SPLITS)
 from tasks.catalog import TARGET_FRAMES  # noqa: F401
 from tasks.catalog import EASY_KINDS as EASY_EPISODE_KINDS
 from tasks.catalog import HARD_KINDS as HARD_EPISODE_KINDS
@@ -176,6 +177,9 @@ class WorldConfig:
     # Open Fridge / Open Cabinet reward: "reference" adds the joint-progress shaping and ends an
     # episode on a wrong grasp (penalty 5); "paper" is the appendix's formula alone.
     open_reward: str = "reference"
+    # The arm's rest pose: "tucked" over the base, or "forward", ahead at counter height (the
+    # resting position of the setup the paper's numbers came from; docs/fidelity.md row 4).
+    rest_pose: str = DEFAULT_REST_POSE
 
 
 # The world's rules before world.* existed (state v2 and older checkpoints were trained in it).

@@ -63,7 +63,8 @@ def world_kwargs(world: WorldConfig | None) -> dict:
     """The world env kwargs of a world config (None: the world's own defaults)."""
     if world is None:
         return {}
-    return dict(arm_step=float(world.arm_step), release_rule=world.release_rule, open_reward=world.open_reward)
+    return dict(arm_step=float(world.arm_step), release_rule=world.release_rule, open_reward=world.open_reward,
+                rest_pose=world.rest_pose)
 
 
 def make_env(layout: TaskLayout, task: TaskConfig, obs: ObsConfig, sim: SimConfig, seed: int,

@@ -60,7 +60,7 @@ from gymnasium.vector.utils import batch_space
 from mani_skill.utils.structs import Pose
 
 from tasks import episodes, layout
-from tasks.catalog import ACTION_DIM, DEFAULT_TARGET_FRAME, STATE_DIM
+from tasks.catalog import ACTION_DIM, DEFAULT_REST_POSE, DEFAULT_TARGET_FRAME, STATE_DIM
 from tasks.kinematic import geometry
 from tasks.kinematic.facade import KinematicAgent, KinematicObject
 from tasks.kinematic.fk import ACTIVE_JOINTS, EE_LINK, FetchKinematics, matrix_to_quat
@@ -75,7 +75,7 @@ from tasks.world.episode_lists import EpisodeLists
 from tasks.world.grasp import SuctionGrasp
 from tasks.world.options import check_rules, force_limit, onehot_per_env, tasks_per_env
 from tasks.world.progress import DISTANCE_FNS, TaskProgress
-from tasks.world.robot import ARM_REST, HEAD_CAMERA, HEAD_CAMERA_LINK as CAMERA_LINK, HEAD_TILT, SUCTION_CTRL, TORSO
+from tasks.world.robot import REST_POSES, HEAD_CAMERA, HEAD_CAMERA_LINK as CAMERA_LINK, HEAD_TILT, SUCTION_CTRL, TORSO
 from tasks.world.scene import LayoutGeometry
 from tasks.world.state import StateReads
 from tasks.world.state_obs import StateObservation
@@ -157,6 +157,7 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
                  kinds: Optional[Sequence[str]] = None, force_threshold: Any = "auto",
                  target_frame: str = DEFAULT_TARGET_FRAME,
                  arm_step: float = DEFAULT_ARM_STEP, release_rule: str = "habitat", open_reward: str = "reference",
+                 rest_pose: str = DEFAULT_REST_POSE,
                  num_tasks_max: int = 1, onehot_index: Any = 0, data_dir: Optional[str] = None,
                  obs_mode: str = "state", reward_mode: str = "normalized_dense", control_mode: Optional[str] = None,
                  camera_size: int = 64, device: Any = "cpu", max_episode_steps: Optional[int] = None,
@@ -178,11 +179,12 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
             raise ValueError(f"num_envs={num_envs} must be >= 1")
         episodes.check_split(split)
         episodes.check_difficulty(difficulty)
-        check_rules(camera_size, target_frame, arm_step, release_rule, open_reward)
+        check_rules(camera_size, target_frame, arm_step, release_rule, open_reward, rest_pose)
         self.num_envs, self.device = int(num_envs), torch.device(device)
         self.obs_mode, self.camera_size = obs_mode, int(camera_size)
         self.target_frame, self.arm_step = target_frame, float(arm_step)
         self.release_rule, self.open_reward, self.reward_mode = release_rule, open_reward, reward_mode
+        self.rest_pose = REST_POSES[rest_pose]
         self.arm_track, self.base_radius = float(arm_track), float(base_radius)
         self.max_episode_steps = max_episode_steps
         names = tasks_per_env(task_names, self.default_task, self.num_envs, TASK_SPECS)
@@ -501,6 +503,7 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
     def _initialize_episode(self, idx: list, eps: list, yaws: list) -> None:
         """The start state of the sub-envs idx, as FetchHomeEnv._initialize_episode sets it."""
         dev = self.device
+        eps = [self._with_rest_spawn(ep, _layout(ep["layout"])) for ep in eps]
         for i, ep in zip(idx, eps):
             lay = _layout(ep["layout"])
             self.layouts[i], self.categories[i], self.current_episodes[i] = lay, int(ep["category"]), ep
@@ -516,11 +519,11 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
             spawn = torch.tensor([e["spawn"] for e in eps], dtype=torch.float32)
             qpos = torch.zeros(len(idx), len(ACTIVE_JOINTS))
             qpos[:, 0:3] = spawn
-            qpos[:, self.arm_idx] = torch.tensor(ARM_REST, dtype=torch.float32)
+            qpos[:, self.arm_idx] = torch.tensor(self.rest_pose.arm, dtype=torch.float32)
             qpos[:, TORSO_J], qpos[:, HEAD_PAN_J], qpos[:, HEAD_TILT_J] = TORSO, 0.0, HEAD_TILT
             qpos[:, FINGERS_J] = 0.05
             self._qpos[env_idx] = qpos
-            self.arm_target[env_idx] = torch.tensor(ARM_REST, dtype=torch.float32)
+            self.arm_target[env_idx] = torch.tensor(self.rest_pose.arm, dtype=torch.float32)
             self._base_vel[env_idx] = 0.0
             fq = torch.tensor([e["fridge_qpos"] for e in eps], dtype=torch.float32)
             dq = torch.tensor([e["drawer_qpos"] for e in eps], dtype=torch.float32)

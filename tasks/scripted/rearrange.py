@@ -15,10 +15,15 @@ from scipy.spatial.transform import Rotation
 
 from tasks import layout
 from tasks.layout import wrap_angle
-from tasks.world import ARM_REST, BASE_YAW_SCALE
+from tasks.world import BASE_YAW_SCALE
+from tasks.world.robot import REST_POSES
 
 STANDOFF = {"counter": 0.52, "table": 0.50, "side_table": 0.45, "fridge": 0.55, "cabinet": 0.55}
 HANDLE_STANDOFF = {"fridge": 0.62, "cabinet": 0.55}
+# The fridge front is the one piece face taller than an arm held ahead at its rest pose: the base
+# stops this much farther out than the arm's reach (tasks.world.robot.RestPose.reach).
+FRIDGE_ARM_MARGIN = 0.05
+TUCKED_ARM = np.array(REST_POSES["tucked"].arm)
 
 
 class ArmIK:
@@ -32,7 +37,10 @@ class ArmIK:
         self.lo, self.hi = lim[self.arm, 0], lim[self.arm, 1]
         self.lo = np.where(np.isfinite(self.lo), self.lo, -10.0)
         self.hi = np.where(np.isfinite(self.hi), self.hi, 10.0)
-        self.rest = np.array(ARM_REST)
+        # the posture the IK's null space leans to (the tucked arm, whatever the rest pose): its
+        # solutions reach into the fridge and drawer below their frames
+        self.posture = TUCKED_ARM
+        self.rest = np.array(env.rest_pose.arm)  # the rest pose's joints, where the arm returns
 
     def fk(self, q):
         self.pm.compute_forward_kinematics(q)
@@ -51,7 +59,7 @@ class ArmIK:
             JJt = J @ J.T + lam * lam * np.eye(3)
             dq = J.T @ np.linalg.solve(JJt, err)
             Jp = J.T @ np.linalg.inv(JJt)
-            null = (np.eye(7) - Jp @ J) @ (rest_w * (self.rest - q[self.arm]))
+            null = (np.eye(7) - Jp @ J) @ (rest_w * (self.posture - q[self.arm]))
             dq = dq + null
             n = np.abs(dq).max()
             if n > 0.2:
@@ -126,6 +134,8 @@ class RearrangeOracle:
         if purpose == "handle":
             lat = -p.hinge_side * (p.size[1] / 2 - 0.07) if kind == "fridge" else 0.0
             so = HANDLE_STANDOFF[kind]
+            if kind == "fridge":
+                so = max(so, e.rest_pose.reach + FRIDGE_ARM_MARGIN)
         else:
             if purpose == "pick":
                 pos = e.obj.pose.p[0].cpu().numpy()
@@ -168,7 +178,7 @@ class RearrangeOracle:
                 p = self.lay.pieces[kind]
                 c, s = math.cos(p.yaw), math.sin(p.yaw)
                 sub["lat"] = float(-s * (app[0] - p.x) + c * (app[1] - p.y))
-            arm = self._arm_toward(self.ik.rest, tgt)
+            arm = self._arm_toward(self._carry_arm(), tgt)
             mode, xy, yaw_goal = sub["legs"][0]
             fwd, yaw, done = self._nav(base, xy, yaw_goal, reverse=(mode == "rev"))
             if done:
@@ -186,6 +196,14 @@ class RearrangeOracle:
         if op == "rest":
             return self._pack(self._arm_toward(self.ik.rest, tgt), 0.0, 0.0)
         raise RuntimeError(op)
+
+    def _carry_arm(self) -> np.ndarray:
+        """The arm's joint targets while driving: the rest pose, or the tucked arm under a rest pose
+        that holds the arm ahead (its forearm catches the fridge's frame and open door, and a reach
+        or place started from it runs its wrist into the wall behind a counter or table)."""
+        if self.env.rest_pose.reach > 0.0:
+            return TUCKED_ARM
+        return self.ik.rest
 
     def _next(self):
         self.step_i += 1

@@ -24,7 +24,7 @@ from mani_skill.utils.structs.types import GPUMemoryConfig, SimConfig
 
 from tasks import episodes, layout
 from tasks.catalog import ACTION_DIM, WORLD_OBS_MODES as OBS_MODES
-from tasks.catalog import DEFAULT_TARGET_FRAME
+from tasks.catalog import DEFAULT_REST_POSE, DEFAULT_TARGET_FRAME
 from tasks.catalog import RELEASE_RULES, TARGET_FRAMES  # noqa: F401  (read here as the world's rules)
 from tasks.objects import CATEGORIES
 from tasks.registry import TASK_SPECS
@@ -34,7 +34,7 @@ from tasks.world.grasp import HANDLE_COLLISION_BIT, SuctionGrasp
 from tasks.world.options import (check_maniskill_kwargs, check_modes, check_rules, force_limit, onehot_per_env,
                                  tasks_per_env)
 from tasks.world.progress import DISTANCE_FNS, TaskProgress
-from tasks.world.robot import (ARM_REST, EE_REST_BASE, GRIPPER_LINKS, HEAD_TILT, SUCTION_CTRL, TORSO, SuctionFetch,
+from tasks.world.robot import (GRIPPER_LINKS, HEAD_TILT, REST_POSES, SUCTION_CTRL, TORSO, SuctionFetch,
                                controller_targets, restore_controller_targets)
 from tasks.world.scene import (LayoutGeometry, build_cabinet, build_fridge, build_goal_marker, build_object,
                                build_static)
@@ -67,8 +67,8 @@ class FetchHomeEnv(SuctionActions, TaskProgress, StateObservation, EpisodeLists,
                  split: str = "train", difficulty: str = "all", receptacles: Optional[Sequence[str]] = None,
                  kinds: Optional[Sequence[str]] = None, camera_size: int = 64, force_threshold: Any = "auto",
                  target_frame: str = DEFAULT_TARGET_FRAME, arm_step: float = DEFAULT_ARM_STEP,
-                 release_rule: str = "habitat",
-                 open_reward: str = "reference",
+                 release_rule: str = "habitat", open_reward: str = "reference",
+                 rest_pose: str = DEFAULT_REST_POSE,
                  num_tasks_max: int = 1, onehot_index: Any = 0, data_dir: Optional[str] = None, num_envs: int = 1,
                  reconfiguration_freq: Optional[int] = None, control_mode: Optional[str] = None,
                  obs_mode: Optional[str] = None, **kwargs):
@@ -76,9 +76,10 @@ class FetchHomeEnv(SuctionActions, TaskProgress, StateObservation, EpisodeLists,
         episodes.check_difficulty(difficulty)
         check_maniskill_kwargs(type(self).__name__, kwargs)
         control_mode = check_modes(obs_mode, control_mode)
-        check_rules(camera_size, target_frame, arm_step, release_rule, open_reward)
+        check_rules(camera_size, target_frame, arm_step, release_rule, open_reward, rest_pose)
         self.target_frame, self.arm_step = target_frame, float(arm_step)
         self.release_rule, self.open_reward = release_rule, open_reward
+        self.rest_pose = REST_POSES[rest_pose]
         names = tasks_per_env(task_names, self.default_task, num_envs, TASK_SPECS)
         self.unique_specs = [TASK_SPECS[n] for n in dict.fromkeys(names)]
         for spec in self.unique_specs:
@@ -262,6 +263,7 @@ class FetchHomeEnv(SuctionActions, TaskProgress, StateObservation, EpisodeLists,
                 ep = self._choose_episode(i, self._batched_episode_rng[i], self.layouts[i].seed,
                                           self.categories[i])
             self._pending[i] = None
+            ep = self._with_rest_spawn(ep, self.layouts[i])
             self.current_episodes[i] = ep
             eps.append(ep)
         b, dev = len(idx), self.device
@@ -273,7 +275,7 @@ class FetchHomeEnv(SuctionActions, TaskProgress, StateObservation, EpisodeLists,
             names = [j.name for j in self.agent.robot.active_joints]
             spawn = torch.tensor([e["spawn"] for e in eps], dtype=torch.float32)
             qpos[:, 0:3] = spawn
-            qpos[:, self.arm_idx] = torch.tensor(ARM_REST, dtype=torch.float32)
+            qpos[:, self.arm_idx] = torch.tensor(self.rest_pose.arm, dtype=torch.float32)
             qpos[:, names.index("torso_lift_joint")] = TORSO
             qpos[:, names.index("head_pan_joint")] = 0.0
             qpos[:, names.index("head_tilt_joint")] = HEAD_TILT

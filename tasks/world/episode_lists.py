@@ -63,6 +63,15 @@ class EpisodeLists:
             out.append(eps[i])
         return out
 
+    def _with_rest_spawn(self, ep: dict, lay) -> dict:
+        """The episode (of layout `lay`) with its spawn turned so that the arm at its rest pose
+        clears the furniture (episodes.spawn_for_reach; the episode itself for an arm over the base)."""
+        reach = self.rest_pose.reach
+        if reach <= 0.0:
+            return ep
+        spawn = episodes.spawn_for_reach(lay, ep["spawn"], reach, ep["fridge_qpos"])
+        return ep if spawn == list(ep["spawn"]) else {**ep, "spawn": spawn}
+
     def _object_start(self, i, ep):
         """The object's start position in sub-env i (2 mm above its receptacle's surface)."""
         lay = self.layouts[i]

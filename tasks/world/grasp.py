@@ -34,8 +34,6 @@ MAX_DOOR_STEP = 0.12
 HANDLE_COLLISION_BIT = 28
 
 
-# ee orientation at the arm's rest pose in the base frame (w, x, y, z), measured on physx_cpu
-EE_REST_QUAT_BASE = (-0.52318, -0.45981, 0.50311, -0.51161)
 # The pose of an object that starts held, in the ee frame: the one a Rearrange-oracle pick from a
 # table front leaves (measured), so Place starts in the state the main task reaches after picking.
 HELD_OFFSET_EE = ((0.0165, -0.0884, 0.1052), (0.0184, 0.6943, 0.5538, 0.4593))
@@ -64,7 +62,7 @@ class SuctionGrasp:
         ee_p = torch.stack([spawn[:, 0] + c * r[0] - s * r[1], spawn[:, 1] + s * r[0] + c * r[1],
                             torch.full_like(yaw, float(r[2]))], 1)
         qyaw = torch.stack([torch.cos(yaw / 2), torch.zeros_like(yaw), torch.zeros_like(yaw), torch.sin(yaw / 2)], 1)
-        ee_q = _quat_mul(qyaw, torch.tensor(EE_REST_QUAT_BASE, device=dev).expand(b, 4))
+        ee_q = _quat_mul(qyaw, torch.tensor(self.rest_pose.ee_quat_base, device=dev).expand(b, 4))
         ee_pose = Pose.create_from_pq(ee_p, ee_q)
         off = Pose.create_from_pq(torch.tensor([HELD_OFFSET_EE[0]], device=dev).expand(b, 3),
                                   torch.tensor([HELD_OFFSET_EE[1]], device=dev).expand(b, 4))

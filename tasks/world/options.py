@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from tasks.catalog import OPEN_REWARDS, RELEASE_RULES, TARGET_FRAMES, WORLD_OBS_MODES
+from tasks.catalog import OPEN_REWARDS, RELEASE_RULES, REST_POSE_NAMES, TARGET_FRAMES, WORLD_OBS_MODES
 from tasks.world.robot import CONTROL_MODES, MAX_ARM_STEP, REFUSED_FETCH_MODES, SUCTION_CTRL
 
 # ManiSkill's BaseEnv keyword arguments the world passes through
@@ -35,7 +35,7 @@ def check_modes(obs_mode: str | None, control_mode: str | None) -> str:
     return control_mode
 
 
-def check_rules(camera_size, target_frame, arm_step, release_rule, open_reward) -> None:
+def check_rules(camera_size, target_frame, arm_step, release_rule, open_reward, rest_pose) -> None:
     if not isinstance(camera_size, int) or camera_size < 8:
         raise ValueError(f"camera_size must be an int >= 8, got {camera_size!r}")
     if target_frame not in TARGET_FRAMES:
@@ -46,6 +46,8 @@ def check_rules(camera_size, target_frame, arm_step, release_rule, open_reward) 
         raise ValueError(f"unknown release_rule {release_rule!r}: expected one of {RELEASE_RULES}")
     if open_reward not in OPEN_REWARDS:
         raise ValueError(f"unknown open_reward {open_reward!r}: expected one of {OPEN_REWARDS}")
+    if rest_pose not in REST_POSE_NAMES:
+        raise ValueError(f"unknown rest_pose {rest_pose!r}: expected one of {REST_POSE_NAMES}")
 
 
 def tasks_per_env(task_names, default: str, num_envs: int, known) -> list:

@@ -12,7 +12,6 @@ from mani_skill.utils.structs import Pose
 from tasks.catalog import RECEPTACLE_IDS
 from tasks.task_specs import ee_at_rest
 from tasks.world.grasp import GRASP_DIST
-from tasks.world.robot import EE_REST_BASE
 from tasks.world.state import FRIDGE
 from tasks.world_record import WorldRecord
 
@@ -88,7 +87,7 @@ class TaskProgress:
         self.base_start = torch.zeros(B, 3, device=dev)
         self.fridge_target, self.drawer_target = z(), z()
         self._zeros3 = torch.zeros(1, 3)
-        self.ee_rest_base = torch.tensor(EE_REST_BASE, dtype=torch.float32, device=dev)
+        self.ee_rest_base = torch.tensor(self.rest_pose.ee_base, dtype=torch.float32, device=dev)
         self._snap = {}  # the state-read cache (StateReads), empty once the rebuilt scene is set up
         self.dist_prev = {}
         self.dist_delta = {}

@@ -14,6 +14,8 @@ from mani_skill.agents.robots.fetch.fetch import Fetch
 from mani_skill.sensors.camera import CameraConfig
 from mani_skill.utils.structs import Pose
 
+from tasks.catalog import REST_POSE_NAMES
+
 TORSO = 0.30
 HEAD_TILT = 0.65
 # arm rest configuration (shoulder_pan, shoulder_lift, upperarm_roll, elbow_flex, forearm_roll,
@@ -21,6 +23,32 @@ HEAD_TILT = 0.65
 ARM_REST = (1.32, 1.40, -0.20, 1.72, 0.0, 1.66, 0.0)
 # ee (gripper_link) position in the base frame at ARM_REST with TORSO (measured; see tests)
 EE_REST_BASE = (0.052, -0.129, 1.037)
+
+
+@dataclass(frozen=True)
+class RestPose:
+    """An arm rest configuration: the joints the episode starts in and the arm returns to, and the
+    ee (gripper_link) pose it gives in the base frame with TORSO (measured on physx_cpu; tests
+    check both against the simulator). `reach`: how far (m) the arm extends horizontally from the
+    base centre, its links' thickness included; a spawn must leave that much floor clear ahead."""
+
+    arm: tuple
+    ee_base: tuple
+    ee_quat_base: tuple  # (w, x, y, z)
+    reach: float
+
+
+# "tucked": ours since the start (ARM_REST above, the ee over the base). "forward": the resting
+# position of the setup the paper's numbers came from, the ee at (0.5, 0, 1.0) m in the base frame,
+# the arm ahead at counter height; its joints are a damped least-squares solution from that setup's
+# arm start joints (docs/fidelity.md, row 4).
+REST_POSES = {
+    "tucked": RestPose(arm=ARM_REST, ee_base=EE_REST_BASE, ee_quat_base=(-0.52318, -0.45981, 0.50311, -0.51161),
+                       reach=0.0),
+    "forward": RestPose(arm=(-0.237, -0.921, 0.244, 1.300, 0.096, 1.749, 0.005), ee_base=(0.5001, -0.0003, 1.0000),
+                        ee_quat_base=(0.48869, 0.09191, 0.86372, 0.08203), reach=0.75),
+}
+assert tuple(REST_POSES) == REST_POSE_NAMES
 BASE_YAW_SCALE = 1.5
 # The arm controller's largest joint step per control step (rad); the env scales the policy's arm
 # action to its own `arm_step` (<= this), so one controller serves every step size.

@@ -159,6 +159,7 @@ def test_validated_config_is_read_only():
         (["world.arm_step=0.2"], "world.arm_step=0.2 must be in (0, 0.1] rad"),
         (["world.release_rule=never"], "world.release_rule='never' is not one of habitat, free"),
         (["world.open_reward=dense"], "world.open_reward='dense' is not one of reference, paper"),
+        (["world.rest_pose=up"], "world.rest_pose='up' is not one of tucked, forward"),
         (["method.distill_kl_reduction=max"], "method.distill_kl_reduction='max' is not one of sum, mean"),
         (["ppo.lr_decay_horizon=0.5"], "ppo.lr_decay_horizon=0.5 must be >= 1"),
         (["ppo.depth_storage=float16"], "ppo.depth_storage='float16' is not one of int16_mm, float32"),

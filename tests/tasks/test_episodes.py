@@ -156,3 +156,59 @@ def test_episode_counts_follow_the_cache_file(tmp_path):
     assert TE.episode_list_sizes("FetchRearrange-v0", "eval", data_dir=tmp_path) == {"all": len(eps)}
     write(eps[:10])
     assert TE.episode_list_sizes("FetchRearrange-v0", "eval", data_dir=tmp_path) == {"all": 10}
+
+
+# ----------------------------------------------------------------------------------------------
+# spawns under an arm held ahead (world.rest_pose=forward)
+def _facing(lay, kind, standoff):
+    """A spawn `standoff` m in front of piece `kind`'s centre front, facing it."""
+    p = lay.pieces[kind]
+    front = p.to_world(np.array([p.size[0] / 2 + standoff, 0.0]))
+    return [float(front[0]), float(front[1]), float(L.wrap_angle(p.yaw + np.pi))]
+
+
+def test_a_spawn_facing_a_piece_within_the_arms_reach_is_turned_to_the_nearest_clear_heading():
+    lay = L.make_layout(1000)
+    spawn = _facing(lay, "counter", 0.5)  # the body clears the counter, the arm's 0.75 m would not
+    assert E.robot_pose_free(lay, spawn[:2]) and not E.arm_reach_free(lay, spawn, 0.75)
+    turned = E.spawn_for_reach(lay, spawn, 0.75)
+    assert turned[:2] == spawn[:2] and E.arm_reach_free(lay, turned, 0.75)
+    k = round(abs(L.wrap_angle(turned[2] - spawn[2])) / E.SPAWN_TURN)
+    assert abs(abs(L.wrap_angle(turned[2] - spawn[2])) - k * E.SPAWN_TURN) < 1e-9
+    # the nearest: every smaller turn, either way, leaves the arm over the counter
+    for j in range(1, k):
+        for sgn in (1, -1):
+            assert not E.arm_reach_free(lay, [spawn[0], spawn[1], spawn[2] + sgn * j * E.SPAWN_TURN], 0.75)
+
+
+def test_a_clear_spawn_and_an_arm_over_the_base_keep_the_spawn():
+    lay = L.make_layout(1000)
+    far = _facing(lay, "counter", 1.2)
+    assert E.spawn_for_reach(lay, far, 0.75) == far
+    near = _facing(lay, "counter", 0.5)
+    assert E.spawn_for_reach(lay, near, 0.0) == near
+
+
+def test_an_open_fridge_door_blocks_the_arm_where_the_closed_fridge_does_not():
+    lay = L.make_layout(1000)
+    f = lay.pieces["fridge"]
+    # 0.35 m out from the fridge front, past its hinge-side edge, heading along the front away
+    # from the fridge: over the floor the open door sweeps (within its width of the hinge)
+    start = f.to_world(np.array([f.size[0] / 2 + 0.35, f.hinge_side * (f.size[1] / 2 + 0.1)]))
+    yaw = float(L.wrap_angle(f.yaw + f.hinge_side * np.pi / 2))
+    spawn = [float(start[0]), float(start[1]), yaw]
+    assert E.arm_reach_free(lay, spawn, 0.75, fridge_qpos=0.0)
+    assert not E.arm_reach_free(lay, spawn, 0.75, fridge_qpos=1.75)
+
+
+def test_every_episode_spawn_has_a_clear_heading_for_the_forward_arm():
+    from tasks.world.robot import REST_POSES
+
+    reach = REST_POSES["forward"].reach
+    turned = 0
+    for e in E.load_episodes("eval"):
+        lay = L.make_layout(e["layout"])
+        s = E.spawn_for_reach(lay, e["spawn"], reach, e["fridge_qpos"])
+        assert E.arm_reach_free(lay, s, reach, e["fridge_qpos"])
+        turned += s != e["spawn"]
+    assert turned < 0.05 * len(E.load_episodes("eval"))  # the nav box keeps most headings clear (measured: 1)

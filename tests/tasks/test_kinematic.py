@@ -20,6 +20,7 @@ from tasks.catalog import TARGET_FRAMES, TASK_HORIZONS
 from tasks.kinematic import geometry
 from tasks.kinematic.env import (ARM_BLOCK_FORCE, ARM_PRESS_STEPS, ARM_SPHERES, BASE_RADIUS, DEFAULT_ARM_STEP,
                                  KinematicHomeEnv)
+from tasks.layout import make_layout
 from tasks.multitask import make_multitask_env
 from tasks.objects import CATEGORIES
 from tasks.observations import to_contract_obs
@@ -49,12 +50,15 @@ def test_twin_defaults_are_the_worlds():
 # the same world: episode start against physx_cpu
 @pytest.mark.parametrize("env_id", sorted(WORLD_TASKS))
 def test_start_state_and_info_equal_physx(env_id):
-    frames = TARGET_FRAMES if env_id == "FetchRearrange-v0" else ("ee",)
-    for frame in frames:
-        px = gym.make(env_id, num_envs=1, obs_mode="state", split="eval", force_threshold=None, target_frame=frame)
-        tw = twin(WORLD_TASKS[env_id], target_frame=frame)
+    worlds = [dict(target_frame=f) for f in (TARGET_FRAMES if env_id == "FetchRearrange-v0" else ("ee",))]
+    worlds.append(dict(target_frame="base", rest_pose="forward"))
+    for world in worlds:
+        px = gym.make(env_id, num_envs=1, obs_mode="state", split="eval", force_threshold=None, **world)
+        tw = twin(WORLD_TASKS[env_id], **world)
         try:
-            for k in (0, 1, 7):
+            listed = tw.episode_list(0)
+            turned = [k for k, e in enumerate(listed) if tw._with_rest_spawn(e, make_layout(e["layout"])) is not e]
+            for k in (0, 1, 7) + tuple(turned[:1]):  # and a spawn turned to clear the forward arm
                 obs_p, info_p = px.reset(options={"episode_index": [k]})
                 obs_t, info_t = tw.reset(options={"episode_index": [k]})
                 sp, st = to_contract_obs(obs_p)["state"], obs_t["state"]
@@ -327,13 +331,14 @@ ORACLE_CASES = [("rearrange", "easy"), ("rearrange", "hard"), ("pick", "all"), (
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("rest_pose", ["tucked", "forward"])
 @pytest.mark.parametrize("task,difficulty", ORACLE_CASES)
-def test_oracle_solves_the_twin(task, difficulty):
-    env = twin(task, difficulty=difficulty)
+def test_oracle_solves_the_twin(task, difficulty, rest_pose):
+    env = twin(task, difficulty=difficulty, rest_pose=rest_pose)
     eps = env.episode_list(0)[:20]
     wins = sum(run_episode(env, ep, seed=0, max_steps=TASK_HORIZONS[task])["success"] for ep in eps)
-    print(f"oracle on the twin: {task} ({difficulty}) {wins}/{len(eps)}")
-    assert wins >= 19, f"{task} ({difficulty}): {wins}/20"
+    print(f"oracle on the twin, {rest_pose} rest: {task} ({difficulty}) {wins}/{len(eps)}")
+    assert wins >= 19, f"{task} ({difficulty}, {rest_pose}): {wins}/20"
 
 
 # ----------------------------------------------------------------------------------------------

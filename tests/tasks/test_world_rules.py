@@ -4,6 +4,8 @@ probe that fails on the world before these rules (free release, unclamped 0.1 ra
 frame, no joint shaping)."""
 from __future__ import annotations
 
+import math
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -216,6 +218,69 @@ def test_a_wrong_grasp_ends_an_open_task_with_a_penalty():
         e.close()
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("rest_pose", ["tucked", "forward"])
+def test_episodes_start_at_the_rest_pose_whose_ee_pose_is_measured(rest_pose):
+    """The rest pose's stated ee pose in the base frame is the simulator's, each episode starts
+    there with nothing touching the robot (the forward arm's spawn turned clear where needed), and
+    Place starts with the object in the gripper."""
+    from scipy.spatial.transform import Rotation
+
+    from tasks import episodes
+    from tasks.world.robot import REST_POSES
+
+    rest = REST_POSES[rest_pose]
+    for env_id in ("FetchPickFromFridge-v0", "FetchPlace-v0"):
+        e = _make(env_id, rest_pose=rest_pose)
+        u = e.unwrapped
+        try:
+            listed = u.episode_list(0)
+            turned = [k for k, ep in enumerate(listed)
+                      if episodes.spawn_for_reach(u.layouts[0], ep["spawn"], rest.reach, ep["fridge_qpos"]) != ep["spawn"]
+                      and ep["layout"] == u.layouts[0].seed]
+            for k in [0, 3] + turned[:1]:
+                _, info = e.reset(options={"episode_index": [k]})
+                _, _, _, _, info = e.step(np.zeros(10, dtype=np.float32))
+                base = u.base_pose[0].double()
+                yaw = float(base[2])
+                d = u.ee_pos[0].double() - torch.tensor([float(base[0]), float(base[1]), 0.0], dtype=torch.float64)
+                ee_base = [math.cos(yaw) * d[0] + math.sin(yaw) * d[1], -math.sin(yaw) * d[0] + math.cos(yaw) * d[1], d[2]]
+                assert np.allclose([float(v) for v in ee_base], rest.ee_base, atol=3e-3), (env_id, k)
+                q = u.ee_pose().q[0].double().numpy()
+                q_base = Rotation.from_euler("z", -yaw) * Rotation.from_quat([q[1], q[2], q[3], q[0]])
+                stated = Rotation.from_quat([*rest.ee_quat_base[1:], rest.ee_quat_base[0]])
+                assert (q_base * stated.inv()).magnitude() < 0.01, (env_id, k)
+                assert torch.allclose(u.agent.robot.get_qpos()[0, u.arm_idx], torch.tensor(rest.arm), atol=0.01)
+                assert bool(info["ee_at_rest"][0])
+                if rest_pose == "forward":  # the arm starts clear (tucked rests its gripper at 9-14 N)
+                    assert float(u._contact_force_max()[0]) == 0.0, (env_id, k)
+                assert bool(u.holding_obj[0]) == (env_id == "FetchPlace-v0")
+        finally:
+            e.close()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("env_id,difficulty", [("FetchRearrange-v0", "hard"), ("FetchPickFromFridge-v0", "all"),
+                                               ("FetchOpenFridge-v0", "all"), ("FetchPlace-v0", "all")])
+def test_the_oracle_solves_the_forward_rest_pose(env_id, difficulty):
+    """The fridge is where an arm held ahead gets in the way (its frame and open door): the oracle
+    stands off from its handle and carries the arm tucked to and from it (measured on 50 eval
+    episodes per task: docs/fidelity.md, row 4)."""
+    e = _make(env_id, rest_pose="forward", difficulty=difficulty)
+    try:
+        eps = e.unwrapped.episode_list(0)[:4]
+        missed = [ep["id"] for ep in eps if not run_episode(e, ep, seed=0)["success"]]
+        # Rearrange hard: 48 of 50 (its episode 7, among these four, is one of the two misses)
+        assert len(missed) <= (1 if env_id == "FetchRearrange-v0" else 0), (env_id, missed)
+    finally:
+        e.close()
+
+
+def test_an_unknown_rest_pose_is_refused_by_name():
+    with pytest.raises(ValueError, match="unknown rest_pose 'up'.*'tucked', 'forward'"):
+        _make("FetchPick-v0", rest_pose="up")
+
+
 def test_the_configs_world_keys_mirror_the_worlds_own():
     """auxdistill/config/schema.py restates the world's choices and defaults (the learner imports no
     world module to validate a config): they must stay the world's."""
@@ -231,7 +296,8 @@ def test_the_configs_world_keys_mirror_the_worlds_own():
     assert schema.OPEN_REWARDS == catalog.OPEN_REWARDS
     defaults = inspect.signature(world_env.FetchHomeEnv.__init__).parameters
     cfg = schema.WorldConfig()
-    assert (cfg.arm_step, cfg.release_rule, cfg.open_reward) == tuple(
-        defaults[k].default for k in ("arm_step", "release_rule", "open_reward"))
+    assert schema.REST_POSE_NAMES == catalog.REST_POSE_NAMES
+    assert (cfg.arm_step, cfg.release_rule, cfg.open_reward, cfg.rest_pose) == tuple(
+        defaults[k].default for k in ("arm_step", "release_rule", "open_reward", "rest_pose"))
     assert schema.ObsConfig().target_frame == defaults["target_frame"].default
     assert schema.LEGACY_WORLD.arm_step == MAX_ARM_STEP  # the old world's step is the controller's range
