@@ -235,16 +235,17 @@ def test_episodes_start_at_the_rest_pose_whose_ee_pose_is_measured(rest_pose):
         u = e.unwrapped
         try:
             listed = u.episode_list(0)
-            turned = [k for k, ep in enumerate(listed)
-                      if episodes.spawn_for_reach(u.layouts[0], ep["spawn"], rest.reach, ep["fridge_qpos"]) != ep["spawn"]
-                      and ep["layout"] == u.layouts[0].seed]
+            lay = u.layouts[0]
+            turned = [k for k, ep in enumerate(listed) if ep["layout"] == lay.seed
+                      and episodes.spawn_for_reach(lay, ep["spawn"], rest.reach, ep["fridge_qpos"]) != ep["spawn"]]
             for k in [0, 3] + turned[:1]:
                 _, info = e.reset(options={"episode_index": [k]})
                 _, _, _, _, info = e.step(np.zeros(10, dtype=np.float32))
                 base = u.base_pose[0].double()
                 yaw = float(base[2])
                 d = u.ee_pos[0].double() - torch.tensor([float(base[0]), float(base[1]), 0.0], dtype=torch.float64)
-                ee_base = [math.cos(yaw) * d[0] + math.sin(yaw) * d[1], -math.sin(yaw) * d[0] + math.cos(yaw) * d[1], d[2]]
+                c, s = math.cos(yaw), math.sin(yaw)
+                ee_base = [c * d[0] + s * d[1], -s * d[0] + c * d[1], d[2]]
                 assert np.allclose([float(v) for v in ee_base], rest.ee_base, atol=3e-3), (env_id, k)
                 q = u.ee_pose().q[0].double().numpy()
                 q_base = Rotation.from_euler("z", -yaw) * Rotation.from_quat([q[1], q[2], q[3], q[0]])
