@@ -153,6 +153,18 @@ def parse_command(schema: Type[T], argv: Optional[Sequence[str]], doc: Optional[
     return options
 
 
+def parse_command_or_exit(schema: Type[T], argv: Optional[Sequence[str]], doc: Optional[str], prefix: str,
+                          positional: Sequence[str] = ()) -> Optional[T]:
+    """parse_command for a command whose later problems exit through SystemExit too: the options,
+    or None after -h/--help (main() then returns); a bad option exits with status 2."""
+    options = parse_command(schema, argv, doc, prefix, positional)
+    if isinstance(options, int):
+        if options:
+            sys.exit(options)
+        return None
+    return options
+
+
 def report_config_errors(fn: Callable) -> Callable:
     """Turns a ConfigError raised inside a Hydra task function into one line and exit status 2."""
 

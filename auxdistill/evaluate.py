@@ -289,15 +289,13 @@ EVAL_PROTOCOLS = {"both": PROTOCOLS, STOCHASTIC: (STOCHASTIC,), DETERMINISTIC: (
 def main(argv: Optional[List[str]] = None) -> None:
     from auxdistill.checkpoint import (POLICY_KEYS, CheckpointError, load_checkpoint, resolve_checkpoint,
                                       state_version_change)
-    from auxdistill.cli import parse_command
+    from auxdistill.cli import parse_command_or_exit
     from auxdistill.config import ConfigError
     from auxdistill.config.validate import check_task_difficulty
     from auxdistill.envs.factory import TaskLayout, make_env
 
-    ev = parse_command(EvalConfig, argv, __doc__, "config error", positional=("checkpoint",))
-    if isinstance(ev, int):  # 0 after --help; bad options exit through SystemExit, as below
-        if ev:
-            sys.exit(ev)
+    ev = parse_command_or_exit(EvalConfig, argv, __doc__, "config error", positional=("checkpoint",))
+    if ev is None:  # --help
         return
     try:
         if ev.split not in SPLITS:

@@ -80,15 +80,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
     import tasks.world_envs  # noqa: F401  (registers the env ids)
     from auxdistill.checkpoint import CheckpointError, load_checkpoint, resolve_checkpoint
-    from auxdistill.cli import parse_command, usage_error
+    from auxdistill.cli import parse_command_or_exit, usage_error
     from auxdistill.evaluate import policy_from_checkpoint, train_config_of
     from tasks.observations import obs_shapes
     from tasks.world import GRASP_DIST
 
-    args = parse_command(ApproachOptions, argv, __doc__, PROG, positional=("checkpoint",))
-    if isinstance(args, int):  # 0 after --help; bad options exit through SystemExit, as below
-        if args:
-            sys.exit(args)
+    args = parse_command_or_exit(ApproachOptions, argv, __doc__, PROG, positional=("checkpoint",))
+    if args is None:  # --help
         return 0
 
     def fail(problem):

@@ -156,12 +156,10 @@ class CurvesOptions:
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Bad options exit with status 2 through SystemExit; a run without the metrics returns 2."""
-    from auxdistill.cli import parse_command, usage_error
+    from auxdistill.cli import parse_command_or_exit, usage_error
 
-    args = parse_command(CurvesOptions, argv, __doc__, PROG, positional=("runs",))
-    if isinstance(args, int):  # 0 after --help; bad options exit through SystemExit, as below
-        if args:
-            sys.exit(args)
+    args = parse_command_or_exit(CurvesOptions, argv, __doc__, PROG, positional=("runs",))
+    if args is None:  # --help
         return 0
 
     def fail(problem):
