@@ -13,8 +13,9 @@ from auxdistill.distributed import SINGLE_PROCESS, DistributedContext, aggregate
 # Episode outcomes averaged per task over its last EPISODE_WINDOW finished episodes (train/<outcome>/<task>),
 # from the contract's info["episode_<outcome>"] (tasks/api.py), and "horizon": the episode ran out of
 # steps (truncated) without success or failure. With success, released, force and wrong_pick (failed
-# counts those and the rest, e.g. a stage cap) they say why each episode ended.
-INFO_OUTCOMES = ("success", "return", "picked", "failed", "wrong_pick", "released", "force")
+# counts those and the rest, e.g. a stage cap) they say why each episode ended; picked and opened
+# are the plan's stages (opened: the receptacle was open or opened, so the Open tasks' stage).
+INFO_OUTCOMES = ("success", "return", "picked", "opened", "failed", "wrong_pick", "released", "force")
 EPISODE_OUTCOMES = INFO_OUTCOMES + ("horizon",)
 ACTION_DIM_NAMES = tuple(f"arm{i}" for i in range(7)) + ("base_forward", "base_yaw", "grip")
 EPISODE_WINDOW = 20

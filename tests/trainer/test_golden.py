@@ -103,7 +103,8 @@ def test_a_tiny_training_is_bit_identical_to_its_golden_hashes(tmp_path, case):
         GOLDEN.write_text(json.dumps(stored, indent=1, sort_keys=True) + "\n")
     assert stored["config"].get(case) == config, f"{case}: the checkpoint's stored config moved"
     golden = stored[platform][case]
-    # Every part recorded for this platform is compared (one recorded before the config was
-    # hashed apart may lack checkpoint_values).
+    # Every part recorded for this platform is compared. A part that a deliberate change moved is
+    # re-recorded where the change was made and dropped for the platforms that could not re-record
+    # it (AVX2 lacks metrics_rows and checkpoint_values since the opened stage was logged).
     moved = {k: (golden[k], v) for k, v in got.items() if k in golden and golden[k] != v}
     assert not moved, f"{case}: these parts moved (golden, now): {moved}"
