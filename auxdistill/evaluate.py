@@ -252,6 +252,8 @@ def train_config_of(ckpt: dict) -> TrainConfig:
     saved = OmegaConf.create(ckpt["config"])
     if "world" not in saved:
         saved.world = OmegaConf.structured(LEGACY_WORLD)
+    elif "rest_pose" not in saved.world:  # trained before the rest pose was a rule: the tucked arm
+        saved.world.rest_pose = LEGACY_WORLD.rest_pose
     return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(TrainConfig), saved))
 
 

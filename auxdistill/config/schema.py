@@ -183,7 +183,7 @@ class WorldConfig:
 
 
 # The world's rules before world.* existed (state v2 and older checkpoints were trained in it).
-LEGACY_WORLD = WorldConfig(arm_step=0.1, release_rule="free", open_reward="paper")
+LEGACY_WORLD = WorldConfig(arm_step=0.1, release_rule="free", open_reward="paper", rest_pose="tucked")
 
 
 @dataclass

@@ -1,0 +1,32 @@
+"""The world a checkpoint was trained in, read back from its stored config: rules it predates are
+the old world's, never today's defaults."""
+from __future__ import annotations
+
+from omegaconf import OmegaConf
+
+from auxdistill.config.schema import LEGACY_WORLD, TrainConfig
+from auxdistill.evaluate import train_config_of
+
+
+def _stored(**world) -> dict:
+    cfg = OmegaConf.to_container(OmegaConf.structured(TrainConfig))
+    if world.pop("drop_world", False):
+        del cfg["world"]
+    else:
+        cfg["world"].update(world)
+    return {"config": cfg}
+
+
+def test_a_checkpoint_without_world_rules_is_the_legacy_world():
+    assert train_config_of(_stored(drop_world=True)).world == LEGACY_WORLD
+
+
+def test_a_checkpoint_from_before_the_rest_pose_keeps_the_tucked_arm_and_its_other_rules():
+    stored = _stored(arm_step=0.025)
+    del stored["config"]["world"]["rest_pose"]
+    world = train_config_of(stored).world
+    assert world.rest_pose == "tucked" and world.arm_step == 0.025
+
+
+def test_a_stored_rest_pose_is_kept():
+    assert train_config_of(_stored(rest_pose="forward")).world.rest_pose == "forward"
