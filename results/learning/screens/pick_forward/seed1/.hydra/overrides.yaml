@@ -1,0 +1,4 @@
+- progress_bar=false
+- experiment=cpu_pick
+- world.rest_pose=forward
+- seed=1
