@@ -1,0 +1,3 @@
+- experiment=cpu_open_fridge
+- world.rest_pose=forward
+- seed=0

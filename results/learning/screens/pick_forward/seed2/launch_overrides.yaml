@@ -1,0 +1,3 @@
+- experiment=cpu_pick
+- world.rest_pose=forward
+- seed=2
