@@ -9,9 +9,10 @@ those in --tasks, against env steps; one line style per run) and <out>.md (per r
 logged value at each milestone, i.e. the last row at or before it, and at the run's last row), and
 prints the table. With --bins N the table shows instead, per run and task, the mean of the logged
 values in each window of N env steps ([0, N), [N, 2N), ...; a window without rows is empty): each
-value is a share of the last 20 episodes, so a window's mean smooths that noise. Metric families the trainer logs: success, return, picked, opened, failed, released, force,
-wrong_pick, horizon (the share of the last 20 episodes that ended so), finish (success / picked) and
-action_std (the policy's std per action dimension; --tasks does not apply). Unlike auxdistill-tables, runs need
+value is a share of the last 20 episodes, so a window's mean smooths that noise. Metric families
+the trainer logs: success, return, picked, opened, failed, released, force, wrong_pick, horizon
+(the share of the last 20 episodes that ended so), finish (success / picked) and action_std (the
+policy's std per action dimension; --tasks does not apply). Unlike auxdistill-tables, runs need
 no status or eval.json: a stopped or still-running run shows the curve it has so far. A line of
 metrics.jsonl that is not JSON (e.g. one being written) is skipped and counted in the output.
 """

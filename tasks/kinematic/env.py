@@ -75,7 +75,7 @@ from tasks.world.episode_lists import EpisodeLists
 from tasks.world.grasp import SuctionGrasp
 from tasks.world.options import check_rules, force_limit, onehot_per_env, tasks_per_env
 from tasks.world.progress import DISTANCE_FNS, TaskProgress
-from tasks.world.robot import REST_POSES, HEAD_CAMERA, HEAD_CAMERA_LINK as CAMERA_LINK, HEAD_TILT, SUCTION_CTRL, TORSO
+from tasks.world.robot import HEAD_CAMERA, HEAD_CAMERA_LINK as CAMERA_LINK, HEAD_TILT, REST_POSES, SUCTION_CTRL, TORSO
 from tasks.world.scene import LayoutGeometry
 from tasks.world.state import StateReads
 from tasks.world.state_obs import StateObservation
@@ -503,9 +503,9 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
     def _initialize_episode(self, idx: list, eps: list, yaws: list) -> None:
         """The start state of the sub-envs idx, as FetchHomeEnv._initialize_episode sets it."""
         dev = self.device
-        eps = [self._with_rest_spawn(ep, _layout(ep["layout"])) for ep in eps]
-        for i, ep in zip(idx, eps):
-            lay = _layout(ep["layout"])
+        lays = [_layout(ep["layout"]) for ep in eps]
+        eps = [self._with_rest_spawn(ep, lay) for ep, lay in zip(eps, lays)]
+        for i, ep, lay in zip(idx, eps, lays):
             self.layouts[i], self.categories[i], self.current_episodes[i] = lay, int(ep["category"]), ep
             self.scene_t.put(i, lay)
             if self.obs_mode == "depth":
