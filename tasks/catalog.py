@@ -69,4 +69,4 @@ OPEN_REWARDS = ("reference", "paper")
 # The arm's rest pose (tasks.world.robot.REST_POSES): "tucked" over the base (ours), or "forward",
 # ahead at counter height (the resting position of the setup the paper's numbers came from).
 REST_POSE_NAMES = ("tucked", "forward")
-DEFAULT_REST_POSE = "tucked"
+DEFAULT_REST_POSE = "forward"

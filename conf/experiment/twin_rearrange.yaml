@@ -7,3 +7,7 @@ defaults:
   - cpu_rearrange
   - override /sim: kinematic
   - override /scale: twin_rearrange
+# The arm rests tucked, as when the committed seed-0 runs of results/learning/twin_rearrange were
+# trained (before world.rest_pose=forward became the default), so further seeds stay comparable.
+world:
+  rest_pose: tucked

@@ -123,8 +123,10 @@ def test_the_twin_benchmark_is_the_rearrange_benchmark_on_the_twin_at_20m_steps(
         assert (twin.sim.backend, twin.scale.total_steps, twin.scale.envs_per_task) == ("kinematic", 20_000_000, 16)
         twin = OmegaConf.to_container(twin)
         assert twin["method"]["name"] == method
-        for key in ("task", "aux", "ppo", "policy", "obs", "world"):
+        for key in ("task", "aux", "ppo", "policy", "obs"):
             assert twin[key] == base[key], key
+        # the twin's runs keep the tucked arm they were started with; the rest of the world is the same
+        assert twin["world"] == {**base["world"], "rest_pose": "tucked"} and base["world"]["rest_pose"] == "forward"
 
 
 def test_validated_config_is_read_only():

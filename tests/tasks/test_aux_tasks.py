@@ -268,7 +268,7 @@ def test_open_shaping_follows_opened_once_not_the_joint(envs):
     u._apply_joint_targets()
     u._invalidate()
     a = np.zeros(10, dtype=np.float32)
-    a[0], a[9] = 0.6, -1.0  # swing the arm away from rest, grip released
+    a[3], a[9] = -1.0, -1.0  # bend the elbow away from rest, grip released
     for _ in range(5):
         _, r, *_ = env.step(a)
         assert not bool(u.receptacle_open()[0]) and not bool(_success(u))

@@ -8,7 +8,6 @@ import pytest
 import torch
 
 import tasks.world_envs  # noqa: F401  (registers the env ids)
-from tasks import world as W
 from tests.marks import PHYSX_CUDA
 
 pytestmark = [*PHYSX_CUDA, pytest.mark.slow]
@@ -42,7 +41,7 @@ def test_partial_reset_of_a_subset(mixed):
     keep[idx] = False
     assert torch.allclose(u.obj.pose.p[keep], obj_before[keep], atol=1e-3)
     assert torch.equal(_arm_targets(u)[keep], targets_before[keep])  # running arms keep their targets
-    rest = torch.tensor(W.ARM_REST, device=u.device)
+    rest = torch.tensor(u.rest_pose.arm, device=u.device)
     assert torch.allclose(u.robot_qpos[idx][:, u.arm_idx], rest.expand(3, 7), atol=1e-3)
     fq = torch.tensor([u.current_episodes[i]["fridge_qpos"] for i in idx.tolist()], device=u.device)
     assert torch.allclose(u.fridge_target[idx], fq)

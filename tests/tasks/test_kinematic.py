@@ -129,7 +129,7 @@ def test_base_stops_at_the_walls():
 
 
 def test_arm_targets_accumulate_and_clamp_at_the_limits():
-    env = twin("pick")
+    env = twin("pick", rest_pose="tucked")  # its shoulder lift rests 0.12 rad below the upper limit
     env.reset(seed=1)
     a = torch.zeros(10)
     a[1] = 1.0  # shoulder lift up
@@ -370,18 +370,19 @@ def test_a_policy_trained_on_the_twin_is_evaluated_on_physx(tmp_path):
 
 # ----------------------------------------------------------------------------------------------
 # the same actions on both backends: the physx oracle's actions, replayed open loop on the twin
-# (env id, episode_index, difficulty). Measured (2026-12-21) on 25 eval episodes (each aux task's
-# first 2-4, Rearrange easy and hard 0-4): all 14 aux-task episodes and 6 of the 11 Rearrange ones
-# pass the same transitions in the same order (Rearrange hard 3 counted: physx's oracle itself only
-# opens there), the twin's ee within 0.19 m of physx's (mean 0.004-0.04 m); these cases are listed
-# below. Rearrange easy 1, 2, 4 and hard 1, 4 do not: at the grasp from a table physx's gripper
-# presses on the table's front edge, slides down it and pushes the base back up to ~0.2 m, more
-# than the twin's gripper push gives, so the replayed pick or the later place misses.
+# (env id, episode_index, difficulty), with the default forward rest pose. Measured (2026-12-24) on
+# 24 eval episodes with this test's loop (each aux task's first 2-4, Rearrange easy and hard 0-4):
+# all 14 aux-task episodes pass the same transitions in the same order,
+# the twin's ee within 0.21 m of physx's (mean 0.02-0.05 m); of the Rearrange ones easy 0 and 3 do,
+# and hard 2 with the ee 0.39 m off at one point (hard 3: physx's oracle itself only opens). The
+# others do not: at the grasp from a table physx's gripper presses on the table's front edge,
+# slides down it and pushes the base back, more than the twin's gripper push gives, so the
+# replayed pick or the later place misses (with the tucked arm, measured 2026-12-21, easy 0 and 3
+# and hard 0 and 2 passed).
 REPLAY_CASES = [("FetchPick-v0", 0, "all"), ("FetchPick-v0", 1, "all"), ("FetchPick-v0", 3, "all"),
                 ("FetchPlace-v0", 0, "all"), ("FetchPlace-v0", 2, "all"), ("FetchOpenCabinet-v0", 0, "all"),
                 ("FetchOpenFridge-v0", 0, "all"), ("FetchPickFromFridge-v0", 0, "all"),
-                ("FetchRearrange-v0", 0, "easy"), ("FetchRearrange-v0", 3, "easy"),
-                ("FetchRearrange-v0", 0, "hard"), ("FetchRearrange-v0", 2, "hard")]
+                ("FetchRearrange-v0", 0, "easy"), ("FetchRearrange-v0", 3, "easy")]
 EE_MAX, EE_MEAN = 0.25, 0.06  # m, the twin's ee from physx's over the replayed trajectory
 FLAGS = ("opened", "picked", "placed", "success")
 

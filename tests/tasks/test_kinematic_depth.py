@@ -19,9 +19,14 @@ from tasks.observations import to_contract_obs
 
 from tests.tasks.conftest import ROOT
 
-AGREEMENT, TOLERANCE = 0.95, 0.02  # share of pixels within 2 cm of SAPIEN's depth
-START_CASES = [("FetchPick-v0", "pick"), ("FetchOpenFridge-v0", "open_fridge"),
-               ("FetchOpenCabinet-v0", "open_cabinet"), ("FetchPickFromFridge-v0", "pick_from_fridge")]
+TOLERANCE = 0.02
+# share of pixels within 2 cm of SAPIEN's depth, per rest pose. The forward arm fills about half of
+# the head camera's view at rest; its proxies, fitted to the links' collision meshes, draw it nearer
+# than SAPIEN's render of the visual meshes on 17.5% of the pixels (0.823 measured; docs/world.md).
+AGREEMENT = {"tucked": 0.95, "forward": 0.80}
+START_CASES = [("FetchPick-v0", "pick", "tucked"), ("FetchOpenFridge-v0", "open_fridge", "tucked"),
+               ("FetchOpenCabinet-v0", "open_cabinet", "tucked"),
+               ("FetchPickFromFridge-v0", "pick_from_fridge", "tucked"), ("FetchPick-v0", "pick", "forward")]
 
 
 def depth_twin(task="pick", num_envs=1, camera_size=16, **kw) -> KinematicHomeEnv:
@@ -30,12 +35,13 @@ def depth_twin(task="pick", num_envs=1, camera_size=16, **kw) -> KinematicHomeEn
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("env_id,task", START_CASES)
-def test_twin_depth_at_an_episode_start_equals_sapiens(needs_render, env_id, task):
+@pytest.mark.parametrize("env_id,task,rest_pose", START_CASES)
+def test_twin_depth_at_an_episode_start_equals_sapiens(needs_render, env_id, task, rest_pose):
     """The same seeded episode on physx_cpu (SAPIEN's render, through to_contract_obs) and on the
-    twin: the same keys, shapes, dtypes, and >= 95% of the pixels within 2 cm."""
-    px = gym.make(env_id, num_envs=1, obs_mode="depth", camera_size=64, split="eval", force_threshold=None)
-    tw = depth_twin(task, camera_size=64)
+    twin: the same keys, shapes, dtypes, and AGREEMENT of the pixels within 2 cm."""
+    px = gym.make(env_id, num_envs=1, obs_mode="depth", camera_size=64, split="eval", force_threshold=None,
+                  rest_pose=rest_pose)
+    tw = depth_twin(task, camera_size=64, rest_pose=rest_pose)
     try:
         for seed in (0, 1, 2):
             obs_p, _ = px.reset(seed=seed)
@@ -51,7 +57,7 @@ def test_twin_depth_at_an_episode_start_equals_sapiens(needs_render, env_id, tas
             frac = float((err <= TOLERANCE).float().mean())
             exact = float((err == 0).float().mean())
             print(f"{env_id} seed {seed}: {frac:.4f} of the pixels within 2 cm, {exact:.4f} to the millimetre")
-            assert frac >= AGREEMENT, (env_id, seed, frac)
+            assert frac >= AGREEMENT[rest_pose], (env_id, seed, frac)
     finally:
         px.close()
 

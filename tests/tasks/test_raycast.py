@@ -255,6 +255,9 @@ def test_a_slab_is_bounded_by_a_box_or_a_cylinder_whichever_is_tighter():
 HEAD = dict(width=64, height=64, fov=1.6, near=0.01, far=10.0)  # tasks/world/robot.py's fetch_head
 AGREEMENT = 0.95  # share of pixels within TOLERANCE of SAPIEN's depth
 TOLERANCE = 0.02
+# The arm rests tucked, out of the head camera's view, as these cases were measured; the forward
+# arm fills half the view at rest (tests/tasks/test_kinematic_depth.py measures the twin with it).
+REST_POSE = "tucked"
 
 
 def twin_depth(u) -> torch.Tensor:
@@ -277,7 +280,8 @@ def agreement(u, raw=None, exact: bool = False) -> float:
 
 @pytest.fixture(scope="module")
 def depth_env():
-    e = gym.make("FetchPick-v0", num_envs=1, obs_mode="depth", camera_size=64, split="eval", force_threshold=None)
+    e = gym.make("FetchPick-v0", num_envs=1, obs_mode="depth", camera_size=64, split="eval", force_threshold=None,
+                 rest_pose=REST_POSE)
     yield e
     e.close()
 
@@ -338,7 +342,8 @@ def test_depth_matches_sapien_along_an_oracle_episode(needs_render, env_id, seed
     """Every 25th step of an oracle episode (the arm reaching, grasping and in view) and its last."""
     from tasks.scripted import make_oracle
 
-    e = gym.make(env_id, num_envs=1, obs_mode="depth", camera_size=64, split="eval", force_threshold=None)
+    e = gym.make(env_id, num_envs=1, obs_mode="depth", camera_size=64, split="eval", force_threshold=None,
+                 rest_pose=REST_POSE)
     try:
         obs, _ = e.reset(seed=seed)
         u, oracle = e.unwrapped, make_oracle(e)

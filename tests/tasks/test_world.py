@@ -87,9 +87,9 @@ def test_obs_info_contract(env):
     assert torch.allclose(s[0:3], _rotate_into(yaw, u.obj_start[0] - u.ee_pos[0]), atol=1e-4)
     assert torch.allclose(s[3:6], _rotate_into(yaw, u.goal_pos[0] - u.ee_pos[0]), atol=1e-4)
     assert s[6] == 0.0
-    assert torch.allclose(s[10:17], torch.tensor(W.ARM_REST), atol=0.02)
+    assert torch.allclose(s[10:17], torch.tensor(u.rest_pose.arm), atol=0.02)
     assert torch.allclose(s[17:20], torch.zeros(3), atol=1e-3)
-    assert torch.linalg.norm(s[7:10]) < 0.02  # ee at rest at the start (EE_REST_BASE is measured)
+    assert torch.linalg.norm(s[7:10]) < 0.02  # ee at rest at the start (each rest pose's ee_base is measured)
     obs, r, term, trunc, info = env.step(np.zeros(10, dtype=np.float32))
     assert torch.isfinite(r).all() and info["plan_stage"].dtype == torch.long
 
@@ -465,7 +465,7 @@ def test_dense_reward_terms_by_hand(env_id, slack, weight, held_pair):
         e.reset(seed=5)
         u = e.unwrapped
         a = np.zeros(10, dtype=np.float32)
-        a[0], a[7] = 0.5, 0.5  # arm and base move: the ee-object distance changes
+        a[3], a[7] = -1.0, 0.5  # elbow and base move: the ee-object distance changes (> 4 mm)
         before = _dist(u.ee_pos, u.obj_pos)
         _, r, *_ = e.step(a)
         change = before - _dist(u.ee_pos, u.obj_pos)

@@ -112,7 +112,7 @@ def _joint(u, name):
 def test_arm_target_is_clamped_to_the_joint_limits():
     """10 steps of +1 on shoulder_lift next to its upper limit, then one of -1: the joint moves back
     on that step. Unclamped, the target would sit 10 steps past the limit and -1 would move nothing."""
-    e = _make("FetchRearrange-v0")
+    e = _make("FetchRearrange-v0", rest_pose="tucked")  # its shoulder lift rests 0.12 rad below the limit
     try:
         e.reset(seed=4)
         u = e.unwrapped
