@@ -131,7 +131,7 @@ def test_pd_joint_pos_moves_the_arm_to_the_commanded_positions():
         arm_lim = np.array([lim[names.index(j)].tolist() for j in ARM])
         assert np.array_equal(u.single_action_space.low[:7], arm_lim[:, 0].astype(np.float32))  # Fetch's range
         start = np.array([_qpos(u)[j] for j in ARM])
-        # a reach forwards and up, clear of the robot's own body (ARM_REST is tucked in front of it)
+        # a reach from the rest pose, clear of the robot's own body
         target = start + np.array([0.0, -0.3, 0.1, -0.5, 0.2, -0.5, 0.3])
         a = np.zeros(13, dtype=np.float32)
         a[:7] = target

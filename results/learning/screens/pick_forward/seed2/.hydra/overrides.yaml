@@ -1,3 +1,4 @@
+- progress_bar=false
 - experiment=cpu_pick
 - world.rest_pose=forward
 - seed=2
