@@ -1,12 +1,14 @@
 """Proxies of the Fetch's links (boxes and cylinders) for the ray caster, so the head camera sees
 the robot's own arm, gripper and body.
 
-Each link's proxy is a few primitives in the link's frame, fitted to the collision mesh that
-ManiSkill's Fetch URDF gives the link (mani_skill/assets/robots/fetch/fetch.urdf): the mesh is
-cut into `slices` equal slabs along its longest axis and each slab gets the box, or the cylinder
-along that axis, that bounds the mesh's surface inside it (the one of smaller cross-section:
-the cylinder for the round arm links). The head's links are left out: the camera sits on the
-head's front face. `robot_primitives(link_poses)` places the proxies of the links whose world
+Each link's proxy is a few primitives in the link's frame, fitted to the visual mesh that
+ManiSkill's Fetch URDF gives the link (mani_skill/assets/robots/fetch/fetch.urdf), the one SAPIEN's
+camera renders (the collision meshes are coarser hulls, which drew the arm held ahead 2+ cm nearer
+than SAPIEN on 17.5% of the head camera's pixels): the mesh is cut into `slices` equal slabs along
+its longest axis and each slab gets the box, or the cylinder along that axis, that bounds the
+mesh's surface inside it (the one of smaller cross-section: the cylinder for the round arm links).
+The head's links are left out: the camera sits on the head's front face. The .dae visual meshes
+are read with pycollada, through trimesh. `robot_primitives(link_poses)` places the proxies of the links whose world
 poses [B, 7] (position,
 quaternion w x y z, as ManiSkill's link.pose.raw_pose or the twin's forward kinematics give them)
 are passed.
@@ -27,7 +29,7 @@ from tasks.kinematic.primitives import Primitives, quat_to_matrix
 
 # links the head camera cannot see from inside: it is mounted on head_tilt_link's front face
 HEAD_LINKS = ("head_pan_link", "head_tilt_link")
-DEFAULT_SLICES = 4
+DEFAULT_SLICES = 16  # 4 / 8 / 16 / 32: 88.6% / 92.7% / 95.1% / 95.9% of the pixels at the forward rest
 _SAMPLES = 20000
 
 
@@ -91,7 +93,7 @@ def _slabs(points: np.ndarray, slices: int) -> LinkProxy:
 
 @lru_cache(maxsize=4)
 def fetch_link_proxies(slices: int = DEFAULT_SLICES) -> dict:
-    """link name -> its LinkProxy, for every link of the Fetch URDF with a collision mesh except
+    """link name -> its LinkProxy, for every link of the Fetch URDF with a visual mesh except
     the head's."""
     import trimesh
 
@@ -103,13 +105,13 @@ def fetch_link_proxies(slices: int = DEFAULT_SLICES) -> dict:
     for link in root.findall("link"):
         name = link.get("name")
         pts = []
-        for col in link.findall("collision"):
-            mesh = col.find("geometry/mesh")
+        for vis in link.findall("visual"):
+            mesh = vis.find("geometry/mesh")
             if mesh is None:
                 continue
             m = trimesh.load(os.path.join(os.path.dirname(path), mesh.get("filename")), force="mesh")
             p = np.concatenate([m.vertices, trimesh.sample.sample_surface(m, _SAMPLES, seed=0)[0]])
-            o = col.find("origin")
+            o = vis.find("origin")
             xyz = np.array([float(v) for v in o.get("xyz", "0 0 0").split()]) if o is not None else np.zeros(3)
             rpy = [float(v) for v in o.get("rpy", "0 0 0").split()] if o is not None else [0.0] * 3
             pts.append(p @ _rpy_matrix(rpy).T + xyz)

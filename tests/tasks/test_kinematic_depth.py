@@ -21,9 +21,9 @@ from tests.tasks.conftest import ROOT
 
 TOLERANCE = 0.02
 # share of pixels within 2 cm of SAPIEN's depth, per rest pose. The forward arm fills about half of
-# the head camera's view at rest; its proxies, fitted to the links' collision meshes, draw it nearer
-# than SAPIEN's render of the visual meshes on 17.5% of the pixels (0.823 measured; docs/world.md).
-AGREEMENT = {"tucked": 0.95, "forward": 0.80}
+# the head camera's view at rest, where the slab proxies of its curved links are coarsest: measured
+# 0.9504-0.9507 (against 0.9998-1.0 tucked; docs/world.md, "The robot").
+AGREEMENT = {"tucked": 0.95, "forward": 0.94}
 START_CASES = [("FetchPick-v0", "pick", "tucked"), ("FetchOpenFridge-v0", "open_fridge", "tucked"),
                ("FetchOpenCabinet-v0", "open_cabinet", "tucked"),
                ("FetchPickFromFridge-v0", "pick_from_fridge", "tucked"), ("FetchPick-v0", "pick", "forward")]

@@ -11,7 +11,7 @@ import torch
 from tasks.kinematic.primitives import (GROUND_HALF, Primitives, SceneGeometry, boxes_only, cylinders_only,
                                         quat_to_matrix)
 from tasks.kinematic.raycast import camera_rays, cast_depth, depth_to_camera_mm, render_depth
-from tasks.kinematic.robot_proxies import _slabs, fetch_link_proxies, robot_primitives
+from tasks.kinematic.robot_proxies import DEFAULT_SLICES, _slabs, fetch_link_proxies, robot_primitives
 from tasks.layout import approach_pose, make_layout
 from tasks.objects import CATEGORIES
 from tasks.observations import depth_mm_to_m
@@ -227,7 +227,7 @@ def test_robot_proxies_cover_the_fetch_links_but_the_head():
     assert {"gripper_link", "wrist_roll_link", "forearm_roll_link", "base_link"} <= set(proxies)
     assert not {"head_pan_link", "head_tilt_link"} & set(proxies)
     g = proxies["gripper_link"]
-    assert g.box_center.shape == g.box_half.shape and len(g.box_center) + len(g.cyl_center) == 4
+    assert g.box_center.shape == g.box_half.shape and len(g.box_center) + len(g.cyl_center) == DEFAULT_SLICES
     assert (g.box_half > 0).all()
     pose = torch.tensor([[1.0, 2.0, 0.5, 1.0, 0.0, 0.0, 0.0]])
     p = robot_primitives({"gripper_link": pose})
