@@ -1,0 +1,4 @@
+- progress_bar=false
+- experiment=cpu_place
+- world.rest_pose=forward
+- seed=0
