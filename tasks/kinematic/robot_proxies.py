@@ -8,10 +8,9 @@ than SAPIEN on 17.5% of the head camera's pixels): the mesh is cut into `slices`
 its longest axis and each slab gets the box, or the cylinder along that axis, that bounds the
 mesh's surface inside it (the one of smaller cross-section: the cylinder for the round arm links).
 The head's links are left out: the camera sits on the head's front face. The .dae visual meshes
-are read with pycollada, through trimesh. `robot_primitives(link_poses)` places the proxies of the links whose world
-poses [B, 7] (position,
-quaternion w x y z, as ManiSkill's link.pose.raw_pose or the twin's forward kinematics give them)
-are passed.
+are read with pycollada, through trimesh. `robot_primitives(link_poses)` places the proxies of the
+links whose world poses [B, 7] (position, quaternion w x y z, as ManiSkill's link.pose.raw_pose or
+the twin's forward kinematics give them) are passed.
 """
 from __future__ import annotations
 
