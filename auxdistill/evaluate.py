@@ -254,6 +254,8 @@ def train_config_of(ckpt: dict) -> TrainConfig:
         saved.world = OmegaConf.structured(LEGACY_WORLD)
     elif "rest_pose" not in saved.world:  # trained before the rest pose was a rule: the tucked arm
         saved.world.rest_pose = LEGACY_WORLD.rest_pose
+    if "self_collision" not in saved.world:  # trained before it was a rule: ManiSkill's self-colliding Fetch
+        saved.world.self_collision = LEGACY_WORLD.self_collision
     return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(TrainConfig), saved))
 
 

@@ -70,3 +70,7 @@ OPEN_REWARDS = ("reference", "paper")
 # ahead at counter height (the resting position of the setup the paper's numbers came from).
 REST_POSE_NAMES = ("tucked", "forward")
 DEFAULT_REST_POSE = "forward"
+# Whether the robot's links collide with each other in physx. The setup the paper's numbers came
+# from loads the Fetch without self-collision (habitat-sim's URDF import flags are 0) and counts
+# only contacts with other objects toward its force limit; ManiSkill's Fetch collides with itself.
+DEFAULT_SELF_COLLISION = False

@@ -9,8 +9,8 @@ from typing import List, Optional
 from omegaconf import MISSING
 
 from tasks.catalog import CONTRACT_OBS_MODES as OBS_MODES  # noqa: F401  (the world's facts, stated there)
-from tasks.catalog import (DEFAULT_REST_POSE, DEFAULT_TARGET_FRAME, DIFFICULTIES, OPEN_REWARDS,  # noqa: F401
-                           RELEASE_RULES, REST_POSE_NAMES, SPLITS)
+from tasks.catalog import (DEFAULT_REST_POSE, DEFAULT_SELF_COLLISION, DEFAULT_TARGET_FRAME, DIFFICULTIES,  # noqa: F401
+                           OPEN_REWARDS, RELEASE_RULES, REST_POSE_NAMES, SPLITS)
 from tasks.catalog import TARGET_FRAMES  # noqa: F401
 from tasks.catalog import EASY_KINDS as EASY_EPISODE_KINDS
 from tasks.catalog import HARD_KINDS as HARD_EPISODE_KINDS
@@ -180,10 +180,14 @@ class WorldConfig:
     # The arm's rest pose: "tucked" over the base, or "forward", ahead at counter height (the
     # resting position of the setup the paper's numbers came from; docs/fidelity.md row 4).
     rest_pose: str = DEFAULT_REST_POSE
+    # Whether the robot's links collide with each other in physx (false: the setup the paper's
+    # numbers came from; docs/fidelity.md row 8). The kinematic twin never models it.
+    self_collision: bool = DEFAULT_SELF_COLLISION
 
 
 # The world's rules before world.* existed (state v2 and older checkpoints were trained in it).
-LEGACY_WORLD = WorldConfig(arm_step=0.1, release_rule="free", open_reward="paper", rest_pose="tucked")
+LEGACY_WORLD = WorldConfig(arm_step=0.1, release_rule="free", open_reward="paper", rest_pose="tucked",
+                           self_collision=True)
 
 
 @dataclass

@@ -7,7 +7,10 @@ defaults:
   - cpu_rearrange
   - override /sim: kinematic
   - override /scale: twin_rearrange
-# The arm rests tucked, as when the committed seed-0 runs of results/learning/twin_rearrange were
-# trained (before world.rest_pose=forward became the default), so further seeds stay comparable.
+# The arm rests tucked, and physx (the transfer protocol's evaluation) keeps ManiSkill's self-colliding
+# Fetch, as when the committed seed-0 runs of results/learning/twin_rearrange were trained (before
+# world.rest_pose=forward and world.self_collision=false became the defaults), so further seeds stay
+# comparable.
 world:
   rest_pose: tucked
+  self_collision: true

@@ -60,7 +60,7 @@ from gymnasium.vector.utils import batch_space
 from mani_skill.utils.structs import Pose
 
 from tasks import episodes, layout
-from tasks.catalog import ACTION_DIM, DEFAULT_REST_POSE, DEFAULT_TARGET_FRAME, STATE_DIM
+from tasks.catalog import ACTION_DIM, DEFAULT_REST_POSE, DEFAULT_SELF_COLLISION, DEFAULT_TARGET_FRAME, STATE_DIM
 from tasks.kinematic import geometry
 from tasks.kinematic.facade import KinematicAgent, KinematicObject
 from tasks.kinematic.fk import ACTIVE_JOINTS, EE_LINK, FetchKinematics, matrix_to_quat
@@ -157,7 +157,7 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
                  kinds: Optional[Sequence[str]] = None, force_threshold: Any = "auto",
                  target_frame: str = DEFAULT_TARGET_FRAME,
                  arm_step: float = DEFAULT_ARM_STEP, release_rule: str = "habitat", open_reward: str = "reference",
-                 rest_pose: str = DEFAULT_REST_POSE,
+                 rest_pose: str = DEFAULT_REST_POSE, self_collision: bool = DEFAULT_SELF_COLLISION,
                  num_tasks_max: int = 1, onehot_index: Any = 0, data_dir: Optional[str] = None,
                  obs_mode: str = "state", reward_mode: str = "normalized_dense", control_mode: Optional[str] = None,
                  camera_size: int = 64, device: Any = "cpu", max_episode_steps: Optional[int] = None,
@@ -179,7 +179,8 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
             raise ValueError(f"num_envs={num_envs} must be >= 1")
         episodes.check_split(split)
         episodes.check_difficulty(difficulty)
-        check_rules(camera_size, target_frame, arm_step, release_rule, open_reward, rest_pose)
+        # the twin has no contact between the robot's links either way (self_collision is physx's rule)
+        check_rules(camera_size, target_frame, arm_step, release_rule, open_reward, rest_pose, self_collision)
         self.num_envs, self.device = int(num_envs), torch.device(device)
         self.obs_mode, self.camera_size = obs_mode, int(camera_size)
         self.target_frame, self.arm_step = target_frame, float(arm_step)

@@ -24,13 +24,13 @@ from mani_skill.utils.structs.types import GPUMemoryConfig, SimConfig
 
 from tasks import episodes, layout
 from tasks.catalog import ACTION_DIM, WORLD_OBS_MODES as OBS_MODES
-from tasks.catalog import DEFAULT_REST_POSE, DEFAULT_TARGET_FRAME
+from tasks.catalog import DEFAULT_REST_POSE, DEFAULT_SELF_COLLISION, DEFAULT_TARGET_FRAME
 from tasks.catalog import RELEASE_RULES, TARGET_FRAMES  # noqa: F401  (read here as the world's rules)
 from tasks.objects import CATEGORIES
 from tasks.registry import TASK_SPECS
 from tasks.world.actions import SuctionActions
 from tasks.world.episode_lists import EpisodeLists
-from tasks.world.grasp import HANDLE_COLLISION_BIT, SuctionGrasp
+from tasks.world.grasp import HANDLE_COLLISION_BIT, SELF_COLLISION_BIT, SuctionGrasp
 from tasks.world.options import (check_maniskill_kwargs, check_modes, check_rules, force_limit, onehot_per_env,
                                  tasks_per_env)
 from tasks.world.progress import DISTANCE_FNS, TaskProgress
@@ -68,7 +68,7 @@ class FetchHomeEnv(SuctionActions, TaskProgress, StateObservation, EpisodeLists,
                  kinds: Optional[Sequence[str]] = None, camera_size: int = 64, force_threshold: Any = "auto",
                  target_frame: str = DEFAULT_TARGET_FRAME, arm_step: float = DEFAULT_ARM_STEP,
                  release_rule: str = "habitat", open_reward: str = "reference",
-                 rest_pose: str = DEFAULT_REST_POSE,
+                 rest_pose: str = DEFAULT_REST_POSE, self_collision: bool = DEFAULT_SELF_COLLISION,
                  num_tasks_max: int = 1, onehot_index: Any = 0, data_dir: Optional[str] = None, num_envs: int = 1,
                  reconfiguration_freq: Optional[int] = None, control_mode: Optional[str] = None,
                  obs_mode: Optional[str] = None, **kwargs):
@@ -76,9 +76,10 @@ class FetchHomeEnv(SuctionActions, TaskProgress, StateObservation, EpisodeLists,
         episodes.check_difficulty(difficulty)
         check_maniskill_kwargs(type(self).__name__, kwargs)
         control_mode = check_modes(obs_mode, control_mode)
-        check_rules(camera_size, target_frame, arm_step, release_rule, open_reward, rest_pose)
+        check_rules(camera_size, target_frame, arm_step, release_rule, open_reward, rest_pose, self_collision)
         self.target_frame, self.arm_step = target_frame, float(arm_step)
         self.release_rule, self.open_reward = release_rule, open_reward
+        self.self_collision = self_collision
         self.rest_pose = REST_POSES[rest_pose]
         names = tasks_per_env(task_names, self.default_task, num_envs, TASK_SPECS)
         self.unique_specs = [TASK_SPECS[n] for n in dict.fromkeys(names)]
@@ -199,6 +200,9 @@ class FetchHomeEnv(SuctionActions, TaskProgress, StateObservation, EpisodeLists,
             link.set_collision_group_bit(group=2, bit_idx=HANDLE_COLLISION_BIT, bit=1)
         for name in GRIPPER_LINKS:
             self.agent.robot.links_map[name].set_collision_group_bit(group=2, bit_idx=HANDLE_COLLISION_BIT, bit=1)
+        if not self.self_collision:  # shapes that share a group-2 bit never collide
+            for link in self.agent.robot.links:
+                link.set_collision_group_bit(group=2, bit_idx=SELF_COLLISION_BIT, bit=1)
         self.geom = LayoutGeometry.of(self.layouts, self.device)
 
     # ------------------------------------------------------------------------------------------

@@ -32,6 +32,8 @@ MAX_DRAWER_STEP = 0.05
 MAX_DOOR_STEP = 0.12
 # the collision bit the gripper links share with the door and drawer (they do not collide)
 HANDLE_COLLISION_BIT = 28
+# the collision bit every robot link carries where the world has no self-collision
+SELF_COLLISION_BIT = 27
 
 
 # The pose of an object that starts held, in the ee frame: the one a Rearrange-oracle pick from a

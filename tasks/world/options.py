@@ -35,7 +35,7 @@ def check_modes(obs_mode: str | None, control_mode: str | None) -> str:
     return control_mode
 
 
-def check_rules(camera_size, target_frame, arm_step, release_rule, open_reward, rest_pose) -> None:
+def check_rules(camera_size, target_frame, arm_step, release_rule, open_reward, rest_pose, self_collision) -> None:
     if not isinstance(camera_size, int) or camera_size < 8:
         raise ValueError(f"camera_size must be an int >= 8, got {camera_size!r}")
     if target_frame not in TARGET_FRAMES:
@@ -48,6 +48,8 @@ def check_rules(camera_size, target_frame, arm_step, release_rule, open_reward, 
         raise ValueError(f"unknown open_reward {open_reward!r}: expected one of {OPEN_REWARDS}")
     if rest_pose not in REST_POSE_NAMES:
         raise ValueError(f"unknown rest_pose {rest_pose!r}: expected one of {REST_POSE_NAMES}")
+    if not isinstance(self_collision, bool):
+        raise ValueError(f"self_collision must be True or False, got {self_collision!r}")
 
 
 def tasks_per_env(task_names, default: str, num_envs: int, known) -> list:

@@ -125,8 +125,10 @@ def test_the_twin_benchmark_is_the_rearrange_benchmark_on_the_twin_at_20m_steps(
         assert twin["method"]["name"] == method
         for key in ("task", "aux", "ppo", "policy", "obs"):
             assert twin[key] == base[key], key
-        # the twin's runs keep the tucked arm they were started with; the rest of the world is the same
-        assert twin["world"] == {**base["world"], "rest_pose": "tucked"} and base["world"]["rest_pose"] == "forward"
+        # the twin's runs keep the tucked arm and the self-colliding physx Fetch they were started
+        # with; the rest of the world is the same
+        assert twin["world"] == {**base["world"], "rest_pose": "tucked", "self_collision": True}
+        assert base["world"]["rest_pose"] == "forward" and base["world"]["self_collision"] is False
 
 
 def test_validated_config_is_read_only():

@@ -19,8 +19,13 @@ INFO_KEYS = ("success", "fail", "released", "fail_force", "wrong_pick", "picked"
              "receptacle_open", "stage_steps", "task_id", "force")
 STEPS = 30
 
-# Per rest pose (world.rest_pose): "tucked" was the default until the hashes of "forward" were
-# recorded; both are kept, so the tucked world is shown unchanged by the switch.
+# Per world: "tucked" (the tucked arm, ManiSkill's self-colliding Fetch) was the default until
+# 2026-12-24, "forward" (the forward arm, self-colliding) until the "default" world (the forward
+# arm without self-collision, world.self_collision=false) was recorded. All are kept, so each
+# earlier world is shown unchanged by the switches.
+WORLDS = {"tucked": dict(rest_pose="tucked", self_collision=True),
+          "forward": dict(rest_pose="forward", self_collision=True),
+          "default": dict(rest_pose="forward", self_collision=False)}
 GOLDEN = {"tucked": {
     "FetchRearrange-v0": "821bf4c421417a9cd296f85a01853bc212e3dd9e803cbef474f401d99a3b416f",
     "FetchPick-v0": "4940a379ca7b0a5423d48e3e16462501aba4181b6f0e4f937b712c2b12441cce",
@@ -30,6 +35,14 @@ GOLDEN = {"tucked": {
     "FetchPickFromFridge-v0": "074c83534ad0d20a36b85d198a2c26482914f1dbaf16dfe2431941e9fca3174f",
     "FetchCoordinatePick-v0": "9b8dfe0d5fee2ae220de13d0f302d1f154ac887fd99a15bd56aff2aefabba154",
 }, "forward": {
+    "FetchCoordinatePick-v0": "83af98277338dffa7c110fa9409cf21672ed0e793befb40824e43399a2b7db3a",
+    "FetchOpenCabinet-v0": "67672f0e8abc86253f72f3cf0ffa7868b318467821811dc0b8c0e47c5da76788",
+    "FetchOpenFridge-v0": "42c19a59068f0c303265653af5b49168d6900bc4462de87a94ce553fe10ee3b1",
+    "FetchPick-v0": "7a99d11c077d3509510b055ae3e2caff72d07b42d91f87d5c5aa649c8ae45e43",
+    "FetchPickFromFridge-v0": "1b95a990e2b0240101d2e267f2cc1cca71f21f3baa0706f9a0bbe8630639c855",
+    "FetchPlace-v0": "b7a75ef5b90b1bb20bd011c0f63627d1d80f3ec345bb4dde1add75d18a449904",
+    "FetchRearrange-v0": "ae8db1d984430717e912404330bf885525e5a1ab65475aba2445a5dc7aad8893",
+}, "default": {  # the same as "forward": its 30 random steps never press one robot link on another
     "FetchCoordinatePick-v0": "83af98277338dffa7c110fa9409cf21672ed0e793befb40824e43399a2b7db3a",
     "FetchOpenCabinet-v0": "67672f0e8abc86253f72f3cf0ffa7868b318467821811dc0b8c0e47c5da76788",
     "FetchOpenFridge-v0": "42c19a59068f0c303265653af5b49168d6900bc4462de87a94ce553fe10ee3b1",
@@ -48,6 +61,10 @@ ORACLE_GOLDEN = {"tucked": {
     ("FetchOpenCabinet-v0", 0): "0a497b5ec1aa479f2f8d08a4823e263f8b8285df45384c2b048887782b1d0f38",
     ("FetchPlace-v0", 0): "ba37b53fb5d0423922e497e49ed45870dc7074f75c8e99abe53a93893f8c83f7",
     ("FetchRearrange-v0", 1): "4bda38d6e90a1de138463074ca747d64aca3b9762d92e773cd3e91e3c7b7c590",
+}, "default": {  # the oracle carries the arm tucked: its gripper and elbow pressed on the torso (<= 440 N)
+    ("FetchOpenCabinet-v0", 0): "751418da469e61131f4f9d1fbc984c47657e2013ffa157d443eca863c6ba6e5f",
+    ("FetchPlace-v0", 0): "bd9a23f45d9e25cc84fad0afec93f96f0ddc5ffae21e80209cda151a99773baa",
+    ("FetchRearrange-v0", 1): "e62e10d3b0a47bde9d39a2bf1dfd1f572839d0d80920f4f5d576c8bcba14e09d",
 }}
 
 
@@ -57,9 +74,9 @@ def _update(h, x) -> None:
     h.update(a.tobytes())
 
 
-def trajectory_hash(env_id: str, rest_pose: str, seed: int = 3) -> str:
+def trajectory_hash(env_id: str, world: str, seed: int = 3) -> str:
     env = gym.make(env_id, num_envs=1, obs_mode="state", split="eval", force_threshold=30000.0, target_frame="ee",
-                   rest_pose=rest_pose)
+                   **WORLDS[world])
     try:
         h = hashlib.sha256()
         obs, info = env.reset(seed=seed)
@@ -83,12 +100,12 @@ def trajectory_hash(env_id: str, rest_pose: str, seed: int = 3) -> str:
         env.close()
 
 
-def oracle_hash(env_id: str, episode_index: int, rest_pose: str) -> str:
+def oracle_hash(env_id: str, episode_index: int, world: str) -> str:
     """The scripted oracle's episode: it grasps, drives handles, places and pays every reward term."""
     from tasks.scripted import run_episode
 
     env = gym.make(env_id, num_envs=1, obs_mode="state", split="eval", force_threshold=None, target_frame="ee",
-                   rest_pose=rest_pose)
+                   **WORLDS[world])
     try:
         h = hashlib.sha256()
 
@@ -107,31 +124,35 @@ def oracle_hash(env_id: str, episode_index: int, rest_pose: str) -> str:
         env.close()
 
 
-ORACLE_CASES = [(pose, env_id, i) for pose, table in ORACLE_GOLDEN.items() for env_id, i in sorted(table)]
-TRAJECTORY_CASES = [(pose, env_id) for pose, table in GOLDEN.items() for env_id in sorted(table)]
+ORACLE_CASES = [(world, env_id, i) for world, table in ORACLE_GOLDEN.items() for env_id, i in sorted(table)]
+TRAJECTORY_CASES = [(world, env_id) for world, table in GOLDEN.items() for env_id in sorted(table)]
 
 
-@pytest.mark.parametrize("rest_pose,env_id,episode_index", ORACLE_CASES)
-def test_an_oracle_episode_keeps_its_hash(rest_pose, env_id, episode_index):
+@pytest.mark.parametrize("world,env_id,episode_index", ORACLE_CASES)
+def test_an_oracle_episode_keeps_its_hash(world, env_id, episode_index):
     skip_unless_golden_platform()
-    assert oracle_hash(env_id, episode_index, rest_pose) == ORACLE_GOLDEN[rest_pose][env_id, episode_index]
+    assert oracle_hash(env_id, episode_index, world) == ORACLE_GOLDEN[world][env_id, episode_index]
 
 
-@pytest.mark.parametrize("rest_pose,env_id", TRAJECTORY_CASES)
-def test_a_seeded_trajectory_keeps_its_hash(rest_pose, env_id):
+@pytest.mark.parametrize("world,env_id", TRAJECTORY_CASES)
+def test_a_seeded_trajectory_keeps_its_hash(world, env_id):
     skip_unless_golden_platform()
-    assert trajectory_hash(env_id, rest_pose) == GOLDEN[rest_pose][env_id]
+    assert trajectory_hash(env_id, world) == GOLDEN[world][env_id]
 
 
-def test_both_rest_poses_have_hashes_for_the_same_cases():
-    assert GOLDEN["forward"].keys() == GOLDEN["tucked"].keys()
-    assert ORACLE_GOLDEN["forward"].keys() == ORACLE_GOLDEN["tucked"].keys()
+def test_every_world_has_hashes_for_the_same_cases():
+    assert GOLDEN.keys() == ORACLE_GOLDEN.keys() == WORLDS.keys()
+    for world in WORLDS:
+        assert GOLDEN[world].keys() == GOLDEN["tucked"].keys()
+        assert ORACLE_GOLDEN[world].keys() == ORACLE_GOLDEN["tucked"].keys()
 
 
 if __name__ == "__main__":  # prints the tables above, to record them
-    for pose in GOLDEN:
-        print(pose)
+    import sys
+
+    for world in sys.argv[1:] or WORLDS:
+        print(world)
         for env_id in sorted(GOLDEN["tucked"]):
-            print(f'    "{env_id}": "{trajectory_hash(env_id, pose)}",')
+            print(f'    "{env_id}": "{trajectory_hash(env_id, world)}",')
         for env_id, i in sorted(ORACLE_GOLDEN["tucked"]):
-            print(f'    ("{env_id}", {i}): "{oracle_hash(env_id, i, pose)}",')
+            print(f'    ("{env_id}", {i}): "{oracle_hash(env_id, i, world)}",')

@@ -277,6 +277,67 @@ def test_the_oracle_solves_the_forward_rest_pose(env_id, difficulty):
         e.close()
 
 
+def _fold_arm_into_body(env, steps: int = 120):
+    """Shoulder lift and elbow at full speed toward the body from the episode's start: the largest
+    net contact force on any robot link (N), and where the ee ends."""
+    u = env.unwrapped
+    env.reset(seed=0)
+    names = [link.name for link in u.agent.robot.links]
+    a = np.zeros(10, dtype=np.float32)
+    a[1] = a[3] = 1.0
+    worst = 0.0
+    for _ in range(steps):
+        env.step(a)
+        worst = max(worst, float(u.agent.robot.get_net_contact_forces(names)[0].norm(dim=-1).max()))
+    return worst, u.ee_pos[0].clone()
+
+
+@pytest.mark.slow
+def test_the_robot_collides_with_itself_only_where_asked():
+    """The reference's Fetch has no self-collision (fidelity row 8): folding the arm into the body
+    presses a link against the robot (hundreds of newtons) only with self_collision=True; without it
+    the same actions meet no contact, and the arm ends where the body had stopped it."""
+    forces, ends = {}, {}
+    for on in (True, False):
+        e = _make("FetchPick-v0", self_collision=on)
+        try:
+            forces[on], ends[on] = _fold_arm_into_body(e)
+        finally:
+            e.close()
+    assert forces[True] > 100.0
+    assert forces[False] == 0.0
+    assert float(torch.linalg.norm(ends[True] - ends[False])) > 0.05
+
+
+def test_without_self_collision_only_the_robots_links_share_the_self_collision_bit():
+    """Robot links never collide with each other but still with everything else: the group-2 bit
+    that filters the pairs is on every robot shape and on no other shape of the scene."""
+    from tasks.world.grasp import SELF_COLLISION_BIT
+
+    e = _make("FetchPick-v0")
+    try:
+        u = e.unwrapped
+        robot = {id(b) for link in u.agent.robot.links for b in link._bodies}
+        marked = {True: 0, False: 0}
+        for entity in u.scene.sub_scenes[0].entities:
+            for comp in entity.components:
+                if not hasattr(comp, "get_collision_shapes"):
+                    continue
+                ours = id(comp) in robot
+                for shape in comp.get_collision_shapes():
+                    has = bool(shape.get_collision_groups()[2] >> SELF_COLLISION_BIT & 1)
+                    assert has == ours, (entity.name, has)
+                    marked[ours] += 1
+        assert marked[True] > 10 and marked[False] > 10  # the robot's shapes and the scene's were both seen
+    finally:
+        e.close()
+
+
+def test_self_collision_must_be_a_bool():
+    with pytest.raises(ValueError, match="self_collision must be True or False, got 'no'"):
+        _make("FetchPick-v0", self_collision="no")
+
+
 def test_an_unknown_rest_pose_is_refused_by_name():
     with pytest.raises(ValueError, match="unknown rest_pose 'up'.*'tucked', 'forward'"):
         _make("FetchPick-v0", rest_pose="up")
@@ -298,7 +359,7 @@ def test_the_configs_world_keys_mirror_the_worlds_own():
     defaults = inspect.signature(world_env.FetchHomeEnv.__init__).parameters
     cfg = schema.WorldConfig()
     assert schema.REST_POSE_NAMES == catalog.REST_POSE_NAMES
-    assert (cfg.arm_step, cfg.release_rule, cfg.open_reward, cfg.rest_pose) == tuple(
-        defaults[k].default for k in ("arm_step", "release_rule", "open_reward", "rest_pose"))
+    assert (cfg.arm_step, cfg.release_rule, cfg.open_reward, cfg.rest_pose, cfg.self_collision) == tuple(
+        defaults[k].default for k in ("arm_step", "release_rule", "open_reward", "rest_pose", "self_collision"))
     assert schema.ObsConfig().target_frame == defaults["target_frame"].default
     assert schema.LEGACY_WORLD.arm_step == MAX_ARM_STEP  # the old world's step is the controller's range
