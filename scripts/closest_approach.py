@@ -4,8 +4,8 @@ succeed 0% of the time: it separates "never finds the object" from "arrives but 
     .venv/bin/python scripts/closest_approach.py CHECKPOINT_OR_RUN_DIR [--episodes 10] [--split eval]
         [--sampled] [--seed 1000]
 
-Runs the checkpoint's main task (state observations, one env, deterministic actions unless
---sampled) and prints, per episode, the ee-object distance at the start, the closest it got, and
+Runs the checkpoint's main task in the world it was trained in (its world rules; state
+observations, one env, deterministic actions unless --sampled) and prints, per episode, the ee-object distance at the start, the closest it got, and
 whether the object was picked; then the median closest approach, beside the grasp radius
 (tasks.world.GRASP_DIST).
 """
@@ -79,8 +79,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     import gymnasium as gym
 
     import tasks.world_envs  # noqa: F401  (registers the env ids)
-    from auxdistill.checkpoint import CheckpointError, load_checkpoint, resolve_checkpoint
+    from auxdistill.checkpoint import POLICY_KEYS, CheckpointError, load_checkpoint, resolve_checkpoint
     from auxdistill.cli import parse_command_or_exit, usage_error
+    from auxdistill.envs.factory import world_kwargs
     from auxdistill.evaluate import policy_from_checkpoint, train_config_of
     from tasks.observations import obs_shapes
     from tasks.world import GRASP_DIST
@@ -97,7 +98,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if args.episodes < 1:
         fail(f"--episodes must be >= 1, got {args.episodes}")
     try:
-        ck = load_checkpoint(resolve_checkpoint(args.checkpoint))
+        ck = load_checkpoint(resolve_checkpoint(args.checkpoint), required=POLICY_KEYS)  # a policy export will do
     except CheckpointError as exc:
         print(f"checkpoint error: {exc}", file=sys.stderr)
         return 2
@@ -106,7 +107,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         fail(f"the checkpoint was trained on obs.mode={cfg.obs.mode!r}; this script runs state only")
     K = cfg.task.max_tasks
     env = gym.make(cfg.task.env_id, num_tasks_max=K, onehot_index=ck["eval_onehot"], split=args.split,
-                   target_frame=cfg.obs.target_frame)
+                   target_frame=cfg.obs.target_frame, **world_kwargs(cfg.world))  # the world it was trained in
     model = policy_from_checkpoint(ck, cfg, obs_shapes("state", K, cfg.obs.camera_size), "cpu")
     gen = torch.Generator().manual_seed(args.seed) if args.sampled else None
     print(f"{cfg.task.env_id}, checkpoint at {ck['env_steps']:,} env steps, {args.split} split, "

@@ -108,6 +108,7 @@ def _commands():
         "auxdistill.checkpoint": (checkpoint.main, checkpoint.ExportOptions),
         "auxdistill.tables.curves": (curves.main, curves.CurvesOptions),
         "closest_approach": lambda: ((m := _script("closest_approach")).main, m.ApproachOptions),
+        "episode_endings": lambda: ((m := _script("episode_endings")).main, m.EndingsOptions),
         "bench_tables": lambda: ((m := _script("bench_tables")).main, m.BenchOptions),
         "twin_speed": lambda: ((m := _script("twin_speed")).main, m.SpeedOptions),
     }

@@ -13,6 +13,8 @@ import pytest
 import torch
 
 from auxdistill.checkpoint import load_checkpoint, save_checkpoint
+from auxdistill.envs.factory import world_kwargs
+from auxdistill.evaluate import train_config_of
 from tests.trainer.conftest import make_runner, tiny_cfg
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -44,8 +46,10 @@ def test_prints_each_episode_and_their_median(pick_run, capsys, monkeypatch):
     monkeypatch.setattr(gym, "make", spy)
     assert closest_approach.main([str(pick_run), "--episodes", "2", "--seed", "5"]) == 0
     out = capsys.readouterr().out
+    world = train_config_of(load_checkpoint(pick_run)).world
     assert made == [("FetchPick-v0", {"num_tasks_max": made[0][1]["num_tasks_max"], "onehot_index": 0,
-                                      "split": "eval", "target_frame": "base"})]
+                                      "split": "eval", "target_frame": "base", **world_kwargs(world)})]
+    assert made[0][1]["rest_pose"] == world.rest_pose  # the world it was trained in
     rows = [EPISODE.fullmatch(line) for line in out.splitlines() if line.startswith("episode")]
     assert len(rows) == 2 and all(rows)
     starts = [float(r.group(2)) for r in rows]
@@ -65,7 +69,7 @@ def test_prints_each_episode_and_their_median(pick_run, capsys, monkeypatch):
 
 @pytest.mark.slow
 def test_episode_is_deterministic_and_closest_is_a_minimum(pick_run):
-    from auxdistill.evaluate import policy_from_checkpoint, train_config_of
+    from auxdistill.evaluate import policy_from_checkpoint
     from tasks.observations import obs_shapes
 
     ck = load_checkpoint(pick_run)

@@ -1,0 +1,184 @@
+"""Why do a policy's episodes end? A diagnostic for a skill that learns part of its task: it tells a
+force-limit ending by contact with the world from one by the robot pressing on itself, and shows
+what an Open task's policy does with its grip once the receptacle is open.
+
+    .venv/bin/python scripts/episode_endings.py CHECKPOINT_OR_RUN_DIR [--episodes 10] [--split train]
+        [--deterministic] [--force_limit N]
+
+Runs the checkpoint's main task in the physx world it was trained in (its world rules), one env, on
+the split's first episodes, with sampled actions as the evaluation protocol draws them (each
+episode's noise seeded by its index) unless --deterministic. The force limit is the world's for the
+split (30 kN on train, as in training; none on eval) unless --force_limit gives one in newtons.
+Prints per episode how it ended (success, released, force, wrong_pick or horizon) and its length;
+for a force ending, the contact pairs on a robot link that pressed hardest on its last step (body,
+body, kN) and whether both bodies are robot links; for an Open task, over the steps after the receptacle opened,
+how many held the handle and how many had the grip on. Then the count of each ending.
+"""
+from __future__ import annotations
+
+import sys
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+from typing import List, Optional, Sequence, Tuple
+
+import numpy as np
+import torch
+from omegaconf import MISSING
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+PROG = "scripts/episode_endings.py"
+ENDINGS = ("success", "released", "force", "wrong_pick", "horizon")
+TOP_PAIRS = 3
+
+
+class ContactSpy:
+    """Wraps a physx world's force read: on a step whose largest robot-link force passes the
+    world's force limit, keeps that step's contact pairs that touch a robot link (what the limit
+    reads), hardest first, as (kN, body, body)."""
+
+    def __init__(self, world):
+        self.world, self.read = world, world._contact_force_max
+        self.robot_links = {link.name for link in world.agent.robot.links}
+        self.pairs: List[Tuple[float, str, str]] = []
+        world._contact_force_max = self
+
+    def __call__(self) -> torch.Tensor:
+        force = self.read()
+        limit = self.world.force_threshold
+        if limit is not None and float(force[0]) > limit:
+            pairs = []
+            for c in self.world.scene.get_contacts():
+                a, b = c.bodies[0].entity.name, c.bodies[1].entity.name
+                if a in self.robot_links or b in self.robot_links:
+                    impulse = sum(float(np.linalg.norm(p.impulse)) for p in c.points)
+                    pairs.append((impulse * self.world.sim_freq / 1e3, a, b))
+            self.pairs = sorted(pairs, reverse=True)
+        return force
+
+
+@dataclass
+class Ending:
+    how: str  # one of ENDINGS
+    steps: int
+    pairs: List[Tuple[float, str, str]]  # a force ending's hardest contact pairs on its last step
+    open_steps: int = 0  # steps after the receptacle opened (Open tasks)
+    held_handle: int = 0  # of those, steps holding the handle
+    grip_on: int = 0  # of those, steps with the grip action > 0
+
+
+def ending_of(info: dict) -> str:
+    for how, key in (("success", "episode_success"), ("released", "episode_released"),
+                     ("force", "episode_force"), ("wrong_pick", "episode_wrong_pick")):
+        if bool(info[key][0]):
+            return how
+    return "horizon"
+
+
+def run_episode(model, env, world, spy: ContactSpy, index: int, deterministic: bool, opens: bool) -> Ending:
+    """One episode of the env's list; opens: count the grip after opening (an Open task)."""
+    from auxdistill.evaluate import EVAL_NOISE_SEED, EpisodeNoise
+
+    obs, info = env.reset(seed=index, options={"episode_index": [index]})
+    hidden = model.initial_hidden(1, "cpu")
+    starts = torch.ones(1, dtype=torch.bool)
+    noise = None
+    spy.pairs = []
+    open_steps = held = grip_on = 0
+    for t in range(1, 100_000):
+        with torch.no_grad():
+            action, hidden = model.act(obs, hidden, starts, info)
+            if not deterministic:
+                noise = noise or EpisodeNoise(EVAL_NOISE_SEED, [index], action.shape[-1])
+                action = action + model.action_std() * noise.sample()
+        if opens and bool(world.receptacle_open()[0]):
+            open_steps += 1
+            held += bool((world.holding_drawer | world.holding_fridge)[0])
+            grip_on += bool(action[0, -1] > 0)
+        obs, _, term, trunc, info = env.step(action.clamp(-1.0, 1.0))
+        starts = term | trunc
+        if bool(info["episode_done"][0]):
+            how = ending_of(info)
+            return Ending(how, t, spy.pairs[:TOP_PAIRS] if how == "force" else [], open_steps, held, grip_on)
+    raise RuntimeError(f"episode {index} did not end")
+
+
+def describe(index: int, e: Ending, robot_links: set) -> str:
+    line = f"episode {index}: {e.how} after {e.steps} steps"
+    if e.pairs:
+        line += "; hardest contacts " + ", ".join(
+            f"{a}-{b} {kn:.1f} kN{' (self)' if a in robot_links and b in robot_links else ''}" for kn, a, b in e.pairs)
+    if e.open_steps:
+        line += f"; after opening: handle held {e.held_handle} of {e.open_steps} steps, grip on {e.grip_on}"
+    return line
+
+
+@dataclass
+class EndingsOptions:
+    checkpoint: str = MISSING  # a checkpoint file or a run directory, positional
+    episodes: int = 10
+    split: str = "train"  # train or eval
+    deterministic: bool = False  # act with the action mean instead of sampling
+    force_limit: Optional[float] = None  # newtons; None: the world's for the split
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Bad options exit with status 2 through SystemExit; a missing checkpoint returns 2."""
+    from auxdistill.checkpoint import POLICY_KEYS, CheckpointError, load_checkpoint, resolve_checkpoint
+    from auxdistill.cli import parse_command_or_exit, usage_error
+    from auxdistill.envs.factory import world_kwargs
+    from auxdistill.envs.prev_action import PrevActionObs
+    from auxdistill.evaluate import policy_from_checkpoint, train_config_of
+    from tasks.multitask.envspec import env_make_kwargs, import_registrations
+    from tasks.multitask.vector import VectorTaskEnv
+
+    args = parse_command_or_exit(EndingsOptions, argv, __doc__, PROG, positional=("checkpoint",))
+    if args is None:  # --help
+        return 0
+
+    def fail(problem):
+        sys.exit(usage_error(PROG, problem))
+
+    if args.split not in ("train", "eval"):
+        fail(f"--split must be train or eval, got {args.split!r}")
+    if args.episodes < 1:
+        fail(f"--episodes must be >= 1, got {args.episodes}")
+    if args.force_limit is not None and args.force_limit <= 0:
+        fail(f"--force_limit must be > 0 newtons, got {args.force_limit}")
+    try:
+        ck = load_checkpoint(resolve_checkpoint(args.checkpoint), required=POLICY_KEYS)  # a policy export will do
+    except CheckpointError as exc:
+        print(f"checkpoint error: {exc}", file=sys.stderr)
+        return 2
+    cfg = train_config_of(ck)
+    if cfg.obs.mode != "state":
+        fail(f"the checkpoint was trained on obs.mode={cfg.obs.mode!r}; this script runs state only")
+    import_registrations()
+    env_id = cfg.task.env_id
+    force = "auto" if args.force_limit is None else float(args.force_limit)
+    kwargs = env_make_kwargs(env_id, 1, "physx_cpu", "state", cfg.obs.camera_size, args.split, cfg.task.difficulty,
+                             list(cfg.task.receptacles), force, cfg.obs.target_frame, {}, list(cfg.task.kinds),
+                             world_kwargs(cfg.world))
+    env = VectorTaskEnv([env_id], 1, [ck["eval_onehot"]], cfg.task.max_tasks, {env_id: kwargs}, seed=0)
+    try:
+        world = env.env.unwrapped
+        if cfg.obs.prev_action:
+            env = PrevActionObs(env)
+        model = policy_from_checkpoint(ck, cfg, env.obs_shapes, "cpu")
+        spy = ContactSpy(world)
+        limit = "none" if world.force_threshold is None else f"{world.force_threshold / 1e3:g} kN"
+        print(f"{env_id}, checkpoint at {ck['env_steps']:,} env steps, {args.split} split, "
+              f"{'deterministic' if args.deterministic else 'sampled'} actions, force limit {limit}")
+        tally = Counter()
+        for index in range(args.episodes):
+            e = run_episode(model, env, world, spy, index, args.deterministic, cfg.task.name.startswith("open"))
+            tally[e.how] += 1
+            print(describe(index, e, spy.robot_links))
+    finally:
+        env.close()
+    print("endings: " + ", ".join(f"{how} {tally[how]}" for how in ENDINGS))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

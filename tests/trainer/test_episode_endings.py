@@ -1,0 +1,124 @@
+"""scripts/episode_endings.py: the contact pairs it names at a force ending (a robot pressing on
+itself, with the self-colliding Fetch), how it reads an episode's ending, and its CLI on a real
+FetchPick-v0 world with the checkpoint of a tiny toy-env Pick run."""
+from __future__ import annotations
+
+import importlib.util
+import re
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from tests.trainer.conftest import make_runner, tiny_cfg
+
+ROOT = Path(__file__).resolve().parents[2]
+_spec = importlib.util.spec_from_file_location("episode_endings", ROOT / "scripts" / "episode_endings.py")
+episode_endings = importlib.util.module_from_spec(_spec)
+sys.modules[_spec.name] = episode_endings  # its dataclasses look their module up
+_spec.loader.exec_module(episode_endings)
+
+EPISODE = re.compile(r"episode (\d+): (success|released|force|wrong_pick|horizon) after (\d+) steps.*")
+
+
+def _fold_until_force(self_collision: bool, limit: float = 200.0, steps: int = 120):
+    """Shoulder lift and elbow at full speed toward the body, with a low force limit: the step the
+    force limit ended the episode (None: it never did) and the spy's pairs."""
+    import tasks.world_envs  # noqa: F401  (registers the env ids)
+
+    env = gym.make("FetchPick-v0", num_envs=1, obs_mode="state", split="train", force_threshold=limit,
+                   self_collision=self_collision)
+    try:
+        world = env.unwrapped
+        spy = episode_endings.ContactSpy(world)
+        env.reset(seed=0)
+        a = np.zeros(10, dtype=np.float32)
+        a[1] = a[3] = 1.0
+        for t in range(steps):
+            _, _, _, _, info = env.step(a)
+            if bool(info["fail_force"][0]):
+                return t, spy.pairs, spy.robot_links
+        return None, spy.pairs, set()
+    finally:
+        env.close()
+
+
+@pytest.mark.slow
+def test_a_robot_pressing_on_itself_is_named_and_counts_only_when_self_colliding():
+    t, pairs, robot = _fold_until_force(self_collision=True)
+    assert t is not None and pairs
+    kn, a, b = pairs[0]
+    assert a in robot and b in robot and kn > 0.2  # the hardest pair: two robot links, over the 200 N limit
+    assert [p[0] for p in pairs] == sorted((p[0] for p in pairs), reverse=True)
+    assert all(p[1] in robot or p[2] in robot for p in pairs)  # only what the force limit reads
+    t, pairs, _ = _fold_until_force(self_collision=False)
+    assert t is None and pairs == []  # the default world: the same folding never meets the limit
+
+
+def test_the_ending_is_read_from_the_finished_episodes_flags():
+    def info(**on):
+        keys = ("episode_success", "episode_released", "episode_force", "episode_wrong_pick")
+        return {k: torch.tensor([k in on]) for k in keys}
+
+    assert episode_endings.ending_of(info()) == "horizon"
+    for how, key in (("success", "episode_success"), ("released", "episode_released"),
+                     ("force", "episode_force"), ("wrong_pick", "episode_wrong_pick")):
+        assert episode_endings.ending_of(info(**{key: True})) == how
+
+
+def test_a_self_contact_is_marked_in_the_episode_line():
+    e = episode_endings.Ending("force", 12, [(40.0, "elbow_flex_link", "torso_lift_link"),
+                                             (31.0, "gripper_link", "scene-0_static_0")])
+    line = episode_endings.describe(3, e, {"elbow_flex_link", "torso_lift_link", "gripper_link"})
+    assert line == ("episode 3: force after 12 steps; hardest contacts elbow_flex_link-torso_lift_link 40.0 kN "
+                    "(self), gripper_link-scene-0_static_0 31.0 kN")
+
+
+@pytest.fixture(scope="module")
+def pick_run(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("pick_run")
+    cfg = tiny_cfg(["experiment=cpu_pick", "scale=smoke", "scale.total_steps=32"])
+    make_runner(cfg, run_dir).run()
+    return run_dir
+
+
+@pytest.mark.slow
+def test_prints_each_episode_and_the_count_of_each_ending(pick_run, capsys):
+    assert episode_endings.main([str(pick_run), "--episodes", "2", "--split", "eval"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith("FetchPick-v0, checkpoint at ") and out[0].endswith(
+        "eval split, sampled actions, force limit none")
+    rows = [EPISODE.fullmatch(line) for line in out if line.startswith("episode")]
+    assert [int(r.group(1)) for r in rows] == [0, 1]
+    counts = dict(re.findall(r"(\w+) (\d+)", out[-1].removeprefix("endings: ")))
+    assert set(counts) == set(episode_endings.ENDINGS) and sum(map(int, counts.values())) == 2
+    for r in rows:
+        assert int(counts[r.group(2)]) >= 1
+
+
+@pytest.mark.parametrize("argv,problem", [(["--split", "val"], "--split must be train or eval"),
+                                          (["--episodes", "0"], "--episodes must be >= 1"),
+                                          (["--force_limit", "-1"], "--force_limit must be > 0 newtons")])
+def test_bad_options_are_refused_by_name(argv, problem, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        episode_endings.main([str(tmp_path / "no_run"), *argv])
+    assert exc.value.code == 2 and problem in capsys.readouterr().err
+
+
+def test_a_missing_checkpoint_is_one_line(tmp_path, capsys):
+    assert episode_endings.main([str(tmp_path / "no_run")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("checkpoint error:") and err.count("\n") == 1
+
+
+@pytest.mark.slow
+def test_a_policy_export_without_optimizer_state_runs(pick_run, tmp_path, capsys):
+    from auxdistill.checkpoint import main as export
+
+    export([str(pick_run), str(tmp_path / "policy.pt")])
+    capsys.readouterr()
+    assert episode_endings.main([str(tmp_path / "policy.pt"), "--episodes", "1", "--split", "eval"]) == 0
+    assert capsys.readouterr().out.splitlines()[-1].startswith("endings: ")
