@@ -79,32 +79,21 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     import gymnasium as gym
 
     import tasks.world_envs  # noqa: F401  (registers the env ids)
-    from auxdistill.checkpoint import POLICY_KEYS, CheckpointError, load_checkpoint, resolve_checkpoint
-    from auxdistill.cli import parse_command_or_exit, usage_error
+    from auxdistill.cli import parse_command_or_exit
     from auxdistill.envs.factory import world_kwargs
-    from auxdistill.evaluate import policy_from_checkpoint, train_config_of
+    from auxdistill.evaluate import policy_from_checkpoint
+    from scripts.policy_diagnostics import check_run_options, load_state_checkpoint
     from tasks.observations import obs_shapes
     from tasks.world import GRASP_DIST
 
     args = parse_command_or_exit(ApproachOptions, argv, __doc__, PROG, positional=("checkpoint",))
     if args is None:  # --help
         return 0
-
-    def fail(problem):
-        sys.exit(usage_error(PROG, problem))
-
-    if args.split not in ("train", "eval"):
-        fail(f"--split must be train or eval, got {args.split!r}")
-    if args.episodes < 1:
-        fail(f"--episodes must be >= 1, got {args.episodes}")
-    try:
-        ck = load_checkpoint(resolve_checkpoint(args.checkpoint), required=POLICY_KEYS)  # a policy export will do
-    except CheckpointError as exc:
-        print(f"checkpoint error: {exc}", file=sys.stderr)
+    check_run_options(PROG, args.split, args.episodes)
+    loaded = load_state_checkpoint(PROG, args.checkpoint)
+    if loaded is None:
         return 2
-    cfg = train_config_of(ck)
-    if cfg.obs.mode != "state":
-        fail(f"the checkpoint was trained on obs.mode={cfg.obs.mode!r}; this script runs state only")
+    ck, cfg = loaded
     K = cfg.task.max_tasks
     env = gym.make(cfg.task.env_id, num_tasks_max=K, onehot_index=ck["eval_onehot"], split=args.split,
                    target_frame=cfg.obs.target_frame, **world_kwargs(cfg.world))  # the world it was trained in

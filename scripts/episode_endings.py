@@ -124,35 +124,24 @@ class EndingsOptions:
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Bad options exit with status 2 through SystemExit; a missing checkpoint returns 2."""
-    from auxdistill.checkpoint import POLICY_KEYS, CheckpointError, load_checkpoint, resolve_checkpoint
-    from auxdistill.cli import parse_command_or_exit, usage_error
+    from auxdistill.cli import parse_command_or_exit
     from auxdistill.envs.factory import world_kwargs
     from auxdistill.envs.prev_action import PrevActionObs
-    from auxdistill.evaluate import policy_from_checkpoint, train_config_of
+    from auxdistill.evaluate import policy_from_checkpoint
+    from scripts.policy_diagnostics import check_run_options, load_state_checkpoint, usage_exit
     from tasks.multitask.envspec import env_make_kwargs, import_registrations
     from tasks.multitask.vector import VectorTaskEnv
 
     args = parse_command_or_exit(EndingsOptions, argv, __doc__, PROG, positional=("checkpoint",))
     if args is None:  # --help
         return 0
-
-    def fail(problem):
-        sys.exit(usage_error(PROG, problem))
-
-    if args.split not in ("train", "eval"):
-        fail(f"--split must be train or eval, got {args.split!r}")
-    if args.episodes < 1:
-        fail(f"--episodes must be >= 1, got {args.episodes}")
+    check_run_options(PROG, args.split, args.episodes)
     if args.force_limit is not None and args.force_limit <= 0:
-        fail(f"--force_limit must be > 0 newtons, got {args.force_limit}")
-    try:
-        ck = load_checkpoint(resolve_checkpoint(args.checkpoint), required=POLICY_KEYS)  # a policy export will do
-    except CheckpointError as exc:
-        print(f"checkpoint error: {exc}", file=sys.stderr)
+        usage_exit(PROG, f"--force_limit must be > 0 newtons, got {args.force_limit}")
+    loaded = load_state_checkpoint(PROG, args.checkpoint)
+    if loaded is None:
         return 2
-    cfg = train_config_of(ck)
-    if cfg.obs.mode != "state":
-        fail(f"the checkpoint was trained on obs.mode={cfg.obs.mode!r}; this script runs state only")
+    ck, cfg = loaded
     import_registrations()
     env_id = cfg.task.env_id
     force = "auto" if args.force_limit is None else float(args.force_limit)

@@ -2,7 +2,6 @@
 auxdistill.cli.parse_options, --help that lists them and exits 0, bad input as one line and exit 2."""
 from __future__ import annotations
 
-import importlib.util
 import subprocess
 import sys
 from dataclasses import dataclass, fields
@@ -16,16 +15,13 @@ from auxdistill import checkpoint, evaluate, m3, oracle
 from auxdistill.cli import UsageError, parse_command, parse_options
 from auxdistill.tables import cli as tables_cli
 from auxdistill.tables import curves
+from tests.script_modules import load_script
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def _script(name):
-    spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module  # its dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
+    return load_script(name)
 
 
 @dataclass

@@ -1,13 +1,11 @@
 """scripts/build_device_bundle.py's pruning, on a fake unpacked bundle (the download is not run)."""
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
-spec = importlib.util.spec_from_file_location("build_device_bundle", ROOT / "scripts" / "build_device_bundle.py")
-bundle = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(bundle)
+from tests.script_modules import load_script
+
+bundle = load_script("build_device_bundle")
 
 
 def _touch(root: Path, rel: str, text: str = "x") -> None:

@@ -42,15 +42,9 @@ GOLDEN = {"tucked": {
     "FetchPickFromFridge-v0": "1b95a990e2b0240101d2e267f2cc1cca71f21f3baa0706f9a0bbe8630639c855",
     "FetchPlace-v0": "b7a75ef5b90b1bb20bd011c0f63627d1d80f3ec345bb4dde1add75d18a449904",
     "FetchRearrange-v0": "ae8db1d984430717e912404330bf885525e5a1ab65475aba2445a5dc7aad8893",
-}, "default": {  # the same as "forward": its 30 random steps never press one robot link on another
-    "FetchCoordinatePick-v0": "83af98277338dffa7c110fa9409cf21672ed0e793befb40824e43399a2b7db3a",
-    "FetchOpenCabinet-v0": "67672f0e8abc86253f72f3cf0ffa7868b318467821811dc0b8c0e47c5da76788",
-    "FetchOpenFridge-v0": "42c19a59068f0c303265653af5b49168d6900bc4462de87a94ce553fe10ee3b1",
-    "FetchPick-v0": "7a99d11c077d3509510b055ae3e2caff72d07b42d91f87d5c5aa649c8ae45e43",
-    "FetchPickFromFridge-v0": "1b95a990e2b0240101d2e267f2cc1cca71f21f3baa0706f9a0bbe8630639c855",
-    "FetchPlace-v0": "b7a75ef5b90b1bb20bd011c0f63627d1d80f3ec345bb4dde1add75d18a449904",
-    "FetchRearrange-v0": "ae8db1d984430717e912404330bf885525e5a1ab65475aba2445a5dc7aad8893",
 }}
+# The default world's 30 random steps never press one robot link on another: its hashes are forward's.
+GOLDEN["default"] = dict(GOLDEN["forward"])
 
 ORACLE_STEPS = 400
 ORACLE_GOLDEN = {"tucked": {

@@ -1,19 +1,14 @@
 """scripts/activation_memory.py: the per-image activation memory it reports, and its CLI."""
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import torch
 
 from auxdistill.config.schema import PolicyConfig
 from auxdistill.model import ActorCritic
 from tasks.observations import obs_shapes
+from tests.script_modules import load_script
 
-ROOT = Path(__file__).resolve().parents[2]
-spec = importlib.util.spec_from_file_location("activation_memory", ROOT / "scripts" / "activation_memory.py")
-activation_memory = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(activation_memory)
+activation_memory = load_script("activation_memory")
 
 
 def test_conv_activations_grow_with_the_pixels():

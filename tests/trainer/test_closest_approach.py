@@ -2,11 +2,8 @@
 Pick run (the toy twin has the world's state layout, so its policy runs on the world)."""
 from __future__ import annotations
 
-import importlib.util
 import re
 import statistics
-import sys
-from pathlib import Path
 
 import gymnasium as gym
 import pytest
@@ -15,13 +12,10 @@ import torch
 from auxdistill.checkpoint import load_checkpoint, save_checkpoint
 from auxdistill.envs.factory import world_kwargs
 from auxdistill.evaluate import train_config_of
+from tests.script_modules import load_script
 from tests.trainer.conftest import make_runner, tiny_cfg
 
-ROOT = Path(__file__).resolve().parents[2]
-_spec = importlib.util.spec_from_file_location("closest_approach", ROOT / "scripts" / "closest_approach.py")
-closest_approach = importlib.util.module_from_spec(_spec)
-sys.modules[_spec.name] = closest_approach  # its dataclass looks its module up
-_spec.loader.exec_module(closest_approach)
+closest_approach = load_script("closest_approach")
 
 EPISODE = re.compile(r"episode (\d+): start ([\d.]+) m, closest ([\d.]+) m, picked (True|False), (\d+) steps")
 

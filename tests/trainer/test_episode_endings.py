@@ -3,23 +3,17 @@ itself, with the self-colliding Fetch), how it reads an episode's ending, and it
 FetchPick-v0 world with the checkpoint of a tiny toy-env Pick run."""
 from __future__ import annotations
 
-import importlib.util
 import re
-import sys
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 import pytest
 import torch
 
+from tests.script_modules import load_script
 from tests.trainer.conftest import make_runner, tiny_cfg
 
-ROOT = Path(__file__).resolve().parents[2]
-_spec = importlib.util.spec_from_file_location("episode_endings", ROOT / "scripts" / "episode_endings.py")
-episode_endings = importlib.util.module_from_spec(_spec)
-sys.modules[_spec.name] = episode_endings  # its dataclasses look their module up
-_spec.loader.exec_module(episode_endings)
+episode_endings = load_script("episode_endings")
 
 EPISODE = re.compile(r"episode (\d+): (success|released|force|wrong_pick|horizon) after (\d+) steps.*")
 
