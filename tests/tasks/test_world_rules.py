@@ -362,4 +362,9 @@ def test_the_configs_world_keys_mirror_the_worlds_own():
     assert (cfg.arm_step, cfg.release_rule, cfg.open_reward, cfg.rest_pose, cfg.self_collision) == tuple(
         defaults[k].default for k in ("arm_step", "release_rule", "open_reward", "rest_pose", "self_collision"))
     assert schema.ObsConfig().target_frame == defaults["target_frame"].default
+    from tasks.kinematic.env import KinematicHomeEnv
+
+    twin = inspect.signature(KinematicHomeEnv.__init__).parameters  # the twin takes the same rules
+    for k in ("arm_step", "release_rule", "open_reward", "rest_pose", "self_collision", "target_frame"):
+        assert twin[k].default == defaults[k].default, k
     assert schema.LEGACY_WORLD.arm_step == MAX_ARM_STEP  # the old world's step is the controller's range
