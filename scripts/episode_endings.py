@@ -11,8 +11,9 @@ episode's noise seeded by its index) unless --deterministic. The force limit is 
 split (30 kN on train, as in training; none on eval) unless --force_limit gives one in newtons.
 Prints per episode how it ended (success, released, force, wrong_pick or horizon) and its length;
 for a force ending, the contact pairs on a robot link that pressed hardest on its last step (body,
-body, kN) and whether both bodies are robot links; for an Open task, over the steps after the receptacle opened,
-how many held the handle and how many had the grip on. Then the count of each ending.
+body, kN) and whether both bodies are robot links; for an Open task, over the steps that left the receptacle open,
+how many left the handle held, how many had the grip on, and the ee's closest approach to rest
+(success needs 0.15 m). Then the count of each ending.
 """
 from __future__ import annotations
 
@@ -32,29 +33,38 @@ ENDINGS = ("success", "released", "force", "wrong_pick", "horizon")
 TOP_PAIRS = 3
 
 
-class ContactSpy:
-    """Wraps a physx world's force read: on a step whose largest robot-link force passes the
-    world's force limit, keeps that step's contact pairs that touch a robot link (what the limit
-    reads), hardest first, as (kN, body, body)."""
+class StepSpy:
+    """Wraps a physx world's per-step progress update, which runs after the physics step and
+    before any reset, to read the state each action led to: whether the receptacle is open, a
+    handle held, and the ee's distance from rest; and, on a step whose largest robot-link force
+    passes the world's force limit, that step's contact pairs that touch a robot link (what the
+    limit reads), hardest first, as (kN, body, body)."""
 
     def __init__(self, world):
-        self.world, self.read = world, world._contact_force_max
+        self.world, self.update = world, world._update_progress
         self.robot_links = {link.name for link in world.agent.robot.links}
         self.pairs: List[Tuple[float, str, str]] = []
-        world._contact_force_max = self
+        self.open = self.holding_handle = False
+        self.rest_distance = float("inf")
+        world._update_progress = self
 
-    def __call__(self) -> torch.Tensor:
-        force = self.read()
-        limit = self.world.force_threshold
-        if limit is not None and float(force[0]) > limit:
+    def __call__(self):
+        from tasks.world.progress import DISTANCE_FNS
+
+        out = self.update()
+        w = self.world
+        self.open = bool(w.receptacle_open()[0])
+        self.holding_handle = bool((w.holding_drawer | w.holding_fridge)[0])
+        self.rest_distance = float(DISTANCE_FNS["ee_rest"](w)[0])
+        if w.force_threshold is not None and float(w.max_force[0]) > w.force_threshold:
             pairs = []
-            for c in self.world.scene.get_contacts():
+            for c in w.scene.get_contacts():
                 a, b = c.bodies[0].entity.name, c.bodies[1].entity.name
                 if a in self.robot_links or b in self.robot_links:
                     impulse = sum(float(np.linalg.norm(p.impulse)) for p in c.points)
-                    pairs.append((impulse * self.world.sim_freq / 1e3, a, b))
+                    pairs.append((impulse * w.sim_freq / 1e3, a, b))
             self.pairs = sorted(pairs, reverse=True)
-        return force
+        return out
 
 
 @dataclass
@@ -62,9 +72,10 @@ class Ending:
     how: str  # one of ENDINGS
     steps: int
     pairs: List[Tuple[float, str, str]]  # a force ending's hardest contact pairs on its last step
-    open_steps: int = 0  # steps after the receptacle opened (Open tasks)
-    held_handle: int = 0  # of those, steps holding the handle
-    grip_on: int = 0  # of those, steps with the grip action > 0
+    open_steps: int = 0  # steps that left the receptacle open (Open tasks)
+    held_handle: int = 0  # of those, steps that left the handle held
+    grip_on: int = 0  # of those, steps whose grip action was > 0
+    closest_rest: float = float("inf")  # of those, the ee's smallest distance from rest (m)
 
 
 def ending_of(info: dict) -> str:
@@ -75,7 +86,7 @@ def ending_of(info: dict) -> str:
     return "horizon"
 
 
-def run_episode(model, env, world, spy: ContactSpy, index: int, deterministic: bool, opens: bool) -> Ending:
+def run_episode(model, env, world, spy: StepSpy, index: int, deterministic: bool, opens: bool) -> Ending:
     """One episode of the env's list; opens: count the grip after opening (an Open task)."""
     from auxdistill.evaluate import EVAL_NOISE_SEED, EpisodeNoise
 
@@ -85,21 +96,24 @@ def run_episode(model, env, world, spy: ContactSpy, index: int, deterministic: b
     noise = None
     spy.pairs = []
     open_steps = held = grip_on = 0
+    closest_rest = float("inf")
     for t in range(1, 100_000):
         with torch.no_grad():
             action, hidden = model.act(obs, hidden, starts, info)
             if not deterministic:
                 noise = noise or EpisodeNoise(EVAL_NOISE_SEED, [index], action.shape[-1])
                 action = action + model.action_std() * noise.sample()
-        if opens and bool(world.receptacle_open()[0]):
-            open_steps += 1
-            held += bool((world.holding_drawer | world.holding_fridge)[0])
-            grip_on += bool(action[0, -1] > 0)
         obs, _, term, trunc, info = env.step(action.clamp(-1.0, 1.0))
         starts = term | trunc
+        if opens and spy.open:
+            open_steps += 1
+            held += spy.holding_handle
+            grip_on += bool(action[0, -1] > 0)
+            closest_rest = min(closest_rest, spy.rest_distance)
         if bool(info["episode_done"][0]):
             how = ending_of(info)
-            return Ending(how, t, spy.pairs[:TOP_PAIRS] if how == "force" else [], open_steps, held, grip_on)
+            return Ending(how, t, spy.pairs[:TOP_PAIRS] if how == "force" else [], open_steps, held, grip_on,
+                          closest_rest)
     raise RuntimeError(f"episode {index} did not end")
 
 
@@ -109,7 +123,8 @@ def describe(index: int, e: Ending, robot_links: set) -> str:
         line += "; hardest contacts " + ", ".join(
             f"{a}-{b} {kn:.1f} kN{' (self)' if a in robot_links and b in robot_links else ''}" for kn, a, b in e.pairs)
     if e.open_steps:
-        line += f"; after opening: handle held {e.held_handle} of {e.open_steps} steps, grip on {e.grip_on}"
+        line += (f"; after opening: handle held {e.held_handle} of {e.open_steps} steps, grip on {e.grip_on}, "
+                 f"closest to rest {e.closest_rest:.2f} m")
     return line
 
 
@@ -154,7 +169,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         if cfg.obs.prev_action:
             env = PrevActionObs(env)
         model = policy_from_checkpoint(ck, cfg, env.obs_shapes, "cpu")
-        spy = ContactSpy(world)
+        spy = StepSpy(world)
         limit = "none" if world.force_threshold is None else f"{world.force_threshold / 1e3:g} kN"
         print(f"{env_id}, checkpoint at {ck['env_steps']:,} env steps, {args.split} split, "
               f"{'deterministic' if args.deterministic else 'sampled'} actions, force limit {limit}")

@@ -27,7 +27,7 @@ def _fold_until_force(self_collision: bool, limit: float = 200.0, steps: int = 1
                    self_collision=self_collision)
     try:
         world = env.unwrapped
-        spy = episode_endings.ContactSpy(world)
+        spy = episode_endings.StepSpy(world)
         env.reset(seed=0)
         a = np.zeros(10, dtype=np.float32)
         a[1] = a[3] = 1.0
@@ -61,6 +61,13 @@ def test_the_ending_is_read_from_the_finished_episodes_flags():
     for how, key in (("success", "episode_success"), ("released", "episode_released"),
                      ("force", "episode_force"), ("wrong_pick", "episode_wrong_pick")):
         assert episode_endings.ending_of(info(**{key: True})) == how
+
+
+def test_an_open_tasks_grip_after_opening_is_in_the_episode_line():
+    e = episode_endings.Ending("horizon", 600, [], open_steps=40, held_handle=5, grip_on=38, closest_rest=0.214)
+    assert episode_endings.describe(0, e, set()) == (
+        "episode 0: horizon after 600 steps; after opening: handle held 5 of 40 steps, grip on 38, "
+        "closest to rest 0.21 m")
 
 
 def test_a_self_contact_is_marked_in_the_episode_line():
@@ -116,3 +123,44 @@ def test_a_policy_export_without_optimizer_state_runs(pick_run, tmp_path, capsys
     capsys.readouterr()
     assert episode_endings.main([str(tmp_path / "policy.pt"), "--episodes", "1", "--split", "eval"]) == 0
     assert capsys.readouterr().out.splitlines()[-1].startswith("endings: ")
+
+
+class _OraclePolicy:
+    """The scripted oracle behind the policy interface run_episode plays (deterministic)."""
+
+    def __init__(self, env):
+        self.env, self.oracle = env, None
+
+    def initial_hidden(self, batch, device=None):
+        self.oracle = None  # built on the first act, after the episode's reset
+        return None
+
+    def act(self, obs, hidden, starts, info):
+        from tasks.scripted import make_oracle
+
+        self.oracle = self.oracle or make_oracle(self.env)
+        return torch.as_tensor(self.oracle.act(), dtype=torch.float32).reshape(1, -1), None
+
+    def action_std(self):
+        return torch.zeros(10)
+
+
+@pytest.mark.slow
+def test_the_oracles_open_cabinet_episode_lets_go_of_the_handle_and_reaches_rest():
+    from tasks.multitask.envspec import env_make_kwargs, import_registrations
+    from tasks.multitask.vector import VectorTaskEnv
+
+    import_registrations()
+    env_id = "FetchOpenCabinet-v0"
+    kw = env_make_kwargs(env_id, 1, "physx_cpu", "state", 64, "eval", "all", [], None, "base", {}, [], {})
+    env = VectorTaskEnv([env_id], 1, [0], 8, {env_id: kw}, seed=0)
+    try:
+        world = env.env.unwrapped
+        e = episode_endings.run_episode(_OraclePolicy(env.env), env, world, episode_endings.StepSpy(world), 0,
+                                        deterministic=True, opens=True)
+    finally:
+        env.close()
+    assert e.how == "success" and e.pairs == []
+    assert 0 < e.open_steps < e.steps
+    assert 0 < e.held_handle < e.open_steps and e.grip_on <= e.open_steps  # it lets go before the end
+    assert e.closest_rest < 0.15  # the success tolerance
