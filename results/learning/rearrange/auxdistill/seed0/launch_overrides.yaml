@@ -1,0 +1,2 @@
+- experiment=cpu_rearrange
+- seed=0

@@ -1,0 +1,3 @@
+- experiment=cpu_rearrange
+- method=no_distill
+- seed=0
