@@ -5,9 +5,9 @@ succeed 0% of the time: it separates "never finds the object" from "arrives but 
         [--sampled] [--seed 1000]
 
 Runs the checkpoint's main task in the world it was trained in (its world rules; state
-observations, one env, deterministic actions unless --sampled) and prints, per episode, the ee-object distance at the start, the closest it got, and
-whether the object was picked; then the median closest approach, beside the grasp radius
-(tasks.world.GRASP_DIST).
+observations, one env, deterministic actions unless --sampled) and prints, per episode, the
+ee-object distance at the start, the closest it got, and whether the object was picked; then the
+median closest approach, beside the grasp radius (tasks.world.GRASP_DIST).
 """
 from __future__ import annotations
 

@@ -20,10 +20,6 @@ from tests.script_modules import load_script
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _script(name):
-    return load_script(name)
-
-
 @dataclass
 class Options:
     runs: List[str] = MISSING
@@ -103,10 +99,10 @@ def _commands():
         "auxdistill.m3": (m3.main, m3.M3Config),
         "auxdistill.checkpoint": (checkpoint.main, checkpoint.ExportOptions),
         "auxdistill.tables.curves": (curves.main, curves.CurvesOptions),
-        "closest_approach": lambda: ((m := _script("closest_approach")).main, m.ApproachOptions),
-        "episode_endings": lambda: ((m := _script("episode_endings")).main, m.EndingsOptions),
-        "bench_tables": lambda: ((m := _script("bench_tables")).main, m.BenchOptions),
-        "twin_speed": lambda: ((m := _script("twin_speed")).main, m.SpeedOptions),
+        "closest_approach": lambda: ((m := load_script("closest_approach")).main, m.ApproachOptions),
+        "episode_endings": lambda: ((m := load_script("episode_endings")).main, m.EndingsOptions),
+        "bench_tables": lambda: ((m := load_script("bench_tables")).main, m.BenchOptions),
+        "twin_speed": lambda: ((m := load_script("twin_speed")).main, m.SpeedOptions),
     }
 
 
