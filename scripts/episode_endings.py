@@ -9,11 +9,12 @@ Runs the checkpoint's main task in the physx world it was trained in (its world 
 the split's first episodes, with sampled actions as the evaluation protocol draws them (each
 episode's noise seeded by its index) unless --deterministic. The force limit is the world's for the
 split (30 kN on train, as in training; none on eval) unless --force_limit gives one in newtons.
-Prints per episode how it ended (success, released, force, wrong_pick or horizon) and its length;
-for a force ending, the contact pairs on a robot link that pressed hardest on its last step (body,
-body, kN) and whether both bodies are robot links; for an Open task, over the steps that left the receptacle open,
-how many left the handle held, how many had the grip on, and the ee's closest approach to rest
-(success needs 0.15 m). Then the count of each ending.
+Prints per episode how it ended (success, released, force, wrong_pick, failed: another failure of
+its task, such as a stage's step cap, or horizon) and its length; for a force ending, the contact
+pairs on a robot link that pressed hardest on its last step (body, body, kN) and whether both bodies
+are robot links; for an Open task, over the steps that left the receptacle open, how many left the
+handle held, how many had the grip on, and the ee's closest approach to rest (success needs
+0.15 m). Then the count of each ending.
 """
 from __future__ import annotations
 
@@ -29,7 +30,8 @@ from omegaconf import MISSING
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 PROG = "scripts/episode_endings.py"
-ENDINGS = ("success", "released", "force", "wrong_pick", "horizon")
+# "failed": the task's own failure with no named cause (the main task's stage step caps)
+ENDINGS = ("success", "released", "force", "wrong_pick", "failed", "horizon")
 TOP_PAIRS = 3
 
 
@@ -80,7 +82,7 @@ class Ending:
 
 def ending_of(info: dict) -> str:
     for how, key in (("success", "episode_success"), ("released", "episode_released"),
-                     ("force", "episode_force"), ("wrong_pick", "episode_wrong_pick")):
+                     ("force", "episode_force"), ("wrong_pick", "episode_wrong_pick"), ("failed", "episode_failed")):
         if bool(info[key][0]):
             return how
     return "horizon"

@@ -15,7 +15,7 @@ from tests.trainer.conftest import make_runner, tiny_cfg
 
 episode_endings = load_script("episode_endings")
 
-EPISODE = re.compile(r"episode (\d+): (success|released|force|wrong_pick|horizon) after (\d+) steps.*")
+EPISODE = re.compile(r"episode (\d+): (success|released|force|wrong_pick|failed|horizon) after (\d+) steps.*")
 
 
 def _fold_until_force(self_collision: bool, limit: float = 200.0, steps: int = 120):
@@ -54,13 +54,15 @@ def test_a_robot_pressing_on_itself_is_named_and_counts_only_when_self_colliding
 
 def test_the_ending_is_read_from_the_finished_episodes_flags():
     def info(**on):
-        keys = ("episode_success", "episode_released", "episode_force", "episode_wrong_pick")
+        keys = ("episode_success", "episode_released", "episode_force", "episode_wrong_pick", "episode_failed")
         return {k: torch.tensor([k in on]) for k in keys}
 
     assert episode_endings.ending_of(info()) == "horizon"
     for how, key in (("success", "episode_success"), ("released", "episode_released"),
-                     ("force", "episode_force"), ("wrong_pick", "episode_wrong_pick")):
+                     ("force", "episode_force"), ("wrong_pick", "episode_wrong_pick"), ("failed", "episode_failed")):
         assert episode_endings.ending_of(info(**{key: True})) == how
+    # a named cause wins over the failure it is part of; a failure with none is not the horizon
+    assert episode_endings.ending_of(info(episode_failed=True, episode_force=True)) == "force"
 
 
 def test_an_open_tasks_grip_after_opening_is_in_the_episode_line():
