@@ -12,9 +12,11 @@ split (30 kN on train, as in training; none on eval) unless --force_limit gives 
 Prints per episode how it ended (success, released, force, wrong_pick, failed: another failure of
 its task, such as a stage's step cap, or horizon) and its length; for a force ending, the contact
 pairs on a robot link that pressed hardest on its last step (body, body, kN) and whether both bodies
-are robot links; for an Open task, over the steps that left the receptacle open, how many left the
-handle held, how many had the grip on, and the ee's closest approach to rest (success needs
-0.15 m). Then the count of each ending.
+are robot links. For an Open task, over the steps before the receptacle first opened: the ee's
+closest approach to the handle, how many steps left the handle held, and the joint's largest
+fraction of the open threshold (1.22 rad for the fridge door, 0.45 m for the drawer; closed is 0); over the steps
+that left it open: how many left the handle held, how many had the grip on, and the ee's closest
+approach to rest (success needs 0.15 m). Then the count of each ending.
 """
 from __future__ import annotations
 
@@ -38,7 +40,8 @@ TOP_PAIRS = 3
 class StepSpy:
     """Wraps a physx world's per-step progress update, which runs after the physics step and
     before any reset, to read the state each action led to: whether the receptacle is open, a
-    handle held, and the ee's distance from rest; and, on a step whose largest robot-link force
+    handle held, the ee's distance from rest and from the handle, the joint's fraction of its
+    open threshold (0 closed, 1 open); and, on a step whose largest robot-link force
     passes the world's force limit, that step's contact pairs that touch a robot link (what the
     limit reads), hardest first, as (kN, body, body)."""
 
@@ -47,17 +50,22 @@ class StepSpy:
         self.robot_links = {link.name for link in world.agent.robot.links}
         self.pairs: List[Tuple[float, str, str]] = []
         self.open = self.holding_handle = False
-        self.rest_distance = float("inf")
+        self.rest_distance = self.handle_distance = float("inf")
+        self.open_fraction = 0.0
         world._update_progress = self
 
     def __call__(self):
         from tasks.world.progress import DISTANCE_FNS
+        from tasks.world.state import DRAWER_OPEN_THRESHOLD, FRIDGE, FRIDGE_OPEN_THRESHOLD
 
         out = self.update()
         w = self.world
         self.open = bool(w.receptacle_open()[0])
         self.holding_handle = bool((w.holding_drawer | w.holding_fridge)[0])
         self.rest_distance = float(DISTANCE_FNS["ee_rest"](w)[0])
+        self.handle_distance = float(DISTANCE_FNS["ee_handle"](w)[0])
+        threshold = FRIDGE_OPEN_THRESHOLD if int(w.receptacle[0]) == FRIDGE else DRAWER_OPEN_THRESHOLD
+        self.open_fraction = 1.0 - float(DISTANCE_FNS["joint_open"](w)[0]) / threshold
         if w.force_threshold is not None and float(w.max_force[0]) > w.force_threshold:
             pairs = []
             for c in w.scene.get_contacts():
@@ -78,6 +86,10 @@ class Ending:
     held_handle: int = 0  # of those, steps that left the handle held
     grip_on: int = 0  # of those, steps whose grip action was > 0
     closest_rest: float = float("inf")  # of those, the ee's smallest distance from rest (m)
+    closed_steps: int = 0  # steps before the receptacle first opened (Open tasks)
+    closed_held_handle: int = 0  # of those, steps that left the handle held
+    closest_handle: float = float("inf")  # of those, the ee's smallest distance from the handle (m)
+    opening_progress: float = 0.0  # of those, the joint's largest fraction of the open threshold
 
 
 def ending_of(info: dict) -> str:
@@ -86,6 +98,23 @@ def ending_of(info: dict) -> str:
         if bool(info[key][0]):
             return how
     return "horizon"
+
+
+class ClosedPhase:
+    """An Open task's steps before the receptacle first opened: their count, how many left the
+    handle held, the ee's closest approach to the handle, and the joint's largest fraction of the
+    open threshold."""
+
+    def __init__(self):
+        self.steps = self.held_handle = 0
+        self.closest_handle = float("inf")
+        self.progress = 0.0
+
+    def add(self, spy: StepSpy):
+        self.steps += 1
+        self.held_handle += spy.holding_handle
+        self.closest_handle = min(self.closest_handle, spy.handle_distance)
+        self.progress = max(self.progress, spy.open_fraction)
 
 
 def run_episode(model, env, world, spy: StepSpy, index: int, deterministic: bool, opens: bool) -> Ending:
@@ -99,6 +128,7 @@ def run_episode(model, env, world, spy: StepSpy, index: int, deterministic: bool
     spy.pairs = []
     open_steps = held = grip_on = 0
     closest_rest = float("inf")
+    closed = ClosedPhase()
     for t in range(1, 100_000):
         with torch.no_grad():
             action, hidden = model.act(obs, hidden, starts, info)
@@ -107,6 +137,8 @@ def run_episode(model, env, world, spy: StepSpy, index: int, deterministic: bool
                 action = action + model.action_std() * noise.sample()
         obs, _, term, trunc, info = env.step(action.clamp(-1.0, 1.0))
         starts = term | trunc
+        if opens and not open_steps and not spy.open:
+            closed.add(spy)
         if opens and spy.open:
             open_steps += 1
             held += spy.holding_handle
@@ -115,7 +147,7 @@ def run_episode(model, env, world, spy: StepSpy, index: int, deterministic: bool
         if bool(info["episode_done"][0]):
             how = ending_of(info)
             return Ending(how, t, spy.pairs[:TOP_PAIRS] if how == "force" else [], open_steps, held, grip_on,
-                          closest_rest)
+                          closest_rest, closed.steps, closed.held_handle, closed.closest_handle, closed.progress)
     raise RuntimeError(f"episode {index} did not end")
 
 
@@ -124,6 +156,9 @@ def describe(index: int, e: Ending, robot_links: set) -> str:
     if e.pairs:
         line += "; hardest contacts " + ", ".join(
             f"{a}-{b} {kn:.1f} kN{' (self)' if a in robot_links and b in robot_links else ''}" for kn, a, b in e.pairs)
+    if e.closed_steps:
+        line += (f"; before opening: closest to the handle {e.closest_handle:.2f} m, handle held "
+                 f"{e.closed_held_handle} of {e.closed_steps} steps, joint at most {e.opening_progress:.0%} of the open threshold")
     if e.open_steps:
         line += (f"; after opening: handle held {e.held_handle} of {e.open_steps} steps, grip on {e.grip_on}, "
                  f"closest to rest {e.closest_rest:.2f} m")

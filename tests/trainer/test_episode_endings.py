@@ -52,6 +52,29 @@ def test_a_robot_pressing_on_itself_is_named_and_counts_only_when_self_colliding
     assert t is None and pairs == []  # the default world: the same folding never meets the limit
 
 
+@pytest.mark.slow
+def test_the_spy_sees_the_oracle_grasp_the_handle_and_pull_the_door_past_the_threshold():
+    import tasks.world_envs  # noqa: F401  (registers the env ids)
+    from tasks.scripted.rearrange import run_episode
+
+    env = gym.make("FetchOpenFridge-v0", num_envs=1, obs_mode="state", split="train")
+    try:
+        spy = episode_endings.StepSpy(env.unwrapped)
+        phase, fractions = episode_endings.ClosedPhase(), []
+
+        def on_step(*_):
+            fractions.append(spy.open_fraction)
+            if not spy.open:
+                phase.add(spy)
+        assert run_episode(env, seed=0, on_step=on_step)["success"]
+    finally:
+        env.close()
+    assert fractions[0] == pytest.approx(0.0, abs=0.01)  # the door starts closed
+    assert fractions[-1] >= 1.0 and spy.open  # and ends past the 1.22 rad threshold
+    assert phase.held_handle > 20 and phase.closest_handle < 0.15  # pulled it open by the handle
+    assert 0.5 < phase.progress < 1.0
+
+
 def test_the_ending_is_read_from_the_finished_episodes_flags():
     def info(**on):
         keys = ("episode_success", "episode_released", "episode_force", "episode_wrong_pick", "episode_failed")
@@ -70,6 +93,25 @@ def test_an_open_tasks_grip_after_opening_is_in_the_episode_line():
     assert episode_endings.describe(0, e, set()) == (
         "episode 0: horizon after 600 steps; after opening: handle held 5 of 40 steps, grip on 38, "
         "closest to rest 0.21 m")
+
+
+def test_an_open_tasks_approach_before_opening_is_in_the_episode_line():
+    e = episode_endings.Ending("horizon", 600, [], closed_steps=600, closed_held_handle=18, closest_handle=0.094,
+                               opening_progress=0.48)
+    assert episode_endings.describe(4, e, set()) == (
+        "episode 4: horizon after 600 steps; before opening: closest to the handle 0.09 m, handle held 18 of 600 "
+        "steps, joint at most 48% of the open threshold")
+
+
+def test_the_closed_phase_keeps_the_closest_approach_the_held_steps_and_the_furthest_opening():
+    class Spy:  # what StepSpy reads off the world after each step
+        def __init__(self, holding_handle, handle_distance, open_fraction):
+            self.holding_handle, self.handle_distance, self.open_fraction = holding_handle, handle_distance, open_fraction
+
+    phase = episode_endings.ClosedPhase()
+    for step in (Spy(False, 0.9, 0.0), Spy(True, 0.05, 0.2), Spy(True, 0.08, 0.6), Spy(False, 0.3, 0.55)):
+        phase.add(step)
+    assert (phase.steps, phase.held_handle, phase.closest_handle, phase.progress) == (4, 2, 0.05, 0.6)
 
 
 def test_a_self_contact_is_marked_in_the_episode_line():
