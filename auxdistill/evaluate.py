@@ -256,6 +256,8 @@ def train_config_of(ckpt: dict) -> TrainConfig:
         saved.world.rest_pose = LEGACY_WORLD.rest_pose
     if "self_collision" not in saved.world:  # trained before it was a rule: ManiSkill's self-colliding Fetch
         saved.world.self_collision = LEGACY_WORLD.self_collision
+    if "open_grasp_rule" not in saved.world:  # trained before it was a rule: any wrong grasp ended an Open task
+        saved.world.open_grasp_rule = LEGACY_WORLD.open_grasp_rule
     return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(TrainConfig), saved))
 
 

@@ -64,7 +64,8 @@ DEFAULT_TARGET_FRAME = "base"
 RELEASE_RULES = ("habitat", "free")
 # The Open tasks' reward: "reference" adds, as the setup the paper's numbers came from, 10 x the
 # per-step decrease of |joint - open threshold| until the receptacle has been opened and ends an
-# episode on a wrong grasp (penalty 5); "paper" is the appendix's formula alone.
+# episode on a wrong grasp (penalty 5; which grasp is wrong: OPEN_GRASP_RULES); "paper" is the
+# appendix's formula alone.
 OPEN_REWARDS = ("reference", "paper")
 # The arm's rest pose (tasks.world.robot.REST_POSES): "tucked" over the base (ours), or "forward",
 # ahead at counter height (the resting position of the setup the paper's numbers came from).
@@ -74,3 +75,10 @@ DEFAULT_REST_POSE = "forward"
 # from loads the Fetch without self-collision (habitat-sim's URDF import flags are 0) and counts
 # only contacts with other objects toward its force limit; ManiSkill's Fetch collides with itself.
 DEFAULT_SELF_COLLISION = False
+# Which grasps an Open task counts as wrong (an ending, penalty 5 under open_reward "reference"),
+# and what its success asks of the gripper. "first_grasp", as the setup the paper's numbers came
+# from: only the episode's first grasp, if it is not the task's handle; success needs the gripper
+# empty. "any_grasp" (ours until 2026-12-24): every step holding the object or the other
+# receptacle's handle; success whatever the gripper holds.
+OPEN_GRASP_RULES = ("first_grasp", "any_grasp")
+DEFAULT_OPEN_GRASP_RULE = "first_grasp"

@@ -33,6 +33,7 @@ class WorldRecord:
     release_event: torch.Tensor  # bool: the object was let go
     first_open: torch.Tensor  # bool: the receptacle is open for the first time in the episode
     first_handle_grasp: torch.Tensor  # bool: its handle is held for the first time in the episode
+    first_grasp: torch.Tensor  # bool: the episode's first grasp of anything (object or a handle)
     distractor_grip: torch.Tensor  # bool: a grip at a distractor object, nothing attached
     # measurements now
     receptacle_open: torch.Tensor  # bool: the object's receptacle open now (True for open surfaces)
@@ -44,6 +45,7 @@ class WorldRecord:
     stage: torch.Tensor | None = None  # long
     stage_steps: torch.Tensor | None = None  # long
     open_reward: str = "reference"  # the world's rule for the Open tasks' reward (tasks.catalog.OPEN_REWARDS)
+    open_grasp_rule: str = "first_grasp"  # its rule for their wrong grasps (tasks.catalog.OPEN_GRASP_RULES)
 
     @property
     def num_envs(self) -> int:

@@ -9,8 +9,9 @@ from typing import List, Optional
 from omegaconf import MISSING
 
 from tasks.catalog import CONTRACT_OBS_MODES as OBS_MODES  # noqa: F401  (the world's facts, stated there)
-from tasks.catalog import (DEFAULT_REST_POSE, DEFAULT_SELF_COLLISION, DEFAULT_TARGET_FRAME, DIFFICULTIES,  # noqa: F401
-                           OPEN_REWARDS, RELEASE_RULES, REST_POSE_NAMES, SPLITS)
+from tasks.catalog import (DEFAULT_OPEN_GRASP_RULE, DEFAULT_REST_POSE, DEFAULT_SELF_COLLISION,  # noqa: F401
+                           DEFAULT_TARGET_FRAME, DIFFICULTIES, OPEN_GRASP_RULES, OPEN_REWARDS, RELEASE_RULES,
+                           REST_POSE_NAMES, SPLITS)
 from tasks.catalog import TARGET_FRAMES  # noqa: F401
 from tasks.catalog import EASY_KINDS as EASY_EPISODE_KINDS
 from tasks.catalog import HARD_KINDS as HARD_EPISODE_KINDS
@@ -183,11 +184,16 @@ class WorldConfig:
     # Whether the robot's links collide with each other in physx (false: the setup the paper's
     # numbers came from; docs/fidelity.md row 8). The kinematic twin never models it.
     self_collision: bool = DEFAULT_SELF_COLLISION
+    # Which grasps end an Open task as wrong, and whether its success needs the gripper empty:
+    # "first_grasp" (the setup the paper's numbers came from: only the episode's first grasp, where
+    # it is not the task's handle; success with nothing held) or "any_grasp" (ours until
+    # 2026-12-24: any step holding the object or the other handle; success whatever is held).
+    open_grasp_rule: str = DEFAULT_OPEN_GRASP_RULE
 
 
 # The world's rules before world.* existed (state v2 and older checkpoints were trained in it).
 LEGACY_WORLD = WorldConfig(arm_step=0.1, release_rule="free", open_reward="paper", rest_pose="tucked",
-                           self_collision=True)
+                           self_collision=True, open_grasp_rule="any_grasp")
 
 
 @dataclass

@@ -64,7 +64,8 @@ def world_kwargs(world: WorldConfig | None) -> dict:
     if world is None:
         return {}
     return dict(arm_step=float(world.arm_step), release_rule=world.release_rule, open_reward=world.open_reward,
-                rest_pose=world.rest_pose, self_collision=bool(world.self_collision))
+                rest_pose=world.rest_pose, self_collision=bool(world.self_collision),
+                open_grasp_rule=world.open_grasp_rule)
 
 
 def make_env(layout: TaskLayout, task: TaskConfig, obs: ObsConfig, sim: SimConfig, seed: int,

@@ -7,10 +7,12 @@ defaults:
   - cpu_rearrange
   - override /sim: kinematic
   - override /scale: twin_rearrange
-# The arm rests tucked, and physx (the transfer protocol's evaluation) keeps ManiSkill's self-colliding
-# Fetch, as when the committed seed-0 runs of results/learning/twin_rearrange were trained (before
-# world.rest_pose=forward and world.self_collision=false became the defaults), so further seeds stay
-# comparable.
+# The arm rests tucked, physx (the transfer protocol's evaluation) keeps ManiSkill's self-colliding
+# Fetch, and any wrong grasp ends an Open task, as when the committed seed-0 runs of
+# results/learning/twin_rearrange were trained (before world.rest_pose=forward,
+# world.self_collision=false and world.open_grasp_rule=first_grasp became the defaults), so further
+# seeds stay comparable.
 world:
   rest_pose: tucked
   self_collision: true
+  open_grasp_rule: any_grasp

@@ -44,11 +44,11 @@ def make_multitask_env(env_ids: list[str], envs_per_task: int, onehot_index: lis
     """Build the batched multi-task env for tasks ``env_ids = [main, aux_1, ..., aux_N]``.
 
     ``onehot_index``: one entry per task (default ``range(len(env_ids))``). ``world_kwargs``: the
-    world's rules (``arm_step``, ``release_rule``, ``open_reward``, ``rest_pose``, ``self_collision``),
-    passed to world envs only. ``env_kwargs``: extra constructor kwargs for every env; a value that
-    is a dict under a task's env id applies to that task only. ``device``: torch device of the
-    returned tensors (default: "cpu" on physx_cpu, the env's device on physx_cuda; the twin's on
-    kinematic). Returns a :class:`CpuPoolTaskEnv` or :class:`VectorTaskEnv` (physx_cuda, kinematic).
+    world's rules (``arm_step``, ``release_rule``, ``open_reward``, ``rest_pose``, ``self_collision``,
+    ``open_grasp_rule``), passed to world envs only. ``env_kwargs``: extra constructor kwargs for
+    every env; a value that is a dict under a task's env id applies to that task only. ``device``:
+    torch device of the returned tensors (default: "cpu" on physx_cpu, the env's device on
+    physx_cuda; the twin's on kinematic). Returns a :class:`CpuPoolTaskEnv` or :class:`VectorTaskEnv` (physx_cuda, kinematic).
     """
     if isinstance(env_ids, str):
         env_ids = [env_ids]

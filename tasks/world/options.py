@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from tasks.catalog import OPEN_REWARDS, RELEASE_RULES, REST_POSE_NAMES, TARGET_FRAMES, WORLD_OBS_MODES
+from tasks.catalog import OPEN_GRASP_RULES, OPEN_REWARDS, RELEASE_RULES, REST_POSE_NAMES, TARGET_FRAMES, WORLD_OBS_MODES
 from tasks.world.robot import CONTROL_MODES, MAX_ARM_STEP, REFUSED_FETCH_MODES, SUCTION_CTRL
 
 # ManiSkill's BaseEnv keyword arguments the world passes through
@@ -35,7 +35,8 @@ def check_modes(obs_mode: str | None, control_mode: str | None) -> str:
     return control_mode
 
 
-def check_rules(camera_size, target_frame, arm_step, release_rule, open_reward, rest_pose, self_collision) -> None:
+def check_rules(camera_size, target_frame, arm_step, release_rule, open_reward, rest_pose, self_collision,
+                open_grasp_rule) -> None:
     if not isinstance(camera_size, int) or camera_size < 8:
         raise ValueError(f"camera_size must be an int >= 8, got {camera_size!r}")
     if target_frame not in TARGET_FRAMES:
@@ -50,6 +51,8 @@ def check_rules(camera_size, target_frame, arm_step, release_rule, open_reward, 
         raise ValueError(f"unknown rest_pose {rest_pose!r}: expected one of {REST_POSE_NAMES}")
     if not isinstance(self_collision, bool):
         raise ValueError(f"self_collision must be True or False, got {self_collision!r}")
+    if open_grasp_rule not in OPEN_GRASP_RULES:
+        raise ValueError(f"unknown open_grasp_rule {open_grasp_rule!r}: expected one of {OPEN_GRASP_RULES}")
 
 
 def tasks_per_env(task_names, default: str, num_envs: int, known) -> list:

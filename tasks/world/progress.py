@@ -54,6 +54,9 @@ class TaskProgress:
         self.first_handle_grasp = on_handle & ~self.handle_grasped
         self.open_seen = self.open_seen | is_open
         self.handle_grasped = self.handle_grasped | on_handle
+        holding = self.holding_anything()
+        self.first_grasp = holding & ~self.grasped_any
+        self.grasped_any = self.grasped_any | holding
         record = self._fill_record()
         new_stage = self._plan_stage(record)
         self.stage_steps = torch.where(new_stage == self.stage, self.stage_steps + 1,
@@ -78,6 +81,8 @@ class TaskProgress:
         # the receptacle seen open / its handle held since the episode start, and this step's first time
         self.open_seen, self.handle_grasped = z(torch.bool), z(torch.bool)
         self.first_open, self.first_handle_grasp = z(torch.bool), z(torch.bool)
+        # anything (object or handle) held since the episode start, and this step's first time
+        self.grasped_any, self.first_grasp = z(torch.bool), z(torch.bool)
         self.distractor_grip = z(torch.bool)  # stays False without distractors
         self.receptacle = z(torch.long)
         self.hold_offset = Pose.create_from_pq(torch.zeros(B, 3, device=dev),
@@ -132,6 +137,8 @@ class TaskProgress:
         self.handle_grasped[env_idx] = self._holding_handle()[env_idx]
         self.first_open[env_idx] = False
         self.first_handle_grasp[env_idx] = False
+        self.grasped_any[env_idx] = self.holding_anything()[env_idx]  # Place starts holding its object
+        self.first_grasp[env_idx] = False
         record = self._fill_record()
         self.stage[env_idx] = self._plan_stage(record)[env_idx]
         record.stage, record.stage_steps = self.stage, self.stage_steps
@@ -146,11 +153,11 @@ class TaskProgress:
             receptacle=self.receptacle, holding_obj=self.holding_obj, holding_fridge=self.holding_fridge,
             holding_drawer=self.holding_drawer, picked=self.picked, opened=self.opened, placed=self.placed,
             first_pick=self.first_pick, first_place=self.first_place, release_event=self.release_event,
-            first_open=self.first_open, first_handle_grasp=self.first_handle_grasp,
+            first_open=self.first_open, first_handle_grasp=self.first_handle_grasp, first_grasp=self.first_grasp,
             distractor_grip=self.distractor_grip, receptacle_open=self.receptacle_open(),
             dist_obj_goal=_dist(self.obj_pos, self.goal_pos), dist_ee_rest=_dist(self.ee_pos, self.ee_rest_world()),
             obj_speed=torch.linalg.norm(self.obj_vel, dim=1), delta=self.dist_delta, stage=self.stage,
-            stage_steps=self.stage_steps, open_reward=self.open_reward)
+            stage_steps=self.stage_steps, open_reward=self.open_reward, open_grasp_rule=self.open_grasp_rule)
         return self.record
 
     def _contact_force_max(self) -> torch.Tensor:

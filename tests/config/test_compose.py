@@ -127,8 +127,10 @@ def test_the_twin_benchmark_is_the_rearrange_benchmark_on_the_twin_at_20m_steps(
             assert twin[key] == base[key], key
         # the twin's runs keep the tucked arm and the self-colliding physx Fetch they were started
         # with; the rest of the world is the same
-        assert twin["world"] == {**base["world"], "rest_pose": "tucked", "self_collision": True}
+        assert twin["world"] == {**base["world"], "rest_pose": "tucked", "self_collision": True,
+                                 "open_grasp_rule": "any_grasp"}
         assert base["world"]["rest_pose"] == "forward" and base["world"]["self_collision"] is False
+        assert base["world"]["open_grasp_rule"] == "first_grasp"
 
 
 def test_validated_config_is_read_only():
@@ -164,6 +166,7 @@ def test_validated_config_is_read_only():
         (["world.release_rule=never"], "world.release_rule='never' is not one of habitat, free"),
         (["world.open_reward=dense"], "world.open_reward='dense' is not one of reference, paper"),
         (["world.rest_pose=up"], "world.rest_pose='up' is not one of tucked, forward"),
+        (["world.open_grasp_rule=last"], "world.open_grasp_rule='last' is not one of first_grasp, any_grasp"),
         (["method.distill_kl_reduction=max"], "method.distill_kl_reduction='max' is not one of sum, mean"),
         (["ppo.lr_decay_horizon=0.5"], "ppo.lr_decay_horizon=0.5 must be >= 1"),
         (["ppo.depth_storage=float16"], "ppo.depth_storage='float16' is not one of int16_mm, float32"),

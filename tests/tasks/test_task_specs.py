@@ -13,18 +13,21 @@ from tasks.registry import TASK_SPECS, task_spec
 from tasks.world_record import DISTANCES, WorldRecord
 
 
+RULES = ("open_reward", "open_grasp_rule")  # the world's rules: strings, not tensors
+
+
 def record(**values) -> WorldRecord:
     """A record of 2 sub-scenes, all False / 0 but `values` (lists, one entry per sub-scene)."""
     fields = {f.name: f for f in dataclasses.fields(WorldRecord)}
     out = dict(receptacle=torch.tensor([0, 0]), delta={n: torch.zeros(2) for n in DISTANCES},
                stage=torch.zeros(2, dtype=torch.long), stage_steps=torch.zeros(2, dtype=torch.long))
     for name in fields:
-        if name not in out and name != "open_reward":
+        if name not in out and name not in RULES:
             out[name] = torch.zeros(2) if name.startswith(("dist_", "obj_speed")) else torch.zeros(2, dtype=torch.bool)
     for name, v in values.items():
         if name == "delta":
             out["delta"].update({k: torch.tensor(x, dtype=torch.float32) for k, x in v.items()})
-        elif name == "open_reward":
+        elif name in RULES:
             out[name] = v
         else:
             out[name] = torch.tensor(v, dtype=out[name].dtype)
@@ -64,13 +67,36 @@ def test_the_stage_caps_fail_an_episode():
 def test_open_reward_rule_and_wrong_grasp():
     spec = task_spec("open_fridge")
     w = record(receptacle=[RECEPTACLE_IDS["fridge"]] * 2, holding_drawer=[True, False], first_open=[False, True],
-               delta={"ee_handle": [0.1, 0.1], "joint_open": [0.2, 0.2]}, **FAR)
+               delta={"ee_handle": [0.1, 0.1], "joint_open": [0.2, 0.2]}, open_grasp_rule="any_grasp", **FAR)
     assert spec.wrong_grasp(w).tolist() == [True, False] and spec.fail(w).tolist() == [True, False]
     r = spec.reward(w, torch.tensor([False, False]))
     assert r.tolist() == pytest.approx([0.1 + 2.0 - 5.0, 0.1 + 2.0 + 5.0])
     paper = dataclasses.replace(w, open_reward="paper")
     assert not spec.wrong_grasp(paper).any()
     assert spec.reward(paper, torch.tensor([False, False])).tolist() == pytest.approx([0.1, 0.1 + 5.0])
+
+
+def test_under_the_first_grasp_rule_only_the_episodes_first_grasp_can_be_wrong():
+    spec = task_spec("open_cabinet")
+    cab = [RECEPTACLE_IDS["cabinet"]] * 2
+    # the first grasp: the object (wrong: ends with penalty 5) and the drawer's handle (the grasp bonus)
+    first = record(receptacle=cab, first_grasp=[True, True], holding_obj=[True, False], holding_drawer=[False, True],
+                   first_handle_grasp=[False, True], **FAR)
+    assert spec.wrong_grasp(first).tolist() == [True, False] and spec.fail(first).tolist() == [True, False]
+    assert spec.reward(first, torch.tensor([False, False])).tolist() == [-5.0, 5.0]
+    # after the handle: gripping the object in the open drawer, or the fridge's handle, ends nothing
+    later = record(receptacle=cab, holding_obj=[True, False], holding_fridge=[False, True], **FAR)
+    assert not spec.wrong_grasp(later).any() and not spec.fail(later).any()
+    assert spec.wrong_grasp(dataclasses.replace(later, open_grasp_rule="any_grasp")).tolist() == [True, True]
+
+
+def test_under_the_first_grasp_rule_success_needs_the_gripper_empty():
+    spec = task_spec("open_fridge")
+    at_rest_open = dict(receptacle=[RECEPTACLE_IDS["fridge"]] * 2, receptacle_open=[True, True],
+                        dist_ee_rest=[0.1, 0.1], dist_obj_goal=[1.0, 1.0])
+    w = record(holding_fridge=[True, False], **at_rest_open)
+    assert spec.success(w).tolist() == [False, True]
+    assert spec.success(dataclasses.replace(w, open_grasp_rule="any_grasp")).tolist() == [True, True]
 
 
 def test_pick_keeps_the_object_and_fails_on_a_drop():

@@ -194,14 +194,18 @@ def test_open_joint_shaping_pays_ten_times_the_joint_progress():
 
 
 @pytest.mark.slow
-def test_a_wrong_grasp_ends_an_open_task_with_a_penalty():
-    e = _make("FetchOpenFridge-v0")
+@pytest.mark.parametrize("open_grasp_rule", ["first_grasp", "any_grasp"])
+def test_a_wrong_grasp_ends_an_open_task_with_a_penalty(open_grasp_rule):
+    e = _make("FetchOpenFridge-v0", open_grasp_rule=open_grasp_rule)
     try:
         e.reset(seed=5)
         u = e.unwrapped
         spec = aux_spec("open_fridge")
         assert not bool(spec.wrong_grasp(u.record)[0])
-        u.holding_drawer[:] = True  # the other receptacle's handle
+        u.holding_drawer[:] = True  # the other receptacle's handle, held after some earlier grasp
+        assert bool(u.evaluate()["fail"][0]) == (open_grasp_rule == "any_grasp")
+        u.first_grasp[:] = True  # as the episode's first grasp: wrong under either rule
+        u._fill_record()
         info = u.evaluate()
         assert bool(info["fail"][0]) and bool(info["wrong_pick"][0])
         for n in u.dist_delta:
@@ -209,13 +213,54 @@ def test_a_wrong_grasp_ends_an_open_task_with_a_penalty():
         assert float(spec.reward(u.record, info["success"])[0]) == pytest.approx(-5.0)
     finally:
         e.close()
-    e = _make("FetchOpenFridge-v0", open_reward="paper")
+    e = _make("FetchOpenFridge-v0", open_reward="paper", open_grasp_rule=open_grasp_rule)
     try:
         e.reset(seed=5)
         e.unwrapped.holding_drawer[:] = True
+        e.unwrapped.first_grasp[:] = True
+        e.unwrapped._fill_record()
         assert not bool(e.unwrapped.evaluate()["fail"][0])
     finally:
         e.close()
+
+
+def _first_grasps_of_the_oracle(env) -> tuple:
+    """The steps of an Open Cabinet oracle episode whose record says "first grasp", and the first step
+    that left the drawer's handle held."""
+    env.reset(seed=3)
+    u = env.unwrapped if hasattr(env, "unwrapped") else env
+    oracle = make_oracle(env)
+    firsts, held = [], None
+    for t in range(aux_spec("open_cabinet").horizon):
+        _, _, term, trunc, info = env.step(oracle.act())
+        if bool(u.record.first_grasp[0]):
+            firsts.append(t)
+        if held is None and bool(u.holding_drawer[0]):
+            held = t
+        if bool(info["success"][0]) or bool(term[0]) or bool(trunc[0]):
+            assert bool(info["success"][0])
+            return firsts, held
+    raise AssertionError("the oracle did not finish")
+
+
+@pytest.mark.slow
+def test_each_backend_marks_the_episodes_first_grasp_once():
+    from tasks.kinematic.env import KinematicHomeEnv
+
+    physx = _make("FetchOpenCabinet-v0")
+    try:
+        firsts, held = _first_grasps_of_the_oracle(physx)
+    finally:
+        physx.close()
+    assert held is not None and firsts == [held]
+    twin = KinematicHomeEnv(num_envs=1, task_names=["open_cabinet"], split="eval", force_threshold=None)
+    firsts, held = _first_grasps_of_the_oracle(twin)
+    assert held is not None and firsts == [held]
+
+
+def test_an_unknown_open_grasp_rule_is_refused_by_name():
+    with pytest.raises(ValueError, match="unknown open_grasp_rule 'last'.*'first_grasp', 'any_grasp'"):
+        _make("FetchOpenFridge-v0", open_grasp_rule="last")
 
 
 @pytest.mark.slow
@@ -359,12 +404,13 @@ def test_the_configs_world_keys_mirror_the_worlds_own():
     defaults = inspect.signature(world_env.FetchHomeEnv.__init__).parameters
     cfg = schema.WorldConfig()
     assert schema.REST_POSE_NAMES == catalog.REST_POSE_NAMES
-    assert (cfg.arm_step, cfg.release_rule, cfg.open_reward, cfg.rest_pose, cfg.self_collision) == tuple(
-        defaults[k].default for k in ("arm_step", "release_rule", "open_reward", "rest_pose", "self_collision"))
+    assert schema.OPEN_GRASP_RULES == catalog.OPEN_GRASP_RULES
+    rules = ("arm_step", "release_rule", "open_reward", "rest_pose", "self_collision", "open_grasp_rule")
+    assert tuple(getattr(cfg, k) for k in rules) == tuple(defaults[k].default for k in rules)
     assert schema.ObsConfig().target_frame == defaults["target_frame"].default
     from tasks.kinematic.env import KinematicHomeEnv
 
     twin = inspect.signature(KinematicHomeEnv.__init__).parameters  # the twin takes the same rules
-    for k in ("arm_step", "release_rule", "open_reward", "rest_pose", "self_collision", "target_frame"):
+    for k in rules + ("target_frame",):
         assert twin[k].default == defaults[k].default, k
     assert schema.LEGACY_WORLD.arm_step == MAX_ARM_STEP  # the old world's step is the controller's range

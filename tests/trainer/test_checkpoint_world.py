@@ -30,3 +30,11 @@ def test_a_checkpoint_from_before_the_rest_pose_keeps_the_tucked_arm_and_its_oth
 
 def test_a_stored_rest_pose_is_kept():
     assert train_config_of(_stored(rest_pose="forward")).world.rest_pose == "forward"
+
+
+def test_a_checkpoint_from_before_the_open_grasp_rule_keeps_ending_open_tasks_on_any_wrong_grasp():
+    stored = _stored(self_collision=False)
+    del stored["config"]["world"]["open_grasp_rule"]
+    world = train_config_of(stored).world
+    assert world.open_grasp_rule == "any_grasp" and world.self_collision is False
+    assert train_config_of(_stored()).world.open_grasp_rule == "first_grasp"  # stored: kept

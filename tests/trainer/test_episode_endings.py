@@ -106,7 +106,8 @@ def test_an_open_tasks_approach_before_opening_is_in_the_episode_line():
 def test_the_closed_phase_keeps_the_closest_approach_the_held_steps_and_the_furthest_opening():
     class Spy:  # what StepSpy reads off the world after each step
         def __init__(self, holding_handle, handle_distance, open_fraction):
-            self.holding_handle, self.handle_distance, self.open_fraction = holding_handle, handle_distance, open_fraction
+            self.holding_handle, self.handle_distance = holding_handle, handle_distance
+            self.open_fraction = open_fraction
 
     phase = episode_endings.ClosedPhase()
     for step in (Spy(False, 0.9, 0.0), Spy(True, 0.05, 0.2), Spy(True, 0.08, 0.6), Spy(False, 0.3, 0.55)):
