@@ -17,14 +17,16 @@ from auxdistill.rundir import RunDir
 
 # What a resumed run must share with its checkpoint (the rest of scale.*, logging and worker counts
 # may change; the env batch may not, since the saved episodes and the update plan are laid out in it).
-RESUME_KEYS = ("task", "aux", "method", "policy", "ppo", "obs", "seed", "sim.backend", "sim.toy_env",
+RESUME_KEYS = ("task", "aux", "method", "policy", "ppo", "obs", "world", "seed", "sim.backend", "sim.toy_env",
                "scale.envs_per_task")
 # ...except how the update is laid out in memory, which gives the same update (a resumed run may
 # move to a GPU with less memory), and how evaluation splits its episodes, which training ignores.
 RESUME_FREE_KEYS = ("ppo.micro_batch_envs", "ppo.depth_storage", "task.eval_easy_hard")
 # Keys added with a default other than the behaviour of the versions before them: a checkpoint
-# without the key ran this value (the full KL, before the per-dimension mean became the default).
-BEHAVIOUR_BEFORE_KEY = {("method", "distill_kl_reduction"): "sum"}
+# without the key ran this value (the full KL, before the per-dimension mean became the default; the
+# world's rules of auxdistill.config.schema.LEGACY_WORLD before each rule existed).
+BEHAVIOUR_BEFORE_KEY = {("method", "distill_kl_reduction"): "sum", ("world", "rest_pose"): "tucked",
+                        ("world", "self_collision"): True, ("world", "open_grasp_rule"): "any_grasp"}
 
 
 @dataclass(frozen=True)

@@ -38,3 +38,15 @@ def test_a_checkpoint_from_before_the_open_grasp_rule_keeps_ending_open_tasks_on
     world = train_config_of(stored).world
     assert world.open_grasp_rule == "any_grasp" and world.self_collision is False
     assert train_config_of(_stored()).world.open_grasp_rule == "first_grasp"  # stored: kept
+
+
+def test_a_run_from_before_a_world_rule_resumes_only_with_the_rule_it_ran():
+    from auxdistill.resume import config_changes, with_schema_defaults
+
+    stored = _stored()
+    del stored["config"]["world"]["open_grasp_rule"]  # trained before the key: any wrong grasp ended
+    today = OmegaConf.to_container(OmegaConf.structured(TrainConfig))
+    assert config_changes(with_schema_defaults(stored["config"]), with_schema_defaults(today)) == [
+        "world.open_grasp_rule: 'any_grasp' -> 'first_grasp'"]
+    today["world"]["open_grasp_rule"] = "any_grasp"
+    assert config_changes(with_schema_defaults(stored["config"]), with_schema_defaults(today)) == []

@@ -216,7 +216,8 @@ def test_resume_refuses_changed_settings_but_takes_a_longer_budget(tmp_path):
     make_runner(tiny_cfg([STEPS3]), run).run()
     for extra, change in ((["ppo.lr=0.01"], "ppo.lr: 0.0003 -> 0.01"),
                           (["method=no_distill"], "method.name: 'auxdistill' -> 'no_distill'"),
-                          (["scale.envs_per_task=1"], "scale.envs_per_task: 2 -> 1")):
+                          (["scale.envs_per_task=1"], "scale.envs_per_task: 2 -> 1"),
+                          (["world.open_grasp_rule=any_grasp"], "world.open_grasp_rule: 'first_grasp' -> 'any_grasp'")):
         with pytest.raises(CheckpointError, match="trained with other settings") as err:
             make_runner(tiny_cfg([STEPS3, *extra]), run).run()
         assert change in str(err.value) and "give a new hydra.run.dir" in str(err.value)
