@@ -30,8 +30,8 @@ from typing import Any, Callable, Dict, List, Optional, Protocol, Sequence, Tupl
 import torch
 from omegaconf import OmegaConf
 
-from auxdistill.config.schema import (DIFFICULTIES, LEGACY_WORLD, SIM_BACKENDS, SPLITS, EvalConfig, TaskConfig,
-                                      TrainConfig)
+from auxdistill.config.schema import (DIFFICULTIES, SIM_BACKENDS, SPLITS, EvalConfig, TaskConfig, TrainConfig,
+                                      with_trained_world)
 from auxdistill.model import ActorCritic
 from auxdistill.rundir import (DETERMINISTIC, EPISODE_RATES, PROTOCOLS, STOCHASTIC, eval_protocols,  # noqa: F401
                                pool_cells, write_eval_json)
@@ -249,15 +249,7 @@ def check_episode_lists(task: TaskConfig, difficulty: str, episodes: int, splits
 def train_config_of(ckpt: dict) -> TrainConfig:
     """The typed training config stored in a checkpoint (schema defaults fill keys it lacks, except
     the world's rules: a checkpoint without them was trained in the world before they existed)."""
-    saved = OmegaConf.create(ckpt["config"])
-    if "world" not in saved:
-        saved.world = OmegaConf.structured(LEGACY_WORLD)
-    elif "rest_pose" not in saved.world:  # trained before the rest pose was a rule: the tucked arm
-        saved.world.rest_pose = LEGACY_WORLD.rest_pose
-    if "self_collision" not in saved.world:  # trained before it was a rule: ManiSkill's self-colliding Fetch
-        saved.world.self_collision = LEGACY_WORLD.self_collision
-    if "open_grasp_rule" not in saved.world:  # trained before it was a rule: any wrong grasp ended an Open task
-        saved.world.open_grasp_rule = LEGACY_WORLD.open_grasp_rule
+    saved = OmegaConf.create(with_trained_world(ckpt["config"]))
     return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(TrainConfig), saved))
 
 

@@ -3,7 +3,6 @@ settings, state layout and process count). Nothing here writes, so a refused res
 run directory as it was."""
 from __future__ import annotations
 
-import copy
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -12,7 +11,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 from omegaconf import OmegaConf
 
 from auxdistill.checkpoint import RANK_STATE_KEYS, CheckpointError, load_checkpoint, state_version_change
-from auxdistill.config.schema import TrainConfig
+from auxdistill.config.schema import TrainConfig, with_trained_world
 from auxdistill.rundir import RunDir
 
 # What a resumed run must share with its checkpoint (the rest of scale.*, logging and worker counts
@@ -23,10 +22,9 @@ RESUME_KEYS = ("task", "aux", "method", "policy", "ppo", "obs", "world", "seed",
 # move to a GPU with less memory), and how evaluation splits its episodes, which training ignores.
 RESUME_FREE_KEYS = ("ppo.micro_batch_envs", "ppo.depth_storage", "task.eval_easy_hard")
 # Keys added with a default other than the behaviour of the versions before them: a checkpoint
-# without the key ran this value (the full KL, before the per-dimension mean became the default; the
-# world's rules of auxdistill.config.schema.LEGACY_WORLD before each rule existed).
-BEHAVIOUR_BEFORE_KEY = {("method", "distill_kl_reduction"): "sum", ("world", "rest_pose"): "tucked",
-                        ("world", "self_collision"): True, ("world", "open_grasp_rule"): "any_grasp"}
+# without the key ran this value (the full KL, before the per-dimension mean became the default).
+# The world's rules have their own record of that (auxdistill.config.schema.with_trained_world).
+BEHAVIOUR_BEFORE_KEY = {("method", "distill_kl_reduction"): "sum"}
 
 
 @dataclass(frozen=True)
@@ -70,11 +68,11 @@ def _short(change: str, limit: int = 60) -> str:
 
 def with_schema_defaults(config: dict) -> dict:
     """A checkpoint's config with the keys that later versions added filled in: with what the
-    versions before the key did (BEHAVIOUR_BEFORE_KEY), else with their schema defaults (a default
-    that keeps the old behaviour is no change)."""
+    versions before the key did (the world it was trained in, BEHAVIOUR_BEFORE_KEY), else with
+    their schema defaults (a default that keeps the old behaviour is no change)."""
     if not config:
         return config
-    config = copy.deepcopy(config)
+    config = with_trained_world(config)
     for (group, key), before in BEHAVIOUR_BEFORE_KEY.items():
         if isinstance(config.get(group), dict) and key not in config[group]:
             config[group][key] = before

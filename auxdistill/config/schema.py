@@ -3,7 +3,8 @@ what differs from these defaults (Hydra merges them onto the schema, so a typo i
 wrongly typed value fails at composition with a message naming it)."""
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+import copy
+from dataclasses import asdict, dataclass, field, replace
 from typing import List, Optional
 
 from omegaconf import MISSING
@@ -194,6 +195,20 @@ class WorldConfig:
 # The world's rules before world.* existed (state v2 and older checkpoints were trained in it).
 LEGACY_WORLD = WorldConfig(arm_step=0.1, release_rule="free", open_reward="paper", rest_pose="tucked",
                            self_collision=True, open_grasp_rule="any_grasp")
+# The rules added after world.* itself: a stored config whose world lacks one ran LEGACY_WORLD's value.
+LATER_WORLD_RULES = ("rest_pose", "self_collision", "open_grasp_rule")
+
+
+def with_trained_world(config: dict) -> dict:
+    """A stored training config (a plain dict) with the world it was trained in filled in:
+    LEGACY_WORLD where it has no world.*, and LEGACY_WORLD's value of each rule it predates."""
+    config = copy.deepcopy(config)
+    legacy = asdict(LEGACY_WORLD)
+    if "world" not in config:
+        config["world"] = legacy
+    for key in LATER_WORLD_RULES:
+        config["world"].setdefault(key, legacy[key])
+    return config
 
 
 @dataclass

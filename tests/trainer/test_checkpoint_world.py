@@ -50,3 +50,11 @@ def test_a_run_from_before_a_world_rule_resumes_only_with_the_rule_it_ran():
         "world.open_grasp_rule: 'any_grasp' -> 'first_grasp'"]
     today["world"]["open_grasp_rule"] = "any_grasp"
     assert config_changes(with_schema_defaults(stored["config"]), with_schema_defaults(today)) == []
+
+
+def test_a_run_from_before_world_rules_existed_resumes_only_in_the_legacy_world():
+    from auxdistill.resume import config_changes, with_schema_defaults
+
+    today = OmegaConf.to_container(OmegaConf.structured(TrainConfig))
+    changes = config_changes(with_schema_defaults(_stored(drop_world=True)["config"]), with_schema_defaults(today))
+    assert "world.release_rule: 'free' -> 'habitat'" in changes and "world.arm_step: 0.1 -> 0.05" in changes
