@@ -220,13 +220,10 @@ class OpenSpec(AuxSpec):
     def stage(self, w):
         return w.receptacle_open.long()
 
-    def _holding_own_handle(self, w):
-        return w.holding_fridge if self.start_receptacle == "fridge" else w.holding_drawer
-
     def success(self, w):
         done = w.receptacle_open & ee_at_rest(w)
         if w.open_grasp_rule == "first_grasp":  # the reference's: with nothing in the gripper
-            done = done & ~(w.holding_obj | w.holding_fridge | w.holding_drawer)
+            done = done & ~w.holding_any
         return done
 
     def wrong_grasp(self, w):
@@ -235,9 +232,10 @@ class OpenSpec(AuxSpec):
         receptacle's handle."""
         if w.open_reward != "reference":
             return torch.zeros(w.num_envs, dtype=torch.bool, device=w.device)
+        own, other = ((w.holding_fridge, w.holding_drawer) if self.start_receptacle == "fridge"
+                      else (w.holding_drawer, w.holding_fridge))
         if w.open_grasp_rule == "first_grasp":
-            return w.first_grasp & ~self._holding_own_handle(w)
-        other = w.holding_drawer if self.start_receptacle == "fridge" else w.holding_fridge
+            return w.first_grasp & ~own
         return w.holding_obj | other
 
     def fail(self, w):

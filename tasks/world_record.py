@@ -48,6 +48,11 @@ class WorldRecord:
     open_grasp_rule: str = "first_grasp"  # its rule for their wrong grasps (tasks.catalog.OPEN_GRASP_RULES)
 
     @property
+    def holding_any(self) -> torch.Tensor:
+        """The gripper holds something: the object or either handle."""
+        return self.holding_obj | self.holding_fridge | self.holding_drawer
+
+    @property
     def num_envs(self) -> int:
         return self.receptacle.shape[0]
 
