@@ -7,8 +7,9 @@ what an Open task's policy does with its grip once the receptacle is open.
 
 Runs the checkpoint's main task in the physx world it was trained in (its world rules), one env, on
 the split's first episodes, with sampled actions as the evaluation protocol draws them (each
-episode's noise seeded by its index) unless --deterministic. The force limit is the world's for the
-split (30 kN on train, as in training; none on eval) unless --force_limit gives one in newtons.
+episode's noise seeded by its index) unless --deterministic. The force limit is the one it trained
+with (sim.force_threshold, compared under its world.force_rule) on the train split and none on eval,
+as in training and evaluation, unless --force_limit gives one in newtons.
 Prints per episode how it ended (success, released, force, wrong_pick, failed: another failure of
 its task, such as a stage's step cap, or horizon) and its length; for a force ending, the contact
 pairs on a robot link that pressed hardest on its last step (body, body, kN) and whether both bodies
@@ -41,8 +42,8 @@ class StepSpy:
     """Wraps a physx world's per-step progress update, which runs after the physics step and
     before any reset, to read the state each action led to: whether the receptacle is open, a
     handle held, the ee's distance from rest and from the handle, the joint's fraction of its
-    open threshold (0 closed, 1 open); and, on a step whose largest robot-link force
-    passes the world's force limit, that step's contact pairs that touch a robot link (what the
+    open threshold (0 closed, 1 open); and, on a step whose force measure (the world's
+    force_rule) passes its force limit, that step's contact pairs that touch a robot link (what the
     limit reads), hardest first, as (kN, body, body)."""
 
     def __init__(self, world):
@@ -52,6 +53,7 @@ class StepSpy:
         self.open = self.holding_handle = False
         self.rest_distance = self.handle_distance = float("inf")
         self.open_fraction = 0.0
+        self.peak_force = self.force_sum = 0.0  # N, this episode's; read only where a force limit is set
         world._update_progress = self
 
     def __call__(self):
@@ -66,7 +68,9 @@ class StepSpy:
         self.handle_distance = float(DISTANCE_FNS["ee_handle"](w)[0])
         threshold = FRIDGE_OPEN_THRESHOLD if int(w.receptacle[0]) == FRIDGE else DRAWER_OPEN_THRESHOLD
         self.open_fraction = 1.0 - float(DISTANCE_FNS["joint_open"](w)[0]) / threshold
-        if w.force_threshold is not None and float(w.max_force[0]) > w.force_threshold:
+        self.peak_force = max(self.peak_force, float(w.max_force[0]))
+        self.force_sum = float(w.force_accum[0])
+        if w.force_threshold is not None and float(w.force_measure()[0]) > w.force_threshold:
             pairs = []
             for c in w.scene.get_contacts():
                 a, b = c.bodies[0].entity.name, c.bodies[1].entity.name
@@ -90,6 +94,8 @@ class Ending:
     closed_held_handle: int = 0  # of those, steps that left the handle held
     closest_handle: float = float("inf")  # of those, the ee's smallest distance from the handle (m)
     opening_progress: float = 0.0  # of those, the joint's largest fraction of the open threshold
+    peak_force: float = 0.0  # kN: the episode's largest robot-link contact force (force_rule "instant")
+    force_sum: float = 0.0  # kN: its accumulated rises of that force (force_rule "accumulated")
 
 
 def ending_of(info: dict) -> str:
@@ -126,6 +132,7 @@ def run_episode(model, env, world, spy: StepSpy, index: int, deterministic: bool
     starts = torch.ones(1, dtype=torch.bool)
     noise = None
     spy.pairs = []
+    spy.peak_force = spy.force_sum = 0.0
     open_steps = held = grip_on = 0
     closest_rest = float("inf")
     closed = ClosedPhase()
@@ -147,12 +154,16 @@ def run_episode(model, env, world, spy: StepSpy, index: int, deterministic: bool
         if bool(info["episode_done"][0]):
             how = ending_of(info)
             return Ending(how, t, spy.pairs[:TOP_PAIRS] if how == "force" else [], open_steps, held, grip_on,
-                          closest_rest, closed.steps, closed.held_handle, closed.closest_handle, closed.progress)
+                          closest_rest, closed.steps, closed.held_handle, closed.closest_handle, closed.progress,
+                          spy.peak_force / 1e3, spy.force_sum / 1e3)
     raise RuntimeError(f"episode {index} did not end")
 
 
-def describe(index: int, e: Ending, robot_links: set) -> str:
+def describe(index: int, e: Ending, robot_links: set, forces: bool = False) -> str:
+    """forces: add the episode's largest contact force and accumulated sum (a force limit was set)."""
     line = f"episode {index}: {e.how} after {e.steps} steps"
+    if forces:
+        line += f"; largest contact force {e.peak_force:.1f} kN, accumulated {e.force_sum:.1f} kN"
     if e.pairs:
         line += "; hardest contacts " + ", ".join(
             f"{a}-{b} {kn:.1f} kN{' (self)' if a in robot_links and b in robot_links else ''}" for kn, a, b in e.pairs)
@@ -171,7 +182,7 @@ class EndingsOptions:
     episodes: int = 10
     split: str = "train"  # train or eval
     deterministic: bool = False  # act with the action mean instead of sampling
-    force_limit: Optional[float] = None  # newtons; None: the world's for the split
+    force_limit: Optional[float] = None  # newtons; None: the trained limit on train, none on eval
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
@@ -196,7 +207,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     ck, cfg = loaded
     import_registrations()
     env_id = cfg.task.env_id
-    force = "auto" if args.force_limit is None else float(args.force_limit)
+    trained_limit = cfg.sim.force_threshold if args.split == "train" else None  # as in training / evaluation
+    force = trained_limit if args.force_limit is None else float(args.force_limit)
     kwargs = env_make_kwargs(env_id, 1, "physx_cpu", "state", cfg.obs.camera_size, args.split, cfg.task.difficulty,
                              list(cfg.task.receptacles), force, cfg.obs.target_frame, {}, list(cfg.task.kinds),
                              world_kwargs(cfg.world))
@@ -214,7 +226,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         for index in range(args.episodes):
             e = run_episode(model, env, world, spy, index, args.deterministic, cfg.task.name.startswith("open"))
             tally[e.how] += 1
-            print(describe(index, e, spy.robot_links))
+            print(describe(index, e, spy.robot_links, forces=world.force_threshold is not None))
     finally:
         env.close()
     print("endings: " + ", ".join(f"{how} {tally[how]}" for how in ENDINGS))

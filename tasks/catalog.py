@@ -82,3 +82,11 @@ DEFAULT_SELF_COLLISION = False
 # receptacle's handle; success whatever the gripper holds.
 OPEN_GRASP_RULES = ("first_grasp", "any_grasp")
 DEFAULT_OPEN_GRASP_RULE = "first_grasp"
+# What the force limit (training only) is compared with. "accumulated", as the setup the paper's
+# numbers came from (habitat-lab's RobotForce / ForceTerminate): the episode's sum of the rises of
+# the robot's largest contact force, each rise of more than FORCE_RISE_MIN counted from the last
+# counted level (a fall lowers that level), so repeated bumps add up. "instant" (ours): the step's
+# largest robot-link contact force.
+FORCE_RULES = ("accumulated", "instant")
+DEFAULT_FORCE_RULE = "instant"
+FORCE_RISE_MIN = 20.0  # N: habitat-lab's RobotForce min_force

@@ -10,9 +10,9 @@ from typing import List, Optional
 from omegaconf import MISSING
 
 from tasks.catalog import CONTRACT_OBS_MODES as OBS_MODES  # noqa: F401  (the world's facts, stated there)
-from tasks.catalog import (DEFAULT_OPEN_GRASP_RULE, DEFAULT_REST_POSE, DEFAULT_SELF_COLLISION,  # noqa: F401
-                           DEFAULT_TARGET_FRAME, DIFFICULTIES, OPEN_GRASP_RULES, OPEN_REWARDS, RELEASE_RULES,
-                           REST_POSE_NAMES, SPLITS)
+from tasks.catalog import (DEFAULT_FORCE_RULE, DEFAULT_OPEN_GRASP_RULE, DEFAULT_REST_POSE,  # noqa: F401
+                           DEFAULT_SELF_COLLISION, DEFAULT_TARGET_FRAME, DIFFICULTIES, FORCE_RULES,
+                           OPEN_GRASP_RULES, OPEN_REWARDS, RELEASE_RULES, REST_POSE_NAMES, SPLITS)
 from tasks.catalog import TARGET_FRAMES  # noqa: F401
 from tasks.catalog import EASY_KINDS as EASY_EPISODE_KINDS
 from tasks.catalog import HARD_KINDS as HARD_EPISODE_KINDS
@@ -190,13 +190,18 @@ class WorldConfig:
     # it is not the task's handle; success with nothing held) or "any_grasp" (ours until
     # 2026-12-24: any step holding the object or the other handle; success whatever is held).
     open_grasp_rule: str = DEFAULT_OPEN_GRASP_RULE
+    # What sim.force_threshold is compared with while training: "instant" (ours: the step's
+    # largest robot-link contact force) or "accumulated" (the setup the paper's numbers came
+    # from: the episode's sum of rises of that force, each over 20 N; docs/fidelity.md row 10).
+    force_rule: str = DEFAULT_FORCE_RULE
 
 
 # The world's rules before world.* existed (state v2 and older checkpoints were trained in it).
 LEGACY_WORLD = WorldConfig(arm_step=0.1, release_rule="free", open_reward="paper", rest_pose="tucked",
-                           self_collision=True, open_grasp_rule="any_grasp")
+                           self_collision=True, open_grasp_rule="any_grasp",
+                           force_rule="instant")
 # The rules added after world.* itself: a stored config whose world lacks one ran LEGACY_WORLD's value.
-LATER_WORLD_RULES = ("rest_pose", "self_collision", "open_grasp_rule")
+LATER_WORLD_RULES = ("rest_pose", "self_collision", "open_grasp_rule", "force_rule")
 
 
 def with_trained_world(config: dict) -> dict:

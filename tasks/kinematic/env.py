@@ -60,8 +60,8 @@ from gymnasium.vector.utils import batch_space
 from mani_skill.utils.structs import Pose
 
 from tasks import episodes, layout
-from tasks.catalog import (ACTION_DIM, DEFAULT_OPEN_GRASP_RULE, DEFAULT_REST_POSE, DEFAULT_SELF_COLLISION,
-                           DEFAULT_TARGET_FRAME, STATE_DIM)
+from tasks.catalog import (ACTION_DIM, DEFAULT_FORCE_RULE, DEFAULT_OPEN_GRASP_RULE, DEFAULT_REST_POSE,
+                           DEFAULT_SELF_COLLISION, DEFAULT_TARGET_FRAME, STATE_DIM)
 from tasks.kinematic import geometry
 from tasks.kinematic.facade import KinematicAgent, KinematicObject
 from tasks.kinematic.fk import ACTIVE_JOINTS, EE_LINK, FetchKinematics, matrix_to_quat
@@ -159,7 +159,7 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
                  target_frame: str = DEFAULT_TARGET_FRAME,
                  arm_step: float = DEFAULT_ARM_STEP, release_rule: str = "habitat", open_reward: str = "reference",
                  rest_pose: str = DEFAULT_REST_POSE, self_collision: bool = DEFAULT_SELF_COLLISION,
-                 open_grasp_rule: str = DEFAULT_OPEN_GRASP_RULE,
+                 open_grasp_rule: str = DEFAULT_OPEN_GRASP_RULE, force_rule: str = DEFAULT_FORCE_RULE,
                  num_tasks_max: int = 1, onehot_index: Any = 0, data_dir: Optional[str] = None,
                  obs_mode: str = "state", reward_mode: str = "normalized_dense", control_mode: Optional[str] = None,
                  camera_size: int = 64, device: Any = "cpu", max_episode_steps: Optional[int] = None,
@@ -183,12 +183,12 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
         episodes.check_difficulty(difficulty)
         # the twin has no contact between the robot's links either way (self_collision is physx's rule)
         check_rules(camera_size, target_frame, arm_step, release_rule, open_reward, rest_pose, self_collision,
-                    open_grasp_rule)
+                    open_grasp_rule, force_rule)
         self.num_envs, self.device = int(num_envs), torch.device(device)
         self.obs_mode, self.camera_size = obs_mode, int(camera_size)
         self.target_frame, self.arm_step = target_frame, float(arm_step)
         self.release_rule, self.open_reward, self.reward_mode = release_rule, open_reward, reward_mode
-        self.open_grasp_rule = open_grasp_rule
+        self.open_grasp_rule, self.force_rule = open_grasp_rule, force_rule
         self.rest_pose = REST_POSES[rest_pose]
         self.arm_track, self.base_radius = float(arm_track), float(base_radius)
         self.max_episode_steps = max_episode_steps

@@ -24,7 +24,8 @@ from mani_skill.utils.structs.types import GPUMemoryConfig, SimConfig
 
 from tasks import episodes, layout
 from tasks.catalog import ACTION_DIM, WORLD_OBS_MODES as OBS_MODES
-from tasks.catalog import DEFAULT_OPEN_GRASP_RULE, DEFAULT_REST_POSE, DEFAULT_SELF_COLLISION, DEFAULT_TARGET_FRAME
+from tasks.catalog import (DEFAULT_FORCE_RULE, DEFAULT_OPEN_GRASP_RULE, DEFAULT_REST_POSE, DEFAULT_SELF_COLLISION,
+                           DEFAULT_TARGET_FRAME)
 from tasks.catalog import RELEASE_RULES, TARGET_FRAMES  # noqa: F401  (read here as the world's rules)
 from tasks.objects import CATEGORIES
 from tasks.registry import TASK_SPECS
@@ -69,7 +70,7 @@ class FetchHomeEnv(SuctionActions, TaskProgress, StateObservation, EpisodeLists,
                  target_frame: str = DEFAULT_TARGET_FRAME, arm_step: float = DEFAULT_ARM_STEP,
                  release_rule: str = "habitat", open_reward: str = "reference",
                  rest_pose: str = DEFAULT_REST_POSE, self_collision: bool = DEFAULT_SELF_COLLISION,
-                 open_grasp_rule: str = DEFAULT_OPEN_GRASP_RULE,
+                 open_grasp_rule: str = DEFAULT_OPEN_GRASP_RULE, force_rule: str = DEFAULT_FORCE_RULE,
                  num_tasks_max: int = 1, onehot_index: Any = 0, data_dir: Optional[str] = None, num_envs: int = 1,
                  reconfiguration_freq: Optional[int] = None, control_mode: Optional[str] = None,
                  obs_mode: Optional[str] = None, **kwargs):
@@ -78,10 +79,10 @@ class FetchHomeEnv(SuctionActions, TaskProgress, StateObservation, EpisodeLists,
         check_maniskill_kwargs(type(self).__name__, kwargs)
         control_mode = check_modes(obs_mode, control_mode)
         check_rules(camera_size, target_frame, arm_step, release_rule, open_reward, rest_pose, self_collision,
-                    open_grasp_rule)
+                    open_grasp_rule, force_rule)
         self.target_frame, self.arm_step = target_frame, float(arm_step)
         self.release_rule, self.open_reward, self.open_grasp_rule = release_rule, open_reward, open_grasp_rule
-        self.self_collision = self_collision
+        self.self_collision, self.force_rule = self_collision, force_rule
         self.rest_pose = REST_POSES[rest_pose]
         names = tasks_per_env(task_names, self.default_task, num_envs, TASK_SPECS)
         self.unique_specs = [TASK_SPECS[n] for n in dict.fromkeys(names)]

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import torch
 
-from tasks.catalog import OPEN_GRASP_RULES, OPEN_REWARDS, RELEASE_RULES, REST_POSE_NAMES, TARGET_FRAMES, WORLD_OBS_MODES
+from tasks.catalog import (FORCE_RULES, OPEN_GRASP_RULES, OPEN_REWARDS, RELEASE_RULES, REST_POSE_NAMES, TARGET_FRAMES,
+                           WORLD_OBS_MODES)
 from tasks.world.robot import CONTROL_MODES, MAX_ARM_STEP, REFUSED_FETCH_MODES, SUCTION_CTRL
 
 # ManiSkill's BaseEnv keyword arguments the world passes through
@@ -36,7 +37,7 @@ def check_modes(obs_mode: str | None, control_mode: str | None) -> str:
 
 
 def check_rules(camera_size, target_frame, arm_step, release_rule, open_reward, rest_pose, self_collision,
-                open_grasp_rule) -> None:
+                open_grasp_rule, force_rule) -> None:
     if not isinstance(camera_size, int) or camera_size < 8:
         raise ValueError(f"camera_size must be an int >= 8, got {camera_size!r}")
     if target_frame not in TARGET_FRAMES:
@@ -53,6 +54,8 @@ def check_rules(camera_size, target_frame, arm_step, release_rule, open_reward, 
         raise ValueError(f"self_collision must be True or False, got {self_collision!r}")
     if open_grasp_rule not in OPEN_GRASP_RULES:
         raise ValueError(f"unknown open_grasp_rule {open_grasp_rule!r}: expected one of {OPEN_GRASP_RULES}")
+    if force_rule not in FORCE_RULES:
+        raise ValueError(f"unknown force_rule {force_rule!r}: expected one of {FORCE_RULES}")
 
 
 def tasks_per_env(task_names, default: str, num_envs: int, known) -> list:

@@ -9,11 +9,23 @@ import torch
 
 from mani_skill.utils.structs import Pose
 
-from tasks.catalog import RECEPTACLE_IDS
+from tasks.catalog import FORCE_RISE_MIN, RECEPTACLE_IDS
 from tasks.task_specs import ee_at_rest
 from tasks.world.grasp import GRASP_DIST
 from tasks.world.state import FRIDGE
 from tasks.world_record import WorldRecord
+
+
+def accumulate_force_rises(level: torch.Tensor, accum: torch.Tensor, force: torch.Tensor,
+                           rise_min: float = FORCE_RISE_MIN) -> tuple[torch.Tensor, torch.Tensor]:
+    """One step of the accumulated force measure (force_rule "accumulated"): a rise of `force` of more
+    than rise_min over `level` (the last counted force) adds to `accum` and becomes the level; a fall
+    lowers the level to `force`; a smaller rise changes nothing. Returns the new (level, accum)."""
+    rise = force - level
+    counted = rise > rise_min
+    accum = accum + torch.where(counted, rise, torch.zeros_like(rise))
+    level = torch.where(counted | (rise < 0), force, level)
+    return level, accum
 
 
 def _dist(a, b):
@@ -43,6 +55,8 @@ class TaskProgress:
         self.placed |= self.place_event
         if self.force_threshold is not None:
             self.max_force = self._contact_force_max()
+            self.force_level, self.force_accum = accumulate_force_rises(self.force_level, self.force_accum,
+                                                                        self.max_force)
         # each distance once per step: specs share names (ee_obj, ee_rest, ...), and a second
         # update in the same step would see prev == cur and zero the delta
         for n, dist in self._distance_fns.items():
@@ -78,6 +92,7 @@ class TaskProgress:
         self.grasp_event, self.place_event, self.release_event = z(torch.bool), z(torch.bool), z(torch.bool)
         self.first_pick, self.first_place = z(torch.bool), z(torch.bool)
         self.stage, self.stage_steps, self.max_force = z(torch.long), z(torch.long), z()
+        self.force_level, self.force_accum = z(), z()  # the accumulated force measure's state
         # the receptacle seen open / its handle held since the episode start, and this step's first time
         self.open_seen, self.handle_grasped = z(torch.bool), z(torch.bool)
         self.first_open, self.first_handle_grasp = z(torch.bool), z(torch.bool)
@@ -108,6 +123,7 @@ class TaskProgress:
             getattr(self, name)[env_idx] = False
         self.stage_steps[env_idx] = 0
         self.max_force[env_idx] = 0.0
+        self.force_level[env_idx], self.force_accum[env_idx] = 0.0, 0.0
         self.opened[env_idx] = torch.tensor([e["kind"] not in ("closed_fridge", "closed_cabinet") for e in eps])
         # task-specific start state (e.g. object held)
         for k, spec in enumerate(self.unique_specs):
@@ -142,6 +158,11 @@ class TaskProgress:
         record = self._fill_record()
         self.stage[env_idx] = self._plan_stage(record)[env_idx]
         record.stage, record.stage_steps = self.stage, self.stage_steps
+
+    def force_measure(self) -> torch.Tensor:
+        """[B] N: what the force limit is compared with under the world's force_rule (the episode's
+        accumulated rises, or this step's largest robot-link force)."""
+        return self.force_accum if self.force_rule == "accumulated" else self.max_force
 
     def _holding_handle(self) -> torch.Tensor:
         """The ee holds the handle of the object's receptacle (the drawer's for open surfaces)."""
@@ -197,7 +218,8 @@ class TaskProgress:
             success = torch.where(m, spec.success(record), success)
             fail = torch.where(m, spec.fail(record), fail)
             wrong = torch.where(m, spec.wrong_grasp(record), wrong)
-        force = torch.zeros_like(fail) if self.force_threshold is None else self.max_force > self.force_threshold
+        no_limit = self.force_threshold is None
+        force = torch.zeros_like(fail) if no_limit else self.force_measure() > self.force_threshold
         fail = (fail | force) & ~success
         # why a failing step fails (an episode's end reason): a drop, the force limit, a wrong grasp
         return dict(success=success, fail=fail, released=fail & self.release_event, fail_force=fail & force,

@@ -167,6 +167,7 @@ def test_validated_config_is_read_only():
         (["world.open_reward=dense"], "world.open_reward='dense' is not one of reference, paper"),
         (["world.rest_pose=up"], "world.rest_pose='up' is not one of tucked, forward"),
         (["world.open_grasp_rule=last"], "world.open_grasp_rule='last' is not one of first_grasp, any_grasp"),
+        (["world.force_rule=peak"], "world.force_rule='peak' is not one of accumulated, instant"),
         (["method.distill_kl_reduction=max"], "method.distill_kl_reduction='max' is not one of sum, mean"),
         (["ppo.lr_decay_horizon=0.5"], "ppo.lr_decay_horizon=0.5 must be >= 1"),
         (["ppo.depth_storage=float16"], "ppo.depth_storage='float16' is not one of int16_mm, float32"),

@@ -405,7 +405,9 @@ def test_the_configs_world_keys_mirror_the_worlds_own():
     cfg = schema.WorldConfig()
     assert schema.REST_POSE_NAMES == catalog.REST_POSE_NAMES
     assert schema.OPEN_GRASP_RULES == catalog.OPEN_GRASP_RULES
-    rules = ("arm_step", "release_rule", "open_reward", "rest_pose", "self_collision", "open_grasp_rule")
+    assert schema.FORCE_RULES == catalog.FORCE_RULES
+    rules = ("arm_step", "release_rule", "open_reward", "rest_pose", "self_collision", "open_grasp_rule",
+             "force_rule")
     assert tuple(getattr(cfg, k) for k in rules) == tuple(defaults[k].default for k in rules)
     assert schema.ObsConfig().target_frame == defaults["target_frame"].default
     from tasks.kinematic.env import KinematicHomeEnv

@@ -40,6 +40,14 @@ def test_a_checkpoint_from_before_the_open_grasp_rule_keeps_ending_open_tasks_on
     assert train_config_of(_stored()).world.open_grasp_rule == "first_grasp"  # stored: kept
 
 
+def test_a_checkpoint_from_before_the_force_rule_keeps_the_instant_force_limit():
+    stored = _stored(open_grasp_rule="any_grasp")
+    del stored["config"]["world"]["force_rule"]
+    world = train_config_of(stored).world
+    assert world.force_rule == "instant" and world.open_grasp_rule == "any_grasp"
+    assert train_config_of(_stored(force_rule="accumulated")).world.force_rule == "accumulated"  # stored: kept
+
+
 def test_a_run_from_before_a_world_rule_resumes_only_with_the_rule_it_ran():
     from auxdistill.resume import config_changes, with_schema_defaults
 

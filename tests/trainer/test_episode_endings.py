@@ -115,6 +115,12 @@ def test_the_closed_phase_keeps_the_closest_approach_the_held_steps_and_the_furt
     assert (phase.steps, phase.held_handle, phase.closest_handle, phase.progress) == (4, 2, 0.05, 0.6)
 
 
+def test_with_a_force_limit_the_line_gives_the_largest_force_and_the_accumulated_sum():
+    e = episode_endings.Ending("success", 250, [], peak_force=1.26, force_sum=8.04)
+    assert episode_endings.describe(7, e, set(), forces=True) == (
+        "episode 7: success after 250 steps; largest contact force 1.3 kN, accumulated 8.0 kN")
+
+
 def test_a_self_contact_is_marked_in_the_episode_line():
     e = episode_endings.Ending("force", 12, [(40.0, "elbow_flex_link", "torso_lift_link"),
                                              (31.0, "gripper_link", "scene-0_static_0")])
@@ -143,6 +149,16 @@ def test_prints_each_episode_and_the_count_of_each_ending(pick_run, capsys):
     assert set(counts) == set(episode_endings.ENDINGS) and sum(map(int, counts.values())) == 2
     for r in rows:
         assert int(counts[r.group(2)]) >= 1
+
+
+@pytest.mark.slow
+def test_a_limit_too_high_to_end_anything_measures_every_episodes_forces(pick_run, capsys):
+    assert episode_endings.main([str(pick_run), "--episodes", "1", "--force_limit", "1e12"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].endswith("train split, sampled actions, force limit 1e+09 kN")
+    peak, total = map(float, re.search(r"largest contact force ([\d.]+) kN, accumulated ([\d.]+) kN", out[1]).groups())
+    # each counted rise lifts the level and the sum alike, so the sum stays >= the level and >= the peak - 20 N
+    assert 0.0 <= peak <= total + 0.02 + 0.1  # (+ 0.1: both printed to 0.1 kN)
 
 
 @pytest.mark.parametrize("argv,problem", [(["--split", "val"], "--split must be train or eval"),

@@ -39,11 +39,13 @@ def test_kwargs_for_each_method_layout(monkeypatch):
 def test_the_worlds_rules_reach_the_env(monkeypatch):
     calls = _capture(monkeypatch)
     cfg = typed_cfg(["world.rest_pose=forward", "world.arm_step=0.025", "world.release_rule=free",
-                     "world.open_reward=paper", "world.self_collision=true", "world.open_grasp_rule=any_grasp"])
+                     "world.open_reward=paper", "world.self_collision=true", "world.open_grasp_rule=any_grasp",
+                     "world.force_rule=accumulated"])
     layout = layouts_for([cfg.task.name], [cfg.task.env_id], 1, cfg.task.max_tasks, False, False)[0]
     make_env(layout, cfg.task, cfg.obs, cfg.sim, seed=0, world=cfg.world)
     assert calls[0]["world_kwargs"] == dict(arm_step=0.025, release_rule="free", open_reward="paper",
-                                            rest_pose="forward", self_collision=True, open_grasp_rule="any_grasp")
+                                            rest_pose="forward", self_collision=True, open_grasp_rule="any_grasp",
+                                            force_rule="accumulated")
 
 
 def test_monolithic_puts_all_envs_on_the_main_task():
