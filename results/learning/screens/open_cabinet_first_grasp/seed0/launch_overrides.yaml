@@ -1,3 +1,0 @@
-- experiment=cpu_open_cabinet
-- seed=0
-- hydra.run.dir=results/learning/screens/open_cabinet_first_grasp/seed0
