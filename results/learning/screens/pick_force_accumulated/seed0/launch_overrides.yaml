@@ -1,0 +1,4 @@
+- experiment=cpu_pick
+- seed=0
+- world.force_rule=accumulated
+- sim.force_threshold=10000
