@@ -1,4 +1,0 @@
-- experiment=cpu_pick
-- seed=0
-- world.force_rule=accumulated
-- sim.force_threshold=10000
