@@ -17,7 +17,7 @@ from auxdistill.rundir import RunDir
 # What a resumed run must share with its checkpoint (the rest of scale.*, logging and worker counts
 # may change; the env batch may not, since the saved episodes and the update plan are laid out in it).
 RESUME_KEYS = ("task", "aux", "method", "policy", "ppo", "obs", "world", "seed", "sim.backend", "sim.toy_env",
-               "scale.envs_per_task")
+               "sim.force_threshold", "sim.skill_force_threshold", "scale.envs_per_task")
 # ...except how the update is laid out in memory, which gives the same update (a resumed run may
 # move to a GPU with less memory), and how evaluation splits its episodes, which training ignores.
 RESUME_FREE_KEYS = ("ppo.micro_batch_envs", "ppo.depth_storage", "task.eval_easy_hard")

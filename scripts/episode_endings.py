@@ -7,9 +7,10 @@ what an Open task's policy does with its grip once the receptacle is open.
 
 Runs the checkpoint's main task in the physx world it was trained in (its world rules), one env, on
 the split's first episodes, with sampled actions as the evaluation protocol draws them (each
-episode's noise seeded by its index) unless --deterministic. The force limit is the one it trained
-with (sim.force_threshold, compared under its world.force_rule) on the train split and none on eval,
-as in training and evaluation, unless --force_limit gives one in newtons.
+episode's noise seeded by its index) unless --deterministic. The force limit is the one its task trained
+with (sim.force_threshold for a main task, sim.skill_force_threshold for a skill, compared under its
+world.force_rule) on the train split and none on eval, as in training and evaluation, unless
+--force_limit gives one in newtons.
 Prints per episode how it ended (success, released, force, wrong_pick, failed: another failure of
 its task, such as a stage's step cap, or horizon) and its length; for a force ending, the contact
 pairs on a robot link that pressed hardest on its last step (body, body, kN) and whether both bodies
@@ -70,7 +71,7 @@ class StepSpy:
         self.open_fraction = 1.0 - float(DISTANCE_FNS["joint_open"](w)[0]) / threshold
         self.peak_force = max(self.peak_force, float(w.max_force[0]))
         self.force_sum = float(w.force_accum[0])
-        if w.force_threshold is not None and float(w.force_measure()[0]) > w.force_threshold:
+        if w.force_limited and float(w.force_measure()[0]) > float(w.force_limit_per_env()[0]):
             pairs = []
             for c in w.scene.get_contacts():
                 a, b = c.bodies[0].entity.name, c.bodies[1].entity.name
@@ -207,11 +208,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     ck, cfg = loaded
     import_registrations()
     env_id = cfg.task.env_id
-    trained_limit = cfg.sim.force_threshold if args.split == "train" else None  # as in training / evaluation
-    force = trained_limit if args.force_limit is None else float(args.force_limit)
+    train = args.split == "train"  # the trained limits on train, none on eval, as in training / evaluation
+    main_limit, skill_limit = (cfg.sim.force_threshold, cfg.sim.skill_force_threshold) if train else (None, None)
+    if args.force_limit is not None:
+        main_limit = skill_limit = float(args.force_limit)
     kwargs = env_make_kwargs(env_id, 1, "physx_cpu", "state", cfg.obs.camera_size, args.split, cfg.task.difficulty,
-                             list(cfg.task.receptacles), force, cfg.obs.target_frame, {}, list(cfg.task.kinds),
-                             world_kwargs(cfg.world))
+                             list(cfg.task.receptacles), main_limit, cfg.obs.target_frame, {}, list(cfg.task.kinds),
+                             world_kwargs(cfg.world), skill_force_threshold=skill_limit)
     env = VectorTaskEnv([env_id], 1, [ck["eval_onehot"]], cfg.task.max_tasks, {env_id: kwargs}, seed=0)
     try:
         world = env.env.unwrapped
@@ -219,14 +222,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             env = PrevActionObs(env)
         model = policy_from_checkpoint(ck, cfg, env.obs_shapes, "cpu")
         spy = StepSpy(world)
-        limit = "none" if world.force_threshold is None else f"{world.force_threshold / 1e3:g} kN"
+        limited = world.force_limited
+        limit = f"{float(world.force_limit_per_env()[0]) / 1e3:g} kN" if limited else "none"
         print(f"{env_id}, checkpoint at {ck['env_steps']:,} env steps, {args.split} split, "
               f"{'deterministic' if args.deterministic else 'sampled'} actions, force limit {limit}")
         tally = Counter()
         for index in range(args.episodes):
             e = run_episode(model, env, world, spy, index, args.deterministic, cfg.task.name.startswith("open"))
             tally[e.how] += 1
-            print(describe(index, e, spy.robot_links, forces=world.force_threshold is not None))
+            print(describe(index, e, spy.robot_links, forces=limited))
     finally:
         env.close()
     print("endings: " + ", ".join(f"{how} {tally[how]}" for how in ENDINGS))

@@ -22,6 +22,7 @@ AUX_TASK_IDS = tuple(i for i in WORLD_ENVS if i not in MAIN_TASK_IDS)
 TASK_IDS = MAIN_TASK_IDS + AUX_TASK_IDS
 TASK_OF_ENV = {env_id: task for env_id, (task, _, _) in WORLD_ENVS.items()}
 TASK_OF_ENV[MIX_ENV_ID] = "rearrange"  # its task without task_names
+MAIN_TASKS = tuple(TASK_OF_ENV[e] for e in MAIN_TASK_IDS)  # the main tasks' spec names; the rest are skills
 TASK_HORIZONS = {task: steps for task, steps, _ in WORLD_ENVS.values()}  # spec name -> horizon
 # Every world env id with its horizon (ManiSkill's max_episode_steps); tasks.registration registers them.
 MAX_EPISODE_STEPS = {env_id: steps for env_id, (_, steps, _) in WORLD_ENVS.items()}
@@ -86,7 +87,17 @@ DEFAULT_OPEN_GRASP_RULE = "first_grasp"
 # numbers came from (habitat-lab's RobotForce / ForceTerminate): the episode's sum of the rises of
 # the robot's largest contact force, each rise of more than FORCE_RISE_MIN counted from the last
 # counted level (a fall lowers that level), so repeated bumps add up. "instant" (ours): the step's
-# largest robot-link contact force.
+# largest robot-link contact force (the default until 2026-12-25).
 FORCE_RULES = ("accumulated", "instant")
-DEFAULT_FORCE_RULE = "instant"
+DEFAULT_FORCE_RULE = "accumulated"
 FORCE_RISE_MIN = 20.0  # N: habitat-lab's RobotForce min_force
+# The training force limit per task kind, as in the setup the paper's numbers came from (its
+# ForceTerminate max_accum_force): a main task (MAIN_TASKS) and a skill (every other task).
+FORCE_KINDS = ("main", "skill")
+DEFAULT_FORCE_LIMITS = {"main": 30000.0, "skill": 10000.0}  # N
+SAME_LIMIT = "same"  # a skill limit that is whatever the main tasks' limit is (the envs' default)
+
+
+def force_kind(task: str) -> str:
+    """"main" or "skill": which force limit the task (a spec name) trains under."""
+    return "main" if task in MAIN_TASKS else "skill"

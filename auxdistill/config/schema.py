@@ -10,8 +10,8 @@ from typing import List, Optional
 from omegaconf import MISSING
 
 from tasks.catalog import CONTRACT_OBS_MODES as OBS_MODES  # noqa: F401  (the world's facts, stated there)
-from tasks.catalog import (DEFAULT_FORCE_RULE, DEFAULT_OPEN_GRASP_RULE, DEFAULT_REST_POSE,  # noqa: F401
-                           DEFAULT_SELF_COLLISION, DEFAULT_TARGET_FRAME, DIFFICULTIES, FORCE_RULES,
+from tasks.catalog import (DEFAULT_FORCE_LIMITS, DEFAULT_FORCE_RULE, DEFAULT_OPEN_GRASP_RULE,  # noqa: F401
+                           DEFAULT_REST_POSE, DEFAULT_SELF_COLLISION, DEFAULT_TARGET_FRAME, DIFFICULTIES, FORCE_RULES,
                            OPEN_GRASP_RULES, OPEN_REWARDS, RELEASE_RULES, REST_POSE_NAMES, SPLITS)
 from tasks.catalog import TARGET_FRAMES  # noqa: F401
 from tasks.catalog import EASY_KINDS as EASY_EPISODE_KINDS
@@ -131,7 +131,12 @@ class SimConfig:
     backend: str = "physx_cpu"
     num_workers: int = 2  # CPU worker processes hosting physx_cpu instances
     device: str = "cpu"  # torch device of the learner
-    force_threshold: Optional[float] = 30000.0  # N, training only (None disables)
+    # Contact force limits (N, training only; None disables) under world.force_rule, per task kind
+    # as in the setup the paper's numbers came from (docs/fidelity.md row 10): force_threshold for
+    # the main tasks (Rearrange, Category Pick), skill_force_threshold for the skills (Pick, Place,
+    # Open Fridge, Open Cabinet, Pick from Fridge, Coordinate Pick).
+    force_threshold: Optional[float] = DEFAULT_FORCE_LIMITS["main"]
+    skill_force_threshold: Optional[float] = DEFAULT_FORCE_LIMITS["skill"]
     # Replace every catalog env id by its toy twin (auxdistill/envs/toy.py): fast tests, smoke
     # runs without ManiSkill. The real ids still go through validation unchanged.
     toy_env: bool = False
@@ -190,9 +195,10 @@ class WorldConfig:
     # it is not the task's handle; success with nothing held) or "any_grasp" (ours until
     # 2026-12-24: any step holding the object or the other handle; success whatever is held).
     open_grasp_rule: str = DEFAULT_OPEN_GRASP_RULE
-    # What sim.force_threshold is compared with while training: "instant" (ours: the step's
-    # largest robot-link contact force) or "accumulated" (the setup the paper's numbers came
-    # from: the episode's sum of rises of that force, each over 20 N; docs/fidelity.md row 10).
+    # What the force limits (sim.force_threshold, sim.skill_force_threshold) are compared with
+    # while training: "accumulated" (the setup the paper's numbers came from: the episode's sum of
+    # rises of the robot's largest contact force, each over 20 N; docs/fidelity.md row 10) or
+    # "instant" (ours until 2026-12-25: the step's largest robot-link contact force).
     force_rule: str = DEFAULT_FORCE_RULE
 
 
@@ -206,13 +212,17 @@ LATER_WORLD_RULES = ("rest_pose", "self_collision", "open_grasp_rule", "force_ru
 
 def with_trained_world(config: dict) -> dict:
     """A stored training config (a plain dict) with the world it was trained in filled in:
-    LEGACY_WORLD where it has no world.*, and LEGACY_WORLD's value of each rule it predates."""
+    LEGACY_WORLD where it has no world.*, LEGACY_WORLD's value of each rule it predates, and where
+    it predates sim.skill_force_threshold, its one limit for every task (sim.force_threshold)."""
     config = copy.deepcopy(config)
     legacy = asdict(LEGACY_WORLD)
     if "world" not in config:
         config["world"] = legacy
     for key in LATER_WORLD_RULES:
         config["world"].setdefault(key, legacy[key])
+    sim = config.get("sim")
+    if isinstance(sim, dict) and "force_threshold" in sim:
+        sim.setdefault("skill_force_threshold", sim["force_threshold"])
     return config
 
 

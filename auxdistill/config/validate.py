@@ -185,8 +185,10 @@ def validate(cfg: DictConfig, known_env_ids: tuple[str, ...] | None = None) -> D
         raise ConfigError(f"sim.num_workers={cfg.sim.num_workers} must be >= 1")
     if not re.fullmatch(r"cpu|cuda(:\d+)?", str(cfg.sim.device)):
         raise ConfigError(f"sim.device={cfg.sim.device!r} is not cpu, cuda or cuda:<k>")
-    if cfg.sim.force_threshold is not None and not cfg.sim.force_threshold > 0:
-        raise ConfigError(f"sim.force_threshold={cfg.sim.force_threshold} must be > 0 N, or null for no limit")
+    for key in ("force_threshold", "skill_force_threshold"):
+        limit = getattr(cfg.sim, key)
+        if limit is not None and not limit > 0:
+            raise ConfigError(f"sim.{key}={limit} must be > 0 N, or null for no limit")
     _at_least("sim.rebuild_every", cfg.sim.rebuild_every, 0, " (0: never)")
     _check_choice("policy.visual_encoder", cfg.policy.visual_encoder,
                   ("resnet_small", "resnet18", "resnet50"))

@@ -13,7 +13,8 @@ The real env is asked for with these keyword arguments:
                                           (evaluation overrides split and difficulty)
   sim_backend, num_workers                sim.backend / sim.num_workers
   seed             base seed (the runner derives one per stage and per evaluation)
-  force_threshold  sim.force_threshold while training, None for evaluation
+  force_threshold, skill_force_threshold   sim.force_threshold / sim.skill_force_threshold (the
+                   main tasks' and the skills' limits) while training, None for evaluation
   device           sim.device, the torch device of the returned tensors
 With obs.prev_action the env is wrapped in envs/prev_action.PrevActionObs (obs key "prev_action").
 The learner reads slot task ids from the layout, not from env.task_index (whose numbering is
@@ -131,6 +132,7 @@ def _make_env(layout: TaskLayout, task: TaskConfig, obs: ObsConfig, sim: SimConf
         num_workers=sim.num_workers,
         seed=seed,
         force_threshold=sim.force_threshold if training else None,
+        skill_force_threshold=sim.skill_force_threshold if training else None,
         device=sim.device,
     )
     try:

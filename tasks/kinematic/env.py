@@ -16,14 +16,17 @@ Its physics, per control step (20 Hz):
     (tasks.world.shapes.static_parts) is blocked: the arm joints keep their previous values (and,
     if the base's motion carried the arm in, the base keeps its pose too). Where the gripper
     (GRIPPER_SPHERES) would enter a box, the base is pushed back instead (GRIPPER_PUSH_MAX per step).
-  * force limit: physx fails an episode where a non-wheel link's contact force exceeds
-    force_threshold. The arm's own joint drives cannot press that hard; the base's drive can, when
-    it drives the arm against a piece. So an arm step blocked by a box is no force event, but
-    ARM_PRESS_STEPS steps in a row on which the arm would be in a box even with its own motion
-    undone (the base drives it in, and is stopped) report ARM_BLOCK_FORCE (1e6 N) as the step's force: with
-    a threshold set (30 kN on train) that fails the episode, with none (eval) it does not. Measured
-    with three Pick policies on the same 16 train episodes (sampled actions): physx's force limit
-    ended 0, 1 and 6 of them; this rule 0, 1 and 2; failing on any blocked arm step, 10, 2 and 4.
+  * force limit: physx fails an episode where a non-wheel link's contact force (or, under
+    force_rule "accumulated", the episode's sum of its rises) exceeds its task's limit. The arm's
+    own joint drives cannot press that hard; the base's drive can, when it drives the arm against a
+    piece. So an arm step blocked by a box is no force event, but ARM_PRESS_STEPS steps in a row on
+    which the arm would be in a box even with its own motion undone (the base drives it in, and is
+    stopped) report ARM_BLOCK_FORCE (1e6 N) as the step's force: with a limit set (10 kN skills,
+    30 kN main tasks on train) that fails the episode, with none (eval) it does not. Measured with
+    three Pick policies on the same 16 train episodes (sampled actions): physx's instant force limit
+    of 30 kN ended 0, 1 and 6 of them; this rule 0, 1 and 2; failing on any blocked arm step, 10, 2
+    and 4. The twin has no contact force below that, so it ends none of the episodes that the
+    accumulated rule ends in physx for an arm that keeps rubbing the furniture.
   * base: forward speed and yaw from the action through the measured base response (motion.py); a
     circle of BASE_RADIUS against the layout's piece footprints and the walls: a step that would
     overlap one keeps the base where it was (speed zeroed; the turn still happens).
@@ -61,7 +64,7 @@ from mani_skill.utils.structs import Pose
 
 from tasks import episodes, layout
 from tasks.catalog import (ACTION_DIM, DEFAULT_FORCE_RULE, DEFAULT_OPEN_GRASP_RULE, DEFAULT_REST_POSE,
-                           DEFAULT_SELF_COLLISION, DEFAULT_TARGET_FRAME, STATE_DIM)
+                           DEFAULT_SELF_COLLISION, DEFAULT_TARGET_FRAME, SAME_LIMIT, STATE_DIM)
 from tasks.kinematic import geometry
 from tasks.kinematic.facade import KinematicAgent, KinematicObject
 from tasks.kinematic.fk import ACTIVE_JOINTS, EE_LINK, FetchKinematics, matrix_to_quat
@@ -74,7 +77,8 @@ from tasks.objects import CATEGORIES
 from tasks.registry import TASK_SPECS
 from tasks.world.episode_lists import EpisodeLists
 from tasks.world.grasp import SuctionGrasp
-from tasks.world.options import check_rules, force_limit, onehot_per_env, tasks_per_env
+from tasks.world.options import (check_rules, force_limit_of_tasks, force_limits, onehot_per_env,
+                                 tasks_per_env)
 from tasks.world.progress import DISTANCE_FNS, TaskProgress
 from tasks.world.robot import HEAD_CAMERA, HEAD_CAMERA_LINK as CAMERA_LINK, HEAD_TILT, REST_POSES, SUCTION_CTRL, TORSO
 from tasks.world.scene import LayoutGeometry
@@ -156,6 +160,7 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
     def __init__(self, num_envs: int = 1, task_names: Optional[Sequence[str]] = None, split: str = "train",
                  difficulty: str = "all", receptacles: Optional[Sequence[str]] = None,
                  kinds: Optional[Sequence[str]] = None, force_threshold: Any = "auto",
+                 skill_force_threshold: Any = SAME_LIMIT,
                  target_frame: str = DEFAULT_TARGET_FRAME,
                  arm_step: float = DEFAULT_ARM_STEP, release_rule: str = "habitat", open_reward: str = "reference",
                  rest_pose: str = DEFAULT_REST_POSE, self_collision: bool = DEFAULT_SELF_COLLISION,
@@ -203,7 +208,8 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
         self._onehot_index_list = onehot_per_env(onehot_index, self.num_envs, num_tasks_max)
         self.num_tasks_max = int(num_tasks_max)
         self.split, self.difficulty = split, difficulty
-        self.force_threshold = force_limit(force_threshold, split)
+        self.force_limits = force_limits(force_threshold, skill_force_threshold, split)
+        self._force_limit_of_spec = force_limit_of_tasks(self.force_limits, [s.name for s in self.unique_specs])
         all_eps = episodes.load_episodes(split, data_dir)
         self.episodes = {spec.name: spec.filter_episodes(all_eps, difficulty, receptacles, kinds)
                          for spec in self.unique_specs}

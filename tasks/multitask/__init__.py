@@ -17,7 +17,8 @@ from __future__ import annotations
 import gymnasium as gym
 import torch
 
-from tasks.catalog import DEFAULT_TARGET_FRAME, CONTRACT_OBS_MODES, MIX_ENV_ID, MULTITASK_ENV_ID, SIM_BACKENDS, TASK_IDS
+from tasks.catalog import (DEFAULT_TARGET_FRAME, CONTRACT_OBS_MODES, MIX_ENV_ID, MULTITASK_ENV_ID, SAME_LIMIT,
+                           SIM_BACKENDS, TASK_IDS)
 from tasks.multitask.adapters import generic_contract_obs, resolve_obs_adapter
 from tasks.multitask.base import PLAN_KEYS, BatchedBase, check_onehot, episode_seed
 from tasks.multitask.cpu_pool import CpuPoolTaskEnv, WorkerError
@@ -38,12 +39,15 @@ def make_multitask_env(env_ids: list[str], envs_per_task: int, onehot_index: lis
                        num_tasks_max: int = 8, obs_mode: str = "state", camera_size: int = 64,
                        split: str = "train", difficulty: str = "all", receptacles=None, kinds=None,
                        sim_backend: str = "physx_cpu", num_workers: int = 2, seed: int = 0,
-                       force_threshold: float | None = None, target_frame: str = DEFAULT_TARGET_FRAME,
+                       force_threshold: float | None = None, skill_force_threshold: float | None | str = SAME_LIMIT,
+                       target_frame: str = DEFAULT_TARGET_FRAME,
                        world_kwargs: dict | None = None, env_kwargs: dict | None = None,
                        device: str | None = None):
     """Build the batched multi-task env for tasks ``env_ids = [main, aux_1, ..., aux_N]``.
 
-    ``onehot_index``: one entry per task (default ``range(len(env_ids))``). ``world_kwargs``: the
+    ``onehot_index``: one entry per task (default ``range(len(env_ids))``). ``force_threshold``: the
+    main tasks' contact force limit in N (None: none), ``skill_force_threshold`` the skills' (default:
+    the same; tasks.catalog.force_kind says which is which). ``world_kwargs``: the
     world's rules (``arm_step``, ``release_rule``, ``open_reward``, ``rest_pose``, ``self_collision``,
     ``open_grasp_rule``, ``force_rule``), passed to world envs only. ``env_kwargs``: extra constructor kwargs for
     every env; a value that is a dict under a task's env id applies to that task only. ``device``:
@@ -77,7 +81,8 @@ def make_multitask_env(env_ids: list[str], envs_per_task: int, onehot_index: lis
         raise ValueError(msg)
     env_kwargs = dict(env_kwargs or {})
     kwargs = {e: env_make_kwargs(e, 1, sim_backend, obs_mode, camera_size, split, difficulty, receptacles,
-                                 force_threshold, target_frame, env_kwargs, kinds, world_kwargs)
+                                 force_threshold, target_frame, env_kwargs, kinds, world_kwargs,
+                                 skill_force_threshold)
               for e in dict.fromkeys(env_ids)}
     if sim_backend == "kinematic":
         from tasks.kinematic.vector import make_kinematic_env

@@ -7,7 +7,7 @@ import importlib
 
 import gymnasium as gym
 
-from tasks.catalog import TASK_IDS
+from tasks.catalog import SAME_LIMIT, TASK_IDS
 
 
 def import_registrations() -> None:
@@ -73,7 +73,8 @@ def registered_horizon(env_id: str) -> int | None:
 
 def env_make_kwargs(env_id: str, num_envs: int, sim_backend: str, obs_mode: str, camera_size: int,
                     split: str, difficulty: str, receptacles, force_threshold, target_frame: str,
-                    env_kwargs: dict, kinds=None, world_kwargs: dict | None = None) -> dict:
+                    env_kwargs: dict, kinds=None, world_kwargs: dict | None = None,
+                    skill_force_threshold=SAME_LIMIT) -> dict:
     # The learner trains on ManiSkill's normalized_dense reward, which for this world is the paper's
     # dense reward / 10 (FetchHomeEnv.compute_normalized_dense_reward). Logged returns are in those
     # units; PopArt and per-task advantage standardisation make the updates independent of the scale.
@@ -81,7 +82,8 @@ def env_make_kwargs(env_id: str, num_envs: int, sim_backend: str, obs_mode: str,
     if env_flag(env_id, "accepts_world_kwargs"):
         kw.update(camera_size=camera_size, split=split, difficulty=difficulty,
                   receptacles=None if receptacles is None else list(receptacles),
-                  force_threshold=force_threshold, target_frame=target_frame)
+                  force_threshold=force_threshold, skill_force_threshold=skill_force_threshold,
+                  target_frame=target_frame)
         if kinds is not None:
             kw["kinds"] = list(kinds)
         kw.update(world_kwargs or {})

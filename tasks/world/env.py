@@ -25,15 +25,15 @@ from mani_skill.utils.structs.types import GPUMemoryConfig, SimConfig
 from tasks import episodes, layout
 from tasks.catalog import ACTION_DIM, WORLD_OBS_MODES as OBS_MODES
 from tasks.catalog import (DEFAULT_FORCE_RULE, DEFAULT_OPEN_GRASP_RULE, DEFAULT_REST_POSE, DEFAULT_SELF_COLLISION,
-                           DEFAULT_TARGET_FRAME)
+                           DEFAULT_TARGET_FRAME, SAME_LIMIT)
 from tasks.catalog import RELEASE_RULES, TARGET_FRAMES  # noqa: F401  (read here as the world's rules)
 from tasks.objects import CATEGORIES
 from tasks.registry import TASK_SPECS
 from tasks.world.actions import SuctionActions
 from tasks.world.episode_lists import EpisodeLists
 from tasks.world.grasp import HANDLE_COLLISION_BIT, SELF_COLLISION_BIT, SuctionGrasp
-from tasks.world.options import (check_maniskill_kwargs, check_modes, check_rules, force_limit, onehot_per_env,
-                                 tasks_per_env)
+from tasks.world.options import (check_maniskill_kwargs, check_modes, check_rules, force_limit_of_tasks,
+                                 force_limits, onehot_per_env, tasks_per_env)
 from tasks.world.progress import DISTANCE_FNS, TaskProgress
 from tasks.world.robot import (GRIPPER_LINKS, HEAD_TILT, REST_POSES, SUCTION_CTRL, TORSO, SuctionFetch,
                                controller_targets, restore_controller_targets)
@@ -67,6 +67,7 @@ class FetchHomeEnv(SuctionActions, TaskProgress, StateObservation, EpisodeLists,
     def __init__(self, *args, robot_uids="fetch_suction", task_names: Optional[Sequence[str]] = None,
                  split: str = "train", difficulty: str = "all", receptacles: Optional[Sequence[str]] = None,
                  kinds: Optional[Sequence[str]] = None, camera_size: int = 64, force_threshold: Any = "auto",
+                 skill_force_threshold: Any = SAME_LIMIT,
                  target_frame: str = DEFAULT_TARGET_FRAME, arm_step: float = DEFAULT_ARM_STEP,
                  release_rule: str = "habitat", open_reward: str = "reference",
                  rest_pose: str = DEFAULT_REST_POSE, self_collision: bool = DEFAULT_SELF_COLLISION,
@@ -96,7 +97,8 @@ class FetchHomeEnv(SuctionActions, TaskProgress, StateObservation, EpisodeLists,
         self._onehot_index_list = onehot_per_env(onehot_index, num_envs, num_tasks_max)
         self.num_tasks_max = int(num_tasks_max)
         self.split, self.difficulty = split, difficulty
-        self.force_threshold = force_limit(force_threshold, split)
+        self.force_limits = force_limits(force_threshold, skill_force_threshold, split)
+        self._force_limit_of_spec = force_limit_of_tasks(self.force_limits, [s.name for s in self.unique_specs])
         all_eps = episodes.load_episodes(split, data_dir)
         self.episodes = {}  # spec name -> filtered list
         for spec in self.unique_specs:

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import torch
 
-from tasks.catalog import (FORCE_RULES, OPEN_GRASP_RULES, OPEN_REWARDS, RELEASE_RULES, REST_POSE_NAMES, TARGET_FRAMES,
-                           WORLD_OBS_MODES)
+from tasks.catalog import (DEFAULT_FORCE_LIMITS, FORCE_RULES, OPEN_GRASP_RULES, OPEN_REWARDS, RELEASE_RULES,
+                           REST_POSE_NAMES, SAME_LIMIT, TARGET_FRAMES, WORLD_OBS_MODES, force_kind)
 from tasks.world.robot import CONTROL_MODES, MAX_ARM_STEP, REFUSED_FETCH_MODES, SUCTION_CTRL
 
 # ManiSkill's BaseEnv keyword arguments the world passes through
@@ -79,10 +79,29 @@ def onehot_per_env(onehot_index, num_envs: int, num_tasks_max: int) -> list:
     return onehot_index
 
 
-def force_limit(force_threshold, split: str):
-    """The contact force limit in newtons, or None: "auto" is 30 kN on the train split and none on eval."""
-    if force_threshold == "auto":
-        force_threshold = 30000.0 if split == "train" else None
-    if force_threshold is not None and not (isinstance(force_threshold, (int, float)) and force_threshold > 0):
-        raise ValueError(f"force_threshold must be a positive number, None or 'auto', got {force_threshold!r}")
-    return force_threshold
+def _checked_limit(name: str, value, accepted: str):
+    if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0):
+        raise ValueError(f"{name} must be a positive number, {accepted}, got {value!r}")
+    return None if value is None else float(value)
+
+
+def force_limits(force_threshold, skill_force_threshold, split: str) -> dict:
+    """{"main": N or None, "skill": N or None}: the contact force limit of each task kind
+    (tasks.catalog.force_kind). force_threshold is the main tasks'; skill_force_threshold the skills',
+    or SAME_LIMIT for force_threshold's. "auto" is the reference's limit of the kind
+    (DEFAULT_FORCE_LIMITS) on the train split and none on eval; None is no limit."""
+    def resolve(name: str, value, kind: str, accepted: str):
+        if isinstance(value, str) and value == "auto":
+            value = DEFAULT_FORCE_LIMITS[kind] if split == "train" else None
+        return _checked_limit(name, value, accepted)
+
+    limits = {"main": resolve("force_threshold", force_threshold, "main", "None or 'auto'")}
+    same = isinstance(skill_force_threshold, str) and skill_force_threshold == SAME_LIMIT
+    limits["skill"] = resolve("skill_force_threshold", force_threshold if same else skill_force_threshold, "skill",
+                              f"None, 'auto' or {SAME_LIMIT!r}")
+    return limits
+
+
+def force_limit_of_tasks(limits: dict, task_names) -> list:
+    """The force limit (N or None) of each task spec name, by its kind."""
+    return [limits[force_kind(name)] for name in task_names]

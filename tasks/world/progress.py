@@ -53,7 +53,7 @@ class TaskProgress:
         self.place_event = self.release_event & (d_goal < GRASP_DIST)
         self.first_place = self.place_event & ~self.placed
         self.placed |= self.place_event
-        if self.force_threshold is not None:
+        if self.force_limited:
             self.max_force = self._contact_force_max()
             self.force_level, self.force_accum = accumulate_force_rises(self.force_level, self.force_accum,
                                                                         self.max_force)
@@ -159,6 +159,19 @@ class TaskProgress:
         self.stage[env_idx] = self._plan_stage(record)[env_idx]
         record.stage, record.stage_steps = self.stage, self.stage_steps
 
+    @property
+    def force_limited(self) -> bool:
+        """Whether some sub-env's task has a force limit (the force is measured every step then)."""
+        return any(limit is not None for limit in self._force_limit_of_spec)
+
+    def force_limit_per_env(self) -> torch.Tensor:
+        """[B] N: each sub-env's force limit, that of its task's kind (self.force_limits); inf: none."""
+        out = torch.full((self.num_envs,), float("inf"), device=self.device)
+        for k, limit in enumerate(self._force_limit_of_spec):
+            if limit is not None:
+                out = out.masked_fill(self.task_id == k, limit)
+        return out
+
     def force_measure(self) -> torch.Tensor:
         """[B] N: what the force limit is compared with under the world's force_rule (the episode's
         accumulated rises, or this step's largest robot-link force)."""
@@ -218,8 +231,8 @@ class TaskProgress:
             success = torch.where(m, spec.success(record), success)
             fail = torch.where(m, spec.fail(record), fail)
             wrong = torch.where(m, spec.wrong_grasp(record), wrong)
-        no_limit = self.force_threshold is None
-        force = torch.zeros_like(fail) if no_limit else self.force_measure() > self.force_threshold
+        limited = self.force_limited
+        force = self.force_measure() > self.force_limit_per_env() if limited else torch.zeros_like(fail)
         fail = (fail | force) & ~success
         # why a failing step fails (an episode's end reason): a drop, the force limit, a wrong grasp
         return dict(success=success, fail=fail, released=fail & self.release_event, fail_force=fail & force,

@@ -125,12 +125,14 @@ def test_the_twin_benchmark_is_the_rearrange_benchmark_on_the_twin_at_20m_steps(
         assert twin["method"]["name"] == method
         for key in ("task", "aux", "ppo", "policy", "obs"):
             assert twin[key] == base[key], key
-        # the twin's runs keep the tucked arm and the self-colliding physx Fetch they were started
-        # with; the rest of the world is the same
+        # the twin's runs keep the tucked arm, the self-colliding physx Fetch and the one instant
+        # 30 kN force limit they were started with; the rest of the world is the same
         assert twin["world"] == {**base["world"], "rest_pose": "tucked", "self_collision": True,
-                                 "open_grasp_rule": "any_grasp"}
+                                 "open_grasp_rule": "any_grasp", "force_rule": "instant"}
+        assert (twin["sim"]["force_threshold"], twin["sim"]["skill_force_threshold"]) == (30000.0, 30000.0)
         assert base["world"]["rest_pose"] == "forward" and base["world"]["self_collision"] is False
-        assert base["world"]["open_grasp_rule"] == "first_grasp"
+        assert base["world"]["open_grasp_rule"] == "first_grasp" and base["world"]["force_rule"] == "accumulated"
+        assert (base["sim"]["force_threshold"], base["sim"]["skill_force_threshold"]) == (30000.0, 10000.0)
 
 
 def test_validated_config_is_read_only():
@@ -150,6 +152,7 @@ def test_validated_config_is_read_only():
         (["ppo.popart_beta=0"], "ppo.popart_beta=0.0 must be in (0, 1]"),
         (["ppo.popart_beta=2"], "ppo.popart_beta=2.0 must be in (0, 1]"),
         (["sim.force_threshold=-5"], "sim.force_threshold=-5.0 must be > 0 N, or null"),
+        (["sim.skill_force_threshold=0"], "sim.skill_force_threshold=0.0 must be > 0 N, or null"),
         (["sim.device=foo"], "sim.device='foo' is not cpu, cuda or cuda:<k>"),
         (["sim.train_backend=bullet"], "sim.train_backend='bullet' is not one of physx_cpu, physx_cuda, kinematic"),
         (["sim.train_backend=kinematic", "obs=rgb"], "sim.train_backend=kinematic has no colour renderer"),

@@ -9,7 +9,8 @@ import pytest
 import torch
 
 import tasks.world_envs  # noqa: F401  (registers the env ids)
-from tasks.catalog import FORCE_RISE_MIN
+from tasks.catalog import FORCE_RISE_MIN, force_kind
+from tasks.world.options import force_limits
 from tasks.world.progress import accumulate_force_rises
 
 
@@ -53,7 +54,7 @@ def _force_endings(env, forces):
     replaced by the given sequence; a reset after the first such step."""
     world = getattr(env, "unwrapped", env)
     seq = iter(forces)
-    world._contact_force_max = lambda: torch.tensor([next(seq)], dtype=torch.float32)
+    world._contact_force_max = lambda: torch.tensor([next(seq)] * world.num_envs, dtype=torch.float32)
     env.reset(seed=0)
     ends = []
     for t in range(len(forces)):
@@ -94,6 +95,42 @@ def test_the_oracle_stays_far_below_the_reference_limit_of_the_skills():
             assert res["success"] and max(sums) < 1_000.0
     finally:
         env.close()
+
+
+def test_each_task_kind_has_its_own_limit_the_reference_values_on_train_and_none_on_eval():
+    assert (force_kind("rearrange"), force_kind("category_pick")) == ("main", "main")
+    assert {force_kind(t) for t in ("pick", "place", "open_fridge", "open_cabinet", "pick_from_fridge",
+                                    "coordinate_pick")} == {"skill"}
+    assert force_limits("auto", "same", "train") == {"main": 30_000.0, "skill": 10_000.0}
+    assert force_limits("auto", "same", "eval") == {"main": None, "skill": None}
+    assert force_limits(400, "same", "train") == {"main": 400.0, "skill": 400.0}  # one limit for both kinds
+    assert force_limits(None, 5_000, "eval") == {"main": None, "skill": 5_000.0}
+    with pytest.raises(ValueError, match="skill_force_threshold must be a positive number.*got -1"):
+        force_limits("auto", -1, "train")
+    with pytest.raises(ValueError, match="force_threshold must be a positive number, None or 'auto', got 'x'"):
+        force_limits("x", "same", "train")
+
+
+def test_a_batch_of_main_and_skill_tasks_ends_each_episode_at_its_own_kinds_limit():
+    # the twin hosts both kinds in one batch, as the GPU path does: 150 N bumps against a 400 N skill
+    # limit and a 1 kN main-task one end the Pick episode on the third bump, Rearrange's on the seventh
+    from tasks.kinematic.env import KinematicHomeEnv
+
+    env = KinematicHomeEnv(num_envs=2, task_names=["rearrange", "pick"], split="train", force_threshold=1_000.0,
+                           skill_force_threshold=400.0, force_rule="accumulated")
+    assert env.force_limit_per_env().tolist() == [1_000.0, 400.0]
+    auto = KinematicHomeEnv(num_envs=2, task_names=["rearrange", "pick"], split="train")
+    assert auto.force_limit_per_env().tolist() == [30_000.0, 10_000.0] and auto.force_rule == "accumulated"
+    seq = iter([150.0, 0.0] * 7)
+    env._contact_force_max = lambda: torch.full((2,), next(seq))
+    env.reset(seed=0)
+    ends = {0: [], 1: []}
+    for t in range(14):
+        _, _, _, _, info = env.step(torch.zeros(2, 10))
+        for b in (0, 1):
+            if bool(info["fail_force"][b]):
+                ends[b].append(t)
+    assert ends[1][0] == 4 and ends[0][0] == 12
 
 
 def test_an_unknown_force_rule_is_refused_by_name():

@@ -349,6 +349,10 @@ def test_world_envs_get_the_world_kwargs():
     assert (kw["target_frame"], kw["camera_size"], kw["split"], kw["difficulty"]) == ("base", 32, "eval", "easy")
     assert kw["receptacles"] == ["open"] and kw["force_threshold"] is None and kw["data_dir"] == "/x"
     assert kw["reward_mode"] == "normalized_dense"  # stated, not left to ManiSkill's default
+    assert kw["skill_force_threshold"] == "same"  # the skills take the one limit given
+    kw = env_make_kwargs("FetchPick-v0", 1, "physx_cpu", "state", 64, "train", "all", None, 30_000.0, "base", {},
+                         skill_force_threshold=10_000.0)
+    assert (kw["force_threshold"], kw["skill_force_threshold"]) == (30_000.0, 10_000.0)
 
 
 @pytest.mark.slow

@@ -66,3 +66,24 @@ def test_a_run_from_before_world_rules_existed_resumes_only_in_the_legacy_world(
     today = OmegaConf.to_container(OmegaConf.structured(TrainConfig))
     changes = config_changes(with_schema_defaults(_stored(drop_world=True)["config"]), with_schema_defaults(today))
     assert "world.release_rule: 'free' -> 'habitat'" in changes and "world.arm_step: 0.1 -> 0.05" in changes
+
+
+def test_a_checkpoint_from_before_the_skill_force_limit_kept_its_one_limit_for_every_task():
+    stored = _stored()
+    del stored["config"]["sim"]["skill_force_threshold"]
+    stored["config"]["sim"]["force_threshold"] = 12_000.0
+    sim = train_config_of(stored).sim
+    assert (sim.force_threshold, sim.skill_force_threshold) == (12_000.0, 12_000.0)
+    assert train_config_of(_stored()).sim.skill_force_threshold == 10_000.0  # stored: kept
+
+
+def test_a_run_resumes_only_with_the_force_limits_it_ran():
+    from auxdistill.resume import config_changes, with_schema_defaults
+
+    stored = _stored()
+    del stored["config"]["sim"]["skill_force_threshold"]  # one 30 kN limit for every task
+    today = OmegaConf.to_container(OmegaConf.structured(TrainConfig))
+    assert config_changes(with_schema_defaults(stored["config"]), with_schema_defaults(today)) == [
+        "sim.skill_force_threshold: 30000.0 -> 10000.0"]
+    today["sim"]["skill_force_threshold"] = 30_000.0
+    assert config_changes(with_schema_defaults(stored["config"]), with_schema_defaults(today)) == []

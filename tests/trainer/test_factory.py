@@ -18,7 +18,7 @@ def _capture(monkeypatch):
 def test_kwargs_for_each_method_layout(monkeypatch):
     calls = _capture(monkeypatch)
     cfg = typed_cfg(["method=rl_curriculum", "obs=depth", "obs.camera_size=32", "obs.target_frame=base",
-                     "sim.num_workers=3"])
+                     "sim.num_workers=3", "sim.force_threshold=25000", "sim.skill_force_threshold=8000"])
     names = [cfg.task.name] + [t.name for t in cfg.aux.tasks]
     ids = [cfg.task.env_id] + [t.env_id for t in cfg.aux.tasks]
     stage1, stage2 = layouts_for(names, ids, 2, cfg.task.max_tasks, True, True)
@@ -27,7 +27,8 @@ def test_kwargs_for_each_method_layout(monkeypatch):
     a, b = calls
     assert a["env_ids"] == ids[1:] and a["onehot_index"] == [1, 2, 3, 4, 5] and a["envs_per_task"] == 2
     assert b["env_ids"] == ids[:1] and b["onehot_index"] == [6] and b["envs_per_task"] == 12
-    assert a["force_threshold"] == cfg.sim.force_threshold and b["force_threshold"] is None
+    assert (a["force_threshold"], a["skill_force_threshold"]) == (25000.0, 8000.0)  # each kind its own
+    assert (b["force_threshold"], b["skill_force_threshold"]) == (None, None)  # evaluation: no limit
     assert (b["split"], b["difficulty"]) == ("eval", "hard")
     for kw in (a, b):
         assert kw["obs_mode"] == "depth" and kw["camera_size"] == 32 and kw["num_workers"] == 3
