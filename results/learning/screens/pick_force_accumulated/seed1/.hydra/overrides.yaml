@@ -1,0 +1,5 @@
+- progress_bar=false
+- experiment=cpu_pick
+- seed=1
+- world.force_rule=accumulated
+- sim.force_threshold=10000
