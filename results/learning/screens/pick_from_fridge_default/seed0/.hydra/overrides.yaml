@@ -1,0 +1,3 @@
+- progress_bar=false
+- experiment=cpu_pick_from_fridge
+- seed=0

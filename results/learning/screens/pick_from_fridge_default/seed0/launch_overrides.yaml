@@ -1,0 +1,2 @@
+- experiment=cpu_pick_from_fridge
+- seed=0
