@@ -93,7 +93,6 @@ DEFAULT_FORCE_RULE = "accumulated"
 FORCE_RISE_MIN = 20.0  # N: habitat-lab's RobotForce min_force
 # The training force limit per task kind, as in the setup the paper's numbers came from (its
 # ForceTerminate max_accum_force): a main task (MAIN_TASKS) and a skill (every other task).
-FORCE_KINDS = ("main", "skill")
 DEFAULT_FORCE_LIMITS = {"main": 30000.0, "skill": 10000.0}  # N
 SAME_LIMIT = "same"  # a skill limit that is whatever the main tasks' limit is (the envs' default)
 

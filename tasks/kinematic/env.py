@@ -77,8 +77,7 @@ from tasks.objects import CATEGORIES
 from tasks.registry import TASK_SPECS
 from tasks.world.episode_lists import EpisodeLists
 from tasks.world.grasp import SuctionGrasp
-from tasks.world.options import (check_rules, force_limit_of_tasks, force_limits, onehot_per_env,
-                                 tasks_per_env)
+from tasks.world.options import check_rules, onehot_per_env, task_force_limits, tasks_per_env
 from tasks.world.progress import DISTANCE_FNS, TaskProgress
 from tasks.world.robot import HEAD_CAMERA, HEAD_CAMERA_LINK as CAMERA_LINK, HEAD_TILT, REST_POSES, SUCTION_CTRL, TORSO
 from tasks.world.scene import LayoutGeometry
@@ -208,8 +207,8 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
         self._onehot_index_list = onehot_per_env(onehot_index, self.num_envs, num_tasks_max)
         self.num_tasks_max = int(num_tasks_max)
         self.split, self.difficulty = split, difficulty
-        self.force_limits = force_limits(force_threshold, skill_force_threshold, split)
-        self._force_limit_of_spec = force_limit_of_tasks(self.force_limits, [s.name for s in self.unique_specs])
+        self._force_limit_of_spec = task_force_limits(force_threshold, skill_force_threshold, split,
+                                                      [s.name for s in self.unique_specs])
         all_eps = episodes.load_episodes(split, data_dir)
         self.episodes = {spec.name: spec.filter_episodes(all_eps, difficulty, receptacles, kinds)
                          for spec in self.unique_specs}

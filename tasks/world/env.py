@@ -32,8 +32,8 @@ from tasks.registry import TASK_SPECS
 from tasks.world.actions import SuctionActions
 from tasks.world.episode_lists import EpisodeLists
 from tasks.world.grasp import HANDLE_COLLISION_BIT, SELF_COLLISION_BIT, SuctionGrasp
-from tasks.world.options import (check_maniskill_kwargs, check_modes, check_rules, force_limit_of_tasks,
-                                 force_limits, onehot_per_env, tasks_per_env)
+from tasks.world.options import (check_maniskill_kwargs, check_modes, check_rules, onehot_per_env,
+                                 task_force_limits, tasks_per_env)
 from tasks.world.progress import DISTANCE_FNS, TaskProgress
 from tasks.world.robot import (GRIPPER_LINKS, HEAD_TILT, REST_POSES, SUCTION_CTRL, TORSO, SuctionFetch,
                                controller_targets, restore_controller_targets)
@@ -97,8 +97,8 @@ class FetchHomeEnv(SuctionActions, TaskProgress, StateObservation, EpisodeLists,
         self._onehot_index_list = onehot_per_env(onehot_index, num_envs, num_tasks_max)
         self.num_tasks_max = int(num_tasks_max)
         self.split, self.difficulty = split, difficulty
-        self.force_limits = force_limits(force_threshold, skill_force_threshold, split)
-        self._force_limit_of_spec = force_limit_of_tasks(self.force_limits, [s.name for s in self.unique_specs])
+        self._force_limit_of_spec = task_force_limits(force_threshold, skill_force_threshold, split,
+                                                      [s.name for s in self.unique_specs])
         all_eps = episodes.load_episodes(split, data_dir)
         self.episodes = {}  # spec name -> filtered list
         for spec in self.unique_specs:

@@ -102,6 +102,7 @@ def force_limits(force_threshold, skill_force_threshold, split: str) -> dict:
     return limits
 
 
-def force_limit_of_tasks(limits: dict, task_names) -> list:
-    """The force limit (N or None) of each task spec name, by its kind."""
+def task_force_limits(force_threshold, skill_force_threshold, split: str, task_names) -> list:
+    """The force limit (N or None) of each task spec name, that of its kind (force_limits)."""
+    limits = force_limits(force_threshold, skill_force_threshold, split)
     return [limits[force_kind(name)] for name in task_names]

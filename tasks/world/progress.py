@@ -165,7 +165,7 @@ class TaskProgress:
         return any(limit is not None for limit in self._force_limit_of_spec)
 
     def force_limit_per_env(self) -> torch.Tensor:
-        """[B] N: each sub-env's force limit, that of its task's kind (self.force_limits); inf: none."""
+        """[B] N: each sub-env's force limit, that of its task's kind; inf: none."""
         out = torch.full((self.num_envs,), float("inf"), device=self.device)
         for k, limit in enumerate(self._force_limit_of_spec):
             if limit is not None:
