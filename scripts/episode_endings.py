@@ -15,8 +15,9 @@ Prints per episode how it ended (success, released, force, wrong_pick, failed: a
 its task, such as a stage's step cap, or horizon) and its length; for a force ending, the contact
 pairs on a robot link that pressed hardest on its last step (body, body, kN) and whether both bodies
 are robot links. For an Open task, over the steps before the receptacle first opened: the ee's
-closest approach to the handle, how many steps left the handle held, and the joint's largest
-fraction of the open threshold (1.22 rad for the fridge door, 0.45 m for the drawer; closed is 0); over the steps
+closest approach to the handle, how many steps left the handle held, how the handle was lost each
+time (let go: the grip action <= 0; pulled off: the grip stayed on but the ee moved too far off the
+handle, tasks.world.grasp.HANDLE_BREAK_DIST), and the joint's largest fraction of the open threshold (1.22 rad for the fridge door, 0.45 m for the drawer; closed is 0); over the steps
 that left it open: how many left the handle held, how many had the grip on, and the ee's closest
 approach to rest (success needs 0.15 m). Then the count of each ending.
 """
@@ -94,6 +95,8 @@ class Ending:
     closed_steps: int = 0  # steps before the receptacle first opened (Open tasks)
     closed_held_handle: int = 0  # of those, steps that left the handle held
     closest_handle: float = float("inf")  # of those, the ee's smallest distance from the handle (m)
+    let_go: int = 0  # of those, steps that lost the handle with the grip off
+    pulled_off: int = 0  # of those, steps that lost the handle with the grip on (the ee too far off it)
     opening_progress: float = 0.0  # of those, the joint's largest fraction of the open threshold
     peak_force: float = 0.0  # kN: the episode's largest robot-link contact force (force_rule "instant")
     force_sum: float = 0.0  # kN: its accumulated rises of that force (force_rule "accumulated")
@@ -109,17 +112,23 @@ def ending_of(info: dict) -> str:
 
 class ClosedPhase:
     """An Open task's steps before the receptacle first opened: their count, how many left the
-    handle held, the ee's closest approach to the handle, and the joint's largest fraction of the
-    open threshold."""
+    handle held, how many lost it (let go with the grip off, or pulled off with it on), the ee's
+    closest approach to the handle, and the joint's largest fraction of the open threshold."""
 
     def __init__(self):
-        self.steps = self.held_handle = 0
+        self.steps = self.held_handle = self.let_go = self.pulled_off = 0
         self.closest_handle = float("inf")
         self.progress = 0.0
+        self._was_holding = False
 
-    def add(self, spy: StepSpy):
+    def add(self, spy: StepSpy, grip_on: bool):
+        """One step: the state it left (spy) and whether its grip action was > 0."""
         self.steps += 1
         self.held_handle += spy.holding_handle
+        if self._was_holding and not spy.holding_handle:
+            self.pulled_off += grip_on
+            self.let_go += not grip_on
+        self._was_holding = spy.holding_handle
         self.closest_handle = min(self.closest_handle, spy.handle_distance)
         self.progress = max(self.progress, spy.open_fraction)
 
@@ -146,7 +155,7 @@ def run_episode(model, env, world, spy: StepSpy, index: int, deterministic: bool
         obs, _, term, trunc, info = env.step(action.clamp(-1.0, 1.0))
         starts = term | trunc
         if opens and not open_steps and not spy.open:
-            closed.add(spy)
+            closed.add(spy, bool(action[0, -1] > 0))
         if opens and spy.open:
             open_steps += 1
             held += spy.holding_handle
@@ -155,7 +164,8 @@ def run_episode(model, env, world, spy: StepSpy, index: int, deterministic: bool
         if bool(info["episode_done"][0]):
             how = ending_of(info)
             return Ending(how, t, spy.pairs[:TOP_PAIRS] if how == "force" else [], open_steps, held, grip_on,
-                          closest_rest, closed.steps, closed.held_handle, closed.closest_handle, closed.progress,
+                          closest_rest, closed.steps, closed.held_handle, closed.closest_handle, closed.let_go,
+                          closed.pulled_off, closed.progress,
                           spy.peak_force / 1e3, spy.force_sum / 1e3)
     raise RuntimeError(f"episode {index} did not end")
 
@@ -170,7 +180,8 @@ def describe(index: int, e: Ending, robot_links: set, forces: bool = False) -> s
             f"{a}-{b} {kn:.1f} kN{' (self)' if a in robot_links and b in robot_links else ''}" for kn, a, b in e.pairs)
     if e.closed_steps:
         line += (f"; before opening: closest to the handle {e.closest_handle:.2f} m, handle held "
-                 f"{e.closed_held_handle} of {e.closed_steps} steps, joint at most {e.opening_progress:.0%} of the open threshold")
+                 f"{e.closed_held_handle} of {e.closed_steps} steps, lost {e.let_go + e.pulled_off} times "
+                 f"({e.let_go} let go, {e.pulled_off} pulled off), joint at most {e.opening_progress:.0%} of the open threshold")
     if e.open_steps:
         line += (f"; after opening: handle held {e.held_handle} of {e.open_steps} steps, grip on {e.grip_on}, "
                  f"closest to rest {e.closest_rest:.2f} m")

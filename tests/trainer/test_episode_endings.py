@@ -62,16 +62,17 @@ def test_the_spy_sees_the_oracle_grasp_the_handle_and_pull_the_door_past_the_thr
         spy = episode_endings.StepSpy(env.unwrapped)
         phase, fractions = episode_endings.ClosedPhase(), []
 
-        def on_step(*_):
+        def on_step(env, obs, info, action):
             fractions.append(spy.open_fraction)
             if not spy.open:
-                phase.add(spy)
+                phase.add(spy, bool(action[-1] > 0))  # the oracle acts on one env: a 1-D action
         assert run_episode(env, seed=0, on_step=on_step)["success"]
     finally:
         env.close()
     assert fractions[0] == pytest.approx(0.0, abs=0.01)  # the door starts closed
     assert fractions[-1] >= 1.0 and spy.open  # and ends past the 1.22 rad threshold
     assert phase.held_handle > 20 and phase.closest_handle < 0.15  # pulled it open by the handle
+    assert (phase.let_go, phase.pulled_off) == (0, 0)  # in one grasp
     assert 0.5 < phase.progress < 1.0
 
 
@@ -97,22 +98,27 @@ def test_an_open_tasks_grip_after_opening_is_in_the_episode_line():
 
 def test_an_open_tasks_approach_before_opening_is_in_the_episode_line():
     e = episode_endings.Ending("horizon", 600, [], closed_steps=600, closed_held_handle=18, closest_handle=0.094,
-                               opening_progress=0.48)
+                               let_go=1, pulled_off=3, opening_progress=0.48)
     assert episode_endings.describe(4, e, set()) == (
         "episode 4: horizon after 600 steps; before opening: closest to the handle 0.09 m, handle held 18 of 600 "
-        "steps, joint at most 48% of the open threshold")
+        "steps, lost 4 times (1 let go, 3 pulled off), joint at most 48% of the open threshold")
 
 
-def test_the_closed_phase_keeps_the_closest_approach_the_held_steps_and_the_furthest_opening():
+def test_the_closed_phase_keeps_the_closest_approach_the_held_steps_the_losses_and_the_furthest_opening():
     class Spy:  # what StepSpy reads off the world after each step
         def __init__(self, holding_handle, handle_distance, open_fraction):
             self.holding_handle, self.handle_distance = holding_handle, handle_distance
             self.open_fraction = open_fraction
 
     phase = episode_endings.ClosedPhase()
-    for step in (Spy(False, 0.9, 0.0), Spy(True, 0.05, 0.2), Spy(True, 0.08, 0.6), Spy(False, 0.3, 0.55)):
-        phase.add(step)
-    assert (phase.steps, phase.held_handle, phase.closest_handle, phase.progress) == (4, 2, 0.05, 0.6)
+    steps = ((Spy(False, 0.9, 0.0), False), (Spy(True, 0.05, 0.2), True), (Spy(True, 0.08, 0.6), True),
+             (Spy(False, 0.3, 0.55), True),  # lost with the grip on: pulled off
+             (Spy(False, 0.2, 0.55), False),  # not held before either: no loss
+             (Spy(True, 0.1, 0.5), True), (Spy(False, 0.1, 0.5), False))  # lost with the grip off: let go
+    for spy, grip_on in steps:
+        phase.add(spy, grip_on)
+    assert (phase.steps, phase.held_handle, phase.closest_handle, phase.progress) == (7, 3, 0.05, 0.6)
+    assert (phase.let_go, phase.pulled_off) == (1, 1)
 
 
 def test_with_a_force_limit_the_line_gives_the_largest_force_and_the_accumulated_sum():
