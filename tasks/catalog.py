@@ -91,6 +91,13 @@ DEFAULT_OPEN_GRASP_RULE = "first_grasp"
 FORCE_RULES = ("accumulated", "instant")
 DEFAULT_FORCE_RULE = "accumulated"
 FORCE_RISE_MIN = 20.0  # N: habitat-lab's RobotForce min_force
+# What a held fridge or drawer handle does to the arm (tasks/world/grasp.py): "free" (ours: the
+# door turns with the ee's bearing about the hinge, the drawer with its motion along the slide,
+# and the ee may move off the handle until the grip breaks) or "constraint" (the setup the
+# paper's numbers came from holds the handle with a point-to-point constraint on the ee: here the
+# arm's drive targets are pulled each step toward putting the ee back on the handle).
+HANDLE_HOLDS = ("free", "constraint")
+DEFAULT_HANDLE_HOLD = "free"
 # The training force limit per task kind, as in the setup the paper's numbers came from (its
 # ForceTerminate max_accum_force): a main task (MAIN_TASKS) and a skill (every other task).
 DEFAULT_FORCE_LIMITS = {"main": 30000.0, "skill": 10000.0}  # N

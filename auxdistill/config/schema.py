@@ -11,8 +11,9 @@ from omegaconf import MISSING
 
 from tasks.catalog import CONTRACT_OBS_MODES as OBS_MODES  # noqa: F401  (the world's facts, stated there)
 from tasks.catalog import (DEFAULT_FORCE_LIMITS, DEFAULT_FORCE_RULE, DEFAULT_OPEN_GRASP_RULE,  # noqa: F401
-                           DEFAULT_REST_POSE, DEFAULT_SELF_COLLISION, DEFAULT_TARGET_FRAME, DIFFICULTIES, FORCE_RULES,
-                           OPEN_GRASP_RULES, OPEN_REWARDS, RELEASE_RULES, REST_POSE_NAMES, SPLITS)
+                           DEFAULT_HANDLE_HOLD, DEFAULT_REST_POSE, DEFAULT_SELF_COLLISION, DEFAULT_TARGET_FRAME,
+                           DIFFICULTIES, FORCE_RULES, HANDLE_HOLDS, OPEN_GRASP_RULES, OPEN_REWARDS, RELEASE_RULES,
+                           REST_POSE_NAMES, SPLITS)
 from tasks.catalog import TARGET_FRAMES  # noqa: F401
 from tasks.catalog import EASY_KINDS as EASY_EPISODE_KINDS
 from tasks.catalog import HARD_KINDS as HARD_EPISODE_KINDS
@@ -200,6 +201,11 @@ class WorldConfig:
     # rises of the robot's largest contact force, each over 20 N; docs/fidelity.md row 10) or
     # "instant" (ours until 2026-12-25: the step's largest robot-link contact force).
     force_rule: str = DEFAULT_FORCE_RULE
+    # What a held fridge or drawer handle does to the arm: "free" (ours: the ee may move off the
+    # handle until the grip breaks) or "constraint" (as the point-to-point hold constraint of the
+    # setup the paper's numbers came from, the arm's targets are pulled to keep the ee on the
+    # handle; docs/fidelity.md row 11).
+    handle_hold: str = DEFAULT_HANDLE_HOLD
 
 
 # The world's rules before world.* existed (state v2 and older checkpoints were trained in it).
@@ -207,7 +213,7 @@ LEGACY_WORLD = WorldConfig(arm_step=0.1, release_rule="free", open_reward="paper
                            self_collision=True, open_grasp_rule="any_grasp",
                            force_rule="instant")
 # The rules added after world.* itself: a stored config whose world lacks one ran LEGACY_WORLD's value.
-LATER_WORLD_RULES = ("rest_pose", "self_collision", "open_grasp_rule", "force_rule")
+LATER_WORLD_RULES = ("rest_pose", "self_collision", "open_grasp_rule", "force_rule", "handle_hold")
 
 
 def with_trained_world(config: dict) -> dict:

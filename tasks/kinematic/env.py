@@ -63,7 +63,7 @@ from gymnasium.vector.utils import batch_space
 from mani_skill.utils.structs import Pose
 
 from tasks import episodes, layout
-from tasks.catalog import (ACTION_DIM, DEFAULT_FORCE_RULE, DEFAULT_OPEN_GRASP_RULE, DEFAULT_REST_POSE,
+from tasks.catalog import (ACTION_DIM, DEFAULT_FORCE_RULE, DEFAULT_HANDLE_HOLD, DEFAULT_OPEN_GRASP_RULE, DEFAULT_REST_POSE,
                            DEFAULT_SELF_COLLISION, DEFAULT_TARGET_FRAME, SAME_LIMIT, STATE_DIM)
 from tasks.kinematic import geometry
 from tasks.kinematic.facade import KinematicAgent, KinematicObject
@@ -164,6 +164,7 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
                  arm_step: float = DEFAULT_ARM_STEP, release_rule: str = "habitat", open_reward: str = "reference",
                  rest_pose: str = DEFAULT_REST_POSE, self_collision: bool = DEFAULT_SELF_COLLISION,
                  open_grasp_rule: str = DEFAULT_OPEN_GRASP_RULE, force_rule: str = DEFAULT_FORCE_RULE,
+                 handle_hold: str = DEFAULT_HANDLE_HOLD,
                  num_tasks_max: int = 1, onehot_index: Any = 0, data_dir: Optional[str] = None,
                  obs_mode: str = "state", reward_mode: str = "normalized_dense", control_mode: Optional[str] = None,
                  camera_size: int = 64, device: Any = "cpu", max_episode_steps: Optional[int] = None,
@@ -187,12 +188,12 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
         episodes.check_difficulty(difficulty)
         # the twin has no contact between the robot's links either way (self_collision is physx's rule)
         check_rules(camera_size, target_frame, arm_step, release_rule, open_reward, rest_pose, self_collision,
-                    open_grasp_rule, force_rule)
+                    open_grasp_rule, force_rule, handle_hold)
         self.num_envs, self.device = int(num_envs), torch.device(device)
         self.obs_mode, self.camera_size = obs_mode, int(camera_size)
         self.target_frame, self.arm_step = target_frame, float(arm_step)
         self.release_rule, self.open_reward, self.reward_mode = release_rule, open_reward, reward_mode
-        self.open_grasp_rule, self.force_rule = open_grasp_rule, force_rule
+        self.open_grasp_rule, self.force_rule, self.handle_hold = open_grasp_rule, force_rule, handle_hold
         self.rest_pose = REST_POSES[rest_pose]
         self.arm_track, self.base_radius = float(arm_track), float(base_radius)
         self.max_episode_steps = max_episode_steps
@@ -302,6 +303,10 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
         self._obj_p[mask], self._obj_q[mask] = pose.p, pose.q
         self._obj_rest[mask] = True
         self._obj_in_drawer[mask] = False
+
+    def _shift_arm_target(self, dq: torch.Tensor) -> None:
+        """Move the arm's drive targets by dq [B, 7], kept within the joint limits."""
+        self.arm_target = torch.maximum(torch.minimum(self.arm_target + dq, self._arm_hi), self._arm_lo)
 
     def _apply_joint_targets(self, env_idx=None) -> None:
         """Nothing to push: the joints take fridge_target / drawer_target at the next step."""

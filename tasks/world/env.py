@@ -24,7 +24,7 @@ from mani_skill.utils.structs.types import GPUMemoryConfig, SimConfig
 
 from tasks import episodes, layout
 from tasks.catalog import ACTION_DIM, WORLD_OBS_MODES as OBS_MODES
-from tasks.catalog import (DEFAULT_FORCE_RULE, DEFAULT_OPEN_GRASP_RULE, DEFAULT_REST_POSE, DEFAULT_SELF_COLLISION,
+from tasks.catalog import (DEFAULT_FORCE_RULE, DEFAULT_HANDLE_HOLD, DEFAULT_OPEN_GRASP_RULE, DEFAULT_REST_POSE, DEFAULT_SELF_COLLISION,
                            DEFAULT_TARGET_FRAME, SAME_LIMIT)
 from tasks.catalog import RELEASE_RULES, TARGET_FRAMES  # noqa: F401  (read here as the world's rules)
 from tasks.objects import CATEGORIES
@@ -72,6 +72,7 @@ class FetchHomeEnv(SuctionActions, TaskProgress, StateObservation, EpisodeLists,
                  release_rule: str = "habitat", open_reward: str = "reference",
                  rest_pose: str = DEFAULT_REST_POSE, self_collision: bool = DEFAULT_SELF_COLLISION,
                  open_grasp_rule: str = DEFAULT_OPEN_GRASP_RULE, force_rule: str = DEFAULT_FORCE_RULE,
+                 handle_hold: str = DEFAULT_HANDLE_HOLD,
                  num_tasks_max: int = 1, onehot_index: Any = 0, data_dir: Optional[str] = None, num_envs: int = 1,
                  reconfiguration_freq: Optional[int] = None, control_mode: Optional[str] = None,
                  obs_mode: Optional[str] = None, **kwargs):
@@ -80,10 +81,10 @@ class FetchHomeEnv(SuctionActions, TaskProgress, StateObservation, EpisodeLists,
         check_maniskill_kwargs(type(self).__name__, kwargs)
         control_mode = check_modes(obs_mode, control_mode)
         check_rules(camera_size, target_frame, arm_step, release_rule, open_reward, rest_pose, self_collision,
-                    open_grasp_rule, force_rule)
+                    open_grasp_rule, force_rule, handle_hold)
         self.target_frame, self.arm_step = target_frame, float(arm_step)
         self.release_rule, self.open_reward, self.open_grasp_rule = release_rule, open_reward, open_grasp_rule
-        self.self_collision, self.force_rule = self_collision, force_rule
+        self.self_collision, self.force_rule, self.handle_hold = self_collision, force_rule, handle_hold
         self.rest_pose = REST_POSES[rest_pose]
         names = tasks_per_env(task_names, self.default_task, num_envs, TASK_SPECS)
         self.unique_specs = [TASK_SPECS[n] for n in dict.fromkeys(names)]
@@ -326,6 +327,18 @@ class FetchHomeEnv(SuctionActions, TaskProgress, StateObservation, EpisodeLists,
         self.agent.controller.reset()
         self._invalidate()
         self._start_episode_progress(env_idx)
+
+    def _shift_arm_target(self, dq: torch.Tensor) -> None:
+        """Move the arm controller's accumulated drive targets by dq [B, 7] (kept within the joint
+        limits, as its own deltas are) and push them to the drives."""
+        arm = self.agent.controller.controllers["arm"]
+        lo, hi = arm._limits if arm._limits is not None else (None, None)
+        tgt = arm._target_qpos + dq
+        if lo is None:
+            lim = arm.articulation.get_qlimits()[0, arm.active_joint_indices]
+            lo, hi = lim[:, 0].to(tgt.device), lim[:, 1].to(tgt.device)
+        arm._target_qpos = torch.maximum(torch.minimum(tgt, hi), lo)
+        arm.set_drive_targets(arm._target_qpos)
 
     def velocity_reset_targets(self):
         """(dynamic actors, articulations) whose velocities a reset zeroes: the merged views, plus

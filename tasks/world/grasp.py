@@ -30,6 +30,11 @@ GRASP_DIST = 0.15
 HANDLE_BREAK_DIST = 0.4
 MAX_DRAWER_STEP = 0.05
 MAX_DOOR_STEP = 0.12
+# handle_hold "constraint": the largest change of an arm joint's drive target per step (rad) that
+# pulls the ee back onto a held handle, and the damping of its least-squares step (m)
+HOLD_MAX_JOINT_STEP = 0.1
+HOLD_DAMPING = 0.05
+HOLD_FD_STEP = 1e-3  # rad: the finite difference of the ee's Jacobian in the arm joints
 # the collision bit the gripper links share with the door and drawer (they do not collide)
 HANDLE_COLLISION_BIT = 28
 # the collision bit every robot link carries where the world has no self-collision
@@ -146,6 +151,8 @@ class SuctionGrasp:
             self._drive_drawer(ee)
         if self._may_apply(self.holding_fridge):
             self._drive_fridge(ee)
+        if self.handle_hold == "constraint" and self._may_apply(self.holding_drawer | self.holding_fridge):
+            self._hold_ee_on_handle(self.holding_drawer | self.holding_fridge)
         drive, follow = torch.stack([driving.any(), self.holding_obj.any()]).tolist()
         if drive:
             self._apply_joint_targets()
@@ -204,6 +211,35 @@ class SuctionGrasp:
         self.fridge_target = torch.where(self.holding_fridge, tgt, self.fridge_target)
         self.holding_fridge = self.holding_fridge & \
             ((torch.linalg.norm(b, dim=1) - self.geom.fridge_handle_radius).abs() < HANDLE_BREAK_DIST)
+
+    def _held_handle_target(self) -> torch.Tensor:
+        """Where the held handle goes with this step's drive targets [B, 3] (the drawer's where no
+        fridge handle is held): the door or drawer follows its target on the next physics step."""
+        return torch.where(self.holding_fridge[:, None], self.fridge_handle_at(self.fridge_target),
+                           self.drawer_handle_at(self.drawer_target))
+
+    def _hold_ee_on_handle(self, held: torch.Tensor) -> None:
+        """handle_hold "constraint": where a handle is held, move the arm's drive targets by a
+        damped least-squares step toward putting the ee on the handle (each joint by at most
+        HOLD_MAX_JOINT_STEP), as the point-to-point hold constraint of the setup the paper's
+        numbers came from drags the arm along with the handle: motion of the base or arm away from
+        the handle is taken up by the arm instead of pulling the ee off it."""
+        from tasks.kinematic.fk import ARM_JOINTS, EE_LINK, FetchKinematics
+        if getattr(self, "_hold_fk", None) is None:
+            self._hold_fk = FetchKinematics()
+            self._hold_arm_q = torch.tensor([self._hold_fk.qindex[n] for n in ARM_JOINTS], device=self.device)
+        q = self.robot_qpos.float()
+        b, n = q.shape[0], len(ARM_JOINTS)
+        qs = q[:, None, :].repeat(1, n + 1, 1)  # row 0: q; row 1 + j: q with arm joint j moved by HOLD_FD_STEP
+        idx = self._hold_arm_q
+        qs[:, 1:, idx] += HOLD_FD_STEP * torch.eye(n, device=q.device)
+        p = self._hold_fk.link_poses(qs.reshape(b * (n + 1), -1), (EE_LINK,))[EE_LINK][0].reshape(b, n + 1, 3)
+        jac = ((p[:, 1:] - p[:, :1]) / HOLD_FD_STEP).transpose(1, 2)  # [B, 3, 7]
+        err = self._held_handle_target() - p[:, 0]
+        jjt = jac @ jac.transpose(1, 2) + HOLD_DAMPING ** 2 * torch.eye(3, device=q.device)
+        dq = (jac.transpose(1, 2) @ torch.linalg.solve(jjt, err[:, :, None]))[:, :, 0]
+        dq = dq.clamp(-HOLD_MAX_JOINT_STEP, HOLD_MAX_JOINT_STEP) * held[:, None]
+        self._shift_arm_target(dq)
 
     def _follow_held_object(self) -> None:
         """The held object follows the ee kinematically (its grasp-time offset), velocities zeroed."""

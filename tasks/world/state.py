@@ -65,17 +65,23 @@ class StateReads:
     def drawer_qpos(self) -> torch.Tensor:
         return self._cached("dq", lambda: self.cabinet.get_qpos()[:, 0])
 
+    def fridge_handle_at(self, door: torch.Tensor) -> torch.Tensor:
+        """Analytic: the handle [B, 3] with the door at angle `door` [B]; it turns about the hinge
+        (sign = hinge side)."""
+        g = self.geom
+        ang = g.fridge_handle_bearing + g.fridge_sign * door
+        return torch.stack([g.fridge_hinge[:, 0] + g.fridge_handle_radius * torch.cos(ang),
+                            g.fridge_hinge[:, 1] + g.fridge_handle_radius * torch.sin(ang), g.fridge_hinge[:, 2]], 1)
+
+    def drawer_handle_at(self, drawer: torch.Tensor) -> torch.Tensor:
+        """The drawer's handle [B, 3] with the drawer pulled out by `drawer` [B] (m)."""
+        return self.geom.drawer_handle_closed + self.geom.cabinet_axis * drawer[:, None]
+
     def fridge_handle_pos(self) -> torch.Tensor:
-        """Analytic: the handle turns about the hinge by the door angle (sign = hinge side)."""
-        def f():
-            ang = self.geom.fridge_handle_bearing + self.geom.fridge_sign * self.fridge_qpos
-            return torch.stack([self.geom.fridge_hinge[:, 0] + self.geom.fridge_handle_radius * torch.cos(ang),
-                                self.geom.fridge_hinge[:, 1] + self.geom.fridge_handle_radius * torch.sin(ang),
-                                self.geom.fridge_hinge[:, 2]], 1)
-        return self._cached("fh", f)
+        return self._cached("fh", lambda: self.fridge_handle_at(self.fridge_qpos))
 
     def drawer_handle_pos(self) -> torch.Tensor:
-        return self._cached("dh", lambda: self.geom.drawer_handle_closed + self.geom.cabinet_axis * self.drawer_qpos[:, None])
+        return self._cached("dh", lambda: self.drawer_handle_at(self.drawer_qpos))
 
     def receptacle_handle_pos(self) -> torch.Tensor:
         """Handle of the object's receptacle (fridge or drawer; the drawer for open receptacles)."""
