@@ -406,8 +406,9 @@ def test_the_configs_world_keys_mirror_the_worlds_own():
     assert schema.REST_POSE_NAMES == catalog.REST_POSE_NAMES
     assert schema.OPEN_GRASP_RULES == catalog.OPEN_GRASP_RULES
     assert schema.FORCE_RULES == catalog.FORCE_RULES
+    assert schema.HANDLE_HOLDS == catalog.HANDLE_HOLDS
     rules = ("arm_step", "release_rule", "open_reward", "rest_pose", "self_collision", "open_grasp_rule",
-             "force_rule")
+             "force_rule", "handle_hold")
     assert tuple(getattr(cfg, k) for k in rules) == tuple(defaults[k].default for k in rules)
     assert schema.ObsConfig().target_frame == defaults["target_frame"].default
     from tasks.kinematic.env import KinematicHomeEnv
