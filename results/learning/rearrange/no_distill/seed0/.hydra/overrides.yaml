@@ -1,0 +1,4 @@
+- progress_bar=false
+- experiment=cpu_rearrange
+- method=no_distill
+- seed=0
