@@ -1,0 +1,2 @@
+- experiment=cpu_open_cabinet
+- seed=0
