@@ -1,0 +1,4 @@
+- progress_bar=false
+- experiment=cpu_open_fridge
+- seed=0
+- world.handle_hold=constraint

@@ -1,0 +1,3 @@
+- experiment=cpu_open_fridge
+- seed=0
+- world.handle_hold=constraint

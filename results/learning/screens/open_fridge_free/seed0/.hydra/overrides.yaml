@@ -1,0 +1,3 @@
+- progress_bar=false
+- experiment=cpu_open_fridge
+- seed=0

@@ -1,0 +1,2 @@
+- experiment=cpu_open_fridge
+- seed=0
