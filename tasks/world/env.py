@@ -82,6 +82,9 @@ class FetchHomeEnv(SuctionActions, TaskProgress, StateObservation, EpisodeLists,
         control_mode = check_modes(obs_mode, control_mode)
         check_rules(camera_size, target_frame, arm_step, release_rule, open_reward, rest_pose, self_collision,
                     open_grasp_rule, force_rule, handle_hold)
+        if handle_hold == "constraint" and control_mode != SUCTION_CTRL:
+            raise ValueError(f"handle_hold='constraint' moves the joint targets of the {SUCTION_CTRL!r} arm; "
+                             f"control_mode {control_mode!r} has its own arm controller: use handle_hold='free'")
         self.target_frame, self.arm_step = target_frame, float(arm_step)
         self.release_rule, self.open_reward, self.open_grasp_rule = release_rule, open_reward, open_grasp_rule
         self.self_collision, self.force_rule, self.handle_hold = self_collision, force_rule, handle_hold

@@ -101,3 +101,9 @@ def test_an_unknown_handle_hold_is_refused_by_name():
         _physx("glue")
     with pytest.raises(ValueError, match="unknown handle_hold 'glue'"):
         _twin("glue")
+
+
+def test_the_constraint_is_refused_with_one_of_fetchs_own_control_modes():
+    with pytest.raises(ValueError, match="handle_hold='constraint'.*control_mode 'pd_joint_delta_pos'"):
+        gym.make("FetchOpenFridge-v0", num_envs=1, obs_mode="state", control_mode="pd_joint_delta_pos",
+                 handle_hold="constraint")
