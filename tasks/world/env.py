@@ -24,8 +24,8 @@ from mani_skill.utils.structs.types import GPUMemoryConfig, SimConfig
 
 from tasks import episodes, layout
 from tasks.catalog import ACTION_DIM, WORLD_OBS_MODES as OBS_MODES
-from tasks.catalog import (DEFAULT_FORCE_RULE, DEFAULT_HANDLE_HOLD, DEFAULT_OPEN_GRASP_RULE, DEFAULT_REST_POSE, DEFAULT_SELF_COLLISION,
-                           DEFAULT_TARGET_FRAME, SAME_LIMIT)
+from tasks.catalog import (DEFAULT_FORCE_RULE, DEFAULT_HANDLE_HOLD, DEFAULT_OPEN_GRASP_RULE, DEFAULT_REST_POSE,
+                           DEFAULT_SELF_COLLISION, DEFAULT_TARGET_FRAME, SAME_LIMIT)
 from tasks.catalog import RELEASE_RULES, TARGET_FRAMES  # noqa: F401  (read here as the world's rules)
 from tasks.objects import CATEGORIES
 from tasks.registry import TASK_SPECS
