@@ -63,8 +63,8 @@ from gymnasium.vector.utils import batch_space
 from mani_skill.utils.structs import Pose
 
 from tasks import episodes, layout
-from tasks.catalog import (ACTION_DIM, DEFAULT_FORCE_RULE, DEFAULT_HANDLE_HOLD, DEFAULT_OPEN_GRASP_RULE, DEFAULT_REST_POSE,
-                           DEFAULT_SELF_COLLISION, DEFAULT_TARGET_FRAME, SAME_LIMIT, STATE_DIM)
+from tasks.catalog import (ACTION_DIM, DEFAULT_FORCE_RULE, DEFAULT_HANDLE_HOLD, DEFAULT_OPEN_GRASP_RULE,
+                           DEFAULT_REST_POSE, DEFAULT_SELF_COLLISION, DEFAULT_TARGET_FRAME, SAME_LIMIT, STATE_DIM)
 from tasks.kinematic import geometry
 from tasks.kinematic.facade import KinematicAgent, KinematicObject
 from tasks.kinematic.fk import ACTIVE_JOINTS, EE_LINK, FetchKinematics, matrix_to_quat
