@@ -341,8 +341,7 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
     def _physics(self, a: torch.Tensor) -> None:
         """One control step of the robot, the joints and the object (see the module docstring)."""
         q, arm = self._qpos, self.arm_idx
-        self.arm_target = torch.maximum(torch.minimum(self.arm_target + a[:, :7] * self.arm_step, self._arm_hi),
-                                        self._arm_lo)
+        self._shift_arm_target(a[:, :7] * self.arm_step)
         arm_new = arm_follow(q[:, arm], self.arm_target, self.arm_track)
         disp, vel, yaw = base_step(self._base_vel, a[:, 7], q[:, 2], a[:, 8])
         xy = q[:, 0:2] + disp

@@ -332,16 +332,9 @@ class FetchHomeEnv(SuctionActions, TaskProgress, StateObservation, EpisodeLists,
         self._start_episode_progress(env_idx)
 
     def _shift_arm_target(self, dq: torch.Tensor) -> None:
-        """Move the arm controller's accumulated drive targets by dq [B, 7] (kept within the joint
-        limits, as its own deltas are) and push them to the drives."""
-        arm = self.agent.controller.controllers["arm"]
-        lo, hi = arm._limits if arm._limits is not None else (None, None)
-        tgt = arm._target_qpos + dq
-        if lo is None:
-            lim = arm.articulation.get_qlimits()[0, arm.active_joint_indices]
-            lo, hi = lim[:, 0].to(tgt.device), lim[:, 1].to(tgt.device)
-        arm._target_qpos = torch.maximum(torch.minimum(tgt, hi), lo)
-        arm.set_drive_targets(arm._target_qpos)
+        """Move the arm controller's accumulated drive targets by dq [B, 7], clamped to the joint
+        limits and pushed to the drives as its own deltas are."""
+        self.agent.controller.controllers["arm"].shift_target(dq)
 
     def velocity_reset_targets(self):
         """(dynamic actors, articulations) whose velocities a reset zeroes: the merged views, plus

@@ -151,8 +151,10 @@ class SuctionGrasp:
             self._drive_drawer(ee)
         if self._may_apply(self.holding_fridge):
             self._drive_fridge(ee)
-        if self.handle_hold == "constraint" and self._may_apply(self.holding_drawer | self.holding_fridge):
-            self._hold_ee_on_handle(self.holding_drawer | self.holding_fridge)
+        if self.handle_hold == "constraint":
+            held = self.holding_drawer | self.holding_fridge
+            if self._may_apply(held):
+                self._hold_ee_on_handle(held)
         drive, follow = torch.stack([driving.any(), self.holding_obj.any()]).tolist()
         if drive:
             self._apply_joint_targets()

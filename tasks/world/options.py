@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import torch
 
-from tasks.catalog import (DEFAULT_FORCE_LIMITS, FORCE_RULES, HANDLE_HOLDS, OPEN_GRASP_RULES, OPEN_REWARDS, RELEASE_RULES,
-                           REST_POSE_NAMES, SAME_LIMIT, TARGET_FRAMES, WORLD_OBS_MODES, force_kind)
+from tasks.catalog import (DEFAULT_FORCE_LIMITS, FORCE_RULES, HANDLE_HOLDS, OPEN_GRASP_RULES, OPEN_REWARDS,
+                           RELEASE_RULES, REST_POSE_NAMES, SAME_LIMIT, TARGET_FRAMES, WORLD_OBS_MODES, force_kind)
 from tasks.world.robot import CONTROL_MODES, MAX_ARM_STEP, REFUSED_FETCH_MODES, SUCTION_CTRL
 
 # ManiSkill's BaseEnv keyword arguments the world passes through

@@ -83,10 +83,18 @@ class ClampedDeltaJointPosController(PDJointPosController):
 
     def set_action(self, action):
         super().set_action(action)
+        self._clamp_and_drive(self._target_qpos)
+
+    def shift_target(self, delta: torch.Tensor) -> None:
+        """Move the stored target by delta [B, D] outside an action (world.handle_hold
+        "constraint"), clamped and pushed to the drives as an action's delta is."""
+        self._clamp_and_drive(self._target_qpos + delta)
+
+    def _clamp_and_drive(self, target: torch.Tensor) -> None:
         if self._limits is None:
             lim = self.articulation.get_qlimits()[0, self.active_joint_indices]
-            self._limits = (lim[:, 0].to(self._target_qpos.device), lim[:, 1].to(self._target_qpos.device))
-        self._target_qpos = torch.maximum(torch.minimum(self._target_qpos, self._limits[1]), self._limits[0])
+            self._limits = (lim[:, 0].to(target.device), lim[:, 1].to(target.device))
+        self._target_qpos = torch.maximum(torch.minimum(target, self._limits[1]), self._limits[0])
         self.set_drive_targets(self._target_qpos)
 
 
