@@ -98,6 +98,13 @@ FORCE_RISE_MIN = 20.0  # N: habitat-lab's RobotForce min_force
 # arm's drive targets are pulled each step toward putting the ee back on the handle).
 HANDLE_HOLDS = ("free", "constraint")
 DEFAULT_HANDLE_HOLD = "free"
+# How the base meets the static scene (tasks/world/base_motion.py): "physical" (ours: physx drives
+# the base, which presses on the furniture and walls it runs into, and those contacts count toward
+# the force limit) or "navmesh" (the setup the paper's numbers came from moves the base through
+# the navmesh's step filter, so it never reaches the static furniture: here a control step that
+# would take the base's footprint circle into a piece's footprint or a wall does not move the base).
+BASE_MOTIONS = ("physical", "navmesh")
+DEFAULT_BASE_MOTION = "physical"
 # The training force limit per task kind, as in the setup the paper's numbers came from (its
 # ForceTerminate max_accum_force): a main task (MAIN_TASKS) and a skill (every other task).
 DEFAULT_FORCE_LIMITS = {"main": 30000.0, "skill": 10000.0}  # N

@@ -10,10 +10,10 @@ from typing import List, Optional
 from omegaconf import MISSING
 
 from tasks.catalog import CONTRACT_OBS_MODES as OBS_MODES  # noqa: F401  (the world's facts, stated there)
-from tasks.catalog import (DEFAULT_FORCE_LIMITS, DEFAULT_FORCE_RULE, DEFAULT_OPEN_GRASP_RULE,  # noqa: F401
-                           DEFAULT_HANDLE_HOLD, DEFAULT_REST_POSE, DEFAULT_SELF_COLLISION, DEFAULT_TARGET_FRAME,
-                           DIFFICULTIES, FORCE_RULES, HANDLE_HOLDS, OPEN_GRASP_RULES, OPEN_REWARDS, RELEASE_RULES,
-                           REST_POSE_NAMES, SPLITS)
+from tasks.catalog import (BASE_MOTIONS, DEFAULT_BASE_MOTION, DEFAULT_FORCE_LIMITS,  # noqa: F401
+                           DEFAULT_FORCE_RULE, DEFAULT_HANDLE_HOLD, DEFAULT_OPEN_GRASP_RULE, DEFAULT_REST_POSE,
+                           DEFAULT_SELF_COLLISION, DEFAULT_TARGET_FRAME, DIFFICULTIES, FORCE_RULES, HANDLE_HOLDS,
+                           OPEN_GRASP_RULES, OPEN_REWARDS, RELEASE_RULES, REST_POSE_NAMES, SPLITS)
 from tasks.catalog import TARGET_FRAMES  # noqa: F401
 from tasks.catalog import EASY_KINDS as EASY_EPISODE_KINDS
 from tasks.catalog import HARD_KINDS as HARD_EPISODE_KINDS
@@ -206,14 +206,20 @@ class WorldConfig:
     # setup the paper's numbers came from, the arm's targets are pulled to keep the ee on the
     # handle; docs/fidelity.md row 11).
     handle_hold: str = DEFAULT_HANDLE_HOLD
+    # How the base meets the static scene: "physical" (ours: physx's base presses on the furniture
+    # and walls it runs into, and those contacts count toward the force limit) or "navmesh" (as the
+    # navmesh step filter of the setup the paper's numbers came from, a step that would take the
+    # base into the static scene does not happen; the twin's base always stops so; docs/fidelity.md
+    # row 12).
+    base_motion: str = DEFAULT_BASE_MOTION
 
 
 # The world's rules before world.* existed (state v2 and older checkpoints were trained in it).
 LEGACY_WORLD = WorldConfig(arm_step=0.1, release_rule="free", open_reward="paper", rest_pose="tucked",
                            self_collision=True, open_grasp_rule="any_grasp",
-                           force_rule="instant")
+                           force_rule="instant", handle_hold="free", base_motion="physical")
 # The rules added after world.* itself: a stored config whose world lacks one ran LEGACY_WORLD's value.
-LATER_WORLD_RULES = ("rest_pose", "self_collision", "open_grasp_rule", "force_rule", "handle_hold")
+LATER_WORLD_RULES = ("rest_pose", "self_collision", "open_grasp_rule", "force_rule", "handle_hold", "base_motion")
 
 
 def with_trained_world(config: dict) -> dict:

@@ -168,6 +168,7 @@ def validate(cfg: DictConfig, known_env_ids: tuple[str, ...] | None = None) -> D
     _check_choice("world.open_grasp_rule", cfg.world.open_grasp_rule, schema.OPEN_GRASP_RULES)
     _check_choice("world.force_rule", cfg.world.force_rule, schema.FORCE_RULES)
     _check_choice("world.handle_hold", cfg.world.handle_hold, schema.HANDLE_HOLDS)
+    _check_choice("world.base_motion", cfg.world.base_motion, schema.BASE_MOTIONS)
     _check_choice("ppo.depth_storage", cfg.ppo.depth_storage, schema.DEPTH_STORAGE)
     if cfg.task.env_id in RGB_ONLY_TASK_IDS and cfg.obs.mode not in ("rgb", "rgbd"):
         raise ConfigError(f"task.env_id={cfg.task.env_id} names its target by category (colour, shape, "

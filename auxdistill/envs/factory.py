@@ -66,7 +66,8 @@ def world_kwargs(world: WorldConfig | None) -> dict:
         return {}
     return dict(arm_step=float(world.arm_step), release_rule=world.release_rule, open_reward=world.open_reward,
                 rest_pose=world.rest_pose, self_collision=bool(world.self_collision),
-                open_grasp_rule=world.open_grasp_rule, force_rule=world.force_rule, handle_hold=world.handle_hold)
+                open_grasp_rule=world.open_grasp_rule, force_rule=world.force_rule, handle_hold=world.handle_hold,
+                base_motion=world.base_motion)
 
 
 def make_env(layout: TaskLayout, task: TaskConfig, obs: ObsConfig, sim: SimConfig, seed: int,

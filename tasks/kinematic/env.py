@@ -63,9 +63,10 @@ from gymnasium.vector.utils import batch_space
 from mani_skill.utils.structs import Pose
 
 from tasks import episodes, layout
-from tasks.catalog import (ACTION_DIM, DEFAULT_FORCE_RULE, DEFAULT_HANDLE_HOLD, DEFAULT_OPEN_GRASP_RULE,
-                           DEFAULT_REST_POSE, DEFAULT_SELF_COLLISION, DEFAULT_TARGET_FRAME, SAME_LIMIT, STATE_DIM)
+from tasks.catalog import (ACTION_DIM, DEFAULT_BASE_MOTION, DEFAULT_FORCE_RULE, DEFAULT_HANDLE_HOLD,
+                           DEFAULT_OPEN_GRASP_RULE, DEFAULT_REST_POSE, DEFAULT_SELF_COLLISION, DEFAULT_TARGET_FRAME, SAME_LIMIT, STATE_DIM)
 from tasks.kinematic import geometry
+from tasks.kinematic.geometry import BASE_RADIUS
 from tasks.kinematic.facade import KinematicAgent, KinematicObject
 from tasks.kinematic.fk import ACTIVE_JOINTS, EE_LINK, FetchKinematics, matrix_to_quat
 from tasks.kinematic.motion import ARM_TRACK, CONTROL_DT, arm_step as arm_follow, base_step
@@ -85,7 +86,6 @@ from tasks.world.state import StateReads
 from tasks.world.state_obs import StateObservation
 
 DEFAULT_ARM_STEP = 0.05  # as tasks.world.env.DEFAULT_ARM_STEP (a test checks they agree)
-BASE_RADIUS = 0.3  # m: Fetch's base footprint (the base_link's collision mesh reaches ~0.28 m)
 ARM_BLOCK_FORCE = 1.0e6  # N, the force the arm pressed into a box reports (see the module docstring)
 ARM_PRESS_STEPS = 10  # steps in a row the base holds the arm in a box before that is a force event
 # collision spheres of the arm: (link, offset along the link's x, radius), on the upper arm, elbow,
@@ -164,7 +164,7 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
                  arm_step: float = DEFAULT_ARM_STEP, release_rule: str = "habitat", open_reward: str = "reference",
                  rest_pose: str = DEFAULT_REST_POSE, self_collision: bool = DEFAULT_SELF_COLLISION,
                  open_grasp_rule: str = DEFAULT_OPEN_GRASP_RULE, force_rule: str = DEFAULT_FORCE_RULE,
-                 handle_hold: str = DEFAULT_HANDLE_HOLD,
+                 handle_hold: str = DEFAULT_HANDLE_HOLD, base_motion: str = DEFAULT_BASE_MOTION,
                  num_tasks_max: int = 1, onehot_index: Any = 0, data_dir: Optional[str] = None,
                  obs_mode: str = "state", reward_mode: str = "normalized_dense", control_mode: Optional[str] = None,
                  camera_size: int = 64, device: Any = "cpu", max_episode_steps: Optional[int] = None,
@@ -186,14 +186,17 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
             raise ValueError(f"num_envs={num_envs} must be >= 1")
         episodes.check_split(split)
         episodes.check_difficulty(difficulty)
-        # the twin has no contact between the robot's links either way (self_collision is physx's rule)
+        # the twin has no contact between the robot's links either way (self_collision is physx's
+        # rule), and its base stops short of the static scene either way (base_motion "navmesh" is
+        # its rule; under "physical" physx's base presses on furniture, a contact it cannot model)
         check_rules(camera_size, target_frame, arm_step, release_rule, open_reward, rest_pose, self_collision,
-                    open_grasp_rule, force_rule, handle_hold)
+                    open_grasp_rule, force_rule, handle_hold, base_motion)
         self.num_envs, self.device = int(num_envs), torch.device(device)
         self.obs_mode, self.camera_size = obs_mode, int(camera_size)
         self.target_frame, self.arm_step = target_frame, float(arm_step)
         self.release_rule, self.open_reward, self.reward_mode = release_rule, open_reward, reward_mode
         self.open_grasp_rule, self.force_rule, self.handle_hold = open_grasp_rule, force_rule, handle_hold
+        self.base_motion = base_motion
         self.rest_pose = REST_POSES[rest_pose]
         self.arm_track, self.base_radius = float(arm_track), float(base_radius)
         self.max_episode_steps = max_episode_steps

@@ -20,6 +20,11 @@ PIECES = ("counter", "table", "side_table", "bin", "plant", "cabinet", "fridge")
 SURFACES = ("counter", "table", "side_table", "bin", "plant", "cabinet_top", "fridge_floor", "fridge_shelf",
             "drawer")
 DRAWER_ROW = SURFACES.index("drawer")
+# m: how far the closed fridge door with its handle, and the closed drawer's handle, reach out of
+# their piece's box on its front (local +x) side (tasks/world/shapes.py: door_parts, drawer_parts);
+# the base's footprints include them, as a navmesh baked with the doors closed does
+FRONT_PROTRUSION = {"fridge": 0.003 + L.FRIDGE_DOOR_T + 0.05, "cabinet": 0.05}  # hinge gap + door + handle
+BASE_RADIUS = 0.3  # m: Fetch's base footprint (the base_link's collision mesh reaches ~0.28 m)
 
 
 @dataclass(frozen=True)
@@ -54,7 +59,9 @@ def _layout_rows(seed: int) -> dict:
     foot = []
     for k in PIECES:
         p = lay.pieces[k]
-        foot.append([p.x, p.y, math.cos(p.yaw), math.sin(p.yaw), p.size[0] / 2, p.size[1] / 2])
+        front = FRONT_PROTRUSION.get(k, 0.0)  # the footprint reaches out to the closed door / drawer handle
+        x, y = p.to_world([front / 2, 0.0])
+        foot.append([float(x), float(y), math.cos(p.yaw), math.sin(p.yaw), p.size[0] / 2 + front / 2, p.size[1] / 2])
     return dict(box_c=c, box_cs=torch.stack([torch.cos(yaw), torch.sin(yaw)], 1), box_h=h,
                 foot=torch.tensor(foot, dtype=torch.float32),
                 room=torch.tensor([lay.width / 2, lay.depth / 2], dtype=torch.float32),
@@ -90,15 +97,21 @@ def _local(px, py, x, y, c, s):
     return c * dx + s * dy, -s * dx + c * dy
 
 
-def base_hits(xy: torch.Tensor, radius: float, g: SceneTensors) -> torch.Tensor:
-    """[B] the base circle at xy [B, 2] overlaps a piece's footprint or a wall."""
+def base_overlap(xy: torch.Tensor, radius: float, g: SceneTensors) -> torch.Tensor:
+    """[B] m: how deep the base circle at xy [B, 2] reaches into a piece's footprint or past a wall
+    (the deepest; 0 where it is clear of all)."""
     f = g.foot
     lx, ly = _local(xy[:, None, 0], xy[:, None, 1], f[..., 0], f[..., 1], f[..., 2], f[..., 3])
     qx = (lx.abs() - f[..., 4]).clamp(min=0.0)
     qy = (ly.abs() - f[..., 5]).clamp(min=0.0)
-    in_piece = ((qx * qx + qy * qy) < radius * radius).any(1)
-    out_room = (xy.abs() > g.room - radius).any(1)
-    return in_piece | out_room
+    in_piece = (radius - torch.sqrt(qx * qx + qy * qy)).max(1).values
+    out_room = (xy.abs() - (g.room - radius)).max(1).values
+    return torch.maximum(in_piece, out_room).clamp(min=0.0)
+
+
+def base_hits(xy: torch.Tensor, radius: float, g: SceneTensors) -> torch.Tensor:
+    """[B] the base circle at xy [B, 2] overlaps a piece's footprint or a wall."""
+    return base_overlap(xy, radius, g) > 0
 
 
 def spheres_hit(centres: torch.Tensor, radii: torch.Tensor, g: SceneTensors) -> torch.Tensor:

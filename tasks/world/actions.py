@@ -40,10 +40,30 @@ class SuctionActions:
             raise ValueError(f"action must have {ACTION_DIM} entries (7 arm, base forward, base yaw, grip), "
                              f"got shape {tuple(a.shape)}")
         a = a.clamp(-1.0, 1.0)
+        if self.base_motion == "navmesh":
+            a = a.clone()
+            a[:, 7] = self._stop_base_at_scene(a[:, 7])
         super()._step_action(expand_suction_action(a, self.arm_step))
         self._update_grasp(a[:, 9])
         self._update_progress()
         return a
+
+    def _stop_base_at_scene(self, forward: torch.Tensor) -> torch.Tensor:
+        """world.base_motion "navmesh" (tasks/world/base_motion.py): the forward command [B], zeroed
+        where this step would take the base into the static scene; there the base's velocity is
+        zeroed too, so it holds still this step."""
+        from tasks.world.base_motion import blocked_base_steps  # imports the twin's geometry: not at import time
+        robot = self.agent.robot
+        qpos, qvel = robot.get_qpos(), robot.get_qvel()
+        blocked = blocked_base_steps(qpos[:, 0:3].float(), qvel[:, 0:2].float(), forward.float().clamp(-1.0, 1.0),
+                                     self.base_scene)
+        if self.gpu_sim_enabled or bool(blocked.any()):
+            qvel = qvel.clone()
+            qvel[:, 0:2] = torch.where(blocked[:, None], torch.zeros_like(qvel[:, 0:2]), qvel[:, 0:2])
+            robot.set_qvel(qvel)
+            if self.gpu_sim_enabled:
+                self.scene._gpu_apply_all()
+        return torch.where(blocked, torch.zeros_like(forward), forward)
 
     def _step_fetch_action(self, action):
         """An action of one of ManiSkill's Fetch modes: Fetch's own controllers take all of it (arm,
@@ -53,6 +73,15 @@ class SuctionActions:
         if not isinstance(action, dict) and np.shape(action)[-1:] != (width,):
             raise ValueError(f"action must have {width} entries in control_mode {self.control_mode!r} "
                              f"({self.agent.controller.action_mapping}), got shape {tuple(np.shape(action))}")
+        if self.base_motion == "navmesh":
+            if isinstance(action, dict):
+                raise ValueError("base_motion='navmesh' stops the base command of an array action; a dict action "
+                                 "(a control-mode switch) would bypass it: pass the mode's array action")
+            action = torch.as_tensor(np.asarray(action) if not isinstance(action, torch.Tensor) else action,
+                                     dtype=torch.float32, device=self.device)
+            action = action[None].expand(self.num_envs, -1).clone() if action.ndim == 1 else action.clone()
+            fwd, _ = self.agent.controller.action_mapping["base"]  # Fetch's base: forward, then yaw
+            action[:, fwd] = self._stop_base_at_scene(action[:, fwd])
         a = super()._step_action(action)  # batched [B, D]
         start, _ = self.agent.controller.action_mapping["gripper"]
         self._update_grasp(-a[:, start].to(self.device).float())

@@ -24,8 +24,8 @@ from mani_skill.utils.structs.types import GPUMemoryConfig, SimConfig
 
 from tasks import episodes, layout
 from tasks.catalog import ACTION_DIM, WORLD_OBS_MODES as OBS_MODES
-from tasks.catalog import (DEFAULT_FORCE_RULE, DEFAULT_HANDLE_HOLD, DEFAULT_OPEN_GRASP_RULE, DEFAULT_REST_POSE,
-                           DEFAULT_SELF_COLLISION, DEFAULT_TARGET_FRAME, SAME_LIMIT)
+from tasks.catalog import (DEFAULT_BASE_MOTION, DEFAULT_FORCE_RULE, DEFAULT_HANDLE_HOLD, DEFAULT_OPEN_GRASP_RULE,
+                           DEFAULT_REST_POSE, DEFAULT_SELF_COLLISION, DEFAULT_TARGET_FRAME, SAME_LIMIT)
 from tasks.catalog import RELEASE_RULES, TARGET_FRAMES  # noqa: F401  (read here as the world's rules)
 from tasks.objects import CATEGORIES
 from tasks.registry import TASK_SPECS
@@ -72,7 +72,7 @@ class FetchHomeEnv(SuctionActions, TaskProgress, StateObservation, EpisodeLists,
                  release_rule: str = "habitat", open_reward: str = "reference",
                  rest_pose: str = DEFAULT_REST_POSE, self_collision: bool = DEFAULT_SELF_COLLISION,
                  open_grasp_rule: str = DEFAULT_OPEN_GRASP_RULE, force_rule: str = DEFAULT_FORCE_RULE,
-                 handle_hold: str = DEFAULT_HANDLE_HOLD,
+                 handle_hold: str = DEFAULT_HANDLE_HOLD, base_motion: str = DEFAULT_BASE_MOTION,
                  num_tasks_max: int = 1, onehot_index: Any = 0, data_dir: Optional[str] = None, num_envs: int = 1,
                  reconfiguration_freq: Optional[int] = None, control_mode: Optional[str] = None,
                  obs_mode: Optional[str] = None, **kwargs):
@@ -81,13 +81,14 @@ class FetchHomeEnv(SuctionActions, TaskProgress, StateObservation, EpisodeLists,
         check_maniskill_kwargs(type(self).__name__, kwargs)
         control_mode = check_modes(obs_mode, control_mode)
         check_rules(camera_size, target_frame, arm_step, release_rule, open_reward, rest_pose, self_collision,
-                    open_grasp_rule, force_rule, handle_hold)
+                    open_grasp_rule, force_rule, handle_hold, base_motion)
         if handle_hold == "constraint" and control_mode != SUCTION_CTRL:
             raise ValueError(f"handle_hold='constraint' moves the joint targets of the {SUCTION_CTRL!r} arm; "
                              f"control_mode {control_mode!r} has its own arm controller: use handle_hold='free'")
         self.target_frame, self.arm_step = target_frame, float(arm_step)
         self.release_rule, self.open_reward, self.open_grasp_rule = release_rule, open_reward, open_grasp_rule
         self.self_collision, self.force_rule, self.handle_hold = self_collision, force_rule, handle_hold
+        self.base_motion = base_motion
         self.rest_pose = REST_POSES[rest_pose]
         names = tasks_per_env(task_names, self.default_task, num_envs, TASK_SPECS)
         self.unique_specs = [TASK_SPECS[n] for n in dict.fromkeys(names)]
@@ -213,6 +214,9 @@ class FetchHomeEnv(SuctionActions, TaskProgress, StateObservation, EpisodeLists,
             for link in self.agent.robot.links:
                 link.set_collision_group_bit(group=2, bit_idx=SELF_COLLISION_BIT, bit=1)
         self.geom = LayoutGeometry.of(self.layouts, self.device)
+        if self.base_motion == "navmesh":  # the footprints the base stops at (tasks/world/base_motion.py)
+            from tasks.kinematic.geometry import SceneTensors  # imports tasks.world: not at import time
+            self.base_scene = SceneTensors.rows(self.layouts, self.device)
 
     # ------------------------------------------------------------------------------------------
     def _after_reconfigure(self, options):

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import torch
 
-from tasks.catalog import (DEFAULT_FORCE_LIMITS, FORCE_RULES, HANDLE_HOLDS, OPEN_GRASP_RULES, OPEN_REWARDS,
-                           RELEASE_RULES, REST_POSE_NAMES, SAME_LIMIT, TARGET_FRAMES, WORLD_OBS_MODES, force_kind)
+from tasks.catalog import (BASE_MOTIONS, DEFAULT_FORCE_LIMITS, FORCE_RULES, HANDLE_HOLDS, OPEN_GRASP_RULES,
+                           OPEN_REWARDS, RELEASE_RULES, REST_POSE_NAMES, SAME_LIMIT, TARGET_FRAMES, WORLD_OBS_MODES,
+                           force_kind)
 from tasks.world.robot import CONTROL_MODES, MAX_ARM_STEP, REFUSED_FETCH_MODES, SUCTION_CTRL
 
 # ManiSkill's BaseEnv keyword arguments the world passes through
@@ -37,7 +38,7 @@ def check_modes(obs_mode: str | None, control_mode: str | None) -> str:
 
 
 def check_rules(camera_size, target_frame, arm_step, release_rule, open_reward, rest_pose, self_collision,
-                open_grasp_rule, force_rule, handle_hold) -> None:
+                open_grasp_rule, force_rule, handle_hold, base_motion) -> None:
     if not isinstance(camera_size, int) or camera_size < 8:
         raise ValueError(f"camera_size must be an int >= 8, got {camera_size!r}")
     if target_frame not in TARGET_FRAMES:
@@ -58,6 +59,8 @@ def check_rules(camera_size, target_frame, arm_step, release_rule, open_reward, 
         raise ValueError(f"unknown force_rule {force_rule!r}: expected one of {FORCE_RULES}")
     if handle_hold not in HANDLE_HOLDS:
         raise ValueError(f"unknown handle_hold {handle_hold!r}: expected one of {HANDLE_HOLDS}")
+    if base_motion not in BASE_MOTIONS:
+        raise ValueError(f"unknown base_motion {base_motion!r}: expected one of {BASE_MOTIONS}")
 
 
 def tasks_per_env(task_names, default: str, num_envs: int, known) -> list:

@@ -41,12 +41,14 @@ def test_the_worlds_rules_reach_the_env(monkeypatch):
     calls = _capture(monkeypatch)
     cfg = typed_cfg(["world.rest_pose=forward", "world.arm_step=0.025", "world.release_rule=free",
                      "world.open_reward=paper", "world.self_collision=true", "world.open_grasp_rule=any_grasp",
-                     "world.force_rule=accumulated", "world.handle_hold=constraint"])
+                     "world.force_rule=accumulated", "world.handle_hold=constraint",
+                     "world.base_motion=navmesh"])
     layout = layouts_for([cfg.task.name], [cfg.task.env_id], 1, cfg.task.max_tasks, False, False)[0]
     make_env(layout, cfg.task, cfg.obs, cfg.sim, seed=0, world=cfg.world)
     assert calls[0]["world_kwargs"] == dict(arm_step=0.025, release_rule="free", open_reward="paper",
                                             rest_pose="forward", self_collision=True, open_grasp_rule="any_grasp",
-                                            force_rule="accumulated", handle_hold="constraint")
+                                            force_rule="accumulated", handle_hold="constraint",
+                                            base_motion="navmesh")
 
 
 def test_monolithic_puts_all_envs_on_the_main_task():
