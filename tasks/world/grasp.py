@@ -227,8 +227,8 @@ class SuctionGrasp:
         numbers came from drags the arm along with the handle: motion of the base or arm away from
         the handle is taken up by the arm instead of pulling the ee off it."""
         from tasks.kinematic.fk import ARM_JOINTS, EE_LINK, FetchKinematics
-        if getattr(self, "_hold_fk", None) is None:
-            self._hold_fk = FetchKinematics()
+        if getattr(self, "_hold_fk", None) is None:  # the twin's own FK model where there is one
+            self._hold_fk = getattr(self, "kin", None) or FetchKinematics()
             self._hold_arm_q = torch.tensor([self._hold_fk.qindex[n] for n in ARM_JOINTS], device=self.device)
         q = self.robot_qpos.float()
         b, n = q.shape[0], len(ARM_JOINTS)
