@@ -91,20 +91,22 @@ DEFAULT_OPEN_GRASP_RULE = "first_grasp"
 FORCE_RULES = ("accumulated", "instant")
 DEFAULT_FORCE_RULE = "accumulated"
 FORCE_RISE_MIN = 20.0  # N: habitat-lab's RobotForce min_force
-# What a held fridge or drawer handle does to the arm (tasks/world/grasp.py): "free" (ours: the
-# door turns with the ee's bearing about the hinge, the drawer with its motion along the slide,
-# and the ee may move off the handle until the grip breaks) or "constraint" (the setup the
-# paper's numbers came from holds the handle with a point-to-point constraint on the ee: here the
-# arm's drive targets are pulled each step toward putting the ee back on the handle).
+# What a held fridge or drawer handle does to the arm (tasks/world/grasp.py): "constraint" (the
+# setup the paper's numbers came from holds the handle with a point-to-point constraint on the ee:
+# here the arm's drive targets are pulled each step toward putting the ee back on the handle; the
+# default since 2026-12-25, with the world's suction_ctrl arm) or "free" (ours before: the door turns
+# with the ee's bearing about the hinge, the drawer with its motion along the slide, and the ee may
+# move off the handle until the grip breaks; the default with Fetch's own control modes).
 HANDLE_HOLDS = ("free", "constraint")
-DEFAULT_HANDLE_HOLD = "free"
-# How the base meets the static scene (tasks/world/base_motion.py): "physical" (ours: physx drives
-# the base, which presses on the furniture and walls it runs into, and those contacts count toward
-# the force limit) or "navmesh" (the setup the paper's numbers came from moves the base through
-# the navmesh's step filter, so it never reaches the static furniture: here a control step that
-# would take the base's footprint circle into a piece's footprint or a wall does not move the base).
+DEFAULT_HANDLE_HOLD = "constraint"
+# How the base meets the static scene (tasks/world/base_motion.py): "navmesh" (the setup the
+# paper's numbers came from moves the base through the navmesh's step filter, so it never reaches
+# the static furniture: here a control step that would take the base's footprint circle into a
+# piece's footprint or a wall does not move the base; the default since 2026-12-25) or "physical"
+# (ours before: physx drives the base, which presses on the furniture and walls it runs into, and
+# those contacts count toward the force limit).
 BASE_MOTIONS = ("physical", "navmesh")
-DEFAULT_BASE_MOTION = "physical"
+DEFAULT_BASE_MOTION = "navmesh"
 # The training force limit per task kind, as in the setup the paper's numbers came from (its
 # ForceTerminate max_accum_force): a main task (MAIN_TASKS) and a skill (every other task).
 DEFAULT_FORCE_LIMITS = {"main": 30000.0, "skill": 10000.0}  # N

@@ -201,16 +201,16 @@ class WorldConfig:
     # rises of the robot's largest contact force, each over 20 N; docs/fidelity.md row 10) or
     # "instant" (ours until 2026-12-25: the step's largest robot-link contact force).
     force_rule: str = DEFAULT_FORCE_RULE
-    # What a held fridge or drawer handle does to the arm: "free" (ours: the ee may move off the
-    # handle until the grip breaks) or "constraint" (as the point-to-point hold constraint of the
-    # setup the paper's numbers came from, the arm's targets are pulled to keep the ee on the
-    # handle; docs/fidelity.md row 11).
+    # What a held fridge or drawer handle does to the arm: "constraint" (the default since
+    # 2026-12-25: as the point-to-point hold constraint of the setup the paper's numbers came from,
+    # the arm's targets are pulled to keep the ee on the handle) or "free" (ours before: the ee may
+    # move off the handle until the grip breaks; docs/fidelity.md row 11).
     handle_hold: str = DEFAULT_HANDLE_HOLD
-    # How the base meets the static scene: "physical" (ours: physx's base presses on the furniture
-    # and walls it runs into, and those contacts count toward the force limit) or "navmesh" (as the
-    # navmesh step filter of the setup the paper's numbers came from, a step that would take the
-    # base into the static scene does not happen; the twin's base always stops so; docs/fidelity.md
-    # row 12).
+    # How the base meets the static scene: "navmesh" (the default since 2026-12-25: as the navmesh
+    # step filter of the setup the paper's numbers came from, a step that would take the base into
+    # the static scene does not happen; the twin's base always stops so) or "physical" (ours
+    # before: physx's base presses on the furniture and walls it runs into, and those contacts
+    # count toward the force limit; docs/fidelity.md row 12).
     base_motion: str = DEFAULT_BASE_MOTION
 
 

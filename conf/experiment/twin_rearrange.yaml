@@ -8,15 +8,18 @@ defaults:
   - override /sim: kinematic
   - override /scale: twin_rearrange
 # The arm rests tucked, physx (the transfer protocol's evaluation) keeps ManiSkill's self-colliding
-# Fetch, any wrong grasp ends an Open task, and the force limit is 30 kN on the step's largest force
-# for every task, as when the committed seed-0 runs of results/learning/twin_rearrange were trained
-# (before world.rest_pose=forward, world.self_collision=false, world.open_grasp_rule=first_grasp and
-# world.force_rule=accumulated with a 10 kN limit for the skills became the defaults), so further
-# seeds stay comparable.
+# Fetch and its base pressing on furniture, any wrong grasp ends an Open task, a held handle holds
+# nothing, and the force limit is 30 kN on the step's largest force for every task, as when the
+# committed seed-0 runs of results/learning/twin_rearrange were trained (before world.rest_pose=forward,
+# world.self_collision=false, world.open_grasp_rule=first_grasp, world.force_rule=accumulated with a
+# 10 kN limit for the skills, world.handle_hold=constraint and world.base_motion=navmesh became the
+# defaults), so further seeds stay comparable.
 world:
   rest_pose: tucked
   self_collision: true
   open_grasp_rule: any_grasp
   force_rule: instant
+  handle_hold: free
+  base_motion: physical
 sim:
   skill_force_threshold: 30000.0

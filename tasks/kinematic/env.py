@@ -164,7 +164,7 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
                  arm_step: float = DEFAULT_ARM_STEP, release_rule: str = "habitat", open_reward: str = "reference",
                  rest_pose: str = DEFAULT_REST_POSE, self_collision: bool = DEFAULT_SELF_COLLISION,
                  open_grasp_rule: str = DEFAULT_OPEN_GRASP_RULE, force_rule: str = DEFAULT_FORCE_RULE,
-                 handle_hold: str = DEFAULT_HANDLE_HOLD, base_motion: str = DEFAULT_BASE_MOTION,
+                 handle_hold: Optional[str] = None, base_motion: str = DEFAULT_BASE_MOTION,
                  num_tasks_max: int = 1, onehot_index: Any = 0, data_dir: Optional[str] = None,
                  obs_mode: str = "state", reward_mode: str = "normalized_dense", control_mode: Optional[str] = None,
                  camera_size: int = 64, device: Any = "cpu", max_episode_steps: Optional[int] = None,
@@ -189,6 +189,7 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
         # the twin has no contact between the robot's links either way (self_collision is physx's
         # rule), and its base stops short of the static scene either way (base_motion "navmesh" is
         # its rule; under "physical" physx's base presses on furniture, a contact it cannot model)
+        handle_hold = DEFAULT_HANDLE_HOLD if handle_hold is None else handle_hold  # the twin runs suction_ctrl
         check_rules(camera_size, target_frame, arm_step, release_rule, open_reward, rest_pose, self_collision,
                     open_grasp_rule, force_rule, handle_hold, base_motion)
         self.num_envs, self.device = int(num_envs), torch.device(device)
@@ -348,7 +349,8 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
         arm_new = arm_follow(q[:, arm], self.arm_target, self.arm_track)
         disp, vel, yaw = base_step(self._base_vel, a[:, 7], q[:, 2], a[:, 8])
         xy = q[:, 0:2] + disp
-        base_blocked = geometry.base_hits(xy, self.base_radius, self.scene_t)
+        foot = geometry.base_footprints(self.scene_t, self._fq, self._dq)
+        base_blocked = geometry.base_hits(xy, self.base_radius, self.scene_t, foot)
         xy = torch.where(base_blocked[:, None], q[:, 0:2], xy)
         vel = torch.where(base_blocked[:, None], torch.zeros_like(vel), vel)
         qn = q.clone()
@@ -359,7 +361,7 @@ class KinematicHomeEnv(TaskProgress, StateObservation, EpisodeLists, SuctionGras
         if bool((n > 0).any()):  # the gripper pushes the base back (see GRIPPER_SPHERES)
             push = push * (GRIPPER_PUSH_MAX / n.clamp(min=GRIPPER_PUSH_MAX))
             pushed = qn[:, 0:2] + push
-            ok = (n[:, 0] > 0) & ~geometry.base_hits(pushed, self.base_radius, self.scene_t)
+            ok = (n[:, 0] > 0) & ~geometry.base_hits(pushed, self.base_radius, self.scene_t, foot)
             qn[:, 0:2] = torch.where(ok[:, None], pushed, qn[:, 0:2])
             vel = torch.where(ok[:, None], push / CONTROL_DT, vel)
             poses = self._fk(qn)

@@ -20,10 +20,14 @@ PIECES = ("counter", "table", "side_table", "bin", "plant", "cabinet", "fridge")
 SURFACES = ("counter", "table", "side_table", "bin", "plant", "cabinet_top", "fridge_floor", "fridge_shelf",
             "drawer")
 DRAWER_ROW = SURFACES.index("drawer")
+FRIDGE_FOOT, CABINET_FOOT = PIECES.index("fridge"), PIECES.index("cabinet")
 # m: how far the closed fridge door with its handle, and the closed drawer's handle, reach out of
-# their piece's box on its front (local +x) side (tasks/world/shapes.py: door_parts, drawer_parts);
-# the base's footprints include them, as a navmesh baked with the doors closed does
+# their piece's box on its front (local +x) side (tasks/world/shapes.py: door_parts, drawer_parts).
+# The base's footprints include them while the door / drawer is closed (within CLOSED_MAX of its
+# closed position: rad, m), as a navmesh baked with them closed would; once it opens, the moving
+# door or drawer is met physically and the footprint is the piece's box alone.
 FRONT_PROTRUSION = {"fridge": 0.003 + L.FRIDGE_DOOR_T + 0.05, "cabinet": 0.05}  # hinge gap + door + handle
+CLOSED_MAX = {"fridge": 0.1, "cabinet": 0.02}
 BASE_RADIUS = 0.3  # m: Fetch's base footprint (the base_link's collision mesh reaches ~0.28 m)
 
 
@@ -32,7 +36,8 @@ class SceneTensors:
     box_c: torch.Tensor  # [B, K, 3] static box centres
     box_cs: torch.Tensor  # [B, K, 2] cos, sin of the box yaw
     box_h: torch.Tensor  # [B, K, 3] half sizes
-    foot: torch.Tensor  # [B, P, 6] piece footprints: x, y, cos, sin, half depth, half width
+    foot: torch.Tensor  # [B, P, 6] piece footprints: x, y, cos, sin, half depth, half width (door, drawer closed)
+    foot_open: torch.Tensor  # [B, P, 6] the same with the fridge's and cabinet's boxes alone (opened)
     room: torch.Tensor  # [B, 2] room half width, half depth (the walls' inner faces)
     surface: torch.Tensor  # [B, S, 7] x, y, cos, sin, half x, half y, top z (the drawer's at closed)
     drawer_axis: torch.Tensor  # [B, 2] the drawer's slide direction (xy)
@@ -56,14 +61,15 @@ def _layout_rows(seed: int) -> dict:
     c = torch.tensor([b.center for b in boxes], dtype=torch.float32)
     yaw = torch.tensor([2.0 * math.atan2(b.quat[3], b.quat[0]) for b in boxes], dtype=torch.float32)
     h = torch.tensor([b.half for b in boxes], dtype=torch.float32)
-    foot = []
+    foot, foot_open = [], []
     for k in PIECES:
         p = lay.pieces[k]
         front = FRONT_PROTRUSION.get(k, 0.0)  # the footprint reaches out to the closed door / drawer handle
         x, y = p.to_world([front / 2, 0.0])
         foot.append([float(x), float(y), math.cos(p.yaw), math.sin(p.yaw), p.size[0] / 2 + front / 2, p.size[1] / 2])
+        foot_open.append([p.x, p.y, math.cos(p.yaw), math.sin(p.yaw), p.size[0] / 2, p.size[1] / 2])
     return dict(box_c=c, box_cs=torch.stack([torch.cos(yaw), torch.sin(yaw)], 1), box_h=h,
-                foot=torch.tensor(foot, dtype=torch.float32),
+                foot=torch.tensor(foot, dtype=torch.float32), foot_open=torch.tensor(foot_open, dtype=torch.float32),
                 room=torch.tensor([lay.width / 2, lay.depth / 2], dtype=torch.float32),
                 surface=torch.tensor(surfaces_of(lay), dtype=torch.float32),
                 drawer_axis=torch.tensor([math.cos(lay.pieces["cabinet"].yaw), math.sin(lay.pieces["cabinet"].yaw)]))
@@ -97,10 +103,21 @@ def _local(px, py, x, y, c, s):
     return c * dx + s * dy, -s * dx + c * dy
 
 
-def base_overlap(xy: torch.Tensor, radius: float, g: SceneTensors) -> torch.Tensor:
-    """[B] m: how deep the base circle at xy [B, 2] reaches into a piece's footprint or past a wall
-    (the deepest; 0 where it is clear of all)."""
-    f = g.foot
+def base_footprints(g: SceneTensors, fridge_q: torch.Tensor, drawer_q: torch.Tensor) -> torch.Tensor:
+    """[B, P, 6] the footprints the base meets with the fridge door at fridge_q [B] (rad) and the
+    drawer at drawer_q [B] (m): the closed door's and handle's reach (FRONT_PROTRUSION) only while
+    each is closed (CLOSED_MAX)."""
+    opened = torch.zeros(g.foot.shape[:2], dtype=torch.bool, device=g.foot.device)
+    opened[:, FRIDGE_FOOT] = fridge_q > CLOSED_MAX["fridge"]
+    opened[:, CABINET_FOOT] = drawer_q > CLOSED_MAX["cabinet"]
+    return torch.where(opened[..., None], g.foot_open, g.foot)
+
+
+def base_overlap(xy: torch.Tensor, radius: float, g: SceneTensors, foot: torch.Tensor | None = None) -> torch.Tensor:
+    """[B] m: how deep the base circle at xy [B, 2] reaches into a piece's footprint (`foot`, from
+    base_footprints; default: every door and drawer closed) or past a wall (the deepest; 0 where it
+    is clear of all)."""
+    f = g.foot if foot is None else foot
     lx, ly = _local(xy[:, None, 0], xy[:, None, 1], f[..., 0], f[..., 1], f[..., 2], f[..., 3])
     qx = (lx.abs() - f[..., 4]).clamp(min=0.0)
     qy = (ly.abs() - f[..., 5]).clamp(min=0.0)
@@ -109,9 +126,9 @@ def base_overlap(xy: torch.Tensor, radius: float, g: SceneTensors) -> torch.Tens
     return torch.maximum(in_piece, out_room).clamp(min=0.0)
 
 
-def base_hits(xy: torch.Tensor, radius: float, g: SceneTensors) -> torch.Tensor:
-    """[B] the base circle at xy [B, 2] overlaps a piece's footprint or a wall."""
-    return base_overlap(xy, radius, g) > 0
+def base_hits(xy: torch.Tensor, radius: float, g: SceneTensors, foot: torch.Tensor | None = None) -> torch.Tensor:
+    """[B] the base circle at xy [B, 2] overlaps a piece's footprint (see base_overlap) or a wall."""
+    return base_overlap(xy, radius, g, foot) > 0
 
 
 def spheres_hit(centres: torch.Tensor, radii: torch.Tensor, g: SceneTensors) -> torch.Tensor:

@@ -52,11 +52,14 @@ class SuctionActions:
         """world.base_motion "navmesh" (tasks/world/base_motion.py): the forward command [B], zeroed
         where this step would take the base into the static scene; there the base's velocity is
         zeroed too, so it holds still this step."""
-        from tasks.world.base_motion import blocked_base_steps  # imports the twin's geometry: not at import time
+        # these import the twin's geometry, which imports tasks.world: not at import time
+        from tasks.kinematic.geometry import base_footprints
+        from tasks.world.base_motion import blocked_base_steps
         robot = self.agent.robot
         qpos, qvel = robot.get_qpos(), robot.get_qvel()
+        foot = base_footprints(self.base_scene, self.fridge_qpos.float(), self.drawer_qpos.float())
         blocked = blocked_base_steps(qpos[:, 0:3].float(), qvel[:, 0:2].float(), forward.float().clamp(-1.0, 1.0),
-                                     self.base_scene)
+                                     self.base_scene, foot)
         if self.gpu_sim_enabled or bool(blocked.any()):
             qvel = qvel.clone()
             qvel[:, 0:2] = torch.where(blocked[:, None], torch.zeros_like(qvel[:, 0:2]), qvel[:, 0:2])

@@ -8,8 +8,9 @@ has, the acceleration cap). Where that step would take the footprint circle (BAS
 twin's) deeper into a piece's footprint or past a wall, the step does not happen: the forward
 command is zeroed and so is the base's velocity, so the base holds still this step (it may still
 turn). A base already inside the margin (pushed there by contacts of the arm or the door) may move
-in any way that takes it out. The door and the object are not part of the static scene: the base
-still meets them physically, as in that setup (its navmesh holds only the static scene)."""
+in any way that takes it out. The footprints hold the closed fridge door and the closed drawer's
+handle (geometry.FRONT_PROTRUSION); once the door or drawer opens, it and the object are met
+physically, as by that setup's base (its navmesh holds only the static scene)."""
 from __future__ import annotations
 
 import torch
@@ -20,11 +21,12 @@ from tasks.kinematic.motion import base_step
 
 
 def blocked_base_steps(base_qpos: torch.Tensor, base_vel: torch.Tensor, forward: torch.Tensor,
-                       scene: "geometry.SceneTensors", radius: float = BASE_RADIUS) -> torch.Tensor:
+                       scene: "geometry.SceneTensors", foot: torch.Tensor | None = None,
+                       radius: float = BASE_RADIUS) -> torch.Tensor:
     """[B] bool: the control step with forward command `forward` [B] (in [-1, 1]) would take the
     base at base_qpos [B, 3] (x, y, yaw), moving at base_vel [B, 2] (world frame), deeper into the
-    static scene than it is now."""
+    static scene (its footprints `foot`, geometry.base_footprints; default: all closed) than it is now."""
     disp, _, _ = base_step(base_vel, forward, base_qpos[:, 2], torch.zeros_like(forward))
-    now = geometry.base_overlap(base_qpos[:, 0:2], radius, scene)
-    after = geometry.base_overlap(base_qpos[:, 0:2] + disp, radius, scene)
+    now = geometry.base_overlap(base_qpos[:, 0:2], radius, scene, foot)
+    after = geometry.base_overlap(base_qpos[:, 0:2] + disp, radius, scene, foot)
     return after > now

@@ -72,7 +72,7 @@ class FetchHomeEnv(SuctionActions, TaskProgress, StateObservation, EpisodeLists,
                  release_rule: str = "habitat", open_reward: str = "reference",
                  rest_pose: str = DEFAULT_REST_POSE, self_collision: bool = DEFAULT_SELF_COLLISION,
                  open_grasp_rule: str = DEFAULT_OPEN_GRASP_RULE, force_rule: str = DEFAULT_FORCE_RULE,
-                 handle_hold: str = DEFAULT_HANDLE_HOLD, base_motion: str = DEFAULT_BASE_MOTION,
+                 handle_hold: Optional[str] = None, base_motion: str = DEFAULT_BASE_MOTION,
                  num_tasks_max: int = 1, onehot_index: Any = 0, data_dir: Optional[str] = None, num_envs: int = 1,
                  reconfiguration_freq: Optional[int] = None, control_mode: Optional[str] = None,
                  obs_mode: Optional[str] = None, **kwargs):
@@ -80,6 +80,8 @@ class FetchHomeEnv(SuctionActions, TaskProgress, StateObservation, EpisodeLists,
         episodes.check_difficulty(difficulty)
         check_maniskill_kwargs(type(self).__name__, kwargs)
         control_mode = check_modes(obs_mode, control_mode)
+        if handle_hold is None:  # the hold moves the suction_ctrl arm's targets; Fetch's modes have their own
+            handle_hold = DEFAULT_HANDLE_HOLD if control_mode == SUCTION_CTRL else "free"
         check_rules(camera_size, target_frame, arm_step, release_rule, open_reward, rest_pose, self_collision,
                     open_grasp_rule, force_rule, handle_hold, base_motion)
         if handle_hold == "constraint" and control_mode != SUCTION_CTRL:

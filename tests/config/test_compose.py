@@ -125,13 +125,16 @@ def test_the_twin_benchmark_is_the_rearrange_benchmark_on_the_twin_at_20m_steps(
         assert twin["method"]["name"] == method
         for key in ("task", "aux", "ppo", "policy", "obs"):
             assert twin[key] == base[key], key
-        # the twin's runs keep the tucked arm, the self-colliding physx Fetch and the one instant
-        # 30 kN force limit they were started with; the rest of the world is the same
+        # the twin's runs keep the tucked arm, the self-colliding physx Fetch, the one instant 30 kN
+        # force limit, the free handle hold and physx's physical base they were started with; the
+        # rest of the world is the same
         assert twin["world"] == {**base["world"], "rest_pose": "tucked", "self_collision": True,
-                                 "open_grasp_rule": "any_grasp", "force_rule": "instant"}
+                                 "open_grasp_rule": "any_grasp", "force_rule": "instant", "handle_hold": "free",
+                                 "base_motion": "physical"}
         assert (twin["sim"]["force_threshold"], twin["sim"]["skill_force_threshold"]) == (30000.0, 30000.0)
         assert base["world"]["rest_pose"] == "forward" and base["world"]["self_collision"] is False
         assert base["world"]["open_grasp_rule"] == "first_grasp" and base["world"]["force_rule"] == "accumulated"
+        assert base["world"]["handle_hold"] == "constraint" and base["world"]["base_motion"] == "navmesh"
         assert (base["sim"]["force_threshold"], base["sim"]["skill_force_threshold"]) == (30000.0, 10000.0)
 
 

@@ -24,7 +24,7 @@ def _one_box_scene(half=(0.5, 0.4), room=(4.0, 3.0)) -> SceneTensors:
     """A scene of one axis-aligned footprint at the origin in a room of the given half sizes."""
     z = torch.zeros(1, 1, 3)
     foot = torch.tensor([[[0.0, 0.0, 1.0, 0.0, half[0], half[1]]]])
-    return SceneTensors(box_c=z, box_cs=torch.tensor([[[1.0, 0.0]]]), box_h=z, foot=foot,
+    return SceneTensors(box_c=z, box_cs=torch.tensor([[[1.0, 0.0]]]), box_h=z, foot=foot, foot_open=foot,
                         room=torch.tensor([room]), surface=torch.zeros(1, 1, 7), drawer_axis=torch.zeros(1, 2))
 
 
@@ -79,6 +79,22 @@ def test_the_footprints_hold_the_closed_door_and_the_handles(seed):
             fy = -s * (world[:, 0] - x) + c * (world[:, 1] - y)
             assert (np.abs(fx) <= hx + 1e-6).all() and (np.abs(fy) <= hy + 1e-6).all(), (piece, part)
     assert FRONT_PROTRUSION["fridge"] > FRONT_PROTRUSION["cabinet"] > 0
+
+
+def test_the_closed_doors_reach_leaves_the_footprint_once_it_opens():
+    lay = L.make_layout(0)
+    g = SceneTensors.rows([lay, lay], "cpu")
+    f, c = geometry.PIECES.index("fridge"), geometry.PIECES.index("cabinet")
+    foot = geometry.base_footprints(g, torch.tensor([0.0, 1.0]), torch.tensor([0.0, 0.3]))
+    assert torch.equal(foot[0], g.foot[0])  # both closed: the door's and the handle's reach
+    assert torch.equal(foot[1, [f, c]], g.foot_open[1, [f, c]])  # both open: the boxes alone
+    others = [k for k in range(len(geometry.PIECES)) if k not in (f, c)]
+    assert torch.equal(foot[1, others], g.foot[1, others])
+    for k, piece in ((f, "fridge"), (c, "cabinet")):  # the closed row reaches FRONT_PROTRUSION further out
+        assert g.foot[0, k, 4] - g.foot_open[0, k, 4] == pytest.approx(FRONT_PROTRUSION[piece] / 2)
+        p = lay.pieces[piece]
+        assert g.foot_open[0, k, 4] == pytest.approx(p.size[0] / 2)
+        assert g.foot_open[0, k, 0] == pytest.approx(p.x) and g.foot_open[0, k, 1] == pytest.approx(p.y)
 
 
 def _drive_ahead(motion: str, seed: int) -> tuple:

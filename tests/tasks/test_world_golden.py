@@ -20,11 +20,15 @@ INFO_KEYS = ("success", "fail", "released", "fail_force", "wrong_pick", "picked"
 STEPS = 30
 
 # Per world: "tucked" (the tucked arm, ManiSkill's self-colliding Fetch) was the default until
-# 2026-12-24, "forward" (the forward arm, self-colliding) until the "default" world (the forward
-# arm without self-collision, world.self_collision=false) was recorded. All are kept, so each
+# 2026-12-24, "forward" (the forward arm, self-colliding) until "no_self_collision" (the forward
+# arm without self-collision, world.self_collision=false), which was the default until the
+# "default" world (the held handle's hold constraint and the navmesh-bound base,
+# world.handle_hold=constraint, world.base_motion=navmesh) was recorded. All are kept, so each
 # earlier world is shown unchanged by the switches.
-WORLDS = {"tucked": dict(rest_pose="tucked", self_collision=True),
-          "forward": dict(rest_pose="forward", self_collision=True),
+BEFORE_HOLD = dict(handle_hold="free", base_motion="physical")
+WORLDS = {"tucked": dict(rest_pose="tucked", self_collision=True, **BEFORE_HOLD),
+          "forward": dict(rest_pose="forward", self_collision=True, **BEFORE_HOLD),
+          "no_self_collision": dict(rest_pose="forward", self_collision=False, **BEFORE_HOLD),
           "default": dict(rest_pose="forward", self_collision=False)}
 GOLDEN = {"tucked": {
     "FetchRearrange-v0": "821bf4c421417a9cd296f85a01853bc212e3dd9e803cbef474f401d99a3b416f",
@@ -43,7 +47,9 @@ GOLDEN = {"tucked": {
     "FetchPlace-v0": "b7a75ef5b90b1bb20bd011c0f63627d1d80f3ec345bb4dde1add75d18a449904",
     "FetchRearrange-v0": "ae8db1d984430717e912404330bf885525e5a1ab65475aba2445a5dc7aad8893",
 }}
-# The default world's 30 random steps never press one robot link on another: its hashes are forward's.
+# The no_self_collision world's 30 random steps never press one robot link on another, and the
+# default world's never hold a handle nor bring the base to the furniture: their hashes are forward's.
+GOLDEN["no_self_collision"] = dict(GOLDEN["forward"])
 GOLDEN["default"] = dict(GOLDEN["forward"])
 
 ORACLE_STEPS = 400
@@ -55,10 +61,14 @@ ORACLE_GOLDEN = {"tucked": {
     ("FetchOpenCabinet-v0", 0): "0a497b5ec1aa479f2f8d08a4823e263f8b8285df45384c2b048887782b1d0f38",
     ("FetchPlace-v0", 0): "ba37b53fb5d0423922e497e49ed45870dc7074f75c8e99abe53a93893f8c83f7",
     ("FetchRearrange-v0", 1): "4bda38d6e90a1de138463074ca747d64aca3b9762d92e773cd3e91e3c7b7c590",
-}, "default": {  # the oracle carries the arm tucked: its gripper and elbow pressed on the torso (<= 440 N)
+}, "no_self_collision": {  # the oracle carries the arm tucked: its gripper and elbow pressed on the torso (<= 440 N)
     ("FetchOpenCabinet-v0", 0): "751418da469e61131f4f9d1fbc984c47657e2013ffa157d443eca863c6ba6e5f",
     ("FetchPlace-v0", 0): "bd9a23f45d9e25cc84fad0afec93f96f0ddc5ffae21e80209cda151a99773baa",
     ("FetchRearrange-v0", 1): "e62e10d3b0a47bde9d39a2bf1dfd1f572839d0d80920f4f5d576c8bcba14e09d",
+}, "default": {  # the handle hold and the navmesh move the oracle's handle and base steps
+    ("FetchOpenCabinet-v0", 0): "9e17ff3c088c4e7737837f1f57829003c09574a8f2aea86666744aa798a4131c",
+    ("FetchPlace-v0", 0): "bd9a23f45d9e25cc84fad0afec93f96f0ddc5ffae21e80209cda151a99773baa",
+    ("FetchRearrange-v0", 1): "92e408cd2ec7ecc63c5baed5e521dcccd1711df00f37ad69da5a78c62550ce29",
 }}
 
 

@@ -407,9 +407,12 @@ def test_the_configs_world_keys_mirror_the_worlds_own():
     assert schema.OPEN_GRASP_RULES == catalog.OPEN_GRASP_RULES
     assert schema.FORCE_RULES == catalog.FORCE_RULES
     assert schema.HANDLE_HOLDS == catalog.HANDLE_HOLDS
+    assert schema.BASE_MOTIONS == catalog.BASE_MOTIONS
     rules = ("arm_step", "release_rule", "open_reward", "rest_pose", "self_collision", "open_grasp_rule",
-             "force_rule", "handle_hold")
-    assert tuple(getattr(cfg, k) for k in rules) == tuple(defaults[k].default for k in rules)
+             "force_rule", "base_motion", "handle_hold")
+    assert tuple(getattr(cfg, k) for k in rules[:-1]) == tuple(defaults[k].default for k in rules[:-1])
+    # handle_hold's env default follows the control mode: the catalog's with suction_ctrl (the trainer's)
+    assert defaults["handle_hold"].default is None and cfg.handle_hold == catalog.DEFAULT_HANDLE_HOLD
     assert schema.ObsConfig().target_frame == defaults["target_frame"].default
     from tasks.kinematic.env import KinematicHomeEnv
 
