@@ -64,7 +64,8 @@ from mani_skill.utils.structs import Pose
 
 from tasks import episodes, layout
 from tasks.catalog import (ACTION_DIM, DEFAULT_BASE_MOTION, DEFAULT_FORCE_RULE, DEFAULT_HANDLE_HOLD,
-                           DEFAULT_OPEN_GRASP_RULE, DEFAULT_REST_POSE, DEFAULT_SELF_COLLISION, DEFAULT_TARGET_FRAME, SAME_LIMIT, STATE_DIM)
+                           DEFAULT_OPEN_GRASP_RULE, DEFAULT_REST_POSE, DEFAULT_SELF_COLLISION, DEFAULT_TARGET_FRAME,
+                           SAME_LIMIT, STATE_DIM)
 from tasks.kinematic import geometry
 from tasks.kinematic.geometry import BASE_RADIUS
 from tasks.kinematic.facade import KinematicAgent, KinematicObject

@@ -49,7 +49,8 @@ def make_multitask_env(env_ids: list[str], envs_per_task: int, onehot_index: lis
     main tasks' contact force limit in N (None: none), ``skill_force_threshold`` the skills' (default:
     the same; tasks.catalog.force_kind says which is which). ``world_kwargs``: the
     world's rules (``arm_step``, ``release_rule``, ``open_reward``, ``rest_pose``, ``self_collision``,
-    ``open_grasp_rule``, ``force_rule``, ``handle_hold``, ``base_motion``), passed to world envs only. ``env_kwargs``: extra constructor kwargs for
+    ``open_grasp_rule``, ``force_rule``, ``handle_hold``, ``base_motion``), passed to world envs only.
+    ``env_kwargs``: extra constructor kwargs for
     every env; a value that is a dict under a task's env id applies to that task only. ``device``:
     torch device of the returned tensors (default: "cpu" on physx_cpu, the env's device on
     physx_cuda; the twin's on kinematic). Returns a :class:`CpuPoolTaskEnv` or :class:`VectorTaskEnv` (physx_cuda, kinematic).
