@@ -1,0 +1,5 @@
+- progress_bar=false
+- experiment=cpu_open_fridge
+- seed=0
+- world.base_motion=navmesh
+- world.handle_hold=constraint
