@@ -32,10 +32,7 @@ class SuctionActions:
             return super()._step_action(None)
         if self.control_mode != SUCTION_CTRL:
             return self._step_fetch_action(action)
-        a = torch.as_tensor(np.asarray(action) if not isinstance(action, torch.Tensor) else action,
-                            dtype=torch.float32, device=self.device)
-        if a.ndim == 1:
-            a = a[None].expand(self.num_envs, -1)
+        a = self._batched(action)
         if a.shape[-1] != ACTION_DIM:
             raise ValueError(f"action must have {ACTION_DIM} entries (7 arm, base forward, base yaw, grip), "
                              f"got shape {tuple(a.shape)}")
@@ -47,6 +44,12 @@ class SuctionActions:
         self._update_grasp(a[:, 9])
         self._update_progress()
         return a
+
+    def _batched(self, action) -> torch.Tensor:
+        """An action (array or tensor, [D] or [B, D]) as a float32 [B, D] tensor on the env's device."""
+        a = torch.as_tensor(np.asarray(action) if not isinstance(action, torch.Tensor) else action,
+                            dtype=torch.float32, device=self.device)
+        return a[None].expand(self.num_envs, -1) if a.ndim == 1 else a
 
     def _stop_base_at_scene(self, forward: torch.Tensor) -> torch.Tensor:
         """world.base_motion "navmesh" (tasks/world/base_motion.py): the forward command [B], zeroed
@@ -80,9 +83,7 @@ class SuctionActions:
             if isinstance(action, dict):
                 raise ValueError("base_motion='navmesh' stops the base command of an array action; a dict action "
                                  "(a control-mode switch) would bypass it: pass the mode's array action")
-            action = torch.as_tensor(np.asarray(action) if not isinstance(action, torch.Tensor) else action,
-                                     dtype=torch.float32, device=self.device)
-            action = action[None].expand(self.num_envs, -1).clone() if action.ndim == 1 else action.clone()
+            action = self._batched(action).clone()
             fwd, _ = self.agent.controller.action_mapping["base"]  # Fetch's base: forward, then yaw
             action[:, fwd] = self._stop_base_at_scene(action[:, fwd])
         a = super()._step_action(action)  # batched [B, D]
